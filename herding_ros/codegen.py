@@ -1,0 +1,114 @@
+"""Fast evaluation of CasADi functions: C code generation with a disk cache, buffers.
+
+A plain ``Function`` call costs ~100 us of Python/CasADi overhead per tick.  Two
+things remove it: generated C compiled once with the machine's gcc (cached on
+disk by the hash of the source, so later processes load it in milliseconds), and
+``Function.buffer()``, which evaluates straight into preallocated numpy arrays.
+Without a compiler the same buffers run on CasADi's virtual machine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+LOG = logging.getLogger(__name__)
+
+#: Graphs with more SX instructions than this are not compiled: gcc time grows
+#: faster than linearly with an unrolled graph (minutes at 50 x 10 flocks).
+COMPILE_MAX_INSTRUCTIONS = 400_000
+
+
+def cache_dir() -> Path:
+    """Where compiled libraries live: $HERDING_ROS_CACHE or ~/.cache/herding_ros."""
+    root = os.environ.get('HERDING_ROS_CACHE') or os.path.join(
+        os.path.expanduser('~'), '.cache', 'herding_ros')
+    return Path(root)
+
+
+def compiler() -> str | None:
+    """Path of a C compiler, or None (then evaluation falls back to CasADi's VM)."""
+    return shutil.which(os.environ.get('CC', 'gcc')) or shutil.which('cc')
+
+
+def compile_function(fn: ca.Function, flags: tuple[str, ...] = ('-O2',)) -> ca.Function:
+    """Return a compiled twin of ``fn`` (same inputs and outputs), using the cache.
+
+    Raises RuntimeError when compilation fails; callers fall back to ``fn``.
+    """
+    cc = compiler()
+    if cc is None:
+        raise RuntimeError('no C compiler found (set CC or install gcc)')
+    with tempfile.TemporaryDirectory() as tmp:
+        src_name = f'{fn.name()}.c'
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)
+            fn.generate(src_name, {'with_header': False})
+        finally:
+            os.chdir(cwd)
+        source = Path(tmp, src_name).read_bytes()
+    key = hashlib.sha256(source + ' '.join(flags).encode() + ca.__version__.encode()).hexdigest()
+    out = cache_dir() / f'{fn.name()}_{key[:24]}.so'
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
+            src = Path(tmp, src_name)
+            src.write_bytes(source)
+            lib = Path(tmp, out.name)
+            proc = subprocess.run([cc, *flags, '-shared', '-fPIC', '-o', str(lib), str(src), '-lm'],
+                                  capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f'compiling {fn.name()} failed: {proc.stderr[-2000:]}')
+            os.replace(lib, out)                   # atomic: parallel workers may race
+    return ca.external(fn.name(), str(out))
+
+
+def maybe_compile(fn: ca.Function, mode: str | bool = 'auto') -> tuple[ca.Function, bool]:
+    """Compile when asked (True) or when worthwhile and possible ('auto').
+
+    Returns (function, compiled?).  ``mode=True`` raises if compilation fails.
+    """
+    if mode is False or mode == 'never':
+        return fn, False
+    if mode == 'auto':
+        if compiler() is None or fn.n_instructions() > COMPILE_MAX_INSTRUCTIONS:
+            return fn, False
+        try:
+            return compile_function(fn), True
+        except (RuntimeError, OSError) as exc:  # pragma: no cover - depends on machine
+            LOG.warning('falling back to the CasADi VM: %s', exc)
+            return fn, False
+    return compile_function(fn), True
+
+
+class BufferedFunction:
+    """Evaluate a CasADi function into fixed numpy arrays without per-call allocation.
+
+    Inputs are copied into ``self.inputs[i]`` (flat, column-major nonzeros) and
+    ``__call__`` fills ``self.outputs[i]``.  The arrays are owned here, so the
+    buffer pointers stay valid for the object's lifetime.
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.function = fn
+        self._buffer, self._trigger = fn.buffer()
+        self.inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.outputs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, arr in enumerate(self.inputs):
+            self._buffer.set_arg(i, memoryview(arr))
+        for i, arr in enumerate(self.outputs):
+            self._buffer.set_res(i, memoryview(arr))
+
+    def __call__(self) -> list[np.ndarray]:
+        """Evaluate; returns the output arrays (overwritten by the next call)."""
+        self._trigger()
+        return self.outputs

@@ -1,0 +1,236 @@
+"""HerdingController: barrier rows (compiled once) + the ProxSuite QP + a safe fallback.
+
+One controller object serves one problem size (n sheep, m dogs, its barriers):
+the CasADi graph is built and compiled in the constructor, and every number that
+may change between runs or ticks (gains, goal, p1, p2, gamma, zone centres and
+radii) is a symbolic parameter, so ``set_gains`` never rebuilds anything.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+from herding_ros.barriers import (Barrier, DogDogSeparation, DogSheepCollision, Pen,
+                                  ProtectedZone, derive_rows)
+from herding_ros.codegen import BufferedFunction, maybe_compile
+from herding_ros.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
+from herding_ros.qp import BarrierQP
+from herding_ros.validation import check_points, check_positive
+
+#: What ``solve`` returns when no certified command exists this tick: dogs stop.
+#: Zero is finite, inside every speed limit, and what peers (Robotarium) do.
+FALLBACK = 'zero velocity'
+
+
+@dataclass
+class ControlResult:
+    """One control tick: dog velocities and what the solver said about them.
+
+    ``u`` (m, 2) is always finite.  ``ok`` is False when the QP gave no certified
+    answer; then ``u`` is the fallback (zeros) and ``status`` says why.
+    """
+
+    u: np.ndarray
+    status: str
+    ok: bool
+    solve_time: float
+    min_barrier: float
+    min_collision_barrier: float
+    max_slack: float
+    max_violation: float
+    solver_called: bool
+    iterations: int = 0
+    fallback: bool = False
+    extras: dict = field(default_factory=dict)
+
+
+class HerdingController:
+    """CBF-QP dog controller of the paper, ``dog_control`` / ``dog_control_with_col``.
+
+    Rows (``constraints``): one block of n rows per keep-out zone (``herdingcon1``),
+    then one block per pen (keep-in, Fig. 1b), then custom barriers, then the n*m
+    dog-sheep rows of ``allcol`` when ``collision`` is on; dog-dog rows (the
+    paper's footnote) only when ``dog_separation`` is a radius.
+
+    Options beyond the paper, all off by default: ``max_speed`` (box on every
+    velocity component), ``slack_penalty`` (soft herding rows), a nominal velocity
+    passed to ``solve``.
+    """
+
+    def __init__(self, model: SheepModel, n_sheep: int, n_dogs: int,
+                 zones: Sequence[ProtectedZone] = (), pens: Sequence[Pen] = (),
+                 barriers: Sequence[Barrier] = (), p1: float = 3.0, p2: float = 3.0,
+                 gamma: float = 1.0, collision: bool = False,
+                 collision_radius: float | None = None, dog_separation: float | None = None,
+                 max_speed: float | None = None, slack_penalty: float | None = None,
+                 compile: str | bool = 'auto') -> None:
+        if not isinstance(model, SheepModel):
+            raise TypeError(f'model must be a SheepModel, got {type(model).__name__}')
+        if int(n_sheep) != n_sheep or n_sheep < 1:
+            raise ValueError(f'n_sheep must be a positive integer, got {n_sheep!r}')
+        if int(n_dogs) != n_dogs or n_dogs < 1:
+            raise ValueError(f'n_dogs must be a positive integer, got {n_dogs!r}')
+        self.model, self.n_sheep, self.n_dogs = model, int(n_sheep), int(n_dogs)
+        self.zones = [self._typed(z, ProtectedZone, 'zones') for z in zones]
+        self.pens = [self._typed(z, Pen, 'pens') for z in pens]
+        self.custom = [self._typed(z, Barrier, 'barriers') for z in barriers]
+        self.collision = bool(collision)
+        radius = model.r_s if collision_radius is None else collision_radius
+        self.collision_barrier = DogSheepCollision(radius) if self.collision else None
+        self.separation_barrier = (None if dog_separation is None
+                                   else DogDogSeparation(dog_separation))
+        self.max_speed = None if max_speed is None else check_positive('max_speed', max_speed)
+        self.slack_penalty = (None if slack_penalty is None
+                              else check_positive('slack_penalty', slack_penalty))
+        self._p = np.zeros(9)
+        self._build(compile)
+        self.set_gains(p1=p1, p2=p2, gamma=gamma)
+        self.reset()
+
+    @staticmethod
+    def _typed(item, kind, what):
+        if not isinstance(item, kind):
+            raise TypeError(f'{what} must hold {kind.__name__} objects, got {type(item).__name__}')
+        return item
+
+    # -- construction ------------------------------------------------------------
+    def _labelled_barriers(self) -> list[tuple[str, Barrier]]:
+        out = [(f'zone{i}', z) for i, z in enumerate(self.zones)]
+        out += [(f'pen{i}', z) for i, z in enumerate(self.pens)]
+        out += [(f'custom{i}', z) for i, z in enumerate(self.custom)]
+        if self.collision_barrier is not None:
+            out.append(('collision', self.collision_barrier))
+        if self.separation_barrier is not None:
+            out.append(('dog_separation', self.separation_barrier))
+        return out
+
+    def _build(self, compile_mode) -> None:
+        n, m = self.n_sheep, self.n_dogs
+        xs_v, xd_v = ca.SX.sym('xs', 2 * n), ca.SX.sym('xd', 2 * m)
+        xs, xd = ca.reshape(xs_v, 2, n).T, ca.reshape(xd_v, 2, m).T
+        labelled = self._labelled_barriers()
+        sizes = [b.parameters().size for _, b in labelled]
+        p = ca.SX.sym('p', 9 + sum(sizes))
+        gains = [p[i] for i in range(6)]
+        f = self.model.symbolic_velocity(xs, xd, gains)
+        with_params, offset = [], 9
+        for (label, barrier), size in zip(labelled, sizes):
+            with_params.append((label, barrier, p[offset:offset + size]))
+            offset += size
+        rows = derive_rows(with_params, xs, xd, f, p[6], p[7], p[8])
+        self.rows = rows
+        self.n_rows = rows.h.shape[0]
+        sep = rows.slices.get('dog_separation', slice(self.n_rows, self.n_rows))
+        self.n_paper_rows = sep.start
+        self._p = np.r_[np.zeros(9), *[b.parameters() for _, b in labelled]]
+        self._p[:6] = self.model.gain_vector()
+        tick = ca.Function('herding_rows', [xs_v, xd_v, p],
+                           [ca.densify(rows.A.T), ca.densify(rows.b), ca.densify(rows.h)])
+        diag = ca.Function('herding_diag', [xs_v, xd_v, p],
+                           [ca.densify(rows.h), ca.densify(rows.hd), ca.densify(rows.hdd0)])
+        tick, self.compiled = maybe_compile(tick, compile_mode)
+        self._tick = BufferedFunction(tick)
+        self._diag = BufferedFunction(diag)
+        self.soft = rows.soft
+        self.collision_rows = np.zeros(self.n_rows, dtype=bool)
+        if 'collision' in rows.slices:
+            self.collision_rows[rows.slices['collision']] = True
+        self._qp = BarrierQP(2 * m, rows.soft, self.slack_penalty, self.max_speed)
+
+    # -- parameters --------------------------------------------------------------
+    def set_gains(self, p1: float | None = None, p2: float | None = None,
+                  gamma: float | None = None) -> None:
+        """Change p1, p2 (alpha = p1 + p2, beta = p1 * p2) or gamma without rebuilding."""
+        self.p1 = check_positive('p1', p1) if p1 is not None else self.p1
+        self.p2 = check_positive('p2', p2) if p2 is not None else self.p2
+        self.gamma = check_positive('gamma', gamma) if gamma is not None else self.gamma
+        self._p[6:9] = (self.p1 + self.p2, self.p1 * self.p2, self.gamma)
+
+    def set_model(self, model: SheepModel) -> None:
+        """Change the sheep gains or goal (same problem size) without rebuilding."""
+        if not isinstance(model, SheepModel):
+            raise TypeError(f'model must be a SheepModel, got {type(model).__name__}')
+        self.model = model
+        self._p[:6] = model.gain_vector()
+
+    def reset(self) -> None:
+        """Forget warm-start state, e.g. between Monte Carlo runs."""
+        self._qp._cold_next = True
+
+    # -- evaluation --------------------------------------------------------------
+    def _evaluate(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        xs = check_points('sheep_xy', sheep_xy, self.n_sheep)
+        xd = check_points('dog_xy', dog_xy, self.n_dogs)
+        fn = self._tick
+        fn.inputs[0][:] = xs.ravel()
+        fn.inputs[1][:] = xd.ravel()
+        fn.inputs[2][:] = self._p
+        at, b, h = fn()
+        A = at.reshape(self.n_rows, 2 * self.n_dogs)   # column-major A.T is row-major A
+        if not (np.isfinite(at).all() and np.isfinite(b).all()):
+            self._raise_coincident(xs, xd)
+        return A, b, h
+
+    def _raise_coincident(self, xs: np.ndarray, xd: np.ndarray) -> None:
+        self.model.velocity(xs, xd)               # raises CoincidentAgentsError naming the pair
+        if self.separation_barrier is not None:
+            dd = np.linalg.norm(xd[:, None] - xd[None], axis=-1) + np.eye(len(xd))
+            if dd.min() < COINCIDENT_DISTANCE:
+                raise CoincidentAgentsError('two dogs coincide')
+        raise CoincidentAgentsError('barrier rows are not finite at this state')
+
+    def constraints(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
+        """The paper's rows A u <= b (zone blocks, then ``allcol``), as fresh arrays."""
+        A, b, _ = self._evaluate(sheep_xy, dog_xy)
+        k = self.n_paper_rows
+        return A[:k].copy(), b[:k].copy()
+
+    def all_constraints(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
+        """Every row the QP sees, dog-dog rows included (no box or slack)."""
+        A, b, _ = self._evaluate(sheep_xy, dog_xy)
+        return A.copy(), b.copy()
+
+    def barrier_values(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """h, hd and hdd (dogs at rest) for every row, e.g. for the p1/p2 conditions."""
+        xs = check_points('sheep_xy', sheep_xy, self.n_sheep)
+        xd = check_points('dog_xy', dog_xy, self.n_dogs)
+        fn = self._diag
+        fn.inputs[0][:] = xs.ravel()
+        fn.inputs[1][:] = xd.ravel()
+        fn.inputs[2][:] = self._p
+        return tuple(out.copy() for out in fn())
+
+    def solve(self, sheep_xy, dog_xy, u_nominal=None) -> ControlResult:
+        """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``."""
+        t0 = time.perf_counter()
+        A, b, h = self._evaluate(sheep_xy, dog_xy)
+        u_nom = None
+        if u_nominal is not None:
+            u_nom = np.asarray(u_nominal, dtype=float).reshape(-1)
+            if u_nom.size != 2 * self.n_dogs or not np.isfinite(u_nom).all():
+                raise ValueError(f'u_nominal must be {self.n_dogs} finite [vx, vy] rows')
+        out = self._qp.solve(A, b, u_nom)
+        ok = out.status == 'solved'
+        u = out.u if ok else np.zeros(2 * self.n_dogs)
+        if out.solver_called:
+            norms = np.maximum(np.linalg.norm(A, axis=1), 1e-12)
+            viol = (A @ u - b) / norms
+            viol[self.soft & (self.slack_penalty is not None)] = -np.inf
+            max_violation = float(max(viol.max(initial=-np.inf), 0.0))
+        else:
+            max_violation = 0.0
+        soft_h = h[self.soft]
+        col_h = h[self.collision_rows]
+        return ControlResult(
+            u=u.reshape(self.n_dogs, 2), status=out.status, ok=ok,
+            solve_time=time.perf_counter() - t0,
+            min_barrier=float(soft_h.min()) if soft_h.size else np.inf,
+            min_collision_barrier=float(col_h.min()) if col_h.size else np.inf,
+            max_slack=float(out.slack.max(initial=0.0)) if ok else 0.0,
+            max_violation=max_violation, solver_called=out.solver_called,
+            iterations=out.iterations, fallback=not ok)

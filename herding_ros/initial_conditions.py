@@ -1,0 +1,94 @@
+"""Seeded random scenarios for the Monte Carlo study: the three scenario families.
+
+* ``adversarial``: the paper's layout, goal at the centre of the one zone.
+* ``transit``: one zone on the flock's straight way to a goal beyond it.
+* ``two-zones``: the paper's Fig. 6: goal inside zone B, zone A on the way.
+
+Every number comes from the study config (config/montecarlo.yaml); the random
+stream comes only from ``seed``, so any single run can be rebuilt alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from herding_ros.scenario import Scenario
+
+FAMILIES = ('adversarial', 'transit', 'two-zones')
+_MAX_TRIES = 10_000
+
+
+def run_seed(base_seed: int, n_sheep: int, n_dogs: int, run: int) -> int:
+    """The seed of run ``run`` of cell (n, m): derived from the study seed, stable forever."""
+    return int(np.random.SeedSequence([base_seed, n_sheep, n_dogs, run]).generate_state(1)[0])
+
+
+def _place(rng, count, sample, ok) -> np.ndarray:
+    """Rejection sampling: ``count`` points from ``sample()`` each passing ``ok(p, placed)``."""
+    placed: list[np.ndarray] = []
+    for _ in range(_MAX_TRIES):
+        if len(placed) == count:
+            break
+        p = sample()
+        if ok(p, placed):
+            placed.append(p)
+    if len(placed) < count:
+        raise ValueError(f'could not place {count} agents with the configured spacing; '
+                         'enlarge the area or reduce the minimum distances')
+    return np.array(placed)
+
+
+def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: dict,
+                    controller: str = 'paper', collision: bool = True) -> Scenario:
+    """Draw one initial state of ``family`` from ``seed`` with the study ``config``."""
+    if family not in FAMILIES:
+        raise ValueError(f'scenario family must be one of {FAMILIES}, got {family!r}')
+    rng = np.random.default_rng(seed)
+    rp = float(config['zone_radius'])
+    phi = rng.uniform(0.0, 2.0 * np.pi)
+    way = np.array([np.cos(phi), np.sin(phi)])    # from the protected zone towards the flock
+    if family == 'adversarial':
+        zones = [(0.0, 0.0, rp)]
+        goal = (0.0, 0.0)
+        origin = np.zeros(2)
+    elif family == 'transit':
+        zones = [(0.0, 0.0, rp)]
+        goal = tuple(-way * float(config['transit_goal_distance']))
+        origin = np.zeros(2)
+    else:
+        half = 0.5 * float(config['two_zones_separation'])
+        zone_a, zone_b = way * half, -way * half
+        zones = [(*zone_a, rp), (*zone_b, rp)]
+        goal = tuple(zone_b)
+        origin = zone_a
+    lo, hi = config['flock_distance']
+    centre = origin + way * rng.uniform(lo, hi)
+    r_flock = float(config['flock_radius'])
+    sep = float(config['min_sheep_separation'])
+
+    def in_flock():
+        rho, ang = r_flock * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+        return centre + rho * np.array([np.cos(ang), np.sin(ang)])
+
+    sheep = _place(rng, n_sheep, in_flock,
+                   lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl))
+    xmin, xmax, ymin, ymax = config['arena']
+    clear_s = float(config['min_dog_sheep_distance'])
+    clear_z = float(config['min_dog_zone_clearance'])
+
+    def dog_ok(p, placed):
+        if np.linalg.norm(sheep - p, axis=1).min() < clear_s:
+            return False
+        if any(np.hypot(p[0] - x, p[1] - y) < r + clear_z for x, y, r in zones):
+            return False
+        return all(np.linalg.norm(p - q) >= sep for q in placed)
+
+    dogs = _place(rng, n_dogs, lambda: rng.uniform([xmin, ymin], [xmax, ymax]), dog_ok)
+    model = config['model']
+    return Scenario(
+        name=f'{family} n={n_sheep} m={n_dogs} seed={seed}', k_s=model['k_s'],
+        k_g=model['k_g'], k_d=model['k_d'], r_s=model['r_s'], goal=goal, zones=zones,
+        sheep=sheep, dogs=dogs, duration=config['duration'],
+        control_rate=config['control_rate'], substeps=config['substeps'],
+        p1=config['p1'], p2=config['p2'], gamma=config['gamma'], collision=collision,
+        dog_max_speed=config.get('dog_max_speed'), controller=controller)
