@@ -1,0 +1,9 @@
+"""Shared test setup: keep DDS traffic on this machine, cache compiled code per session."""
+
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+os.environ.setdefault('ROS_DOMAIN_ID', str(40 + os.getpid() % 50))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))

@@ -1,0 +1,94 @@
+"""Every barrier row checked against finite differences of h along simulated motion."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from herding_ros import (CustomBarrier, HerdingController, Pen, ProtectedZone, SheepModel)
+from helpers import barrier_derivatives_fd
+
+CASES = [
+    (1, 1, 1, False, None), (2, 3, 1, True, None), (4, 2, 2, True, 0.2), (5, 4, 3, True, 0.1)]
+
+
+def _random_state(rng, n, m):
+    return rng.uniform(-1.5, 1.5, (n, 2)), rng.uniform(-1.5, 1.5, (m, 2))
+
+
+@pytest.mark.parametrize('n,m,n_zones,collision,separation', CASES)
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_rows_match_finite_differences(n, m, n_zones, collision, separation, seed):
+    rng = np.random.default_rng(seed + 100 * n + 10 * m)
+    model = SheepModel(k_s=0.3, k_g=1.0, k_d=0.08, r_s=0.15, goal=tuple(rng.uniform(-1, 1, 2)))
+    zones = [ProtectedZone(tuple(rng.uniform(-1, 1, 2)), rng.uniform(0.1, 0.4))
+             for _ in range(n_zones)]
+    pens = [Pen((0.1, 0.0), 2.5)]
+    custom = [CustomBarrier(lambda xs, xd: 2.0 - xs[:, 0] - 0.5 * xs[:, 1] ** 2)]
+    ctrl = HerdingController(model, n, m, zones=zones, pens=pens, barriers=custom,
+                             p1=rng.uniform(0.5, 3), p2=rng.uniform(0.5, 3),
+                             gamma=rng.uniform(0.5, 3), collision=collision,
+                             dog_separation=separation, compile=False)
+    xs, xd = _random_state(rng, n, m)
+    u = rng.normal(size=(m, 2))
+    A, b = ctrl.all_constraints(xs, xd)
+    h, hd, hdd = barrier_derivatives_fd(ctrl, xs, xd, u)
+    alpha, beta = ctrl.p1 + ctrl.p2, ctrl.p1 * ctrl.p2
+    expected = np.where(ctrl.rows.degree == 2, hdd + alpha * hd + beta * h, hd + ctrl.gamma * h)
+    got = 2.0 * (b - A @ u.ravel())          # rows are halved, as the paper prints them
+    np.testing.assert_allclose(got, expected, rtol=2e-4, atol=2e-4 * (1 + np.abs(expected).max()))
+
+
+def test_paper_rows_closed_form_herdingcon1_and_collisioncon1():
+    """constraints() reproduces the printed A^H_i, b^H_i and A^C_i, b^C_i for n = 2, m = 2."""
+    rng = np.random.default_rng(7)
+    model = SheepModel(goal=(0.0, 0.0))
+    zone = ProtectedZone((0.1, -0.2), 0.3)
+    ctrl = HerdingController(model, 2, 2, zones=[zone], p1=2.0, p2=3.0, gamma=1.5,
+                             collision=True, compile=False)
+    xs, xd = rng.uniform(-1.5, 1.5, (2, 2)), rng.uniform(-1.5, 1.5, (2, 2))
+    A, b = ctrl.constraints(xs, xd)
+    assert A.shape == (2 + 4, 4)
+    sx_s, sx_d = ca.SX.sym('s', 2, 2), ca.SX.sym('d', 2, 2)
+    f_sym = model.symbolic_velocity(sx_s, sx_d)
+    J = ca.Function('J', [sx_s, sx_d], [ca.jacobian(ca.vec(f_sym.T), ca.vec(sx_s.T)),
+                                        ca.jacobian(ca.vec(f_sym.T), ca.vec(sx_d.T))])
+    JS, JD = (np.array(x) for x in J(xs, xd))
+    f = model.velocity(xs, xd)
+    xp = np.array(zone.center)
+    alpha, beta = 5.0, 6.0
+    for i in range(2):
+        r = xs[i] - xp
+        h = r @ r - zone.radius ** 2
+        A_i = -r @ JD[2 * i:2 * i + 2, :]
+        b_i = f[i] @ f[i] + r @ (JS[2 * i:2 * i + 2, :] @ f.ravel()) + alpha * r @ f[i] + beta * h / 2
+        np.testing.assert_allclose(A[i], A_i, rtol=1e-10, atol=1e-12)
+        assert b[i] == pytest.approx(b_i, rel=1e-10)
+    for i in range(2):
+        for k in range(2):
+            row = 2 + i * 2 + k
+            d = xs[i] - xd[k]
+            expect = np.zeros(4)
+            expect[2 * k:2 * k + 2] = d
+            np.testing.assert_allclose(A[row], expect, atol=1e-12)
+            assert b[row] == pytest.approx(1.5 / 2 * (d @ d - 0.15 ** 2) + d @ f[i], rel=1e-10)
+
+
+def test_constraints_exclude_dog_dog_rows():
+    ctrl = HerdingController(SheepModel(), 3, 3, zones=[ProtectedZone((0, 0), 0.3)],
+                             collision=True, dog_separation=0.2, compile=False)
+    xs = np.array([[1.0, 0], [1.2, 0.3], [1.1, -0.3]])
+    xd = np.array([[-1.0, 0], [0, 1.0], [0.5, -1.0]])
+    assert ctrl.constraints(xs, xd)[0].shape == (3 + 9, 6)
+    assert ctrl.all_constraints(xs, xd)[0].shape == (3 + 9 + 3, 6)
+
+
+def test_compiled_and_virtual_machine_rows_agree():
+    pytest.importorskip('shutil').which('gcc') or pytest.skip('no C compiler on this machine')
+    kw = dict(zones=[ProtectedZone((0, 0), 0.3)], collision=True)
+    vm = HerdingController(SheepModel(), 4, 3, compile=False, **kw)
+    cc = HerdingController(SheepModel(), 4, 3, compile=True, **kw)
+    assert cc.compiled and not vm.compiled
+    rng = np.random.default_rng(3)
+    xs, xd = rng.uniform(-2, 2, (4, 2)), rng.uniform(-2, 2, (3, 2))
+    for a, c in zip(vm.constraints(xs, xd), cc.constraints(xs, xd)):
+        np.testing.assert_allclose(a, c, rtol=1e-12, atol=1e-12)

@@ -1,0 +1,138 @@
+"""The QP (dog_control / dog_control_with_col): feasible, min-norm, safe fallback, bad input."""
+
+import numpy as np
+import pytest
+
+from herding_ros import (CoincidentAgentsError, CustomBarrier, HerdingController, ProtectedZone,
+                         SheepModel)
+from herding_ros.qp import BarrierQP
+from helpers import brute_force_min_norm
+
+ZONE = [ProtectedZone((0.0, 0.0), 0.3)]
+
+
+def _approaching_state(rng, n, m):
+    """Sheep just outside the zone, heading in: the rows are active."""
+    ang = rng.uniform(0, 2 * np.pi)
+    centre = 0.45 * np.array([np.cos(ang), np.sin(ang)])
+    xs = centre + rng.uniform(-0.08, 0.08, (n, 2))
+    xs += (0.32 - np.linalg.norm(xs, axis=1).clip(max=0.32))[:, None] * xs / np.linalg.norm(xs, axis=1)[:, None]
+    xd = rng.uniform(-1.5, 1.5, (m, 2))
+    xd[np.linalg.norm(xd - centre, axis=1) < 0.4] += 1.0
+    return xs, xd
+
+
+@pytest.mark.parametrize('n,m,collision', [(1, 1, False), (2, 1, False), (2, 2, True),
+                                           (3, 2, False)])
+@pytest.mark.parametrize('seed', range(4))
+def test_solution_is_feasible_and_min_norm(n, m, collision, seed):
+    rng = np.random.default_rng(seed)
+    ctrl = HerdingController(SheepModel(), n, m, zones=ZONE, collision=collision, compile=False)
+    xs, xd = _approaching_state(rng, n, m)
+    A, b = ctrl.constraints(xs, xd)
+    res = ctrl.solve(xs, xd)
+    reference = brute_force_min_norm(A, b)
+    if reference is None:           # no active set solves it: expect the documented fallback
+        assert not res.ok and res.fallback and np.all(res.u == 0)
+        return
+    assert res.ok, res.status
+    u = res.u.ravel()
+    scale = np.linalg.norm(A, axis=1)
+    assert np.all((A @ u - b) / scale <= 1e-5)
+    assert np.linalg.norm(u) == pytest.approx(np.linalg.norm(reference), rel=1e-4, abs=1e-7)
+
+
+def test_inactive_rows_skip_the_solver_and_return_zero():
+    ctrl = HerdingController(SheepModel(goal=(3.0, 3.0)), 2, 1, zones=ZONE, compile=False)
+    res = ctrl.solve([[1.0, 1.0], [1.2, 1.1]], [[-1.0, -1.0]])
+    assert res.ok and not res.solver_called and np.all(res.u == 0)
+
+
+def test_infeasible_problem_gives_zero_fallback_and_status():
+    never = CustomBarrier(lambda xs, xd: -10.0 - xs[:, 0])
+    # k_D = 0: sheep ignore dogs, so the row is 0 u <= b with b < 0.
+    ctrl = HerdingController(SheepModel(k_d=0.0), 1, 1, barriers=[never], compile=False)
+    res = ctrl.solve([[1.0, 0.0]], [[-1.0, 0.0]])
+    assert not res.ok and res.fallback and res.status != 'solved'
+    assert np.all(res.u == 0) and np.all(np.isfinite(res.u))
+
+
+def test_qp_detects_contradictory_rows():
+    qp = BarrierQP(2, np.array([False, False]))
+    out = qp.solve(np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-1.0, -1.0]))
+    assert out.status != 'solved'
+
+
+def test_slack_relaxes_soft_rows_only():
+    qp = BarrierQP(2, np.array([True, False]), slack_penalty=1e3)
+    A = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    out = qp.solve(A, np.array([-1.0, -1.0]))  # x <= -1 (soft) and x >= 1 (hard)
+    assert out.status == 'solved'
+    assert out.u[0] == pytest.approx(1.0, abs=1e-5) and out.slack[0] == pytest.approx(2.0, abs=1e-4)
+
+
+def test_box_limits_and_nominal_velocity():
+    qp = BarrierQP(2, np.array([False]), u_max=0.5)
+    out = qp.solve(np.array([[1.0, 1.0]]), np.array([0.2]), u_nom=np.array([1.0, -2.0]))
+    assert out.status == 'solved'
+    assert np.all(np.abs(out.u) <= 0.5 + 1e-7) and out.u.sum() <= 0.2 + 1e-6
+    np.testing.assert_allclose(out.u, [0.5, -0.5], atol=1e-5)
+
+
+def test_warm_started_ticks_agree_with_fresh_solves():
+    rng = np.random.default_rng(5)
+    ctrl = HerdingController(SheepModel(), 3, 2, zones=ZONE, collision=True, compile=False)
+    for _ in range(20):
+        xs, xd = _approaching_state(rng, 3, 2)
+        fresh = HerdingController(SheepModel(), 3, 2, zones=ZONE, collision=True, compile=False)
+        a, b = ctrl.solve(xs, xd), fresh.solve(xs, xd)
+        assert a.status == b.status
+        np.testing.assert_allclose(a.u, b.u, atol=1e-5)
+
+
+@pytest.mark.parametrize('xs,xd,match', [
+    ([[1.0, 0]], [[0, 1.0]], 'sheep_xy must have shape'),
+    ([[1.0, 0], [np.nan, 0]], [[0, 1.0]], 'not finite'),
+    ([[1.0, 0], [2, 0]], [[0, np.inf]], 'not finite'),
+    ([[1.0, 0], [2, 0]], [[0, 1.0], [1, 1]], 'dog_xy must have shape')])
+def test_bad_positions_raise_named_errors(xs, xd, match):
+    ctrl = HerdingController(SheepModel(), 2, 1, zones=ZONE, collision=True, compile=False)
+    with pytest.raises(ValueError, match=match):
+        ctrl.solve(xs, xd)
+
+
+def test_coincident_dog_and_sheep_raise():
+    ctrl = HerdingController(SheepModel(), 2, 1, zones=ZONE, collision=True, compile=False)
+    with pytest.raises(CoincidentAgentsError, match='coincide'):
+        ctrl.constraints([[1.0, 0], [2, 0]], [[1.0, 0]])
+
+
+@pytest.mark.parametrize('kwargs,match', [
+    ({'p1': 0}, 'p1'), ({'p2': -1}, 'p2'), ({'gamma': 0}, 'gamma'), ({'n_sheep': 0}, 'n_sheep'),
+    ({'n_dogs': 1.5}, 'n_dogs'), ({'max_speed': -1}, 'max_speed'),
+    ({'collision': True, 'collision_radius': -0.1}, 'collision radius'),
+    ({'dog_separation': 0}, 'separation')])
+def test_bad_parameters_raise_named_errors(kwargs, match):
+    args = dict(n_sheep=2, n_dogs=2, zones=ZONE, compile=False)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        HerdingController(SheepModel(), **args)
+
+
+@pytest.mark.parametrize('center,radius,match', [((0, 0), -0.3, 'radius'), ((0, 0), 0, 'radius'),
+                                                 ((np.nan, 0), 0.3, 'center'), ((1,), 0.3, 'center')])
+def test_bad_zones_raise(center, radius, match):
+    with pytest.raises(ValueError, match=match):
+        ProtectedZone(center, radius)
+
+
+def test_set_gains_changes_rows_without_rebuild():
+    ctrl = HerdingController(SheepModel(), 1, 1, zones=ZONE, p1=1.0, p2=1.0, compile=False)
+    xs, xd = [[1.0, 0.2]], [[1.5, 0.0]]
+    b1 = ctrl.constraints(xs, xd)[1]
+    fn = ctrl._tick
+    ctrl.set_gains(p1=2.0, p2=3.0)
+    b2 = ctrl.constraints(xs, xd)[1]
+    assert ctrl._tick is fn and not np.allclose(b1, b2)
+    with pytest.raises(ValueError, match='p2'):
+        ctrl.set_gains(p2=float('nan'))
