@@ -1,0 +1,361 @@
+"""The Monte Carlo study of Tables I-II: grid of (sheep, dogs) cells x seeded runs.
+
+``herding_montecarlo --sheep 2,4 --dogs 2,4 --runs 100 --collision both --seed 0 --out results/``
+
+Each run's seed is derived from (study seed, n, m, run index), so any run can be
+replayed alone (``--replay N_SHEEP N_DOGS SEED``) and the parallel output is the
+serial output: tasks are computed independently and written in task order.
+Each worker keeps one compiled controller and integrator per problem size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import multiprocessing as mp
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from herding_ros.initial_conditions import FAMILIES, random_scenario, run_seed
+from herding_ros.scenario import CONTROLLERS, config_dir
+
+#: The paper's Table I (no collision rows) and Table II (with), [n_sheep][n_dogs].
+PAPER_GRID = (2, 4, 6, 8, 10)
+PAPER_TABLES = {
+    False: {2: [100, 100, 100, 100, 100], 4: [100, 100, 100, 100, 100],
+            6: [100, 98, 100, 100, 100], 8: [100, 98, 100, 100, 98],
+            10: [100, 98, 98, 100, 96]},
+    True: {2: [72, 99, 99, 100, 100], 4: [62, 74, 90, 97, 100], 6: [28, 83, 99, 99, 100],
+           8: [63, 82, 100, 100, 100], 10: [70, 79, 90, 91, 94]},
+}
+COLUMNS = ['scenario', 'controller', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed', 'success',
+           'collided', 'breach_time', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
+           'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'error']
+
+
+@dataclass(frozen=True)
+class Task:
+    """One run of the study, fully described by its fields."""
+
+    scenario: str
+    controller: str
+    n_sheep: int
+    n_dogs: int
+    collision: bool
+    run: int
+    seed: int
+
+
+def paper_value(collision: bool, n_sheep: int, n_dogs: int) -> int | None:
+    """The paper's success rate for a cell, or None outside its grid."""
+    row = PAPER_TABLES[collision].get(n_sheep)
+    if row is None or n_dogs not in PAPER_GRID:
+        return None
+    return row[PAPER_GRID.index(n_dogs)]
+
+
+def load_config(path: str | Path | None = None) -> dict:
+    """The study's numbers: config/montecarlo.yaml, or a user file that overrides some."""
+    with open(config_dir() / 'montecarlo.yaml') as fh:
+        config = yaml.safe_load(fh)
+    if path is not None:
+        with open(path) as fh:
+            user = yaml.safe_load(fh) or {}
+        unknown = sorted(set(user) - set(config))
+        if unknown:
+            raise ValueError(f'{path}: unknown study keys {unknown}')
+        config.update(user)
+    return config
+
+
+# -- one run -------------------------------------------------------------------------
+_CACHE: dict = {}
+
+
+def _cached(key, build):
+    if key not in _CACHE:
+        _CACHE[key] = build()
+    return _CACHE[key]
+
+
+def scenario_for(task: Task, config: dict):
+    """The Scenario a task runs (rebuilt from its seed)."""
+    return random_scenario(task.scenario, task.n_sheep, task.n_dogs, task.seed, config,
+                           controller=task.controller, collision=task.collision)
+
+
+def simulate_task(task: Task, config: dict):
+    """(scenario, trajectory, policy) of one task, reusing compiled objects per size."""
+    from herding_ros.policies import build_controller, make_policy  # noqa: PLC0415
+    from herding_ros.simulation import SheepIntegrator, simulate  # noqa: PLC0415
+    scenario = scenario_for(task, config)
+    n, m = task.n_sheep, task.n_dogs
+    controller = None
+    if task.controller != 'parked':
+        key = ('ctrl', task.controller, n, m, task.collision, len(scenario.zones),
+               scenario.dog_max_speed)
+        controller = _cached(key, lambda: build_controller(scenario))
+    integrator = _cached(('int', n, m), lambda: SheepIntegrator(scenario.model, n, m))
+    policy = make_policy(scenario, controller)
+    return scenario, simulate(scenario, policy, integrator), policy
+
+
+def run_task(task: Task, config: dict) -> dict:
+    """One CSV row: the task's identity and its outcome."""
+    try:
+        scenario, traj, policy = simulate_task(task, config)
+    except ValueError as exc:          # e.g. no admissible p1, p2 at this initial state
+        row = {c: None for c in COLUMNS}
+        row.update(vars(task), success=False, collided=False, error=str(exc))
+        return row
+    return outcome_row(task, traj, policy)
+
+
+def outcome_row(task: Task, traj, policy) -> dict:
+    """The CSV row of a simulated task."""
+    ctrl = getattr(policy, 'controller', None)
+    row = dict(vars(task))
+    row.update({k: traj.metrics[k] for k in COLUMNS if k in traj.metrics})
+    row['p1'] = getattr(ctrl, 'p1', None)
+    row['p2'] = getattr(ctrl, 'p2', None)
+    return row
+
+
+def _worker(args):
+    index, task, config = args
+    return index, run_task(task, config)
+
+
+# -- the study -----------------------------------------------------------------------
+def make_tasks(sheep, dogs, runs, collisions, controllers, family, seed) -> list[Task]:
+    """All tasks in output order: controller, collision, sheep, dogs, run."""
+    return [Task(family, c, n, m, col, r, run_seed(seed, n, m, r))
+            for c in controllers for col in collisions for n in sheep for m in dogs
+            for r in range(runs)]
+
+
+_LAST_DRAW = [0.0]
+
+
+def _progress(done: int, total: int, start: float, stream=sys.stderr) -> None:
+    """A one-line progress bar with runs/s and time left, redrawn at most twice a second."""
+    now = time.perf_counter()
+    if done < total and now - _LAST_DRAW[0] < 0.5:
+        return
+    _LAST_DRAW[0] = now
+    elapsed = now - start
+    rate = done / elapsed if elapsed > 0 else 0.0
+    left = (total - done) / rate if rate > 0 else float('inf')
+    width = 30
+    bar = '#' * int(width * done / total) + '-' * (width - int(width * done / total))
+    eta = f'{left:5.0f}s' if math.isfinite(left) else '    ?'
+    stream.write(f'\r[{bar}] {done}/{total} runs  {rate:5.1f} runs/s  ETA {eta}')
+    if done == total:
+        stream.write('\n')
+    stream.flush()
+
+
+def run_study(tasks: list[Task], config: dict, workers: int = 1, progress: bool = True) -> list[dict]:
+    """Rows for all tasks, in task order, whatever the number of workers."""
+    rows: list[dict | None] = [None] * len(tasks)
+    start = time.perf_counter()
+    jobs = [(i, t, config) for i, t in enumerate(tasks)]
+    if workers <= 1:
+        for done, job in enumerate(jobs, 1):
+            i, row = _worker(job)
+            rows[i] = row
+            if progress:
+                _progress(done, len(tasks), start)
+    else:
+        ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
+        chunk = max(1, min(25, len(jobs) // (4 * workers) or 1))
+        with ctx.Pool(workers) as pool:
+            for done, (i, row) in enumerate(pool.imap_unordered(_worker, jobs, chunksize=chunk), 1):
+                rows[i] = row
+                if progress:
+                    _progress(done, len(tasks), start)
+    return rows  # type: ignore[return-value]
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Success and collision rates per (controller, collision, n, m) cell."""
+    cells: dict = {}
+    for r in rows:
+        key = (r['controller'], bool(r['collision']), int(r['n_sheep']), int(r['n_dogs']))
+        c = cells.setdefault(key, {'runs': 0, 'success': 0, 'collided': 0, 'qp_failure_runs': 0,
+                                   'dog_distance': []})
+        c['runs'] += 1
+        c['success'] += bool(r['success'])
+        c['collided'] += bool(r['collided'])
+        c['qp_failure_runs'] += bool(r.get('qp_failures'))
+        if r.get('dog_distance') is not None:
+            c['dog_distance'].append(float(r['dog_distance']))
+    out = []
+    for (ctrl, col, n, m), c in sorted(cells.items()):
+        out.append({'controller': ctrl, 'collision': col, 'n_sheep': n, 'n_dogs': m,
+                    'runs': c['runs'], 'success_rate': 100.0 * c['success'] / c['runs'],
+                    'collision_rate': 100.0 * c['collided'] / c['runs'],
+                    'qp_failure_runs': c['qp_failure_runs'],
+                    'mean_dog_distance': float(np.mean(c['dog_distance'])) if c['dog_distance']
+                    else None,
+                    'paper_success_rate': paper_value(col, n, m)})
+    return {'cells': out}
+
+
+def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> str:
+    """The paper's table layout: one table per collision setting, controllers side by side.
+
+    Each entry reads ``ours`` per controller, then ``(paper)`` where the paper has a value.
+    """
+    cells = {(c['controller'], c['collision'], c['n_sheep'], c['n_dogs']): c
+             for c in summary['cells']}
+    controllers = sorted({c[0] for c in cells}, key=lambda c: CONTROLLERS.index(c))
+    lines = [f'Scenario family: `{family}`.  Command: `{command}`', '']
+    for col in sorted({c[1] for c in cells}):
+        label = 'Table II (with collision avoidance)' if col else 'Table I (no collision avoidance)'
+        lines.append(f'### {label}: success % as ' + ' / '.join(controllers)
+                     + (' (paper)' if family == 'adversarial' else ''))
+        lines.append('')
+        lines.append('| N_S \\ N_D | ' + ' | '.join(str(m) for m in dogs) + ' |')
+        lines.append('|---|' + '---|' * len(dogs))
+        for n in sheep:
+            entries = []
+            for m in dogs:
+                vals = [cells.get((c, col, n, m)) for c in controllers]
+                text = ' / '.join(f"{v['success_rate']:.0f}" if v else '-' for v in vals)
+                pv = paper_value(col, n, m)
+                if family == 'adversarial' and pv is not None:
+                    text += f' ({pv})'
+                entries.append(text)
+            lines.append(f'| **{n}** | ' + ' | '.join(entries) + ' |')
+        lines.append('')
+        collided = [c for c in summary['cells'] if c['collision'] == col and c['collision_rate'] > 0]
+        if collided:
+            lines.append('Cells with dog-sheep collisions (% of runs): ' + ', '.join(
+                f"{c['controller']} {c['n_sheep']}v{c['n_dogs']}: {c['collision_rate']:.0f}"
+                for c in collided))
+            lines.append('')
+    return '\n'.join(lines)
+
+
+def write_outputs(out: Path, rows, summary, sheep, dogs, family, command, meta) -> None:
+    """results.csv, summary.json, tables.md, success_heatmap.png."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / 'results.csv', 'w', newline='') as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: r.get(k) for k in COLUMNS})
+    with open(out / 'summary.json', 'w') as fh:
+        json.dump({**meta, **summary}, fh, indent=2)
+    (out / 'tables.md').write_text(tables_markdown(summary, sheep, dogs, family, command) + '\n')
+    from herding_ros.plotting import plot_heatmaps  # noqa: PLC0415
+    panels = []
+    for ctrl in sorted({c['controller'] for c in summary['cells']}):
+        for col in sorted({c['collision'] for c in summary['cells']}):
+            grid = np.full((len(sheep), len(dogs)), np.nan)
+            for c in summary['cells']:
+                if c['controller'] == ctrl and c['collision'] == col:
+                    grid[sheep.index(c['n_sheep']), dogs.index(c['n_dogs'])] = c['success_rate']
+            panels.append((f"{family}, {ctrl}, collision {'on' if col else 'off'}", grid))
+    plot_heatmaps(panels, sheep, dogs, out / 'success_heatmap.png')
+
+
+# -- command line --------------------------------------------------------------------
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected comma-separated integers, got {text!r}') from None
+    if not values:
+        raise argparse.ArgumentTypeError('the grid is empty')
+    if any(v < 1 for v in values):
+        raise argparse.ArgumentTypeError(f'counts must be >= 1, got {text!r}')
+    return values
+
+
+def _controllers(text: str) -> list[str]:
+    values = [v.strip() for v in text.split(',') if v.strip()]
+    bad = [v for v in values if v not in CONTROLLERS]
+    if not values or bad:
+        raise argparse.ArgumentTypeError(f'unknown controller {bad or text!r}; choose from '
+                                         f'{", ".join(CONTROLLERS)} (comma-separated)')
+    return values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='herding_montecarlo', description=__doc__.split('\n')[0])
+    p.add_argument('--sheep', type=_int_list, default=[2, 4, 6, 8, 10])
+    p.add_argument('--dogs', type=_int_list, default=[2, 4, 6, 8, 10])
+    p.add_argument('--runs', type=int, default=100)
+    p.add_argument('--collision', choices=['on', 'off', 'both'], default='both')
+    p.add_argument('--controller', type=_controllers, default=['paper'],
+                   help='paper, parked or practical; comma-separated to compare')
+    p.add_argument('--scenario', choices=FAMILIES, default='adversarial')
+    p.add_argument('--config', default=None, help='YAML overriding config/montecarlo.yaml')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--workers', type=int, default=1)
+    p.add_argument('--out', default='results')
+    p.add_argument('--no-progress', action='store_true')
+    p.add_argument('--replay', nargs=3, type=int, metavar=('N_SHEEP', 'N_DOGS', 'SEED'),
+                   help='re-simulate one run (seed from results.csv) and draw it')
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.runs < 1:
+        parser.error(f'--runs must be >= 1, got {args.runs}')
+    if args.workers < 1:
+        parser.error(f'--workers must be >= 1, got {args.workers}')
+    try:
+        config = load_config(args.config)
+    except (OSError, ValueError, yaml.YAMLError) as exc:
+        parser.error(f'--config: {exc}')
+    collisions = {'on': [True], 'off': [False], 'both': [False, True]}[args.collision]
+    out = Path(args.out)
+    if args.replay:
+        return replay(args, config, collisions, out)
+    tasks = make_tasks(args.sheep, args.dogs, args.runs, collisions, args.controller,
+                       args.scenario, args.seed)
+    start = time.perf_counter()
+    rows = run_study(tasks, config, args.workers, progress=not args.no_progress)
+    elapsed = time.perf_counter() - start
+    summary = summarise(rows)
+    command = 'herding_montecarlo ' + ' '.join(argv if argv is not None else sys.argv[1:])
+    meta = {'command': command, 'scenario': args.scenario, 'seed': args.seed, 'runs': args.runs,
+            'workers': args.workers, 'elapsed_s': elapsed, 'runs_per_second': len(tasks) / elapsed,
+            'config': config}
+    write_outputs(out, rows, summary, args.sheep, args.dogs, args.scenario, command, meta)
+    print(tables_markdown(summary, args.sheep, args.dogs, args.scenario, command))
+    print(f'{len(tasks)} runs in {elapsed:.1f} s: {len(tasks) / elapsed:.2f} runs/s '
+          f'with {args.workers} worker(s); outputs in {out}/')
+    return 0
+
+
+def replay(args, config, collisions, out: Path) -> int:
+    """Re-simulate runs with the given seed, print their rows, draw their trajectories."""
+    from herding_ros.plotting import plot_trajectory  # noqa: PLC0415
+    n, m, seed = args.replay
+    for ctrl in args.controller:
+        for col in collisions:
+            task = Task(args.scenario, ctrl, n, m, col, -1, seed)
+            scenario, traj, policy = simulate_task(task, config)
+            row = outcome_row(task, traj, policy)
+            name = f"replay_{args.scenario}_{ctrl}_{'col' if col else 'nocol'}_{n}v{m}_{seed}.png"
+            path = plot_trajectory(scenario, traj, out / name)
+            print(json.dumps(row))
+            print(f'trajectory: {path}')
+    return 0
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())
