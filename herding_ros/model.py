@@ -97,17 +97,24 @@ class SheepModel:
         k_s, k_g, k_d, r_s, gx, gy = gains if gains is not None else (
             self.k_s, self.k_g, self.k_d, self.r_s, self.goal[0], self.goal[1])
         n, m = xs.shape[0], xd.shape[0]
+        # Each sheep pair's 1/r^3 is formed once and used by both sheep; r^3 = r^2 sqrt(r^2)
+        # avoids pow(), which dominates the generated code otherwise.
+        inv_r3 = {}
+        for i in range(n):
+            for j in range(i + 1, n):
+                d = xs[j, :] - xs[i, :]
+                r2 = ca.dot(d, d)
+                inv_r3[i, j] = inv_r3[j, i] = 1.0 / (r2 * ca.sqrt(r2))
         rows = []
         for i in range(n):
             fi = k_g * (ca.horzcat(gx, gy) - xs[i, :])
             for j in range(n):
                 if j != i:
-                    d = xs[j, :] - xs[i, :]
-                    r3 = ca.dot(d, d) ** 1.5
-                    fi = fi + k_s * (1 - r_s ** 3 / r3) * d
+                    fi = fi + k_s * (1 - r_s ** 3 * inv_r3[i, j]) * (xs[j, :] - xs[i, :])
             for k in range(m):
                 d = xs[i, :] - xd[k, :]
-                fi = fi + k_d * d / ca.dot(d, d) ** 1.5
+                r2 = ca.dot(d, d)
+                fi = fi + k_d * d / (r2 * ca.sqrt(r2))
             rows.append(fi)
         return ca.vertcat(*rows)
 

@@ -145,3 +145,8 @@ def config_dir() -> Path:
         if c.is_dir():
             return c
     return candidates[-1]
+
+
+def default_arena() -> Scenario:
+    """The embedded default scenario (herding_ros/default_arena.yaml = config/arena.yaml)."""
+    return load_scenario(Path(__file__).resolve().parent / 'default_arena.yaml')

@@ -1,0 +1,205 @@
+"""Conversions between ROS messages and the core's arrays, and shared node helpers.
+
+Everything a node needs besides its own wiring lives here: pose messages in
+both driver flavours (PoseStamped, TransformStamped), Twist out, parameter
+declaration with descriptors, RViz markers and diagnostics.  No science.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TransformStamped, Twist
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from visualization_msgs.msg import Marker, MarkerArray
+
+POSE_TYPES = {'PoseStamped': PoseStamped, 'TransformStamped': TransformStamped}
+
+
+@dataclass
+class Pose2D:
+    """A planar pose from motion capture; ``theta`` is None when orientation was NaN."""
+
+    x: float
+    y: float
+    theta: float | None
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float | None:
+    """Heading about z, or None when the quaternion is not finite or has zero norm."""
+    q = (x, y, z, w)
+    if not all(math.isfinite(v) for v in q) or sum(v * v for v in q) < 1e-12:
+        return None
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def pose_from_msg(msg) -> Pose2D | None:
+    """Pose2D from a PoseStamped or TransformStamped; None when the position is unusable."""
+    try:
+        if isinstance(msg, TransformStamped):
+            p, q = msg.transform.translation, msg.transform.rotation
+        else:
+            p, q = msg.pose.position, msg.pose.orientation
+        x, y = float(p.x), float(p.y)
+    except (AttributeError, TypeError, ValueError):
+        return None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return None
+    return Pose2D(x, y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+
+
+def pose_msg(pose_type: str, x: float, y: float, theta: float, stamp, frame_id: str,
+             child_frame_id: str = ''):
+    """A PoseStamped or TransformStamped at (x, y) with heading theta, z = 0."""
+    half = 0.5 * theta
+    if pose_type == 'TransformStamped':
+        msg = TransformStamped()
+        msg.child_frame_id = child_frame_id
+        t, q = msg.transform.translation, msg.transform.rotation
+    else:
+        msg = PoseStamped()
+        t, q = msg.pose.position, msg.pose.orientation
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    t.x, t.y, t.z = float(x), float(y), 0.0
+    q.x, q.y, q.z, q.w = 0.0, 0.0, math.sin(half), math.cos(half)
+    return msg
+
+
+def twist(v: float = 0.0, w: float = 0.0) -> Twist:
+    """Twist with linear.x = v and angular.z = omega (all else zero)."""
+    msg = Twist()
+    msg.linear.x, msg.angular.z = float(v), float(w)
+    return msg
+
+
+def topic_for(template: str, name: str) -> str:
+    """Expand '{name}' in a topic template, e.g. '/vicon/{name}/{name}'."""
+    return template.replace('{name}', name)
+
+
+# -- parameters --------------------------------------------------------------------
+def declare(node: Node, name: str, default, description: str, lo: float | None = None,
+            hi: float | None = None):
+    """Declare a parameter with a descriptor; doubles also accept integer literals.
+
+    ``-p rate_hz:=20`` arrives as an integer; doubles are declared with dynamic
+    typing and converted here, with the range checked by ``check_range``.
+    """
+    desc = ParameterDescriptor(description=description)
+    if isinstance(default, (float, list)):
+        desc.dynamic_typing = True
+        if isinstance(default, float) and lo is not None and hi is not None:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                            to_value=float(hi))]
+    elif isinstance(default, int) and not isinstance(default, bool) and lo is not None:
+        desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    node.declare_parameter(name, default, desc)
+    value = node.get_parameter(name).value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f'parameter {name} must be a number, got {value!r}')
+        value = float(value)
+    elif isinstance(default, list):
+        value = _as_list(name, value, strings=name.endswith('names'))
+    elif type(value) is not type(default):
+        raise ValueError(f'parameter {name} must be of type {type(default).__name__}, '
+                         f'got {value!r}')
+    return check_range(name, value, lo, hi)
+
+
+def _as_list(name: str, value, strings: bool) -> list:
+    """An array parameter as a list of str or float ([] arrives as a byte array)."""
+    if value is None:
+        return []
+    if isinstance(value, (str, bytes, int, float, bool)) and not isinstance(value, bytes):
+        raise ValueError(f'parameter {name} must be an array, got {value!r}')
+    items = list(value)
+    if strings:
+        if not all(isinstance(v, str) for v in items):
+            raise ValueError(f'parameter {name} must be an array of strings, got {value!r}')
+        return items
+    if any(isinstance(v, (str, bool)) for v in items):
+        raise ValueError(f'parameter {name} must be an array of numbers, got {value!r}')
+    return [float(v) for v in items]
+
+
+def check_range(name: str, value, lo, hi):
+    """Raise a ValueError naming the parameter when a number lies outside [lo, hi]."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        if not math.isfinite(value):
+            raise ValueError(f'parameter {name} must be finite, got {value}')
+        if lo is not None and value < lo:
+            raise ValueError(f'parameter {name} must be >= {lo}, got {value}')
+        if hi is not None and value > hi:
+            raise ValueError(f'parameter {name} must be <= {hi}, got {value}')
+    return value
+
+
+def flat_discs(name: str, values) -> list[tuple[float, float, float]]:
+    """[x, y, r, x, y, r, ...] -> [(x, y, r), ...] with a clear error on bad lengths."""
+    values = [float(v) for v in values]
+    if len(values) % 3:
+        raise ValueError(f'parameter {name} must hold [x, y, r] triples, got {len(values)} numbers')
+    discs = [tuple(values[i:i + 3]) for i in range(0, len(values), 3)]
+    for x, y, r in discs:
+        if not all(math.isfinite(v) for v in (x, y, r)) or r <= 0:
+            raise ValueError(f'parameter {name}: disc ({x}, {y}, {r}) needs finite values, r > 0')
+    return discs
+
+
+def flat_points(name: str, values, count: int, width: int = 2) -> list[tuple]:
+    """[x, y, ...] (or [x, y, theta, ...]) for ``count`` robots, checked."""
+    values = [float(v) for v in values]
+    if len(values) != count * width:
+        raise ValueError(f'parameter {name} needs {count * width} numbers ({count} robots x '
+                         f'{width}), got {len(values)}')
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError(f'parameter {name} must be finite')
+    return [tuple(values[i:i + width]) for i in range(0, len(values), width)]
+
+
+# -- diagnostics and markers ---------------------------------------------------------
+def diagnostic(name: str, level, message: str, values: dict, stamp) -> DiagnosticArray:
+    """A one-status DiagnosticArray with key/values as strings."""
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp
+    level = level if isinstance(level, bytes) else bytes([level])
+    status = DiagnosticStatus(level=level, name=name, message=message,
+                              hardware_id='herding_ros')
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    arr.status = [status]
+    return arr
+
+
+def markers(zones, pens, sheep, dogs, stamp, frame_id: str = 'world') -> MarkerArray:
+    """Zones (green discs), pens (green rings), sheep (red), dogs (blue) for RViz."""
+    out = MarkerArray()
+    mid = 0
+
+    def base(ns, kind, x, y, rgba):
+        nonlocal mid
+        m = Marker()
+        m.header.stamp, m.header.frame_id = stamp, frame_id
+        m.ns, m.id, m.type, m.action = ns, mid, kind, Marker.ADD
+        mid += 1
+        m.pose.position.x, m.pose.position.y = float(x), float(y)
+        m.pose.orientation.w = 1.0
+        m.color.r, m.color.g, m.color.b, m.color.a = rgba
+        return m
+
+    for ns, discs, alpha in (('zones', zones, 0.4), ('pens', pens, 0.15)):
+        for x, y, r in discs:
+            m = base(ns, Marker.CYLINDER, x, y, (0.1, 0.7, 0.2, alpha))
+            m.scale.x = m.scale.y = 2.0 * r
+            m.scale.z = 0.01
+            out.markers.append(m)
+    for ns, pts, rgba in (('sheep', sheep, (0.9, 0.1, 0.1, 1.0)), ('dogs', dogs, (0.1, 0.2, 0.9, 1.0))):
+        for x, y in pts:
+            m = base(ns, Marker.SPHERE, x, y, rgba)
+            m.scale.x = m.scale.y = m.scale.z = 0.1
+            out.markers.append(m)
+    return out

@@ -1,0 +1,114 @@
+"""mock_vicon: the arena and its motion capture, for robots that do not exist.
+
+For each robot it integrates unicycle kinematics from the robot's latest
+``cmd_vel`` and publishes its pose at ``rate_hz`` in frame ``world``, as a Vicon
+receiver would.  Imperfections can be switched on to exercise the controller's
+watchdog and filtering: Gaussian position noise, dropped frames, latency, NaN
+frames.  A robot whose last command is older than ``cmd_timeout`` stops, like a
+Khepera's own watchdog.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections import deque
+
+import numpy as np
+from geometry_msgs.msg import Twist
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+
+from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg, topic_for)
+from herding_ros.nodes.runner import run_node
+from herding_ros.unicycle import unicycle_step
+
+
+class MockVicon(Node):
+    """Unicycle robots driven by cmd_vel, observed by a simulated motion-capture system."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('mock_vicon', **kwargs)
+        p = {}
+        p['robot_names'] = declare(self, 'robot_names', ['dog1'], 'robots to simulate')
+        p['initial_poses'] = declare(self, 'initial_poses', [0.0, 0.0, 0.0],
+                                     'flat [x, y, theta, ...] in m and rad')
+        p['rate_hz'] = declare(self, 'rate_hz', 100.0, 'pose publish rate [Hz]', 0.1, 5000.0)
+        p['pose_topic'] = declare(self, 'pose_topic', '/vicon/{name}/{name}', 'pose topic template')
+        p['pose_type'] = declare(self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped')
+        p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel', 'Twist topic template')
+        p['frame_id'] = declare(self, 'frame_id', 'world', 'frame of published poses')
+        p['noise_std'] = declare(self, 'noise_std', 0.0, 'position noise std [m]', 0.0, 1.0)
+        p['drop_probability'] = declare(self, 'drop_probability', 0.0,
+                                        'probability a frame is not published', 0.0, 1.0)
+        p['nan_probability'] = declare(self, 'nan_probability', 0.0,
+                                       'probability a frame carries NaN (occlusion)', 0.0, 1.0)
+        p['latency'] = declare(self, 'latency', 0.0, 'delay before a frame is published [s]',
+                               0.0, 10.0)
+        p['cmd_timeout'] = declare(self, 'cmd_timeout', 0.5, 'robot stops without commands [s]',
+                                   1e-3, 60.0)
+        p['max_linear_speed'] = declare(self, 'max_linear_speed', 1.0, 'robot top |v| [m/s]',
+                                        1e-3, 100.0)
+        p['max_angular_speed'] = declare(self, 'max_angular_speed', 20.0, 'robot top |w|',
+                                         1e-3, 1000.0)
+        p['seed'] = declare(self, 'seed', 0, 'random seed of noise and drops', 0, 2 ** 31 - 1)
+        if p['pose_type'] not in POSE_TYPES:
+            raise ValueError(f"parameter pose_type must be one of {sorted(POSE_TYPES)}")
+        self.p = p
+        names = p['robot_names']
+        self.poses = np.array(flat_points('initial_poses', p['initial_poses'], len(names), 3))
+        self.cmd = np.zeros((len(names), 2))
+        self.cmd_time = [None] * len(names)
+        self.rng = np.random.default_rng(p['seed'])
+        self.queue: deque = deque()
+        self.rejected_commands = 0
+        msg_type = POSE_TYPES[p['pose_type']]
+        self.pubs = [self.create_publisher(msg_type, topic_for(p['pose_topic'], n),
+                                           qos_profile_sensor_data) for n in names]
+        self.subs = [self.create_subscription(Twist, topic_for(p['cmd_vel_topic'], n),
+                                              lambda m, k=k: self._on_cmd(k, m), 10)
+                     for k, n in enumerate(names)]
+        self.dt = 1.0 / p['rate_hz']
+        self.timer = self.create_timer(self.dt, self.tick)
+
+    def _on_cmd(self, k: int, msg: Twist) -> None:
+        v, w = msg.linear.x, msg.angular.z
+        if not (math.isfinite(v) and math.isfinite(w)):
+            self.rejected_commands += 1
+            self.get_logger().error(f"non-finite cmd_vel for {self.p['robot_names'][k]}: stopped",
+                                    throttle_duration_sec=2.0)
+            v = w = 0.0
+        # A real robot saturates at its top speed.
+        self.cmd[k] = (float(np.clip(v, -self.p['max_linear_speed'], self.p['max_linear_speed'])),
+                       float(np.clip(w, -self.p['max_angular_speed'], self.p['max_angular_speed'])))
+        self.cmd_time[k] = self.get_clock().now().nanoseconds
+
+    def tick(self) -> None:
+        now = self.get_clock().now()
+        for k in range(len(self.poses)):
+            t = self.cmd_time[k]
+            if t is None or (now.nanoseconds - t) * 1e-9 > self.p['cmd_timeout']:
+                self.cmd[k] = 0.0
+            self.poses[k] = unicycle_step(self.poses[k], self.cmd[k, 0], self.cmd[k, 1], self.dt)
+        release = now.nanoseconds + int(self.p['latency'] * 1e9)
+        for k, name in enumerate(self.p['robot_names']):
+            if self.rng.uniform() < self.p['drop_probability']:
+                continue
+            x, y, th = self.poses[k]
+            if self.p['noise_std'] > 0:
+                x, y = np.array([x, y]) + self.rng.normal(0.0, self.p['noise_std'], 2)
+            if self.rng.uniform() < self.p['nan_probability']:
+                x = y = float('nan')
+            msg = pose_msg(self.p['pose_type'], x, y, th, now.to_msg(), self.p['frame_id'], name)
+            self.queue.append((release, k, msg))
+        while self.queue and self.queue[0][0] <= now.nanoseconds:
+            _, k, msg = self.queue.popleft()
+            self.pubs[k].publish(msg)
+
+
+def main(args=None) -> int:
+    return run_node(MockVicon, 'mock_vicon', args)
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""Latest motion-capture pose of each named robot, with validity and age.
+
+Shared by every node that reads Vicon: one sensor-data-QoS subscription per robot,
+malformed or non-finite poses dropped and logged (throttled), ages measured from
+arrival on this machine's ROS clock (robust to a mocap PC whose clock is skewed).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+
+from herding_ros.nodes.messages import POSE_TYPES, Pose2D, pose_from_msg, topic_for
+
+
+class PoseTracker:
+    """Subscribes to ``topic_template`` for every name and keeps the newest valid pose."""
+
+    def __init__(self, node: Node, names: list[str], topic_template: str, pose_type: str,
+                 need_heading: bool) -> None:
+        if pose_type not in POSE_TYPES:
+            raise ValueError(f'pose_type must be one of {sorted(POSE_TYPES)}, got {pose_type!r}')
+        self.node, self.names, self.need_heading = node, list(names), need_heading
+        self.latest: dict[str, tuple[Pose2D, int]] = {}
+        self.dropped = 0
+        self.topics = {n: topic_for(topic_template, n) for n in self.names}
+        self._subs = [node.create_subscription(POSE_TYPES[pose_type], self.topics[n],
+                                               lambda msg, n=n: self._on_pose(n, msg),
+                                               qos_profile_sensor_data)
+                      for n in self.names]
+
+    def _on_pose(self, name: str, msg) -> None:
+        pose = pose_from_msg(msg)
+        if pose is None or (self.need_heading and pose.theta is None):
+            self.dropped += 1
+            self.node.get_logger().warning(
+                f'dropped a malformed or non-finite pose of {name} on {self.topics[name]}',
+                throttle_duration_sec=2.0)
+            return
+        self.latest[name] = (pose, self.node.get_clock().now().nanoseconds)
+
+    def stale(self, timeout: float) -> list[str]:
+        """Names whose pose is missing or older than ``timeout`` seconds."""
+        now = self.node.get_clock().now().nanoseconds
+        return [n for n in self.names
+                if n not in self.latest or (now - self.latest[n][1]) * 1e-9 > timeout]
+
+    def poses(self, names: list[str] | None = None) -> np.ndarray:
+        """(k, 3) array of x, y, theta (theta 0 where unknown) for ``names`` (default all)."""
+        out = []
+        for n in names or self.names:
+            p = self.latest[n][0]
+            out.append((p.x, p.y, 0.0 if p.theta is None else p.theta))
+        return np.array(out, dtype=float).reshape(-1, 3)

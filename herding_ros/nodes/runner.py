@@ -1,0 +1,41 @@
+"""The one ``main()`` every node shares: init, spin, clean shutdown, exit codes.
+
+rclpy's default SIGINT handler shuts the context down before ``except
+KeyboardInterrupt`` runs, so a last zero Twist could not be published.  We
+initialise with ``SignalHandlerOptions.NO``, catch the interrupt ourselves, let
+the node publish its final commands (``on_shutdown``), then shut down.
+Exit codes: 0 on a normal stop or Ctrl-C, 2 on an invalid parameter.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Callable
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+
+def run_node(factory: Callable[[], Node], name: str, args=None) -> int:
+    """Build the node with ``factory`` and spin it until Ctrl-C or shutdown."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as exc:
+        print(f'{name}: invalid configuration: {exc}', file=sys.stderr)
+        code = 2
+    finally:
+        if node is not None:
+            if rclpy.ok() and hasattr(node, 'on_shutdown'):
+                node.on_shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

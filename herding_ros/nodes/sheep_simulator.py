@@ -1,0 +1,149 @@
+"""sheep_simulator: sheep that follow ``sheepdynamics``, virtual or on real robots.
+
+``mode: virtual`` integrates the sheep from the dogs' Vicon poses and publishes
+each sheep's PoseStamped on its pose topic, exactly as motion capture would for a
+real robot, so dog_controller cannot tell virtual from real sheep.  Until every
+dog pose has arrived the virtual sheep hold still (they would otherwise walk
+into the zone before the dogs are tracked).
+
+``mode: robot`` drives physical sheep robots, as in the paper's hardware runs:
+sheepdynamics at each sheep robot's offset point, from Vicon poses of sheep and
+dogs, sent as cmd_vel through the offset-point map; zero Twist on stale poses
+and at shutdown.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from geometry_msgs.msg import Twist
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+
+from herding_ros.model import SheepModel
+from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg, topic_for,
+                                        twist)
+from herding_ros.nodes.pose_tracker import PoseTracker
+from herding_ros.nodes.runner import run_node
+from herding_ros.simulation import sheep_step
+from herding_ros.unicycle import offset_point_command, offset_points
+
+
+class SheepSimulator(Node):
+    """Virtual or robot sheep; parameters are documented in README.md."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('sheep_simulator', **kwargs)
+        p = {}
+        p['mode'] = declare(self, 'mode', 'virtual', 'virtual (simulate) or robot (drive robots)')
+        p['sheep_names'] = declare(self, 'sheep_names', ['sheep1'], 'names of the sheep')
+        p['dog_names'] = declare(self, 'dog_names', ['dog1'], 'names of the dogs')
+        p['initial_positions'] = declare(self, 'initial_positions', [1.0, 0.0],
+                                         'virtual sheep start, flat [x, y, ...] in m')
+        p['pose_topic'] = declare(self, 'pose_topic', '/vicon/{name}/{name}', 'pose topic template')
+        p['pose_type'] = declare(self, 'pose_type', 'PoseStamped',
+                                 'PoseStamped or TransformStamped')
+        p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel',
+                                     'Twist topic template (robot mode)')
+        p['frame_id'] = declare(self, 'frame_id', 'world', 'frame of published poses')
+        p['k_s'] = declare(self, 'k_s', 0.3, 'cohesion gain', 0.0, 1e3)
+        p['k_g'] = declare(self, 'k_g', 1.0, 'goal gain', 0.0, 1e3)
+        p['k_d'] = declare(self, 'k_d', 0.08, 'repulsion from dogs', 0.0, 1e3)
+        p['r_s'] = declare(self, 'r_s', 0.15, 'safety radius [m]', 1e-3, 10.0)
+        p['goal'] = declare(self, 'goal', [0.0, 0.0], 'goal [x, y] in m')
+        p['rate_hz'] = declare(self, 'rate_hz', 100.0, 'integration / publish rate [Hz]', 0.1, 5000.0)
+        p['substeps'] = declare(self, 'substeps', 5, 'RK4 sub-steps per period', 1, 1000)
+        p['dog_offset_distance'] = declare(self, 'dog_offset_distance', 0.06,
+                                           'dogs repel from their offset point [m]', 0.0, 1.0)
+        p['offset_distance'] = declare(self, 'offset_distance', 0.06,
+                                       'sheep robots offset point (robot mode) [m]', 1e-3, 1.0)
+        p['max_linear_speed'] = declare(self, 'max_linear_speed', 0.5, 'robot mode |v| cap',
+                                        1e-3, 10.0)
+        p['max_angular_speed'] = declare(self, 'max_angular_speed', 4.0, 'robot mode |w| cap',
+                                         1e-3, 100.0)
+        p['pose_timeout'] = declare(self, 'pose_timeout', 0.5, 'stale pose age [s]', 1e-3, 60.0)
+        if p['mode'] not in ('virtual', 'robot'):
+            raise ValueError(f"parameter mode must be virtual or robot, got {p['mode']!r}")
+        if p['pose_type'] not in POSE_TYPES:
+            raise ValueError(f"parameter pose_type must be one of {sorted(POSE_TYPES)}")
+        if len(p['goal']) != 2:
+            raise ValueError('parameter goal must be [x, y]')
+        self.p = p
+        self.model = SheepModel(p['k_s'], p['k_g'], p['k_d'], p['r_s'], tuple(p['goal']))
+        self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], False)
+        self.dt = 1.0 / p['rate_hz']
+        if p['mode'] == 'virtual':
+            self.xs = np.array(flat_points('initial_positions', p['initial_positions'],
+                                           len(p['sheep_names'])), dtype=float)
+            self.model.velocity(self.xs, np.zeros((0, 2)))   # raises on coincident starts
+            msg_type = POSE_TYPES[p['pose_type']]
+            self.pose_pubs = [self.create_publisher(msg_type, topic_for(p['pose_topic'], n),
+                                                    qos_profile_sensor_data)
+                              for n in p['sheep_names']]
+        else:
+            self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'], True)
+            self.cmd_pubs = [self.create_publisher(Twist, topic_for(p['cmd_vel_topic'], n), 10)
+                             for n in p['sheep_names']]
+        self.errors = 0
+        self.timer = self.create_timer(self.dt, self.tick)
+
+    def _dog_points(self) -> np.ndarray | None:
+        if self.dogs.stale(self.p['pose_timeout']):
+            return None
+        poses = self.dogs.poses()
+        if self.p['dog_offset_distance'] > 0:
+            return offset_points(poses, self.p['dog_offset_distance'])
+        return poses[:, :2]
+
+    def tick(self) -> None:
+        if self.p['mode'] == 'virtual':
+            self._tick_virtual()
+        else:
+            self._tick_robot()
+
+    def _tick_virtual(self) -> None:
+        xd = self._dog_points()
+        if xd is not None:
+            h = self.dt / self.p['substeps']
+            try:
+                for _ in range(self.p['substeps']):
+                    self.xs = sheep_step(self.model, self.xs, xd, np.zeros_like(xd), h)
+            except ValueError as exc:
+                self.errors += 1
+                self.get_logger().error(f'sheep not advanced: {exc}', throttle_duration_sec=2.0)
+        stamp = self.get_clock().now().to_msg()
+        for name, pub, (x, y) in zip(self.p['sheep_names'], self.pose_pubs, self.xs):
+            pub.publish(pose_msg(self.p['pose_type'], x, y, 0.0, stamp, self.p['frame_id'], name))
+
+    def _tick_robot(self) -> None:
+        xd = self._dog_points()
+        if xd is None or self.sheep.stale(self.p['pose_timeout']):
+            self.on_shutdown()
+            return
+        poses = self.sheep.poses()
+        pts = offset_points(poses, self.p['offset_distance'])
+        try:
+            u = self.model.velocity(pts, xd)
+        except ValueError as exc:
+            self.errors += 1
+            self.get_logger().error(f'sheep robots stopped: {exc}', throttle_duration_sec=2.0)
+            self.on_shutdown()
+            return
+        for k, pub in enumerate(self.cmd_pubs):
+            v, w = offset_point_command(u[k], poses[k, 2], self.p['offset_distance'],
+                                        self.p['max_linear_speed'], self.p['max_angular_speed'])
+            pub.publish(twist(v, w))
+
+    def on_shutdown(self) -> None:
+        """Robot mode: stop every sheep robot."""
+        for pub in getattr(self, 'cmd_pubs', []):
+            pub.publish(twist())
+
+
+def main(args=None) -> int:
+    return run_node(SheepSimulator, 'sheep_simulator', args)
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())
