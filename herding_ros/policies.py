@@ -40,15 +40,21 @@ def build_controller(scenario: Scenario, compile: str | bool = 'auto') -> Herdin
     """The HerdingController a scenario describes (problem size from its initial state)."""
     p1 = 3.0 if scenario.p1 == 'auto' else scenario.p1
     p2 = 3.0 if scenario.p2 == 'auto' else scenario.p2
-    practical = scenario.controller == 'practical'
+    if scenario.controller == 'practical':
+        from herding_ros.practical import practical_controller  # noqa: PLC0415
+        if scenario.dog_max_speed is None:
+            raise ValueError('the practical controller needs dog_max_speed')
+        return practical_controller(
+            scenario.model, len(scenario.sheep), len(scenario.dogs), scenario.zones,
+            scenario.pens, scenario.dog_max_speed, collision=scenario.collision,
+            gamma=scenario.gamma, p1=p1, p2=p2, collision_radius=scenario.collision_radius,
+            dog_separation=scenario.dog_separation, compile=compile)
     return HerdingController(
         scenario.model, len(scenario.sheep), len(scenario.dogs),
         zones=scenario.zone_objects, pens=scenario.pen_objects, p1=p1, p2=p2,
         gamma=scenario.gamma, collision=scenario.collision,
         collision_radius=scenario.collision_radius, dog_separation=scenario.dog_separation,
-        max_speed=scenario.dog_max_speed / np.sqrt(2) if practical and scenario.dog_max_speed
-        else None,
-        slack_penalty=1e3 if practical else None, compile=compile)
+        compile=compile)
 
 
 def configure_gains(controller: HerdingController, scenario: Scenario) -> None:
@@ -100,5 +106,6 @@ def make_policy(scenario: Scenario, controller: HerdingController | None = None)
     configure_gains(controller, scenario)
     if scenario.controller == 'practical':
         from herding_ros.practical import PracticalPolicy  # noqa: PLC0415
-        return PracticalPolicy(controller, scenario)
+        return PracticalPolicy(controller, scenario.zones, scenario.pens,
+                               scenario.dog_max_speed, scenario.control_rate)
     return PaperPolicy(controller)

@@ -41,15 +41,7 @@ class DogController(Node):
         self.pens = flat_discs('pens', p['pens'])
         if not self.zones and not self.pens:
             raise ValueError('give at least one keep-out zone (zones) or keep-in pen (pens)')
-        self.controller = HerdingController(
-            model, len(p['sheep_names']), len(p['dog_names']),
-            zones=[ProtectedZone((x, y), r) for x, y, r in self.zones],
-            pens=[Pen((x, y), r) for x, y, r in self.pens], p1=p['p1'] or 3.0, p2=p['p2'] or 3.0,
-            gamma=p['gamma'], collision=p['collision_avoidance'],
-            dog_separation=p['dog_separation'] or None,
-            max_speed=p['max_linear_speed'] / math.sqrt(2) if p['controller'] == 'practical'
-            else None,
-            slack_penalty=1e3 if p['controller'] == 'practical' else None)
+        self.controller = self._make_controller(model, p)
         self.policy = self._make_policy(p)
         self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'], False)
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True)
@@ -119,6 +111,18 @@ class DogController(Node):
         if len(d['goal']) != 2:
             raise ValueError(f"parameter goal must be [x, y], got {d['goal']}")
         return d
+
+    def _make_controller(self, model: SheepModel, p: dict) -> HerdingController:
+        sizes = (model, len(p['sheep_names']), len(p['dog_names']))
+        common = dict(p1=p['p1'] or 3.0, p2=p['p2'] or 3.0, gamma=p['gamma'],
+                      collision=p['collision_avoidance'],
+                      dog_separation=p['dog_separation'] or None)
+        if p['controller'] == 'practical':
+            from herding_ros.practical import practical_controller  # noqa: PLC0415
+            return practical_controller(*sizes, self.zones, self.pens, p['max_linear_speed'],
+                                        **common)
+        return HerdingController(*sizes, zones=[ProtectedZone((x, y), r) for x, y, r in self.zones],
+                                 pens=[Pen((x, y), r) for x, y, r in self.pens], **common)
 
     def _make_policy(self, p: dict):
         if p['controller'] == 'practical':

@@ -1,0 +1,150 @@
+"""The practical controller: the paper's CBF-QP made runnable on speed-limited robots.
+
+The paper's min |u|^2 QP waits until a barrier is nearly active and then asks a
+distant dog for an unbounded velocity; with a speed cap and a 50 Hz zero-order
+hold that is too late.  The practical controller keeps the paper's rows and adds:
+
+1. **Guard points as the nominal velocity.**  Every tick each dog is given a guard
+   point between a threatening sheep and its zone: on the ray from the zone
+   centre to the sheep, ``standoff`` short of the sheep but never inside the
+   zone's ``guard_ring``.  Threat = margin to the zone boundary minus
+   ``lookahead`` x approach speed; dogs are matched to the most threatening,
+   angularly distinct sheep (one dog covers a clump), the rest double up.  The
+   QP then minimises |u - u_nom|^2, so dogs are already in place when the
+   barrier bites.
+2. **Box limits inside the QP** (|u_x|, |u_y| <= v_max / sqrt 2, so |u| <= v_max),
+   rather than clipping afterwards.
+3. **Soft herding rows, hard collision rows**: slack with a large penalty keeps
+   the QP feasible when the flock cannot be held; dog-sheep collision rows are
+   never relaxed.
+4. **A margin against the sampling period**: the barrier uses the zone radius
+   plus ``zone_margin`` (a pen minus it), the distance a sheep can travel in a
+   few ticks.
+
+It is an option of the same HerdingController (``max_speed``, ``slack_penalty``,
+``u_nominal``), not a second copy of the QP.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from herding_ros.barriers import Pen, ProtectedZone
+from herding_ros.controller import HerdingController
+from herding_ros.model import SheepModel
+from herding_ros.policies import PolicyOutput
+
+SLACK_PENALTY = 1e3
+
+
+@dataclass(frozen=True)
+class PracticalSettings:
+    """Tuning of the practical controller (defaults documented in README)."""
+
+    standoff: float = 0.3        # guard point this far from the guarded sheep [m]
+    guard_ring: float = 0.1      # never closer to a keep-out boundary than this [m]
+    lookahead: float = 0.5       # threat uses the margin this many seconds ahead [s]
+    gain: float = 4.0            # nominal velocity = gain * (guard - dog) [1/s]
+    zone_margin: float = 0.05    # barrier radius inflation against sampling [m]
+    cover_angle: float = 0.5     # sheep closer than this angle (rad, seen from the zone
+    #                              centre) count as one clump for one dog
+
+
+def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pens,
+                         max_speed: float, collision: bool = True, gamma: float = 5.0,
+                         settings: PracticalSettings = PracticalSettings(),
+                         **kwargs) -> HerdingController:
+    """A HerdingController with the practical options: box, slack, inflated barriers."""
+    margin = settings.zone_margin
+    return HerdingController(
+        model, n_sheep, n_dogs,
+        zones=[ProtectedZone((x, y), r + margin) for x, y, r in zones],
+        pens=[Pen((x, y), max(r - margin, 0.5 * r)) for x, y, r in pens],
+        gamma=gamma, collision=collision, max_speed=max_speed / np.sqrt(2.0),
+        slack_penalty=SLACK_PENALTY, **kwargs)
+
+
+def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dogs: int,
+                 settings: PracticalSettings) -> np.ndarray:
+    """(n_dogs, 2) guard points, most threatened first (see module docstring)."""
+    candidates = []          # (threat, angle, zone index, point)
+    for z, (cx, cy, r) in enumerate(zones):
+        rel = sheep_xy - (cx, cy)
+        dist = np.maximum(np.linalg.norm(rel, axis=1), 1e-9)
+        ray = rel / dist[:, None]
+        approach = -np.einsum('ij,ij->i', sheep_vel, ray)           # > 0: heading in
+        threat = (dist - r) - settings.lookahead * np.maximum(approach, 0.0)
+        along = np.maximum(dist - settings.standoff, r + settings.guard_ring)
+        pts = np.array([cx, cy]) + ray * along[:, None]
+        for i in range(len(sheep_xy)):
+            candidates.append((threat[i], np.arctan2(ray[i, 1], ray[i, 0]), z, pts[i]))
+    for z, (cx, cy, r) in enumerate(pens):
+        rel = sheep_xy - (cx, cy)
+        dist = np.maximum(np.linalg.norm(rel, axis=1), 1e-9)
+        ray = rel / dist[:, None]
+        leaving = np.einsum('ij,ij->i', sheep_vel, ray)
+        threat = (r - dist) - settings.lookahead * np.maximum(leaving, 0.0)
+        pts = np.array([cx, cy]) + ray * (dist + settings.standoff)[:, None]
+        for i in range(len(sheep_xy)):
+            candidates.append((threat[i], np.arctan2(ray[i, 1], ray[i, 0]), len(zones) + z,
+                               pts[i]))
+    candidates.sort(key=lambda c: c[0])
+    chosen: list = []
+    for c in candidates:                    # distinct clumps first
+        if len(chosen) == n_dogs:
+            break
+        if all(c[2] != q[2] or abs(_wrap(c[1] - q[1])) > settings.cover_angle for q in chosen):
+            chosen.append(c)
+    i = 0
+    while len(chosen) < n_dogs and candidates:   # spare dogs double up on the worst threats
+        chosen.append(candidates[i % len(candidates)])
+        i += 1
+    return np.array([c[3] for c in chosen])
+
+
+def _wrap(a: float) -> float:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def assign(dogs_xy: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """Targets reordered so that dog k gets targets[result[k]]: greedy shortest pairs first."""
+    m = len(dogs_xy)
+    cost = np.linalg.norm(dogs_xy[:, None, :] - targets[None, :, :], axis=-1)
+    out = np.full(m, -1)
+    free_d, free_t = set(range(m)), set(range(len(targets)))
+    for flat in np.argsort(cost, axis=None):
+        k, t = divmod(int(flat), len(targets))
+        if k in free_d and t in free_t:
+            out[k] = t
+            free_d.discard(k)
+            free_t.discard(t)
+            if not free_d:
+                break
+    return out
+
+
+class PracticalPolicy:
+    """Guard-point nominal + CBF-QP with box, slack and margin; see the module docstring."""
+
+    def __init__(self, controller: HerdingController, zones, pens, max_speed: float,
+                 rate: float, settings: PracticalSettings = PracticalSettings()) -> None:
+        self.controller, self.zones, self.pens = controller, list(zones), list(pens)
+        self.max_speed, self.rate, self.settings = float(max_speed), float(rate), settings
+
+    def nominal(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> np.ndarray:
+        """Velocities that drive each dog to its guard point, within the speed cap."""
+        vel = self.controller.model.velocity(sheep_xy, dog_xy)
+        targets = guard_points(sheep_xy, vel, self.zones, self.pens, len(dog_xy), self.settings)
+        order = assign(dog_xy, targets)
+        u = self.settings.gain * (targets[order] - dog_xy)
+        speed = np.linalg.norm(u, axis=1, keepdims=True)
+        cap = self.max_speed / np.sqrt(2.0)      # keep u_nom inside the QP's box
+        return u * np.minimum(1.0, cap / np.maximum(speed, 1e-12))
+
+    def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> PolicyOutput:
+        u_nom = self.nominal(sheep_xy, dog_xy)
+        res = self.controller.solve(sheep_xy, dog_xy, u_nominal=u_nom)
+        return PolicyOutput(res.u, res.ok, res.status, res.min_barrier, res.max_slack,
+                            res.solve_time)
