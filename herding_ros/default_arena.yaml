@@ -18,6 +18,6 @@ p1: auto
 p2: auto
 gamma: 5.0
 collision: true
-dog_max_speed: null
-controller: paper
+dog_max_speed: 1.0              # m/s, Khepera IV wheel top speed
+controller: practical             # paper | practical (issue 5) | parked
 offset_distance: 0.06

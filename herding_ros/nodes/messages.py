@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TransformStamped, Twist
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -97,7 +98,10 @@ def declare(node: Node, name: str, default, description: str, lo: float | None =
                                                             to_value=float(hi))]
     elif isinstance(default, int) and not isinstance(default, bool) and lo is not None:
         desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-    node.declare_parameter(name, default, desc)
+    try:
+        node.declare_parameter(name, default, desc)
+    except ParameterException as exc:      # e.g. outside the descriptor's range
+        raise ValueError(f'parameter {name}: {exc}') from None
     value = node.get_parameter(name).value
     if isinstance(default, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):

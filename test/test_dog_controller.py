@@ -1,0 +1,149 @@
+"""dog_controller node: topics, parameters and every item of the safety list."""
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist
+from visualization_msgs.msg import MarkerArray
+
+from herding_ros.nodes.dog_controller import DogController
+from herding_ros.nodes.messages import pose_msg
+from herding_ros.policies import PolicyOutput
+from ros_helpers import RosHarness
+
+PARAMS = dict(sheep_names=['s1', 's2'], dog_names=['d1'], zones=[0.0, 0.0, 0.3],
+              goal=[0.0, 0.0], rate_hz=50.0, max_linear_speed=0.4, max_angular_speed=3.0)
+
+
+@pytest.fixture
+def ros():
+    h = RosHarness()
+    yield h
+    h.close()
+
+
+def feed(ros, sheep=((0.6, 0.05), (0.65, -0.1)), dog=(1.2, 0.5, math.pi)):
+    def publish():
+        ros.publish_pose('s1', *sheep[0])
+        ros.publish_pose('s2', *sheep[1])
+        ros.publish_pose('d1', *dog)
+    return publish
+
+
+def test_commands_flow_and_respect_limits(ros):
+    node = ros.add(DogController, **PARAMS)
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    diags = ros.collect(DiagnosticArray, '/diagnostics')
+    marks = ros.collect(MarkerArray, '/herding/markers')
+    assert ros.spin(3.0, until=lambda: len(cmds) > 30 and diags and marks, every=feed(ros))
+    assert node.controller.n_rows == 2 + 2          # zone block + allcol (collision default on)
+    v = np.array([c.linear.x for c in cmds])
+    w = np.array([c.angular.z for c in cmds])
+    assert np.isfinite(v).all() and np.isfinite(w).all()
+    assert np.abs(v).max() <= 0.4 + 1e-9 and np.abs(w).max() <= 3.0 + 1e-9
+    assert np.abs(v).max() > 0 or np.abs(w).max() > 0         # the sheep are heading in
+    keys = {kv.key for d in diags for s in d.status for kv in s.values}
+    assert {'qp_status', 'solve_time_us', 'min_barrier', 'max_slack'} <= keys
+    assert {m.ns for ma in marks for m in ma.markers} == {'zones', 'sheep', 'dogs'}
+
+
+def test_missing_and_stale_poses_give_zero_twist(ros):
+    node = ros.add(DogController, **PARAMS, pose_timeout=0.2)
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    ros.spin(0.5)                                             # no poses at all
+    assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
+    ros.spin(1.0, every=feed(ros))                           # fresh poses: moving
+    assert any(c.linear.x != 0 or c.angular.z != 0 for c in cmds)
+    ros.spin(0.3)                                             # poses stop, still within timeout
+    del cmds[:]
+    ros.spin(0.6)                                             # now older than 0.2 s
+    assert cmds and cmds[-1].linear.x == 0 and cmds[-1].angular.z == 0
+    assert node.stale_ticks > 0
+
+
+@pytest.mark.parametrize('bad', ['nan_position', 'nan_orientation_dog', 'inf_position'])
+def test_non_finite_poses_are_dropped(ros, bad):
+    node = ros.add(DogController, **PARAMS)
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+
+    def publish():
+        ros.publish_pose('s1', 0.6, 0.05)
+        ros.publish_pose('s2', 0.65, -0.1)
+        msg = pose_msg('PoseStamped', 1.2, 0.5, 0.0, ros.node.get_clock().now().to_msg(),
+                       'world')
+        if bad == 'nan_position':
+            msg.pose.position.x = float('nan')
+        elif bad == 'inf_position':
+            msg.pose.position.y = float('inf')
+        else:
+            msg.pose.orientation.w = float('nan')   # a dog needs its heading
+        from geometry_msgs.msg import PoseStamped
+        ros.publish(PoseStamped, '/vicon/d1/d1', msg)
+
+    ros.spin(0.8, every=publish)
+    assert node.dogs.dropped > 0
+    assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
+
+
+def test_failed_qp_gives_zero_twist_and_error_diagnostic(ros):
+    node = ros.add(DogController, **PARAMS)
+    node.policy = lambda xs, xd: PolicyOutput(np.full((1, 2), np.nan), ok=False,
+                                              status='infeasible')
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    diags = ros.collect(DiagnosticArray, '/diagnostics')
+    ros.spin(0.8, every=feed(ros))
+    assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
+    levels = [s.level for d in diags for s in d.status]
+    assert DiagnosticStatus.ERROR in levels and node.failures > 0
+
+
+def test_coincident_dog_and_sheep_are_handled_safely(ros):
+    node = ros.add(DogController, **PARAMS, offset_distance=0.06)
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    # The dog's offset point (x + 0.06) lands exactly on sheep s1.
+    ros.spin(0.6, every=feed(ros, sheep=((1.06, 0.5), (0.7, -0.1)), dog=(1.0, 0.5, 0.0)))
+    assert node.failures > 0
+    assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
+
+
+def test_integer_literals_for_double_parameters(ros):
+    node = ros.add(DogController, **{**PARAMS, 'rate_hz': 20, 'k_g': 1, 'p1': 4, 'zones': [0, 0, 1]})
+    assert node.params['rate_hz'] == 20.0 and isinstance(node.params['rate_hz'], float)
+    assert node.controller.p1 == 4.0
+    assert node.zones == [(0.0, 0.0, 1.0)]
+
+
+@pytest.mark.parametrize('override,match', [
+    ({'rate_hz': -5.0}, 'rate_hz'), ({'zones': [0.0, 0.0]}, 'zones'),
+    ({'zones': [0.0, 0.0, -1.0]}, 'zones'), ({'controller': 'magic'}, 'controller'),
+    ({'dog_names': []}, 'dog_names'), ({'pose_type': 'Odometry'}, 'pose_type'),
+    ({'k_d': 'abc'}, 'k_d'), ({'goal': [1.0]}, 'goal'), ({'sheep_names': ['a', 'a']}, 'sheep_names'),
+    ({'zones': [], 'pens': []}, 'zone')])
+def test_invalid_parameters_are_rejected_with_their_name(ros, override, match):
+    with pytest.raises(ValueError, match=match):
+        ros.add(DogController, **{**PARAMS, **override})
+
+
+def test_transform_stamped_input(ros):
+    ros.add(DogController, **PARAMS, pose_type='TransformStamped')
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+
+    def publish():
+        for name, (x, y, th) in {'s1': (0.6, 0.05, 0), 's2': (0.65, -0.1, 0),
+                                 'd1': (1.2, 0.5, math.pi)}.items():
+            ros.publish_pose(name, x, y, th, pose_type='TransformStamped')
+
+    ros.spin(1.5, until=lambda: any(c.linear.x != 0 or c.angular.z != 0 for c in cmds),
+             every=publish)
+    assert any(c.linear.x != 0 or c.angular.z != 0 for c in cmds)
+
+
+def test_practical_controller_option(ros):
+    node = ros.add(DogController, **PARAMS, controller='practical')
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    ros.spin(1.0, every=feed(ros))
+    assert node.controller.max_speed is not None and node.controller.slack_penalty
+    assert cmds and max(abs(c.linear.x) for c in cmds) <= 0.4 + 1e-9
+    assert any(c.linear.x != 0 for c in cmds)

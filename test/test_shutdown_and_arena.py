@@ -1,0 +1,81 @@
+"""Ctrl-C sends a final zero Twist (separate process), and the closed arena loop holds."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from geometry_msgs.msg import Twist
+
+from herding_ros.nodes.herding_sim import main as herding_sim_main
+from herding_ros.nodes.herding_sim import run_arena
+from herding_ros.scenario import default_arena
+from ros_helpers import RosHarness
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_sigint_sends_final_zero_twist_and_exits_zero(monkeypatch):
+    # Two processes: discovery must reach localhost, on a domain of this test's own.
+    domain = str(60 + os.getpid() % 40)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_DOMAIN_ID', domain)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'herding_ros.nodes.dog_controller', '--ros-args',
+         '-p', 'sheep_names:=[s1]', '-p', 'dog_names:=[d1]', '-p', 'zones:=[0.0, 0.0, 0.3]',
+         '-p', 'rate_hz:=20', '-p', 'pose_timeout:=5.0'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ros = RosHarness()
+    try:
+        cmds = ros.collect(Twist, '/d1/cmd_vel')
+
+        def publish():
+            ros.publish_pose('s1', 0.5, 0.05)
+            ros.publish_pose('d1', 1.0, 0.4, math.pi)
+
+        assert ros.spin(30.0, until=lambda: any(c.linear.x != 0 for c in cmds), every=publish), \
+            'controller never commanded a non-zero velocity'
+        proc.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 15
+        while proc.poll() is None and time.monotonic() < deadline:
+            ros.spin(0.05)
+        ros.spin(0.5)
+        assert proc.poll() == 0, proc.stdout.read()
+        assert cmds[-1].linear.x == 0.0 and cmds[-1].angular.z == 0.0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        ros.close()
+
+
+def test_closed_loop_default_arena_keeps_sheep_out():
+    """mock_vicon + sheep_simulator + dog_controller in one executor, real topics."""
+    scenario = default_arena().with_(duration=12.0)
+    result = run_arena(scenario)
+    m = result.metrics
+    assert m['samples'] > 0.9 * 12.0 * 50
+    assert m['success'], m
+    assert not m['collided'] and m['closest_zone_margin'] > 0
+    assert m['qp_failures'] == 0 and m['stale_ticks'] <= 2
+
+
+def test_herding_sim_cli_writes_picture_and_csv(tmp_path, capsys):
+    code = herding_sim_main(['--duration', '2', '--realtime-factor', 'inf', '--out', str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0 and 'breach' in out
+    assert (tmp_path / 'arena.png').stat().st_size > 1000
+    lines = (tmp_path / 'arena.csv').read_text().splitlines()
+    assert lines[0].startswith('t,sheep1_x,sheep1_y') and len(lines) > 50
+
+
+def test_herding_sim_rejects_bad_arguments(tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        herding_sim_main(['--scenario', str(tmp_path / 'missing.yaml')])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit):
+        herding_sim_main(['--realtime-factor', '-1'])
