@@ -4,6 +4,6 @@ import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
-os.environ.setdefault('ROS_DOMAIN_ID', str(40 + os.getpid() % 50))
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'   # single-process tests: no traffic leaves
+os.environ['ROS_DOMAIN_ID'] = str(40 + os.getpid() % 20)
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))

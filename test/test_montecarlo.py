@@ -1,0 +1,88 @@
+"""The Monte Carlo study on small grids: outputs, determinism, replay, bad arguments."""
+
+import csv
+import json
+
+import pytest
+
+from herding_ros.initial_conditions import FAMILIES, random_scenario, run_seed
+from herding_ros.montecarlo import COLUMNS, load_config, main
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope='module')
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp('mc')
+    args = ['--sheep', '2,3', '--dogs', '2', '--runs', '3', '--collision', 'both',
+            '--seed', '7', '--no-progress', '--controller', 'paper,parked']
+    assert main(args + ['--workers', '1', '--out', str(out / 'serial')]) == 0
+    assert main(args + ['--workers', '2', '--out', str(out / 'parallel')]) == 0
+    return out
+
+
+def test_outputs_columns_and_row_counts(study):
+    rows = _rows(study / 'serial' / 'results.csv')
+    assert len(rows) == 2 * 2 * 2 * 3                    # controllers x collision x cells x runs
+    assert set(COLUMNS) <= set(rows[0])
+    for key in ('n_sheep', 'n_dogs', 'collision', 'seed', 'success', 'collided'):
+        assert all(r[key] != '' for r in rows)
+    summary = json.loads((study / 'serial' / 'summary.json').read_text())
+    assert len(summary['cells']) == 2 * 2 * 2 and summary['runs_per_second'] > 0
+    tables = (study / 'serial' / 'tables.md').read_text()
+    assert 'Table I' in tables and 'Table II' in tables and '(100)' in tables
+    assert (study / 'serial' / 'success_heatmap.png').stat().st_size > 1000
+
+
+def test_parallel_output_equals_serial(study):
+    assert (study / 'serial' / 'results.csv').read_text() == \
+        (study / 'parallel' / 'results.csv').read_text()
+
+
+def test_replayed_run_reproduces_its_row(study, tmp_path, capsys):
+    row = _rows(study / 'serial' / 'results.csv')[-1]
+    col = 'on' if row['collision'] == 'True' else 'off'
+    assert main(['--replay', row['n_sheep'], row['n_dogs'], row['seed'], '--collision', col,
+                 '--controller', row['controller'], '--out', str(tmp_path)]) == 0
+    replayed = json.loads(capsys.readouterr().out.splitlines()[0])
+    for key in ('success', 'collided', 'qp_failures'):
+        assert str(replayed[key]) == row[key]
+    assert float(replayed['closest_dog_sheep']) == pytest.approx(float(row['closest_dog_sheep']))
+    assert list(tmp_path.glob('replay_*.png'))
+
+
+def test_paper_controller_defends_two_v_two_on_fixed_seeds(tmp_path):
+    assert main(['--sheep', '2', '--dogs', '2', '--runs', '6', '--collision', 'off', '--seed',
+                 '123', '--no-progress', '--out', str(tmp_path)]) == 0
+    rows = _rows(tmp_path / 'results.csv')
+    assert sum(r['success'] == 'True' for r in rows) >= 5
+
+
+@pytest.mark.parametrize('argv', [
+    ['--sheep', ''], ['--dogs', '0'], ['--runs', '-1'], ['--controller', 'magic'],
+    ['--collision', 'maybe'], ['--workers', '0'], ['--scenario', 'moon'],
+    ['--sheep', 'a,b']])
+def test_bad_arguments_exit_2_with_message(argv, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv + ['--no-progress'])
+    assert exc.value.code == 2
+    assert 'error' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('family', FAMILIES)
+def test_initial_conditions_follow_the_rules(family):
+    cfg = load_config()
+    for run in range(5):
+        sc = random_scenario(family, 6, 4, run_seed(0, 6, 4, run), cfg)
+        again = random_scenario(family, 6, 4, run_seed(0, 6, 4, run), cfg)
+        assert sc.to_dict() == again.to_dict()
+        for i in range(6):
+            for j in range(i):
+                assert ((sc.sheep[i] - sc.sheep[j]) ** 2).sum() ** 0.5 >= cfg['min_sheep_separation']
+        for x, y, r in sc.zones:
+            assert (((sc.sheep - (x, y)) ** 2).sum(axis=1) ** 0.5 > r).all()
+            assert (((sc.dogs - (x, y)) ** 2).sum(axis=1) ** 0.5 > r).all()
+    assert run_seed(0, 6, 4, 1) != run_seed(0, 6, 4, 2) != run_seed(1, 6, 4, 2)
