@@ -1,0 +1,90 @@
+"""Time one control tick (rows + QP) on replayed closed-loop states, against a naive baseline.
+
+    python benchmarks/tick_time.py [--sizes 2x2,10x10,50x10,100x20] [--ticks 400]
+
+The states come from a closed-loop run of the paper's controller (collision rows on,
+one zone) on the Monte Carlo adversarial layout, so active and inactive ticks
+occur as they do in use.  Baseline, in the same process on the same states: a plain
+CasADi Function call with numpy conversion plus a fresh ProxSuite QP every tick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import proxsuite
+
+from herding_ros.initial_conditions import random_scenario, run_seed
+from herding_ros.montecarlo import load_config
+from herding_ros.policies import build_controller, make_policy
+from herding_ros.simulation import SheepIntegrator, simulate
+
+
+def states(n: int, m: int, ticks: int):
+    cfg = load_config()
+    cfg['duration'] = ticks / cfg['control_rate']
+    sc = random_scenario('adversarial', n, m, run_seed(0, n, m, 0), cfg, collision=True)
+    t0 = time.perf_counter()
+    ctrl = build_controller(sc)
+    build = time.perf_counter() - t0
+    traj = simulate(sc, make_policy(sc, ctrl), SheepIntegrator(sc.model, n, m))
+    return sc, ctrl, build, traj
+
+
+def time_ours(ctrl, traj) -> np.ndarray:
+    ctrl.reset()
+    out = []
+    for xs, xd in zip(traj.sheep[:-1], traj.dogs[:-1]):
+        t0 = time.perf_counter()
+        ctrl.solve(xs, xd)
+        out.append(time.perf_counter() - t0)
+    return np.array(out)
+
+
+def time_naive(sc, ctrl, traj) -> np.ndarray:
+    from herding_ros.controller import HerdingController  # noqa: PLC0415
+    vm = HerdingController(sc.model, len(sc.sheep), len(sc.dogs), zones=sc.zone_objects,
+                           collision=True, p1=ctrl.p1, p2=ctrl.p2, gamma=ctrl.gamma,
+                           compile=False)
+    fn, p = vm._tick.function, vm._p.copy()
+    k = 2 * len(sc.dogs)
+    out = []
+    for xs, xd in zip(traj.sheep[:-1], traj.dogs[:-1]):
+        t0 = time.perf_counter()
+        at, b, _ = fn(xs.ravel(), xd.ravel(), p)
+        A, b = np.array(at).T, np.array(b).ravel()
+        qp = proxsuite.proxqp.dense.QP(k, 0, len(b))
+        qp.init(2 * np.eye(k), np.zeros(k), None, None, A, np.full(len(b), -1e20), b)
+        qp.solve()
+        out.append(time.perf_counter() - t0)
+    return np.array(out)
+
+
+def fmt(t: np.ndarray) -> str:
+    us = t * 1e6
+    return f'median {np.median(us):8.1f} us  p99 {np.percentile(us, 99):9.1f} us  max {us.max():9.1f} us'
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--sizes', default='2x2,10x10,50x10,100x20')
+    ap.add_argument('--ticks', type=int, default=400)
+    args = ap.parse_args()
+    for size in args.sizes.split(','):
+        n, m = map(int, size.split('x'))
+        sc, ctrl, build, traj = states(n, m, args.ticks)
+        ours = time_ours(ctrl, traj)
+        naive = time_naive(sc, ctrl, traj)
+        solver = sum(1 for s in traj.status if s == 'solved')
+        print(f'{n:3d} sheep x {m:2d} dogs ({ctrl.n_rows} rows, compiled={ctrl.compiled}, '
+              f'build {build:.1f} s, {len(ours)} ticks, {solver} solved)')
+        print(f'    ours : {fmt(ours)}')
+        print(f'    naive: {fmt(naive)}')
+        print(f'    speed-up (median) {np.median(naive) / np.median(ours):6.1f}x, '
+              f'(p99) {np.percentile(naive, 99) / np.percentile(ours, 99):6.1f}x', flush=True)
+
+
+if __name__ == '__main__':
+    main()
