@@ -25,6 +25,7 @@ from herding_ros.simulation import SheepIntegrator, simulate
 def states(n: int, m: int, ticks: int):
     cfg = load_config()
     cfg['duration'] = ticks / cfg['control_rate']
+    cfg['flock_radius'] = max(cfg['flock_radius'], 0.12 * n ** 0.5)   # room for large flocks
     sc = random_scenario('adversarial', n, m, run_seed(0, n, m, 0), cfg, collision=True)
     t0 = time.perf_counter()
     ctrl = build_controller(sc)

@@ -8,6 +8,7 @@ radii) is a symbolic parameter, so ``set_gains`` never rebuilds anything.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -140,6 +141,8 @@ class HerdingController:
         self.collision_rows = np.zeros(self.n_rows, dtype=bool)
         if 'collision' in rows.slices:
             self.collision_rows[rows.slices['collision']] = True
+        self._soft_index = np.flatnonzero(self.soft)
+        self._collision_index = np.flatnonzero(self.collision_rows)
         self._qp = BarrierQP(2 * m, rows.soft, self.slack_penalty, self.max_speed)
 
     # -- parameters --------------------------------------------------------------
@@ -160,20 +163,26 @@ class HerdingController:
 
     def reset(self) -> None:
         """Forget warm-start state, e.g. between Monte Carlo runs."""
-        self._qp._cold_next = True
+        self._qp.reset()
 
     # -- evaluation --------------------------------------------------------------
     def _evaluate(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        xs = check_points('sheep_xy', sheep_xy, self.n_sheep)
-        xd = check_points('dog_xy', dog_xy, self.n_dogs)
+        """Rows for one state; the arrays returned are overwritten by the next call."""
         fn = self._tick
-        fn.inputs[0][:] = xs.ravel()
-        fn.inputs[1][:] = xd.ravel()
+        for slot, value, name, count in ((0, sheep_xy, 'sheep_xy', self.n_sheep),
+                                         (1, dog_xy, 'dog_xy', self.n_dogs)):
+            if (type(value) is np.ndarray and value.dtype == np.float64
+                    and value.shape == (count, 2)):
+                fn.inputs[slot][:] = value.reshape(-1)       # fast path: no conversion
+                if not math.isfinite(fn.inputs[slot] @ fn.inputs[slot]):
+                    check_points(name, value, count)         # raises, naming the bad row
+            else:
+                fn.inputs[slot][:] = check_points(name, value, count).reshape(-1)
         fn.inputs[2][:] = self._p
         at, b, h = fn()
         A = at.reshape(self.n_rows, 2 * self.n_dogs)   # column-major A.T is row-major A
-        if not (np.isfinite(at).all() and np.isfinite(b).all()):
-            self._raise_coincident(xs, xd)
+        if not (math.isfinite(at.sum()) and math.isfinite(b.sum())):
+            self._raise_coincident(fn.inputs[0].reshape(-1, 2), fn.inputs[1].reshape(-1, 2))
         return A, b, h
 
     def _raise_coincident(self, xs: np.ndarray, xd: np.ndarray) -> None:
@@ -224,8 +233,8 @@ class HerdingController:
             max_violation = float(max(viol.max(initial=-np.inf), 0.0))
         else:
             max_violation = 0.0
-        soft_h = h[self.soft]
-        col_h = h[self.collision_rows]
+        soft_h = h[self._soft_index]
+        col_h = h[self._collision_index]
         return ControlResult(
             u=u.reshape(self.n_dogs, 2), status=out.status, ok=ok,
             solve_time=time.perf_counter() - t0,

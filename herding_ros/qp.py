@@ -8,6 +8,14 @@ object is built once per problem size and warm-started every tick; the facts
 behind the settings are in shared/REFERENCES.md (duality-gap check on, cold
 start after any unsolved tick, iteration cap, status checked every time).
 
+Only rows that can be active are handed to the solver.  If a candidate u_c (the
+previous tick's answer) is feasible, the optimum lies within rho = sqrt(cost(u_c))
+of u_nom, so a unit-norm row whose distance from u_nom exceeds rho cannot be
+active at the optimum and is dropped: the answer is exactly the full QP's.  Most
+ticks keep a handful of 110 or 2,100 rows, and a smaller dense QP factorises
+much faster.  Solver objects are kept per row capacity (powers of two), padded
+with inactive rows, so sizes stay fixed and warm starts stay valid.
+
 Rows are scaled to unit norm before solving.  That leaves the feasible set
 unchanged but makes slack and tolerances mean "metres per second", which is
 what keeps the badly scaled rows of a dog close to a sheep (k_D / r^5) solvable.
@@ -21,6 +29,8 @@ import numpy as np
 import proxsuite
 
 INF = 1e20
+#: Primal active-set steps tried before handing a tick to ProxSuite.
+ACTIVE_SET_STEPS = 6
 _STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: 'solved',
     proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: 'max_iter',
@@ -43,73 +53,57 @@ class QPOutcome:
     retried: bool
 
 
-class BarrierQP:
-    """A fixed-size min-norm QP over stacked dog velocities with optional slack and box.
+class _FixedQP:
+    """One ProxSuite object for ``cap`` rows, built once, warm-started every call."""
 
-    ``soft`` marks rows that may be relaxed when ``slack_penalty`` is set; hard
-    rows (collision) are never relaxed.  ``u_max`` bounds every velocity component.
-    """
-
-    def __init__(self, n_u: int, soft: np.ndarray, slack_penalty: float | None = None,
-                 u_max: float | None = None, eps_abs: float = 1e-7, max_iter: int = 200) -> None:
-        soft = np.asarray(soft, dtype=bool)
-        self.n_u, self.n_rows = n_u, soft.size
-        self.soft_rows = np.flatnonzero(soft) if slack_penalty else np.zeros(0, dtype=int)
-        n_s = self.soft_rows.size
-        self.n = n_u + n_s
-        self.u_max = u_max
-        self.use_box = u_max is not None or n_s > 0
-        penalty = float(slack_penalty or 0.0)
-        self.H = np.diag(np.r_[np.full(n_u, 2.0), np.full(n_s, 2.0 * penalty)])
-        self.g = np.r_[np.zeros(n_u), np.full(n_s, penalty)]
-        self.C = np.zeros((self.n_rows, self.n))
-        self.C[self.soft_rows, n_u + np.arange(n_s)] = -1.0
-        self.lower = np.full(self.n_rows, -INF)
-        self.upper = np.zeros(self.n_rows)
+    def __init__(self, n_u: int, cap: int, penalty: float | None, u_max: float | None,
+                 eps_abs: float, max_iter: int) -> None:
+        n_s = cap if penalty else 0
+        self.n_u, self.cap, self.n = n_u, cap, n_u + n_s
+        self.slack = bool(penalty)
+        self.H = np.diag(np.r_[np.full(n_u, 2.0), np.full(n_s, 2.0 * (penalty or 0.0))])
+        self.g = np.r_[np.zeros(n_u), np.full(n_s, penalty or 0.0)]
+        self.C = np.zeros((cap, self.n))
+        self.lower = np.full(cap, -INF)
+        self.upper = np.full(cap, INF)
         bound = INF if u_max is None else float(u_max)
+        self.use_box = u_max is not None or n_s > 0
         self.l_box = np.r_[np.full(n_u, -bound), np.zeros(n_s)]
         self.u_box = np.r_[np.full(n_u, bound), np.full(n_s, INF)]
-        self._qp = proxsuite.proxqp.dense.QP(self.n, 0, self.n_rows, self.use_box)
-        s = self._qp.settings
-        s.eps_abs, s.eps_rel, s.max_iter = eps_abs, 0.0, max_iter
-        s.check_duality_gap = True
-        s.eps_duality_gap_abs, s.eps_duality_gap_rel = 1e-7, 1e-7
-        s.verbose = False
-        self._initialised = False
-        self._cold_next = True
+        self.qp = proxsuite.proxqp.dense.QP(self.n, 0, cap, self.use_box)
+        st = self.qp.settings
+        st.eps_abs, st.eps_rel, st.max_iter = eps_abs, 0.0, max_iter
+        st.check_duality_gap = True
+        st.eps_duality_gap_abs, st.eps_duality_gap_rel = 1e-7, 1e-7
+        st.verbose = False
+        # Rows arrive with unit norm, so Ruiz equilibration buys nothing and costs a pass.
+        self.precondition = False
+        self.initialised = False
+        self.cold_next = True
 
-    def solve(self, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray | None = None) -> QPOutcome:
-        """Solve for u given rows A u <= b (A: rows x n_u) and an optional nominal u."""
-        u_nom = np.zeros(self.n_u) if u_nom is None else np.asarray(u_nom, dtype=float)
-        if self.u_max is not None:
-            u_nom = np.clip(u_nom, -self.u_max, self.u_max)
-        if self.n_rows == 0 or np.all(A @ u_nom <= b):
-            # The nominal (zero for the paper's QP) already satisfies every row: it is optimal.
-            return QPOutcome(u_nom.copy(), np.zeros(self.soft_rows.size), 'solved', False, 0, False)
-        norms = np.sqrt(np.einsum('ij,ij->i', A, A))
-        active = norms > 1e-12
-        scale = np.where(active, 1.0 / np.where(active, norms, 1.0), 1.0)
-        self.C[:, :self.n_u] = A * scale[:, None]
-        self.upper[:] = b * scale
-        # A zero row is 0 <= b: always true, or impossible unless it has a slack.
-        trivially_true = ~active & (b >= 0)
-        self.upper[trivially_true] = INF
+    def load(self, rows: np.ndarray, upper: np.ndarray, soft: np.ndarray, u_nom: np.ndarray) -> None:
+        """Put k <= cap rows in; the rest become inactive padding (0 <= +inf)."""
+        k = rows.shape[0]
+        self.C[:k, :self.n_u] = rows
+        self.C[k:, :self.n_u] = 0.0
+        self.upper[:k] = upper
+        self.upper[k:] = INF
+        if self.slack:
+            diag = np.zeros(self.cap)
+            diag[:k] = -soft.astype(float)
+            self.C[:, self.n_u:] = np.diag(diag)
         self.g[:self.n_u] = -2.0 * u_nom
-        outcome = self._run(retry=False)
-        if outcome.status != 'solved':
-            self._cold_next = True
-            outcome = self._run(retry=True)
-        return outcome
 
-    def _run(self, retry: bool) -> QPOutcome:
-        qp, settings = self._qp, self._qp.settings
+    def run(self, retry: bool) -> tuple[str, np.ndarray, int]:
+        qp, settings = self.qp, self.qp.settings
         settings.initial_guess = (
-            proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS if self._cold_next
+            proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS if self.cold_next
             else proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
         box = dict(l_box=self.l_box, u_box=self.u_box) if self.use_box else {}
-        if not self._initialised:
-            qp.init(self.H, self.g, None, None, self.C, self.lower, self.upper, **box)
-            self._initialised = True
+        if not self.initialised:
+            qp.init(self.H, self.g, None, None, self.C, self.lower, self.upper,
+                    compute_preconditioner=self.precondition, **box)
+            self.initialised = True
         else:
             qp.update(g=self.g, C=self.C, u=self.upper, **box)
         if retry:
@@ -123,7 +117,146 @@ class BarrierQP:
         z = np.array(qp.results.x, copy=True)     # results.x is overwritten by the next solve
         if status == 'solved' and not np.all(np.isfinite(z)):
             status = 'failed'
-        self._cold_next = status != 'solved'
-        return QPOutcome(z[:self.n_u], z[self.n_u:], status, True,
-                         int(qp.results.info.iter), retry)
+        self.cold_next = status != 'solved'
+        return status, z, int(qp.results.info.iter)
 
+
+class BarrierQP:
+    """A min-norm QP over stacked dog velocities with optional slack and box, screened rows.
+
+    ``soft`` marks rows that may be relaxed when ``slack_penalty`` is set; hard
+    rows (collision) are never relaxed.  ``u_max`` bounds every velocity component.
+    ``screen=False`` always hands every row to the solver (for comparison).
+    """
+
+    def __init__(self, n_u: int, soft: np.ndarray, slack_penalty: float | None = None,
+                 u_max: float | None = None, eps_abs: float = 1e-7, max_iter: int = 200,
+                 screen: bool = True) -> None:
+        self.soft = np.asarray(soft, dtype=bool)
+        self.n_u, self.n_rows = n_u, self.soft.size
+        self.penalty = float(slack_penalty) if slack_penalty else None
+        self.u_max = u_max
+        self.screen = screen
+        self._args = (eps_abs, max_iter)
+        self._objects: dict[int, _FixedQP] = {}
+        self._last_u: np.ndarray | None = None
+        self._zero = np.zeros(n_u)
+        self._last_active: set[int] = set()
+
+    def reset(self) -> None:
+        """Forget the warm start and the screening candidate."""
+        self._last_u = None
+        self._last_active = set()
+        for obj in self._objects.values():
+            obj.cold_next = True
+
+    def _object(self, k: int) -> _FixedQP:
+        cap = self.n_rows if not self.screen else min(self.n_rows, max(4, 1 << (k - 1).bit_length()))
+        if cap not in self._objects:
+            self._objects[cap] = _FixedQP(self.n_u, cap, self.penalty, self.u_max, *self._args)
+        return self._objects[cap]
+
+    def _radius(self, An: np.ndarray, bn: np.ndarray, u_nom: np.ndarray) -> float:
+        """An upper bound on |u* - u_nom| from the previous answer, or inf."""
+        if not self.screen or self._last_u is None:
+            return np.inf
+        u_c = self._last_u if self.u_max is None else np.clip(self._last_u, -self.u_max, self.u_max)
+        viol = An @ u_c - bn
+        if np.any(viol[~self.soft] > 0) or (self.penalty is None and np.any(viol > 0)):
+            return np.inf
+        cost = float((u_c - u_nom) @ (u_c - u_nom))
+        if self.penalty is not None:
+            s = np.maximum(viol[self.soft], 0.0)
+            cost += self.penalty * float(s @ s + s.sum())
+        return np.sqrt(cost)
+
+    def _active_set_guess(self, A, b, r, u_nom) -> np.ndarray | None:
+        """The optimum by a few primal active-set steps, certified by KKT, else None.
+
+        ``r = b - A u_nom``.  Starting from the rows violated at u_nom plus last
+        tick's active rows, project u_nom onto the working set (equality-
+        constrained least distance), drop a row with a negative multiplier or add
+        the most violated row, at most ``ACTIVE_SET_STEPS`` times.  A result is
+        returned only when the KKT conditions certify it (multipliers >= 0 and
+        below the slack's linear price on soft rows, every row satisfied, u
+        strictly inside the box): then it is the QP's unique optimum, found in
+        microseconds.  Otherwise ProxSuite solves the tick.
+        """
+        work = sorted(set(np.flatnonzero(r < 0).tolist()) | self._last_active)
+        tol = 1e-9 * (1.0 + np.abs(b))
+        for _ in range(ACTIVE_SET_STEPS):
+            if not work or len(work) > min(self.n_u, 6):
+                return None
+            As = A[work]
+            gram = As @ As.T
+            try:
+                mu = np.linalg.solve(gram, -r[work])
+            except np.linalg.LinAlgError:
+                return None
+            if not np.isfinite(mu).all():
+                return None
+            if mu.min() < 0:
+                work.pop(int(np.argmin(mu)))
+                continue
+            u = u_nom - As.T @ mu
+            excess = A @ u - b - tol
+            worst = int(np.argmax(excess))
+            if excess[worst] > 0:
+                work = sorted(set(work) | {worst})
+                continue
+            if self.penalty is not None:
+                # The multiplier of the unit-norm row is 2 mu |a|; the slack's price is penalty.
+                soft = self.soft[work]
+                if soft.any() and np.any(2.0 * mu[soft] * np.linalg.norm(As[soft], axis=1)
+                                         > self.penalty):
+                    return None
+            if self.u_max is not None and np.any(np.abs(u) >= self.u_max):
+                return None
+            self._last_active = set(work)
+            return u
+        return None
+
+    def solve(self, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray | None = None) -> QPOutcome:
+        """Solve for u given rows A u <= b (A: rows x n_u) and an optional nominal u."""
+        if u_nom is None:
+            u_nom, r = self._zero, b
+        else:
+            u_nom = np.asarray(u_nom, dtype=float)
+            if self.u_max is not None:
+                u_nom = np.clip(u_nom, -self.u_max, self.u_max)
+            r = b - A @ u_nom
+        if self.n_rows == 0 or r.min() >= 0:
+            # The nominal (zero for the paper's QP) already satisfies every row: it is optimal.
+            self._last_u = u_nom
+            self._last_active = set()
+            return QPOutcome(u_nom.copy(), np.zeros(0), 'solved', False, 0, False)
+        shortcut = self._active_set_guess(A, b, r, u_nom)
+        if shortcut is not None:
+            self._last_u = shortcut
+            return QPOutcome(shortcut, np.zeros(0), 'solved', False, 0, False)
+        norms = np.sqrt(np.einsum('ij,ij->i', A, A))
+        active = norms > 1e-12
+        scale = 1.0 / np.where(active, norms, 1.0)
+        An, bn, margin = A * scale[:, None], b * scale, r * scale
+        # A zero row is 0 <= b: always true, or impossible unless it has a slack.
+        trivial = ~active & (b >= 0)
+        bn[trivial] = INF
+        margin[trivial] = INF
+        keep = np.flatnonzero(margin <= self._radius(An, bn, u_nom) * (1 + 1e-9) + 1e-12)
+        obj = self._object(keep.size)
+        obj.load(An[keep], bn[keep], self.soft[keep] if self.penalty else self.soft[keep] & False,
+                 u_nom)
+        status, z, iters = obj.run(retry=False)
+        retried = False
+        if status != 'solved':
+            obj.cold_next = True
+            status, z, iters = obj.run(retry=True)
+            retried = True
+        u = z[:self.n_u]
+        slack = z[self.n_u:self.n_u + keep.size] if self.penalty else np.zeros(0)
+        self._last_u = u.copy() if status == 'solved' else None
+        self._last_active = set()
+        if status == 'solved':
+            rows_active = np.abs(An[keep] @ u - bn[keep]) <= 1e-6
+            self._last_active = set(keep[rows_active].tolist())
+        return QPOutcome(u, slack, status, True, iters, retried)

@@ -136,3 +136,28 @@ def test_set_gains_changes_rows_without_rebuild():
     assert ctrl._tick is fn and not np.allclose(b1, b2)
     with pytest.raises(ValueError, match='p2'):
         ctrl.set_gains(p2=float('nan'))
+
+
+@pytest.mark.parametrize('seed', range(25))
+@pytest.mark.parametrize('active_set_steps', [0, 6])
+def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_set_steps,
+                                                                 monkeypatch):
+    """Random small QPs: the KKT-certified active-set path and ProxSuite give the optimum."""
+    import herding_ros.qp as qp_module
+    monkeypatch.setattr(qp_module, 'ACTIVE_SET_STEPS', active_set_steps)
+    rng = np.random.default_rng(seed)
+    n_u, rows = 4, 7
+    A = rng.normal(size=(rows, n_u))
+    b = rng.normal(size=rows)
+    u_nom = rng.normal(size=n_u) if seed % 2 else None
+    qp = BarrierQP(n_u, np.zeros(rows, dtype=bool))
+    for _ in range(2):                                       # second call exercises warm state
+        out = qp.solve(A, b, u_nom)
+        ref = brute_force_min_norm(A, b, u_nom)
+        if ref is None:
+            assert out.status != 'solved'
+            continue
+        assert out.status == 'solved'
+        np.testing.assert_allclose(out.u, ref, atol=1e-5)
+        if active_set_steps == 0 and np.any(A @ (np.zeros(n_u) if u_nom is None else u_nom) > b):
+            assert out.solver_called
