@@ -19,9 +19,13 @@ import numpy as np
 from herding_ros.barriers import (Barrier, DogDogSeparation, DogSheepCollision, Pen,
                                   ProtectedZone, derive_rows)
 from herding_ros.codegen import BufferedFunction, maybe_compile
+from herding_ros.flock_rows import PerSheepRows
 from herding_ros.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
 from herding_ros.qp import BarrierQP
 from herding_ros.validation import check_points, check_positive
+
+#: Problems with n (n + m) above this use the per-sheep mapped row builder (flock_rows.py).
+PER_SHEEP_ABOVE = 400
 
 #: What ``solve`` returns when no certified command exists this tick: dogs stop.
 #: Zero is finite, inside every speed limit, and what peers (Robotarium) do.
@@ -69,7 +73,7 @@ class HerdingController:
                  gamma: float = 1.0, collision: bool = False,
                  collision_radius: float | None = None, dog_separation: float | None = None,
                  max_speed: float | None = None, slack_penalty: float | None = None,
-                 compile: str | bool = 'auto') -> None:
+                 compile: str | bool = 'auto', rows: str = 'auto') -> None:
         if not isinstance(model, SheepModel):
             raise TypeError(f'model must be a SheepModel, got {type(model).__name__}')
         if int(n_sheep) != n_sheep or n_sheep < 1:
@@ -88,6 +92,15 @@ class HerdingController:
         self.max_speed = None if max_speed is None else check_positive('max_speed', max_speed)
         self.slack_penalty = (None if slack_penalty is None
                               else check_positive('slack_penalty', slack_penalty))
+        if rows not in ('auto', 'graph', 'per_sheep'):
+            raise ValueError(f"rows must be 'auto', 'graph' or 'per_sheep', got {rows!r}")
+        if rows == 'per_sheep' and self.custom:
+            raise ValueError("rows='per_sheep' handles zones, pens and collision rows; "
+                             'custom barriers need the single graph')
+        if rows == 'auto':
+            big = self.n_sheep * (self.n_sheep + self.n_dogs) > PER_SHEEP_ABOVE
+            rows = 'per_sheep' if big and not self.custom else 'graph'
+        self.row_builder = rows
         self._p = np.zeros(9)
         self._build(compile)
         self.set_gains(p1=p1, p2=p2, gamma=gamma)
@@ -112,24 +125,46 @@ class HerdingController:
 
     def _build(self, compile_mode) -> None:
         n, m = self.n_sheep, self.n_dogs
+        labelled = self._labelled_barriers()
+        params = [b.parameters() for _, b in labelled]
+        self._p = np.r_[np.zeros(9), *params]
+        self._p[:6] = self.model.gain_vector()
+        offsets = np.cumsum([9] + [q.size for q in params])
+        self._param_slices = {label: slice(int(a), int(b_))
+                              for (label, _), a, b_ in zip(labelled, offsets[:-1], offsets[1:])}
+        if self.row_builder == 'per_sheep':
+            self._flock = PerSheepRows(self.model, n, m, len(self.zones), len(self.pens),
+                                       self.collision, self.separation_barrier is not None,
+                                       compile_mode)
+            self.rows = self._flock.layout
+            self.n_rows = self._flock.n_rows
+            self.compiled = self._flock.compiled
+        else:
+            self._build_graph(labelled, compile_mode)
+        sep = self.rows.slices.get('dog_separation', slice(self.n_rows, self.n_rows))
+        self.n_paper_rows = sep.start
+        self.soft = self.rows.soft
+        self.collision_rows = np.zeros(self.n_rows, dtype=bool)
+        if 'collision' in self.rows.slices:
+            self.collision_rows[self.rows.slices['collision']] = True
+        self._soft_index = np.flatnonzero(self.soft)
+        self._collision_index = np.flatnonzero(self.collision_rows)
+        self._xs = np.zeros(2 * n)
+        self._xd = np.zeros(2 * m)
+        self._qp = BarrierQP(2 * m, self.soft, self.slack_penalty, self.max_speed)
+
+    def _build_graph(self, labelled, compile_mode) -> None:
+        """One CasADi graph for all rows, compiled: fastest for small problems."""
+        n, m = self.n_sheep, self.n_dogs
         xs_v, xd_v = ca.SX.sym('xs', 2 * n), ca.SX.sym('xd', 2 * m)
         xs, xd = ca.reshape(xs_v, 2, n).T, ca.reshape(xd_v, 2, m).T
-        labelled = self._labelled_barriers()
-        sizes = [b.parameters().size for _, b in labelled]
-        p = ca.SX.sym('p', 9 + sum(sizes))
-        gains = [p[i] for i in range(6)]
-        f = self.model.symbolic_velocity(xs, xd, gains)
-        with_params, offset = [], 9
-        for (label, barrier), size in zip(labelled, sizes):
-            with_params.append((label, barrier, p[offset:offset + size]))
-            offset += size
+        p = ca.SX.sym('p', self._p.size)
+        f = self.model.symbolic_velocity(xs, xd, [p[i] for i in range(6)])
+        with_params = [(label, barrier, p[self._param_slices[label]])
+                       for label, barrier in labelled]
         rows = derive_rows(with_params, xs, xd, f, p[6], p[7], p[8])
         self.rows = rows
         self.n_rows = rows.h.shape[0]
-        sep = rows.slices.get('dog_separation', slice(self.n_rows, self.n_rows))
-        self.n_paper_rows = sep.start
-        self._p = np.r_[np.zeros(9), *[b.parameters() for _, b in labelled]]
-        self._p[:6] = self.model.gain_vector()
         tick = ca.Function('herding_rows', [xs_v, xd_v, p],
                            [ca.densify(rows.A.T), ca.densify(rows.b), ca.densify(rows.h)])
         diag = ca.Function('herding_diag', [xs_v, xd_v, p],
@@ -137,13 +172,6 @@ class HerdingController:
         tick, self.compiled = maybe_compile(tick, compile_mode)
         self._tick = BufferedFunction(tick)
         self._diag = BufferedFunction(diag)
-        self.soft = rows.soft
-        self.collision_rows = np.zeros(self.n_rows, dtype=bool)
-        if 'collision' in rows.slices:
-            self.collision_rows[rows.slices['collision']] = True
-        self._soft_index = np.flatnonzero(self.soft)
-        self._collision_index = np.flatnonzero(self.collision_rows)
-        self._qp = BarrierQP(2 * m, rows.soft, self.slack_penalty, self.max_speed)
 
     # -- parameters --------------------------------------------------------------
     def set_gains(self, p1: float | None = None, p2: float | None = None,
@@ -166,24 +194,46 @@ class HerdingController:
         self._qp.reset()
 
     # -- evaluation --------------------------------------------------------------
-    def _evaluate(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Rows for one state; the arrays returned are overwritten by the next call."""
-        fn = self._tick
-        for slot, value, name, count in ((0, sheep_xy, 'sheep_xy', self.n_sheep),
-                                         (1, dog_xy, 'dog_xy', self.n_dogs)):
+    def _positions(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
+        """Validated flat copies [x1, y1, x2, ...] of the positions (fast path for arrays)."""
+        for out, value, name, count in ((self._xs, sheep_xy, 'sheep_xy', self.n_sheep),
+                                        (self._xd, dog_xy, 'dog_xy', self.n_dogs)):
             if (type(value) is np.ndarray and value.dtype == np.float64
                     and value.shape == (count, 2)):
-                fn.inputs[slot][:] = value.reshape(-1)       # fast path: no conversion
-                if not math.isfinite(fn.inputs[slot] @ fn.inputs[slot]):
+                out[:] = value.reshape(-1)
+                if not math.isfinite(out @ out):
                     check_points(name, value, count)         # raises, naming the bad row
             else:
-                fn.inputs[slot][:] = check_points(name, value, count).reshape(-1)
-        fn.inputs[2][:] = self._p
-        at, b, h = fn()
-        A = at.reshape(self.n_rows, 2 * self.n_dogs)   # column-major A.T is row-major A
+                out[:] = check_points(name, value, count).reshape(-1)
+        return self._xs, self._xd
+
+    def _evaluate(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows for one state; the arrays returned are overwritten by the next call."""
+        xs, xd = self._positions(sheep_xy, dog_xy)
+        if self.row_builder == 'per_sheep':
+            fl = self._flock
+            fl.evaluate(xs, xd, self._p, self._layout_params())
+            A, b, h = fl.A, fl.b, fl.h
+            at = A
+        else:
+            fn = self._tick
+            fn.inputs[0][:] = xs
+            fn.inputs[1][:] = xd
+            fn.inputs[2][:] = self._p
+            at, b, h = fn()
+            A = at.reshape(self.n_rows, 2 * self.n_dogs)   # column-major A.T is row-major A
         if not (math.isfinite(at.sum()) and math.isfinite(b.sum())):
-            self._raise_coincident(fn.inputs[0].reshape(-1, 2), fn.inputs[1].reshape(-1, 2))
+            self._raise_coincident(xs.reshape(-1, 2), xd.reshape(-1, 2))
         return A, b, h
+
+    def _layout_params(self) -> dict:
+        p, sl = self._p, self._param_slices
+        zones = [p[sl[f'zone{i}']] for i in range(len(self.zones))]
+        pens = [p[sl[f'pen{i}']] for i in range(len(self.pens))]
+        return {'zones': np.concatenate(zones) if zones else np.zeros(0),
+                'pens': np.concatenate(pens) if pens else np.zeros(0),
+                'collision': p[sl['collision']][0] if 'collision' in sl else 0.0,
+                'dog_separation': p[sl['dog_separation']][0] if 'dog_separation' in sl else 0.0}
 
     def _raise_coincident(self, xs: np.ndarray, xd: np.ndarray) -> None:
         self.model.velocity(xs, xd)               # raises CoincidentAgentsError naming the pair
@@ -206,11 +256,14 @@ class HerdingController:
 
     def barrier_values(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """h, hd and hdd (dogs at rest) for every row, e.g. for the p1/p2 conditions."""
-        xs = check_points('sheep_xy', sheep_xy, self.n_sheep)
-        xd = check_points('dog_xy', dog_xy, self.n_dogs)
+        xs, xd = self._positions(sheep_xy, dog_xy)
+        if self.row_builder == 'per_sheep':
+            self._evaluate(xs.reshape(-1, 2), xd.reshape(-1, 2))
+            fl = self._flock
+            return fl.h.copy(), fl.hd.copy(), fl.hdd0.copy()
         fn = self._diag
-        fn.inputs[0][:] = xs.ravel()
-        fn.inputs[1][:] = xd.ravel()
+        fn.inputs[0][:] = xs
+        fn.inputs[1][:] = xd
         fn.inputs[2][:] = self._p
         return tuple(out.copy() for out in fn())
 

@@ -45,6 +45,7 @@ class PracticalSettings:
 
     standoff: float = 0.3        # guard point this far from the guarded sheep [m]
     guard_ring: float = 0.1      # never closer to a keep-out boundary than this [m]
+    reach: float = float('inf')  # never farther out from a keep-out boundary than this [m]
     lookahead: float = 0.5       # threat uses the margin this many seconds ahead [s]
     gain: float = 4.0            # nominal velocity = gain * (guard - dog) [1/s]
     zone_margin: float = 0.05    # barrier radius inflation against sampling [m]
@@ -76,7 +77,8 @@ def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dog
         ray = rel / dist[:, None]
         approach = -np.einsum('ij,ij->i', sheep_vel, ray)           # > 0: heading in
         threat = (dist - r) - settings.lookahead * np.maximum(approach, 0.0)
-        along = np.maximum(dist - settings.standoff, r + settings.guard_ring)
+        along = np.clip(dist - settings.standoff, r + settings.guard_ring,
+                        r + max(settings.reach, settings.guard_ring))
         pts = np.array([cx, cy]) + ray * along[:, None]
         for i in range(len(sheep_xy)):
             candidates.append((threat[i], np.arctan2(ray[i, 1], ray[i, 0]), z, pts[i]))

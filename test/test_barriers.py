@@ -92,3 +92,34 @@ def test_compiled_and_virtual_machine_rows_agree():
     xs, xd = rng.uniform(-2, 2, (4, 2)), rng.uniform(-2, 2, (3, 2))
     for a, c in zip(vm.constraints(xs, xd), cc.constraints(xs, xd)):
         np.testing.assert_allclose(a, c, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize('n,m,n_zones,n_pens,collision,separation', [
+    (1, 1, 1, 0, True, False), (3, 2, 2, 1, True, True), (6, 3, 1, 1, False, True),
+    (5, 4, 0, 1, True, False)])
+def test_per_sheep_builder_matches_single_graph(n, m, n_zones, n_pens, collision, separation):
+    rng = np.random.default_rng(n * 7 + m)
+    model = SheepModel(goal=tuple(rng.uniform(-1, 1, 2)))
+    kw = dict(zones=[ProtectedZone(tuple(rng.uniform(-1, 1, 2)), 0.3) for _ in range(n_zones)],
+              pens=[Pen((0.0, 0.1), 2.0 + 0.1 * k) for k in range(n_pens)],
+              collision=collision, dog_separation=0.2 if separation else None,
+              p1=1.7, p2=2.3, gamma=1.3)
+    graph = HerdingController(model, n, m, rows='graph', compile=False, **kw)
+    mapped = HerdingController(model, n, m, rows='per_sheep', compile=False, **kw)
+    assert graph.n_rows == mapped.n_rows
+    np.testing.assert_array_equal(graph.rows.degree, mapped.rows.degree)
+    for _ in range(3):
+        xs, xd = rng.uniform(-1.5, 1.5, (n, 2)), rng.uniform(-1.5, 1.5, (m, 2))
+        for got, want in zip(mapped.all_constraints(xs, xd), graph.all_constraints(xs, xd)):
+            np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+        for got, want in zip(mapped.barrier_values(xs, xd), graph.barrier_values(xs, xd)):
+            np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+        a, g = mapped.solve(xs, xd), graph.solve(xs, xd)
+        assert a.status == g.status
+        np.testing.assert_allclose(a.u, g.u, atol=1e-6)
+
+
+def test_per_sheep_builder_rejects_custom_barriers():
+    with pytest.raises(ValueError, match='custom'):
+        HerdingController(SheepModel(), 2, 1, barriers=[CustomBarrier(lambda xs, xd: xs[:, 0])],
+                          rows='per_sheep', compile=False)

@@ -182,6 +182,7 @@ def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
         metrics = outcome_metrics(scenario, traj, controller.failures, 0.0)
         metrics.update(controller_ticks=controller.ticks, stale_ticks=controller.stale_ticks,
                        samples=len(recorder.samples))
+        traj.metrics = metrics
         controller.on_shutdown()
         return ArenaResult(traj, metrics, wall)
     finally:

@@ -1,0 +1,66 @@
+"""The practical controller: speed limits, collision rows, and runs the paper's QP loses."""
+
+import numpy as np
+import pytest
+
+from herding_ros import SheepModel
+from herding_ros.initial_conditions import random_scenario, run_seed
+from herding_ros.montecarlo import load_config
+from herding_ros.policies import build_controller, make_policy
+from herding_ros.practical import PracticalSettings, guard_points
+from herding_ros.simulation import SheepIntegrator, simulate
+
+CAP = 2.0
+
+
+def _runs(controller, family, n, m, seeds, cap=CAP):
+    cfg = load_config()
+    cfg['dog_max_speed'] = cap
+    ctrl, integ, out = None, SheepIntegrator(SheepModel(), n, m), []
+    for r in seeds:
+        sc = random_scenario(family, n, m, run_seed(0, n, m, r), cfg, controller=controller)
+        if ctrl is None and controller != 'parked':
+            ctrl = build_controller(sc)
+        out.append((sc, simulate(sc, make_policy(sc, ctrl), integ)))
+    return out
+
+
+@pytest.fixture(scope='module')
+def adversarial_10v2():
+    seeds = range(10)
+    return _runs('practical', 'adversarial', 10, 2, seeds), _runs('paper', 'adversarial', 10, 2, seeds)
+
+
+def test_speed_limit_is_never_exceeded(adversarial_10v2):
+    practical, _ = adversarial_10v2
+    for sc, tr in practical:
+        speeds = np.linalg.norm(tr.dog_velocity, axis=-1)
+        assert speeds.max() <= CAP * (1 + 1e-6)
+
+
+def test_collision_rows_hold_to_tolerance(adversarial_10v2):
+    practical, _ = adversarial_10v2
+    for sc, tr in practical:
+        d = np.linalg.norm(tr.sheep[:, :, None] - tr.dogs[:, None], axis=-1)
+        assert d.min() >= sc.r_s - 0.01, sc.name
+
+
+def test_practical_defends_runs_the_paper_controller_loses(adversarial_10v2):
+    practical, paper = adversarial_10v2
+    won = [tr.metrics['success'] for _, tr in practical]
+    lost_by_paper = [not tr.metrics['success'] for _, tr in paper]
+    assert any(lost_by_paper), 'these seeds should include runs the paper controller loses'
+    assert all(w for w, lost in zip(won, lost_by_paper) if lost)
+    assert sum(won) >= 9
+
+
+def test_guard_points_sit_between_threat_and_zone():
+    settings = PracticalSettings()
+    sheep = np.array([[1.5, 0.0], [0.0, 1.2]])
+    vel = -sheep                         # heading for the zone centre
+    pts = guard_points(sheep, vel, [(0.0, 0.0, 0.3)], [], 2, settings)
+    for p in pts:
+        r = np.linalg.norm(p)
+        assert 0.3 + settings.guard_ring - 1e-9 <= r
+    # The nearer sheep (0, 1.2) is the worse threat and gets the first guard point.
+    assert pts[0][1] > 0 and abs(pts[0][0]) < 1e-9
