@@ -130,7 +130,7 @@ class BarrierQP:
     """
 
     def __init__(self, n_u: int, soft: np.ndarray, slack_penalty: float | None = None,
-                 u_max: float | None = None, eps_abs: float = 1e-7, max_iter: int = 200,
+                 u_max: float | None = None, eps_abs: float = 1e-7, max_iter: int = 100,
                  screen: bool = True) -> None:
         self.soft = np.asarray(soft, dtype=bool)
         self.n_u, self.n_rows = n_u, self.soft.size
@@ -246,9 +246,12 @@ class BarrierQP:
         obj = self._object(keep.size)
         obj.load(An[keep], bn[keep], self.soft[keep] if self.penalty else self.soft[keep] & False,
                  u_nom)
+        warm = not obj.cold_next
         status, z, iters = obj.run(retry=False)
         retried = False
-        if status != 'solved':
+        if status != 'solved' and (warm or status == 'max_iter'):
+            # A warm start carried over from a hard tick can stall or even report a feasible
+            # problem infeasible: once more, cold, with more iterations.
             obj.cold_next = True
             status, z, iters = obj.run(retry=True)
             retried = True
