@@ -2,9 +2,12 @@
 
     python benchmarks/tick_time.py [--sizes 2x2,10x10,50x10,100x20] [--ticks 400]
 
-The states come from a closed-loop run of the paper's controller (collision rows on,
-one zone) on the Monte Carlo adversarial layout, so active and inactive ticks
-occur as they do in use.  Baseline, in the same process on the same states: a plain
+The states come from a closed-loop run on the Monte Carlo adversarial layout
+(collision rows on, one zone), so active and inactive ticks occur as they do in
+use; the paper's QP is then timed on every state.  Up to 10 x 10 the paper's
+controller drives the run; for larger flocks it loses the flock within seconds
+and every later tick is infeasible, so there the practical controller (2 m/s)
+drives the run and the paper's QP is timed on its states.  Baseline, in the same process on the same states: a plain
 CasADi Function call with numpy conversion plus a fresh ProxSuite QP every tick.
 """
 
@@ -25,12 +28,16 @@ from herding_ros.simulation import SheepIntegrator, simulate
 def states(n: int, m: int, ticks: int):
     cfg = load_config()
     cfg['duration'] = ticks / cfg['control_rate']
-    cfg['flock_radius'] = max(cfg['flock_radius'], 0.12 * n ** 0.5)   # room for large flocks
+    extra = max(0.0, 0.12 * n ** 0.5 - cfg['flock_radius'])       # room for large flocks,
+    cfg['flock_radius'] += extra                                     # kept outside the zone
+    cfg['flock_distance'] = [d + extra for d in cfg['flock_distance']]
     sc = random_scenario('adversarial', n, m, run_seed(0, n, m, 0), cfg, collision=True)
     t0 = time.perf_counter()
     ctrl = build_controller(sc)
     build = time.perf_counter() - t0
-    traj = simulate(sc, make_policy(sc, ctrl), SheepIntegrator(sc.model, n, m))
+    driver = sc if n * (n + m) <= 200 else sc.with_(controller='practical', dog_max_speed=2.0)
+    traj = simulate(driver, make_policy(driver), SheepIntegrator(sc.model, n, m))
+    make_policy(sc, ctrl)                       # p1, p2 from the initial state, as in use
     return sc, ctrl, build, traj
 
 
@@ -48,7 +55,7 @@ def time_naive(sc, ctrl, traj) -> np.ndarray:
     from herding_ros.controller import HerdingController  # noqa: PLC0415
     vm = HerdingController(sc.model, len(sc.sheep), len(sc.dogs), zones=sc.zone_objects,
                            collision=True, p1=ctrl.p1, p2=ctrl.p2, gamma=ctrl.gamma,
-                           compile=False)
+                           compile=False, rows='graph')
     fn, p = vm._tick.function, vm._p.copy()
     k = 2 * len(sc.dogs)
     out = []
@@ -77,11 +84,13 @@ def main() -> None:
         n, m = map(int, size.split('x'))
         sc, ctrl, build, traj = states(n, m, args.ticks)
         ours = time_ours(ctrl, traj)
+        solver = sum(1 for xs, xd in zip(traj.sheep[:-1], traj.dogs[:-1])
+                     if ctrl.solve(xs, xd).ok)
+        print(f'{n:3d} sheep x {m:2d} dogs ({ctrl.n_rows} rows, builder={ctrl.row_builder}, '
+              f'compiled={ctrl.compiled}, build {build:.1f} s, {len(ours)} ticks, '
+              f'{solver} solved by the paper QP, driver success={traj.metrics["success"]})')
+        print(f'    ours : {fmt(ours)}', flush=True)
         naive = time_naive(sc, ctrl, traj)
-        solver = sum(1 for s in traj.status if s == 'solved')
-        print(f'{n:3d} sheep x {m:2d} dogs ({ctrl.n_rows} rows, compiled={ctrl.compiled}, '
-              f'build {build:.1f} s, {len(ours)} ticks, {solver} solved)')
-        print(f'    ours : {fmt(ours)}')
         print(f'    naive: {fmt(naive)}')
         print(f'    speed-up (median) {np.median(naive) / np.median(ours):6.1f}x, '
               f'(p99) {np.percentile(naive, 99) / np.percentile(ours, 99):6.1f}x', flush=True)

@@ -214,7 +214,7 @@ class HerdingController:
             fl = self._flock
             fl.evaluate(xs, xd, self._p, self._layout_params())
             A, b, h = fl.A, fl.b, fl.h
-            at = A
+            at = fl.velocities        # finite velocities and b imply finite rows here
         else:
             fn = self._tick
             fn.inputs[0][:] = xs

@@ -77,7 +77,8 @@ class PerSheepRows:
         if hs:
             h = ca.vertcat(*hs)
             hd = ca.jtimes(h, xs_v, _stacked(f_i, e, n))      # dh/dx_i . f_i(X)
-            A = -0.5 * ca.jacobian(hd, xd_v)
+            # One gradient (reverse mode) per barrier row: cheaper than a 2m-wide Jacobian.
+            A = -0.5 * ca.vertcat(*[ca.gradient(hd[r], xd_v).T for r in range(hd.shape[0])])
             hdd0 = ca.jtimes(hd, xs_v, F)
             b = 0.5 * (hdd0 + alpha * hd + beta * h)
             rows = ca.Function('flock_herd_rows', [xs_v, xd_v, e, g, F, zp, pp, alpha, beta],
@@ -85,23 +86,32 @@ class PerSheepRows:
                                 ca.densify(hdd0)])
             self._herd = self._mapped(rows.map('flock_herd_map', 'serial', n,
                                                [0, 1, 3, 4, 5, 6, 7, 8], []), compile_mode)
-        # One dog-sheep pair: its block of A (2 numbers) and b.
-        pairs = []
-        if collision:
-            pairs.append(('collision', n * m))
-        if separation:
-            pairs.append(('dog_separation', m * (m - 1) // 2))
-        a_s, a_d, fa = ca.SX.sym('a_s', 2), ca.SX.sym('a_d', 2), ca.SX.sym('fa', 2)
+        # Collision rows of sheep i against every dog (m rows, each with one 2-wide block),
+        # and one dog-dog pair per call for the separation rows.
+        x_one, f_one = ca.SX.sym('x_one', 2), ca.SX.sym('f_one', 2)
         radius, gamma = ca.SX.sym('radius'), ca.SX.sym('gamma')
-        hp = ca.sumsqr(a_s - a_d) - radius ** 2
-        hp_d = ca.jtimes(hp, a_s, fa)                   # motion of the first agent (sheep) only
-        pair = ca.Function('flock_pair_row', [a_s, a_d, fa, radius, gamma],
-                           [-0.5 * ca.jacobian(hp, a_d).T, 0.5 * (hp_d + gamma * hp), hp, hp_d])
+        xd_cols = ca.reshape(xd_v, 2, m)
+        hc = ca.vertcat(*[ca.sumsqr(x_one - xd_cols[:, k]) - radius ** 2 for k in range(m)])
+        hc_d = ca.jtimes(hc, x_one, f_one)              # motion of the sheep only
+        blocks = -0.5 * ca.vertcat(*[ca.jacobian(hc[k], xd_v[2 * k:2 * k + 2]).T
+                                     for k in range(m)])
         self._pairs = {}
-        for label, count in pairs:
-            if count:
-                self._pairs[label] = self._mapped(pair.map(f'flock_{label}_map', 'serial', count,
-                                                           [3, 4], []), compile_mode)
+        if collision:
+            col = ca.Function('flock_collision_rows', [x_one, xd_v, f_one, radius, gamma],
+                              [blocks, 0.5 * (hc_d + gamma * hc), hc, hc_d])
+            self._pairs['collision'] = self._mapped(
+                col.map('flock_collision_map', 'serial', n, [1, 3, 4], []), compile_mode)
+        a_s, a_d = ca.SX.sym('a_s', 2), ca.SX.sym('a_d', 2)
+        hp = ca.sumsqr(a_s - a_d) - radius ** 2
+        pair = ca.Function('flock_pair_row', [a_s, a_d, radius, gamma],
+                           [-0.5 * ca.jacobian(hp, a_d).T, 0.5 * gamma * hp, hp])
+        n_sep = m * (m - 1) // 2
+        if separation and n_sep:
+            self._pairs['dog_separation'] = self._mapped(
+                pair.map('flock_separation_map', 'serial', n_sep, [2, 3], []), compile_mode)
+        pairs = [(label, count) for label, count in (('collision', n * m),
+                                                     ('dog_separation', n_sep))
+                 if label in self._pairs]
         parts = [self._vel, *self._pairs.values()] + ([self._herd] if hs else [])
         self.compiled = all(compiled for _, compiled in parts)
         self._vel[0].inputs[2][:] = np.eye(n).ravel()
@@ -126,6 +136,9 @@ class PerSheepRows:
         degree = np.r_[np.full(self.n_herd, 2), np.full(self.n_rows - self.n_herd, 1)]
         self.layout = RowLayout(degree.astype(int), degree == 2, slices)
         self._sep_pairs = np.triu_indices(m, 1)           # same order as DogDogSeparation
+        self._ar = np.arange(m)
+        col = self.layout.slices.get('collision', slice(0, 0))
+        self._col_view = self.A[col].reshape(-1, m, m, 2) if collision else None
 
     @staticmethod
     def _mapped(fn: ca.Function, mode) -> tuple[BufferedFunction, bool]:
@@ -141,6 +154,7 @@ class PerSheepRows:
         vel.inputs[1][:] = xd_flat
         vel.inputs[3][:] = p[:6]
         F = vel()[0]                                     # (2, n) column-major = [f1x, f1y, ...]
+        self.velocities = F
         if self.n_herd:
             herd = self._herd[0]
             herd.inputs[0][:] = xs_flat
@@ -156,41 +170,33 @@ class PerSheepRows:
             self.A[:self.n_herd] = at.reshape(n, k, 2 * m).transpose(1, 0, 2).reshape(-1, 2 * m)
             for dst, src in ((self.b, b), (self.h, h), (self.hd, hd), (self.hdd0, hdd)):
                 dst[:self.n_herd] = src.reshape(n, k).T.ravel()
-        xs, xd, f = xs_flat.reshape(n, 2), xd_flat.reshape(m, 2), F.reshape(n, 2)
         start = self.n_herd
         if 'collision' in self._pairs:
             fn = self._pairs['collision'][0]
-            fn.inputs[0][:] = np.repeat(xs, m, axis=0).ravel()       # pair (i, k) -> i*m + k
-            fn.inputs[1][:] = np.tile(xd, (n, 1)).ravel()
-            fn.inputs[2][:] = np.repeat(f, m, axis=0).ravel()
+            fn.inputs[0][:] = xs_flat                    # mapped over sheep: row i*m + k
+            fn.inputs[1][:] = xd_flat
+            fn.inputs[2][:] = F
             fn.inputs[3][0], fn.inputs[4][0] = layout_params['collision'], p[8]
             blk, b, h, hd = fn()
             rows = slice(start, start + n * m)
-            A4 = self.A[rows].reshape(n, m, m, 2)
-            A4[:] = 0.0
-            ar = np.arange(m)
-            A4[:, ar, ar, :] = blk.reshape(n, m, 2)
-            self.A[rows] = A4.reshape(n * m, 2 * m)
+            # Only the dog-k block of row (i, k) is non-zero; the zeros were set at construction.
+            self._col_view[:, self._ar, self._ar, :] = blk.reshape(n, m, 2)
             self.b[rows], self.h[rows], self.hd[rows] = b, h, hd
             start += n * m
         if 'dog_separation' in self._pairs:
             fn = self._pairs['dog_separation'][0]
             i, j = self._sep_pairs
+            xd = xd_flat.reshape(m, 2)
             fn.inputs[0][:] = xd[i].ravel()
             fn.inputs[1][:] = xd[j].ravel()
-            fn.inputs[2][:] = 0.0                         # both agents are dogs: no drift
-            fn.inputs[3][0], fn.inputs[4][0] = layout_params['dog_separation'], p[8]
-            blk, b, h, hd = fn()
-            rows = slice(start, start + len(i))
-            self.A[rows] = 0.0
+            fn.inputs[2][0], fn.inputs[3][0] = layout_params['dog_separation'], p[8]
+            blk, b, h = fn()
             blk = blk.reshape(-1, 2)
-            r = np.arange(len(i))
-            # h depends on both dogs: d h / d x_j = -d h / d x_i.
-            self.A[start + r, 2 * j] = blk[:, 0]
-            self.A[start + r, 2 * j + 1] = blk[:, 1]
-            self.A[start + r, 2 * i] = -blk[:, 0]
-            self.A[start + r, 2 * i + 1] = -blk[:, 1]
-            self.b[rows], self.h[rows], self.hd[rows] = b, h, hd
+            r = start + np.arange(len(i))
+            # h depends on both dogs: d h / d x_i = -d h / d x_j.
+            self.A[r, 2 * j], self.A[r, 2 * j + 1] = blk[:, 0], blk[:, 1]
+            self.A[r, 2 * i], self.A[r, 2 * i + 1] = -blk[:, 0], -blk[:, 1]
+            self.b[r], self.h[r], self.hd[r] = b, h, 0.0
 
 
 def _stacked(f_i, e, n):
