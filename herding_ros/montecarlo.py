@@ -35,6 +35,9 @@ PAPER_TABLES = {
     True: {2: [72, 99, 99, 100, 100], 4: [62, 74, 90, 97, 100], 6: [28, 83, 99, 99, 100],
            8: [63, 82, 100, 100, 100], 10: [70, 79, 90, 91, 94]},
 }
+#: Breaches shallower than this (1 mm) are counted separately as grazes in summary.json:
+#: still failures, but they show where h -> 0 meets the sampling period.
+GRAZE = 1e-3
 COLUMNS = ['scenario', 'controller', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed', 'success',
            'collided', 'breach_time', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
            'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'error']
@@ -175,7 +178,7 @@ def run_study(tasks: list[Task], config: dict, workers: int = 1, progress: bool 
                 _progress(done, len(tasks), start)
     else:
         ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
-        chunk = max(1, min(25, len(jobs) // (4 * workers) or 1))
+        chunk = max(1, min(4, len(jobs) // (4 * workers) or 1))   # small: runs vary 100x in cost
         with ctx.Pool(workers) as pool:
             for done, (i, row) in enumerate(pool.imap_unordered(_worker, jobs, chunksize=chunk), 1):
                 rows[i] = row
@@ -190,9 +193,12 @@ def summarise(rows: list[dict]) -> dict:
     for r in rows:
         key = (r['controller'], bool(r['collision']), int(r['n_sheep']), int(r['n_dogs']))
         c = cells.setdefault(key, {'runs': 0, 'success': 0, 'collided': 0, 'qp_failure_runs': 0,
-                                   'dog_distance': []})
+                                   'dog_distance': [], 'graze': 0})
         c['runs'] += 1
         c['success'] += bool(r['success'])
+        margin = r.get('closest_zone_margin')
+        c['graze'] += (not r['success'] and not r.get('error') and margin is not None
+                       and float(margin) > -GRAZE)
         c['collided'] += bool(r['collided'])
         c['qp_failure_runs'] += bool(r.get('qp_failures'))
         if r.get('dog_distance') is not None:
@@ -203,6 +209,7 @@ def summarise(rows: list[dict]) -> dict:
                     'runs': c['runs'], 'success_rate': 100.0 * c['success'] / c['runs'],
                     'collision_rate': 100.0 * c['collided'] / c['runs'],
                     'qp_failure_runs': c['qp_failure_runs'],
+                    'graze_rate': 100.0 * c['graze'] / c['runs'],
                     'mean_dog_distance': float(np.mean(c['dog_distance'])) if c['dog_distance']
                     else None,
                     'paper_success_rate': paper_value(col, n, m)})
@@ -236,6 +243,14 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
                 entries.append(text)
             lines.append(f'| **{n}** | ' + ' | '.join(entries) + ' |')
         lines.append('')
+        for ctrl in controllers:
+            sel = [c for c in summary['cells'] if c['collision'] == col and c['controller'] == ctrl]
+            failed = sum(c['runs'] * (100 - c['success_rate']) / 100 for c in sel)
+            grazed = sum(c['runs'] * c.get('graze_rate', 0) / 100 for c in sel)
+            if failed:
+                lines.append(f'{ctrl}: {failed:.0f} failed runs, of which {grazed:.0f} are grazes '
+                             f'(deepest breach < {GRAZE * 1e3:g} mm).')
+        lines.append('')
         collided = [c for c in summary['cells'] if c['collision'] == col and c['collision_rate'] > 0]
         if collided:
             lines.append('Cells with dog-sheep collisions (% of runs): ' + ', '.join(
@@ -243,6 +258,22 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
                 for c in collided))
             lines.append('')
     return '\n'.join(lines)
+
+
+def read_rows(path: Path) -> list[dict]:
+    """Rows of a results.csv with their types restored (for re-rendering tables)."""
+    def value(key, text):
+        if text == '':
+            return None
+        if key in ('success', 'collided', 'collision'):
+            return text == 'True'
+        if key in ('scenario', 'controller', 'error'):
+            return text
+        if key in ('n_sheep', 'n_dogs', 'run', 'seed', 'qp_failures'):
+            return int(text)
+        return float(text)
+    with open(path, newline='') as fh:
+        return [{k: value(k, v) for k, v in row.items()} for row in csv.DictReader(fh)]
 
 
 def write_outputs(out: Path, rows, summary, sheep, dogs, family, command, meta) -> None:
@@ -304,6 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--workers', type=int, default=1)
     p.add_argument('--out', default='results')
     p.add_argument('--no-progress', action='store_true')
+    p.add_argument('--render', metavar='DIR', default=None,
+                   help='rebuild summary.json, tables.md and the heatmap from DIR/results.csv')
     p.add_argument('--replay', nargs=3, type=int, metavar=('N_SHEEP', 'N_DOGS', 'SEED'),
                    help='re-simulate one run (seed from results.csv) and draw it')
     return p
@@ -324,6 +357,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     if args.replay:
         return replay(args, config, collisions, out)
+    if args.render:
+        return render(Path(args.render), argv)
     tasks = make_tasks(args.sheep, args.dogs, args.runs, collisions, args.controller,
                        args.scenario, args.seed)
     start = time.perf_counter()
@@ -338,6 +373,24 @@ def main(argv: list[str] | None = None) -> int:
     print(tables_markdown(summary, args.sheep, args.dogs, args.scenario, command))
     print(f'{len(tasks)} runs in {elapsed:.1f} s: {len(tasks) / elapsed:.2f} runs/s '
           f'with {args.workers} worker(s); outputs in {out}/')
+    return 0
+
+
+def render(folder: Path, argv) -> int:
+    """Re-render a finished study's summary, tables and heatmap without simulating."""
+    rows = read_rows(folder / 'results.csv')
+    if not rows:
+        raise SystemExit(f'{folder}/results.csv has no rows')
+    meta_path = folder / 'summary.json'
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    meta.pop('cells', None)
+    sheep = sorted({r['n_sheep'] for r in rows})
+    dogs = sorted({r['n_dogs'] for r in rows})
+    family = rows[0]['scenario']
+    command = meta.get('command', 'herding_montecarlo ' + ' '.join(argv or []))
+    summary = summarise(rows)
+    write_outputs(folder, rows, summary, sheep, dogs, family, command, meta)
+    print(tables_markdown(summary, sheep, dogs, family, command))
     return 0
 
 

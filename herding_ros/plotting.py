@@ -35,10 +35,20 @@ def plot_trajectory(scenario, traj, path: str | Path, title: str | None = None) 
         ax.plot(*traj.dogs[0, k], 's', color='tab:blue', mfc='none')
         ax.plot(*traj.dogs[-1, k], 's', color='tab:blue')
     ax.plot(*scenario.goal, 'k*', ms=10, label='goal $x_G$')
-    pts = np.concatenate([traj.sheep.reshape(-1, 2), traj.dogs.reshape(-1, 2),
-                          np.array([z[:2] for z in scenario.zones] or [scenario.goal])])
-    pts = pts[np.all(np.isfinite(pts), axis=1)]
-    lo, hi = np.percentile(pts, 1, axis=0) - 0.5, np.percentile(pts, 99, axis=0) + 0.5
+    # Frame the sheep and the zones; dogs only where they stay near (an unbounded QP can
+    # send a dog kilometres away in one tick, which would shrink the picture to a dot).
+    core = np.concatenate([traj.sheep.reshape(-1, 2),
+                           np.array([z[:2] for z in scenario.zones + scenario.pens]
+                                    or [scenario.goal])])
+    core = core[np.all(np.isfinite(core), axis=1)]
+    lo, hi = core.min(axis=0) - 0.5, core.max(axis=0) + 0.5
+    dogs = traj.dogs.reshape(-1, 2)
+    near = dogs[np.all((dogs > lo - 2.0) & (dogs < hi + 2.0), axis=1)]
+    if near.size:
+        lo, hi = np.minimum(lo, near.min(axis=0) - 0.2), np.maximum(hi, near.max(axis=0) + 0.2)
+    if len(near) < len(dogs):
+        ax.text(0.02, 0.02, 'some dog positions lie outside this view', transform=ax.transAxes,
+                fontsize=8, color='tab:blue')
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect('equal')
@@ -46,7 +56,7 @@ def plot_trajectory(scenario, traj, path: str | Path, title: str | None = None) 
     ax.set_ylabel('y [m]')
     m = traj.metrics
     ax.set_title(title or f"{scenario.name}\nsuccess={m.get('success')}  "
-                 f"closest zone margin={m.get('closest_zone_margin') or 0:.3f} m", fontsize=9)
+                 f"closest zone margin={m.get('closest_zone_margin') or 0:+.3g} m", fontsize=9)
     ax.plot([], [], color='tab:red', label='sheep')
     ax.plot([], [], color='tab:blue', label='dogs')
     ax.legend(loc='upper right', fontsize=8)

@@ -31,6 +31,8 @@ import proxsuite
 INF = 1e20
 #: Primal active-set steps tried before handing a tick to ProxSuite.
 ACTIVE_SET_STEPS = 6
+#: ProxSuite inner iterations per outer iteration (see _FixedQP).
+MAX_INNER_ITERATIONS = 3
 _STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: 'solved',
     proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: 'max_iter',
@@ -73,6 +75,10 @@ class _FixedQP:
         self.qp = proxsuite.proxqp.dense.QP(self.n, 0, cap, self.use_box)
         st = self.qp.settings
         st.eps_abs, st.eps_rel, st.max_iter = eps_abs, 0.0, max_iter
+        # Inner (proximal) iterations per outer step.  The default 1,500 let a hopeless tick
+        # (speed-capped dogs, flock already lost) run 100 x 1,500 steps, ~1 s; with a few the
+        # solver still converges on ordinary ticks and reports infeasibility in milliseconds.
+        st.max_iter_in = MAX_INNER_ITERATIONS
         st.check_duality_gap = True
         st.eps_duality_gap_abs, st.eps_duality_gap_rel = 1e-7, 1e-7
         st.verbose = False

@@ -86,3 +86,13 @@ def test_initial_conditions_follow_the_rules(family):
             assert (((sc.sheep - (x, y)) ** 2).sum(axis=1) ** 0.5 > r).all()
             assert (((sc.dogs - (x, y)) ** 2).sum(axis=1) ** 0.5 > r).all()
     assert run_seed(0, 6, 4, 1) != run_seed(0, 6, 4, 2) != run_seed(1, 6, 4, 2)
+
+
+def test_render_rebuilds_the_same_tables(study, tmp_path):
+    import shutil
+    folder = tmp_path / 'copy'
+    shutil.copytree(study / 'serial', folder)
+    before = (folder / 'tables.md').read_text()
+    (folder / 'tables.md').unlink()
+    assert main(['--render', str(folder)]) == 0
+    assert (folder / 'tables.md').read_text() == before
