@@ -58,9 +58,9 @@ class QPOutcome:
 class _FixedQP:
     """One ProxSuite object for ``cap`` rows, built once, warm-started every call."""
 
-    def __init__(self, n_u: int, cap: int, penalty: float | None, u_max: float | None,
-                 eps_abs: float, max_iter: int) -> None:
-        n_s = cap if penalty else 0
+    def __init__(self, n_u: int, cap: int, n_slack: int, penalty: float | None,
+                 u_max: float | None, eps_abs: float, max_iter: int) -> None:
+        n_s = n_slack if penalty else 0
         self.n_u, self.cap, self.n = n_u, cap, n_u + n_s
         self.slack = bool(penalty)
         self.H = np.diag(np.r_[np.full(n_u, 2.0), np.full(n_s, 2.0 * (penalty or 0.0))])
@@ -87,17 +87,22 @@ class _FixedQP:
         self.initialised = False
         self.cold_next = True
 
-    def load(self, rows: np.ndarray, upper: np.ndarray, soft: np.ndarray, u_nom: np.ndarray) -> None:
-        """Put k <= cap rows in; the rest become inactive padding (0 <= +inf)."""
+    def load(self, rows: np.ndarray, upper: np.ndarray, slack_cols: np.ndarray,
+             u_nom: np.ndarray) -> None:
+        """Put k <= cap rows in; the rest become inactive padding (0 <= +inf).
+
+        ``slack_cols[i]`` is the slack variable of row i (its index among all soft
+        rows), or -1 for a hard row.  Slacks of rows not loaded cost and so stay 0.
+        """
         k = rows.shape[0]
         self.C[:k, :self.n_u] = rows
         self.C[k:, :self.n_u] = 0.0
         self.upper[:k] = upper
         self.upper[k:] = INF
         if self.slack:
-            diag = np.zeros(self.cap)
-            diag[:k] = -soft.astype(float)
-            self.C[:, self.n_u:] = np.diag(diag)
+            self.C[:, self.n_u:] = 0.0
+            r = np.flatnonzero(slack_cols >= 0)
+            self.C[r, self.n_u + slack_cols[r]] = -1.0
         self.g[:self.n_u] = -2.0 * u_nom
 
     def run(self, retry: bool) -> tuple[str, np.ndarray, int]:
@@ -147,6 +152,10 @@ class BarrierQP:
         self._objects: dict[int, _FixedQP] = {}
         self._last_u: np.ndarray | None = None
         self._zero = np.zeros(n_u)
+        # Each soft row owns one slack variable; -1 marks hard rows (or no slack at all).
+        self._slack_col = np.full(self.n_rows, -1)
+        if self.penalty is not None:
+            self._slack_col[self.soft] = np.arange(int(self.soft.sum()))
         self._last_active: set[int] = set()
 
     def reset(self) -> None:
@@ -159,7 +168,8 @@ class BarrierQP:
     def _object(self, k: int) -> _FixedQP:
         cap = self.n_rows if not self.screen else min(self.n_rows, max(4, 1 << (k - 1).bit_length()))
         if cap not in self._objects:
-            self._objects[cap] = _FixedQP(self.n_u, cap, self.penalty, self.u_max, *self._args)
+            self._objects[cap] = _FixedQP(self.n_u, cap, int(self.soft.sum()), self.penalty,
+                                          self.u_max, *self._args)
         return self._objects[cap]
 
     def _radius(self, An: np.ndarray, bn: np.ndarray, u_nom: np.ndarray) -> float:
@@ -250,8 +260,7 @@ class BarrierQP:
         margin[trivial] = INF
         keep = np.flatnonzero(margin <= self._radius(An, bn, u_nom) * (1 + 1e-9) + 1e-12)
         obj = self._object(keep.size)
-        obj.load(An[keep], bn[keep], self.soft[keep] if self.penalty else self.soft[keep] & False,
-                 u_nom)
+        obj.load(An[keep], bn[keep], self._slack_col[keep], u_nom)
         warm = not obj.cold_next
         status, z, iters = obj.run(retry=False)
         retried = False
@@ -262,7 +271,7 @@ class BarrierQP:
             status, z, iters = obj.run(retry=True)
             retried = True
         u = z[:self.n_u]
-        slack = z[self.n_u:self.n_u + keep.size] if self.penalty else np.zeros(0)
+        slack = z[self.n_u:] if self.penalty else np.zeros(0)
         self._last_u = u.copy() if status == 'solved' else None
         self._last_active = set()
         if status == 'solved':

@@ -54,7 +54,7 @@ def test_setup_cfg_puts_scripts_where_ros2_run_looks():
 def test_every_config_scenario_loads_and_arena_is_the_embedded_default():
     names = []
     for path in sorted(ROOT.glob('config/*.yaml')):
-        if path.name == 'montecarlo.yaml':
+        if path.name.startswith('montecarlo'):          # study settings, not scenarios
             continue
         names.append(load_scenario(path).name)
     assert {'arena', 'fig4_1v1', 'fig5_1v2', 'fig6_1v2_two_zones', 'pen'} <= set(names)

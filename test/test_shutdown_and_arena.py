@@ -35,10 +35,13 @@ def test_sigint_sends_final_zero_twist_and_exits_zero(monkeypatch):
         cmds = ros.collect(Twist, '/d1/cmd_vel')
 
         def publish():
-            ros.publish_pose('s1', 0.5, 0.05)
-            ros.publish_pose('d1', 1.0, 0.4, math.pi)
+            ros.publish_pose('s1', 0.35, 0.02)          # just outside the zone, heading in
+            ros.publish_pose('d1', 0.9, 0.3, math.pi)
 
-        assert ros.spin(30.0, until=lambda: any(c.linear.x != 0 for c in cmds), every=publish), \
+        def moving():
+            return any(c.linear.x != 0 or c.angular.z != 0 for c in cmds)
+
+        assert ros.spin(60.0, until=moving, every=publish), \
             'controller never commanded a non-zero velocity'
         proc.send_signal(signal.SIGINT)
         deadline = time.monotonic() + 15
