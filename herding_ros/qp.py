@@ -55,6 +55,25 @@ class QPOutcome:
     retried: bool
 
 
+def _small_solve(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
+    """gram^-1 rhs for the tiny working sets of the active-set steps (closed form to 2 x 2)."""
+    k = rhs.size
+    if k == 1:
+        g = gram[0, 0]
+        return np.array([rhs[0] / g]) if g > 1e-24 else None
+    if k == 2:
+        a, b, c, d = gram[0, 0], gram[0, 1], gram[1, 0], gram[1, 1]
+        det = a * d - b * c
+        if abs(det) <= 1e-12 * max(abs(a * d), 1e-300):
+            return None
+        return np.array([(d * rhs[0] - b * rhs[1]) / det, (a * rhs[1] - c * rhs[0]) / det])
+    try:
+        mu = np.linalg.solve(gram, rhs)
+    except np.linalg.LinAlgError:
+        return None
+    return mu if np.isfinite(mu).all() else None
+
+
 class _FixedQP:
     """One ProxSuite object for ``cap`` rows, built once, warm-started every call."""
 
@@ -204,12 +223,8 @@ class BarrierQP:
             if not work or len(work) > min(self.n_u, 6):
                 return None
             As = A[work]
-            gram = As @ As.T
-            try:
-                mu = np.linalg.solve(gram, -r[work])
-            except np.linalg.LinAlgError:
-                return None
-            if not np.isfinite(mu).all():
+            mu = _small_solve(As @ As.T, -r[work])
+            if mu is None:
                 return None
             if mu.min() < 0:
                 work.pop(int(np.argmin(mu)))
