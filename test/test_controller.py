@@ -139,8 +139,8 @@ def test_set_gains_changes_rows_without_rebuild():
 
 
 @pytest.mark.parametrize('seed', range(25))
-@pytest.mark.parametrize('active_set_steps', [0, 6])
-def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_set_steps,
+@pytest.mark.parametrize('active_set_steps,screen', [(0, True), (0, False), (6, True)])
+def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_set_steps, screen,
                                                                  monkeypatch):
     """Random small QPs: the KKT-certified active-set path and ProxSuite give the optimum."""
     import herding_ros.qp as qp_module
@@ -150,7 +150,7 @@ def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_se
     A = rng.normal(size=(rows, n_u))
     b = rng.normal(size=rows)
     u_nom = rng.normal(size=n_u) if seed % 2 else None
-    qp = BarrierQP(n_u, np.zeros(rows, dtype=bool))
+    qp = BarrierQP(n_u, np.zeros(rows, dtype=bool), screen=screen)
     for _ in range(2):                                       # second call exercises warm state
         out = qp.solve(A, b, u_nom)
         ref = brute_force_min_norm(A, b, u_nom)
@@ -161,3 +161,27 @@ def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_se
         np.testing.assert_allclose(out.u, ref, atol=1e-5)
         if active_set_steps == 0 and np.any(A @ (np.zeros(n_u) if u_nom is None else u_nom) > b):
             assert out.solver_called
+
+
+@pytest.mark.parametrize('seed', range(10))
+def test_row_screening_is_exact_with_slack_box_and_nominal(seed):
+    """Dropping rows that cannot be active never changes the answer (sequences of ticks)."""
+    rng = np.random.default_rng(seed)
+    n_u, rows = 4, 30
+    soft = rng.uniform(size=rows) < 0.4
+    args = dict(slack_penalty=1e3, u_max=1.5)
+    screened, full = BarrierQP(n_u, soft, **args), BarrierQP(n_u, soft, screen=False, **args)
+    A = rng.normal(size=(rows, n_u))
+    b = np.where(soft, rng.uniform(-1.0, 1.0, rows), rng.uniform(0.5, 3.0, rows))
+    solved = 0
+    for _ in range(15):                                   # slowly drifting rows, like ticks
+        A += 0.05 * rng.normal(size=A.shape)
+        b += 0.02 * rng.normal(size=b.shape)
+        u_nom = rng.normal(size=n_u)
+        a, f = screened.solve(A, b, u_nom), full.solve(A, b, u_nom)
+        assert a.status == f.status
+        if a.status == 'solved':
+            solved += 1
+            np.testing.assert_allclose(a.u, f.u, atol=1e-5)
+            assert np.all(np.abs(a.u) <= 1.5 + 1e-7)
+    assert solved >= 10
