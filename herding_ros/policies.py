@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from herding_ros.barriers import Pen, ProtectedZone
 from herding_ros.controller import HerdingController
 from herding_ros.design import choose_p1_p2
 from herding_ros.scenario import Scenario
@@ -36,25 +37,42 @@ def cap_speed(u: np.ndarray, max_speed: float | None) -> np.ndarray:
     return u * np.minimum(1.0, max_speed / np.maximum(speed, 1e-12))
 
 
+def controller_for(kind: str, model, n_sheep: int, n_dogs: int, zones, pens,
+                   max_speed: float | None, **options) -> HerdingController:
+    """The HerdingController of controller ``kind`` ('paper' or 'practical').
+
+    ``zones`` and ``pens`` are (x, y, r) triples; ``options`` go to HerdingController
+    (p1, p2, gamma, collision, collision_radius, dog_separation, compile).  One place
+    for the scenario loop and the ROS node.
+    """
+    if kind == 'practical':
+        from herding_ros.practical import practical_controller  # noqa: PLC0415
+        if max_speed is None:
+            raise ValueError('the practical controller needs a dog speed limit')
+        return practical_controller(model, n_sheep, n_dogs, zones, pens, max_speed, **options)
+    return HerdingController(model, n_sheep, n_dogs,
+                             zones=[ProtectedZone((x, y), r) for x, y, r in zones],
+                             pens=[Pen((x, y), r) for x, y, r in pens], **options)
+
+
+def policy_for(kind: str, controller: HerdingController, zones, pens,
+               max_speed: float | None, rate: float):
+    """The policy that runs ``controller`` for controller ``kind`` ('paper' or 'practical')."""
+    if kind == 'practical':
+        from herding_ros.practical import PracticalPolicy  # noqa: PLC0415
+        return PracticalPolicy(controller, zones, pens, max_speed, rate)
+    return PaperPolicy(controller)
+
+
 def build_controller(scenario: Scenario, compile: str | bool = 'auto') -> HerdingController:
     """The HerdingController a scenario describes (problem size from its initial state)."""
-    p1 = 3.0 if scenario.p1 == 'auto' else scenario.p1
-    p2 = 3.0 if scenario.p2 == 'auto' else scenario.p2
-    if scenario.controller == 'practical':
-        from herding_ros.practical import practical_controller  # noqa: PLC0415
-        if scenario.dog_max_speed is None:
-            raise ValueError('the practical controller needs dog_max_speed')
-        return practical_controller(
-            scenario.model, len(scenario.sheep), len(scenario.dogs), scenario.zones,
-            scenario.pens, scenario.dog_max_speed, collision=scenario.collision,
-            gamma=scenario.gamma, p1=p1, p2=p2, collision_radius=scenario.collision_radius,
-            dog_separation=scenario.dog_separation, compile=compile)
-    return HerdingController(
-        scenario.model, len(scenario.sheep), len(scenario.dogs),
-        zones=scenario.zone_objects, pens=scenario.pen_objects, p1=p1, p2=p2,
-        gamma=scenario.gamma, collision=scenario.collision,
-        collision_radius=scenario.collision_radius, dog_separation=scenario.dog_separation,
-        compile=compile)
+    return controller_for(
+        scenario.controller, scenario.model, len(scenario.sheep), len(scenario.dogs),
+        scenario.zones, scenario.pens, scenario.dog_max_speed,
+        p1=3.0 if scenario.p1 == 'auto' else scenario.p1,
+        p2=3.0 if scenario.p2 == 'auto' else scenario.p2, gamma=scenario.gamma,
+        collision=scenario.collision, collision_radius=scenario.collision_radius,
+        dog_separation=scenario.dog_separation, compile=compile)
 
 
 def configure_gains(controller: HerdingController, scenario: Scenario) -> None:
@@ -104,8 +122,5 @@ def make_policy(scenario: Scenario, controller: HerdingController | None = None)
     if controller is None:
         controller = build_controller(scenario)
     configure_gains(controller, scenario)
-    if scenario.controller == 'practical':
-        from herding_ros.practical import PracticalPolicy  # noqa: PLC0415
-        return PracticalPolicy(controller, scenario.zones, scenario.pens,
-                               scenario.dog_max_speed, scenario.control_rate)
-    return PaperPolicy(controller)
+    return policy_for(scenario.controller, controller, scenario.zones, scenario.pens,
+                      scenario.dog_max_speed, scenario.control_rate)

@@ -71,7 +71,7 @@ class SheepIntegrator:
                            [xs_v + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
         self.function, self.compiled = maybe_compile(step, compile)
         self._buf = BufferedFunction(self.function)
-        self.model, self.n_sheep, self.n_dogs = model, n_sheep, n_dogs
+        self.n_sheep, self.n_dogs = n_sheep, n_dogs
         self.set_model(model)
 
     def set_model(self, model: SheepModel) -> None:

@@ -8,7 +8,6 @@ shutdown (SIGINT) every dog gets a final zero Twist.
 
 from __future__ import annotations
 
-import math
 import sys
 
 import numpy as np
@@ -17,7 +16,6 @@ from geometry_msgs.msg import Twist
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
-from herding_ros.barriers import Pen, ProtectedZone
 from herding_ros.controller import HerdingController
 from herding_ros.design import check_design, choose_p1_p2
 from herding_ros.model import SheepModel
@@ -25,7 +23,7 @@ from herding_ros.nodes.messages import (declare, diagnostic, flat_discs, markers
                                         twist)
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
-from herding_ros.policies import PaperPolicy
+from herding_ros.policies import controller_for, policy_for
 from herding_ros.unicycle import offset_point_command, offset_points
 
 
@@ -113,23 +111,15 @@ class DogController(Node):
         return d
 
     def _make_controller(self, model: SheepModel, p: dict) -> HerdingController:
-        sizes = (model, len(p['sheep_names']), len(p['dog_names']))
-        common = dict(p1=p['p1'] or 3.0, p2=p['p2'] or 3.0, gamma=p['gamma'],
-                      collision=p['collision_avoidance'],
-                      dog_separation=p['dog_separation'] or None)
-        if p['controller'] == 'practical':
-            from herding_ros.practical import practical_controller  # noqa: PLC0415
-            return practical_controller(*sizes, self.zones, self.pens, p['max_linear_speed'],
-                                        **common)
-        return HerdingController(*sizes, zones=[ProtectedZone((x, y), r) for x, y, r in self.zones],
-                                 pens=[Pen((x, y), r) for x, y, r in self.pens], **common)
+        return controller_for(p['controller'], model, len(p['sheep_names']),
+                              len(p['dog_names']), self.zones, self.pens,
+                              p['max_linear_speed'], p1=p['p1'] or 3.0, p2=p['p2'] or 3.0,
+                              gamma=p['gamma'], collision=p['collision_avoidance'],
+                              dog_separation=p['dog_separation'] or None)
 
     def _make_policy(self, p: dict):
-        if p['controller'] == 'practical':
-            from herding_ros.practical import PracticalPolicy  # noqa: PLC0415
-            return PracticalPolicy(self.controller, self.zones, self.pens,
-                                   max_speed=p['max_linear_speed'], rate=p['rate_hz'])
-        return PaperPolicy(self.controller)
+        return policy_for(p['controller'], self.controller, self.zones, self.pens,
+                          p['max_linear_speed'], p['rate_hz'])
 
     # -- control loop ------------------------------------------------------------------
     def tick(self) -> None:
