@@ -64,3 +64,20 @@ def test_bad_gains_are_rejected_by_name(kwargs, match):
 def test_bad_positions_are_rejected(xs, match):
     with pytest.raises(ValueError, match=match):
         SheepModel().velocity(xs, [[5, 5]])
+
+
+@pytest.mark.parametrize('compile_mode', [False, 'auto'])
+def test_compiled_integrator_reproduces_numpy_rk4(compile_mode):
+    """SheepIntegrator (CasADi, maybe compiled) == sheep_step (numpy), as its docstring says."""
+    from herding_ros.simulation import SheepIntegrator, sheep_step
+    rng = np.random.default_rng(4)
+    model = SheepModel(goal=(0.2, -0.3))
+    xs, xd, u = rng.uniform(-2, 2, (5, 2)), rng.uniform(-2, 2, (3, 2)), rng.normal(size=(3, 2))
+    integ = SheepIntegrator(SheepModel(), 5, 3, compile=compile_mode)
+    integ.set_model(model)                         # gains change without rebuilding
+    got_s, got_d = integ.advance(xs, xd, u, 0.02, 10)
+    x, d = xs.copy(), xd.copy()
+    for _ in range(10):
+        x, d = sheep_step(model, x, d, u, 0.002), d + 0.002 * u
+    np.testing.assert_allclose(got_s, x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(got_d, d, rtol=1e-12, atol=1e-12)
