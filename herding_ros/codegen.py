@@ -108,6 +108,15 @@ class BufferedFunction:
         for i, arr in enumerate(self.outputs):
             self._buffer.set_res(i, memoryview(arr))
 
+    def bind_input(self, i: int, array: np.ndarray) -> None:
+        """Read input ``i`` from ``array`` (e.g. another function's output) without copying."""
+        if array.dtype != np.float64 or array.size != self.function.nnz_in(i) \
+                or not array.flags.c_contiguous:
+            raise ValueError(f'input {i} needs a contiguous float64 array of '
+                             f'{self.function.nnz_in(i)} values')
+        self.inputs[i] = array
+        self._buffer.set_arg(i, memoryview(array))
+
     def __call__(self) -> list[np.ndarray]:
         """Evaluate; returns the output arrays (overwritten by the next call)."""
         self._trigger()

@@ -279,13 +279,7 @@ class HerdingController:
         out = self._qp.solve(A, b, u_nom)
         ok = out.status == 'solved'
         u = out.u if ok else np.zeros(2 * self.n_dogs)
-        if out.solver_called:
-            norms = np.maximum(np.linalg.norm(A, axis=1), 1e-12)
-            viol = (A @ u - b) / norms
-            viol[self.soft & (self.slack_penalty is not None)] = -np.inf
-            max_violation = float(max(viol.max(initial=-np.inf), 0.0))
-        else:
-            max_violation = 0.0
+        max_violation = self._qp.max_violation(A, b, u) if out.solver_called else 0.0
         soft_h = h[self._soft_index]
         col_h = h[self._collision_index]
         return ControlResult(

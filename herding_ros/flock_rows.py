@@ -1,21 +1,27 @@
-"""Barrier rows for large flocks: one small autodiff'd function per sheep, mapped.
+"""Barrier rows for large flocks: small per-sheep CasADi functions, mapped, in two passes.
 
 The single-graph builder (``barriers.derive_rows``) unrolls every sheep pair of
 every row into one expression: ideal at 10 x 10 (compiled, microseconds), but at
 100 sheep x 20 dogs the graph takes seconds to build and minutes to compile.  The
 rows of a zone or pen are per sheep, and each depends on the others only through
-the sheep model, so here:
+the sheep model.  With h = h(x_i) and dogs at rest,
 
-1. one function gives sheep i's velocity f_i from all positions (the self pair is
-   masked with a one-hot selector e_i), mapped over the flock to get every f_j;
-2. one function gives sheep i's rows of every zone and pen by autodiff of its h:
-   hd = dh/dx f_i(X), A = -d(hd)/dx_D, b = d(hd)/dX_S . F + alpha hd + beta h, with
-   the numeric velocities F as the direction of the Jacobian-vector product;
+    hd = dh/dx_i . f_i,    hdd = f_i' (d2h/dx_i2) f_i + dh/dx_i . w_i + dh/dx_i . (df_i/dx_D) u,
+
+where w_i = sum_j (df_i/dx_Sj) f_j is the flock's own acceleration of sheep i.  So:
+
+1. **pass 1**, mapped over the flock: f_i from all positions (the self pair masked
+   with a one-hot selector e_i), and the pair quantities 1/r^3 and 1/r^2 of sheep i
+   to every other sheep, kept in a buffer the second pass reads in place;
+2. **pass 2**, mapped over the flock: w_i as a Jacobian-vector product with the
+   numeric velocities F.  Its sheep-pair part is written out from the pass-1 pair
+   quantities (the forward derivative of (1 - R_S^3/r^3) d along the relative
+   velocity), so no square root or division is computed twice; its dog and goal
+   parts, and then hd, A and b, come from h by CasADi autodiff;
 3. one function per dog-sheep (and dog-dog) pair gives that pair's collision row.
 
-Each is compiled once as a loop (CasADi ``map``), so work and code size grow as
-n (n + m), not as a graph of that size.  Rows come out in the same order and
-with the same values as the single graph (tested).
+Work and code size grow as n (n + m), not as a graph of that size.  Rows come out
+in the same order and with the same values as the single graph (tested).
 """
 
 from __future__ import annotations
@@ -38,20 +44,49 @@ class RowLayout:
     slices: dict
 
 
-def _velocity_of_selected(model: SheepModel, xs_v, xd_v, e, g):
-    """f_i of the sheep selected by one-hot e, from flat positions (self pair masked)."""
+def _velocity_of_selected(xs_v, xd_v, e, g):
+    """f_i of the sheep selected by one-hot e, and its pair quantities [1/r^3; 1/r^2].
+
+    The self pair gets r^2 = 1 and d = 0, so it adds nothing and stays finite.
+    """
     n, m = e.shape[0], xd_v.shape[0] // 2
     xs, xd = ca.reshape(xs_v, 2, n), ca.reshape(xd_v, 2, m)          # columns are agents
     xi = xs @ e
     k_s, k_g, k_d, r_s, gx, gy = (g[i] for i in range(6))
     d_s = xs - ca.repmat(xi, 1, n)
-    r2_s = ca.sum1(d_s * d_s) + e.T                 # the self pair gets r^2 = 1, d = 0
-    coh = (1 - r_s ** 3 / (r2_s * ca.sqrt(r2_s)))
-    f = k_s * (d_s @ coh.T) + k_g * (ca.vertcat(gx, gy) - xi)
-    d_d = ca.repmat(xi, 1, m) - xd
+    r2_s = ca.sum1(d_s * d_s) + e.T
+    root = ca.sqrt(r2_s)
+    inv_r3 = 1 / (r2_s * root)
+    f = k_s * (d_s @ (1 - r_s ** 3 * inv_r3).T) + k_g * (ca.vertcat(gx, gy) - xi)
+    f = f + _dog_push(xi, xd, k_d)
+    return f, ca.vertcat(inv_r3.T, (inv_r3 * root).T)
+
+
+def _dog_push(xi, xd_cols, k_d):
+    """k_D sum_k (x_i - x_Dk) / |x_i - x_Dk|^3: the dogs' repulsion of one sheep."""
+    m = xd_cols.shape[1]
+    d_d = ca.repmat(xi, 1, m) - xd_cols
     r2_d = ca.sum1(d_d * d_d)
-    f = f + k_d * (d_d @ (1 / (r2_d * ca.sqrt(r2_d))).T)
-    return f, xi
+    return k_d * (d_d @ (1 / (r2_d * ca.sqrt(r2_d))).T)
+
+
+def _flock_acceleration(xi, fi, xs_v, F, pair, xd_v, g):
+    """w_i = sum_j (df_i/dx_Sj) f_j, the sheep's acceleration with the dogs at rest.
+
+    Sheep pairs: d/dt [(1 - a q) d] = (1 - a q) dd + 1.5 a q (2 d.dd / r^2) d with
+    q = 1/r^3, a = R_S^3, d = x_j - x_i, dd = f_j - f_i (the pass-1 q and 1/r^2 are
+    reused).  Goal and dogs: forward-mode autodiff of their terms along f_i.
+    """
+    n = xs_v.shape[0] // 2
+    k_s, k_g, k_d, r_s = (g[i] for i in range(4))
+    d = ca.reshape(xs_v, 2, n) - ca.repmat(xi, 1, n)
+    dd = ca.reshape(F, 2, n) - ca.repmat(fi, 1, n)
+    q, inv_r2 = pair[:n].T, pair[n:].T
+    dq = -3.0 * q * inv_r2 * ca.sum1(d * dd)                       # d/dt of 1/r^3
+    a = r_s ** 3
+    w = k_s * (dd @ (1 - a * q).T - a * (d @ dq.T))
+    xd_cols = ca.reshape(xd_v, 2, xd_v.shape[0] // 2)
+    return w - k_g * fi + ca.jtimes(_dog_push(xi, xd_cols, k_d), xi, fi)
 
 
 class PerSheepRows:
@@ -63,11 +98,12 @@ class PerSheepRows:
         self.collision, self.separation = collision, separation
         xs_v, xd_v = ca.SX.sym('xs', 2 * n), ca.SX.sym('xd', 2 * m)
         e, g = ca.SX.sym('e', n), ca.SX.sym('g', 6)
-        f_i, xi = _velocity_of_selected(model, xs_v, xd_v, e, g)
-        vel = ca.Function('flock_velocity', [xs_v, xd_v, e, g], [f_i])
+        f_sel, pair_sel = _velocity_of_selected(xs_v, xd_v, e, g)
+        vel = ca.Function('flock_velocity', [xs_v, xd_v, e, g], [f_sel, pair_sel])
         self._vel = self._mapped(vel.map('flock_velocity_map', 'serial', n, [0, 1, 3], []),
                                  compile_mode)
-        # Rows of sheep i for every zone and pen.
+        # Pass 2: rows of sheep i for every zone and pen, from h(x_i) by autodiff.
+        xi, fi, pair_q = ca.SX.sym('xi', 2), ca.SX.sym('fi', 2), ca.SX.sym('pair', 2 * n)
         F = ca.SX.sym('F', 2 * n)
         zp, pp = ca.SX.sym('zp', 3 * n_zones), ca.SX.sym('pp', 3 * n_pens)
         alpha, beta = ca.SX.sym('alpha'), ca.SX.sym('beta')
@@ -76,16 +112,21 @@ class PerSheepRows:
         self.n_herd = len(hs) * n
         if hs:
             h = ca.vertcat(*hs)
-            hd = ca.jtimes(h, xs_v, _stacked(f_i, e, n))      # dh/dx_i . f_i(X)
-            # One gradient (reverse mode) per barrier row: cheaper than a 2m-wide Jacobian.
-            A = -0.5 * ca.vertcat(*[ca.gradient(hd[r], xd_v).T for r in range(hd.shape[0])])
-            hdd0 = ca.jtimes(hd, xs_v, F)
+            hd = ca.jtimes(h, xi, fi)                                    # dh/dx_i . f_i
+            w = _flock_acceleration(xi, fi, xs_v, F, pair_q, xd_v, g)
+            hdd0 = ca.jtimes(hd, xi, fi) + ca.jtimes(hd, fi, w)
+            # d hd / d x_D = (d hd / d f_i)(d f_i / d x_D); only the dogs' term of f_i moves.
+            push = _dog_push(xi, ca.reshape(xd_v, 2, m), g[2])
+            A = -0.5 * ca.jacobian(hd, fi) @ ca.jacobian(push, xd_v)
             b = 0.5 * (hdd0 + alpha * hd + beta * h)
-            rows = ca.Function('flock_herd_rows', [xs_v, xd_v, e, g, F, zp, pp, alpha, beta],
+            rows = ca.Function('flock_herd_rows',
+                               [xi, fi, pair_q, xs_v, F, xd_v, g, zp, pp, alpha, beta],
                                [ca.densify(A.T), ca.densify(b), ca.densify(h), ca.densify(hd),
                                 ca.densify(hdd0)])
             self._herd = self._mapped(rows.map('flock_herd_map', 'serial', n,
-                                               [0, 1, 3, 4, 5, 6, 7, 8], []), compile_mode)
+                                               [3, 4, 5, 6, 7, 8, 9, 10], []), compile_mode)
+            # The pair quantities of pass 1 are read by pass 2 in place, not copied.
+            self._herd[0].bind_input(2, self._vel[0].outputs[1])
         # Collision rows of sheep i against every dog (m rows, each with one 2-wide block),
         # and one dog-dog pair per call for the separation rows.
         x_one, f_one = ca.SX.sym('x_one', 2), ca.SX.sym('f_one', 2)
@@ -115,8 +156,6 @@ class PerSheepRows:
         parts = [self._vel, *self._pairs.values()] + ([self._herd] if hs else [])
         self.compiled = all(compiled for _, compiled in parts)
         self._vel[0].inputs[2][:] = np.eye(n).ravel()
-        if hs:
-            self._herd[0].inputs[2][:] = np.eye(n).ravel()
         self.n_rows = self.n_herd + sum(c for _, c in pairs)
         self.A = np.zeros((self.n_rows, 2 * m))
         self.b = np.zeros(self.n_rows)
@@ -136,9 +175,15 @@ class PerSheepRows:
         degree = np.r_[np.full(self.n_herd, 2), np.full(self.n_rows - self.n_herd, 1)]
         self.layout = RowLayout(degree.astype(int), degree == 2, slices)
         self._sep_pairs = np.triu_indices(m, 1)           # same order as DogDogSeparation
-        self._ar = np.arange(m)
         col = self.layout.slices.get('collision', slice(0, 0))
-        self._col_view = self.A[col].reshape(-1, m, m, 2) if collision else None
+        self._col_view = None
+        if collision:
+            # Row (i, k) of the collision block is non-zero only in dog k's two columns: a
+            # strided view of those "diagonal" entries lets one copy fill every row.
+            full = self.A[col].reshape(n, m, m, 2)
+            s0, s1, s2, s3 = full.strides
+            self._col_view = np.lib.stride_tricks.as_strided(
+                full, shape=(n, m, 2), strides=(s0, s1 + s2, s3), writeable=True)
 
     @staticmethod
     def _mapped(fn: ca.Function, mode) -> tuple[BufferedFunction, bool]:
@@ -157,13 +202,15 @@ class PerSheepRows:
         self.velocities = F
         if self.n_herd:
             herd = self._herd[0]
-            herd.inputs[0][:] = xs_flat
-            herd.inputs[1][:] = xd_flat
-            herd.inputs[3][:] = p[:6]
+            herd.inputs[0][:] = xs_flat                  # x_i, mapped over the flock
+            herd.inputs[1][:] = F                        # f_i, mapped over the flock
+            herd.inputs[3][:] = xs_flat
             herd.inputs[4][:] = F
-            herd.inputs[5][:] = layout_params['zones']
-            herd.inputs[6][:] = layout_params['pens']
-            herd.inputs[7][0], herd.inputs[8][0] = p[6], p[7]
+            herd.inputs[5][:] = xd_flat
+            herd.inputs[6][:] = p[:6]
+            herd.inputs[7][:] = layout_params['zones']
+            herd.inputs[8][:] = layout_params['pens']
+            herd.inputs[9][0], herd.inputs[10][0] = p[6], p[7]
             at, b, h, hd, hdd = herd()
             k = self.nz + self.np_
             # map output: sheep-major (i, barrier); the controller wants barrier-major.
@@ -180,7 +227,7 @@ class PerSheepRows:
             blk, b, h, hd = fn()
             rows = slice(start, start + n * m)
             # Only the dog-k block of row (i, k) is non-zero; the zeros were set at construction.
-            self._col_view[:, self._ar, self._ar, :] = blk.reshape(n, m, 2)
+            self._col_view[...] = blk.reshape(n, m, 2)
             self.b[rows], self.h[rows], self.hd[rows] = b, h, hd
             start += n * m
         if 'dog_separation' in self._pairs:
@@ -197,8 +244,3 @@ class PerSheepRows:
             self.A[r, 2 * j], self.A[r, 2 * j + 1] = blk[:, 0], blk[:, 1]
             self.A[r, 2 * i], self.A[r, 2 * i + 1] = -blk[:, 0], -blk[:, 1]
             self.b[r], self.h[r], self.hd[r] = b, h, 0.0
-
-
-def _stacked(f_i, e, n):
-    """The flock velocity vector as seen by row i: f_i in slot i, zeros elsewhere."""
-    return ca.vertcat(*[e[j] * f_i for j in range(n)])

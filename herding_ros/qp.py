@@ -33,6 +33,10 @@ INF = 1e20
 ACTIVE_SET_STEPS = 6
 #: ProxSuite inner iterations per outer iteration (see _FixedQP).
 MAX_INNER_ITERATIONS = 3
+#: Above this many candidate rows the QP is solved by constraint generation.
+WORKING_SET_START = 48
+#: Rounds of constraint generation before the whole candidate set is solved at once.
+MAX_ROUNDS = 8
 _STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: 'solved',
     proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: 'max_iter',
@@ -151,6 +155,24 @@ class _FixedQP:
         return status, z, int(qp.results.info.iter)
 
 
+class _NormalisedRows:
+    """Rows A u <= b scaled to unit norm, formed only for the subsets the solver needs.
+
+    At 2,100 rows, scaling the whole matrix every tick costs more than the QP on
+    the few rows that matter.
+    """
+
+    def __init__(self, A: np.ndarray, scale: np.ndarray, bn: np.ndarray) -> None:
+        self.A, self.scale, self.bn = A, scale, bn
+
+    def matrix(self, idx: np.ndarray) -> np.ndarray:
+        return self.A[idx] * self.scale[idx, None]
+
+    def excess(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(a_i u - b_i) / |a_i| for rows idx: > 0 means violated."""
+        return (self.A[idx] @ u) * self.scale[idx] - self.bn[idx]
+
+
 class BarrierQP:
     """A min-norm QP over stacked dog velocities with optional slack and box, screened rows.
 
@@ -176,6 +198,7 @@ class BarrierQP:
         if self.penalty is not None:
             self._slack_col[self.soft] = np.arange(int(self.soft.sum()))
         self._last_active: set[int] = set()
+        self._scale = np.ones(self.n_rows)
 
     def reset(self) -> None:
         """Forget the warm start and the screening candidate."""
@@ -191,12 +214,13 @@ class BarrierQP:
                                           self.u_max, *self._args)
         return self._objects[cap]
 
-    def _radius(self, An: np.ndarray, bn: np.ndarray, u_nom: np.ndarray) -> float:
+    def _radius(self, A: np.ndarray, bn: np.ndarray, scale: np.ndarray,
+                u_nom: np.ndarray) -> float:
         """An upper bound on |u* - u_nom| from the previous answer, or inf."""
         if not self.screen or self._last_u is None:
             return np.inf
         u_c = self._last_u if self.u_max is None else np.clip(self._last_u, -self.u_max, self.u_max)
-        viol = An @ u_c - bn
+        viol = (A @ u_c) * scale - bn
         if np.any(viol[~self.soft] > 0) or (self.penalty is None and np.any(viol > 0)):
             return np.inf
         cost = float((u_c - u_nom) @ (u_c - u_nom))
@@ -247,6 +271,67 @@ class BarrierQP:
             return u
         return None
 
+    def _run(self, rows: '_NormalisedRows', keep, u_nom) -> tuple[str, np.ndarray, int, bool]:
+        """Solve with rows ``keep`` only; a failed warm start is retried cold."""
+        obj = self._object(keep.size)
+        obj.load(rows.matrix(keep), rows.bn[keep], self._slack_col[keep], u_nom)
+        warm = not obj.cold_next
+        status, z, iters = obj.run(retry=False)
+        retried = False
+        if status != 'solved' and (warm or status == 'max_iter'):
+            # A warm start carried over from a hard tick can stall or even report a feasible
+            # problem infeasible: once more, cold, with more iterations.
+            obj.cold_next = True
+            status, z, iters = obj.run(retry=True)
+            retried = True
+        return status, z, iters, retried
+
+    def _generate(self, rows: '_NormalisedRows', margin, keep, u_nom):
+        """Constraint generation: solve on a working set, add the rows it violates, repeat.
+
+        A hard tick can leave thousands of candidate rows (the previous answer is
+        infeasible, so nothing can be screened out) while a few dozen are active.
+        The QP on a subset of the rows is a relaxation, so once its answer
+        satisfies every candidate row it is the full QP's optimum, exactly.  The
+        working set starts from the most violated rows at u_nom and last tick's
+        active rows and grows by the worst violations; after ``MAX_ROUNDS`` the
+        whole candidate set is solved at once.
+        """
+        step = max(self.n_u, 8)
+        order = keep[np.argsort(margin[keep])]
+        last = [i for i in sorted(self._last_active) if margin[i] <= margin[order[-1]]]
+        work = list(dict.fromkeys([*order[:step].tolist(), *last]))
+        iters_total, retried_any, cap = 0, False, None
+        tol = 10.0 * self._args[0]
+        for _ in range(MAX_ROUNDS):
+            subset = np.array(work)
+            obj = self._object(subset.size)
+            # New rows are appended, so within one solver object the previous round's duals
+            # still belong to the same rows: a true warm start.  A new object starts cold.
+            if obj.cap != cap:
+                obj.cold_next = True
+            cap = obj.cap
+            status, z, iters, retried = self._run(rows, subset, u_nom)
+            iters_total += iters
+            retried_any |= retried
+            if status != 'solved':
+                # Infeasible hard rows on a subset are infeasible on the whole; anything else
+                # is settled on the whole candidate set below.
+                if status == 'infeasible':
+                    return status, z, iters_total, retried_any, subset
+                break
+            seen = np.zeros(self.n_rows, dtype=bool)
+            seen[subset] = True
+            rest = keep[~seen[keep]]                   # the solver saw the others
+            excess = rows.excess(rest, z[:self.n_u])
+            bad = excess > tol
+            if not bad.any():
+                return status, z, iters_total, retried_any, subset
+            work.extend(rest[bad][np.argsort(-excess[bad])[:step]].tolist())
+        self._object(keep.size).cold_next = True
+        status, z, iters, retried = self._run(rows, keep, u_nom)
+        return status, z, iters_total + iters, retried_any or retried, keep
+
     def solve(self, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray | None = None) -> QPOutcome:
         """Solve for u given rows A u <= b (A: rows x n_u) and an optional nominal u."""
         if u_nom is None:
@@ -268,28 +353,32 @@ class BarrierQP:
         norms = np.sqrt(np.einsum('ij,ij->i', A, A))
         active = norms > 1e-12
         scale = 1.0 / np.where(active, norms, 1.0)
-        An, bn, margin = A * scale[:, None], b * scale, r * scale
+        bn, margin = b * scale, r * scale
         # A zero row is 0 <= b: always true, or impossible unless it has a slack.
         trivial = ~active & (b >= 0)
         bn[trivial] = INF
         margin[trivial] = INF
-        keep = np.flatnonzero(margin <= self._radius(An, bn, u_nom) * (1 + 1e-9) + 1e-12)
-        obj = self._object(keep.size)
-        obj.load(An[keep], bn[keep], self._slack_col[keep], u_nom)
-        warm = not obj.cold_next
-        status, z, iters = obj.run(retry=False)
-        retried = False
-        if status != 'solved' and (warm or status == 'max_iter'):
-            # A warm start carried over from a hard tick can stall or even report a feasible
-            # problem infeasible: once more, cold, with more iterations.
-            obj.cold_next = True
-            status, z, iters = obj.run(retry=True)
-            retried = True
+        self._scale = scale
+        keep = np.flatnonzero(margin <= self._radius(A, bn, scale, u_nom) * (1 + 1e-9) + 1e-12)
+        rows = _NormalisedRows(A, scale, bn)
+        if self.screen and keep.size > WORKING_SET_START:
+            status, z, iters, retried, keep = self._generate(rows, margin, keep, u_nom)
+        else:
+            status, z, iters, retried = self._run(rows, keep, u_nom)
         u = z[:self.n_u]
         slack = z[self.n_u:] if self.penalty else np.zeros(0)
         self._last_u = u.copy() if status == 'solved' else None
         self._last_active = set()
         if status == 'solved':
-            rows_active = np.abs(An[keep] @ u - bn[keep]) <= 1e-6
+            rows_active = np.abs(rows.excess(keep, u)) <= 1e-6
             self._last_active = set(keep[rows_active].tolist())
         return QPOutcome(u, slack, status, True, iters, retried)
+
+    def max_violation(self, A: np.ndarray, b: np.ndarray, u: np.ndarray) -> float:
+        """Largest violation of a hard row (every row without slack) by u, in m/s."""
+        if self.n_rows == 0:
+            return 0.0
+        viol = (A @ u - b) * self._scale
+        if self.penalty is not None:
+            viol[self.soft] = -np.inf
+        return float(max(viol.max(initial=-np.inf), 0.0))

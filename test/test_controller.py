@@ -163,6 +163,36 @@ def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_se
             assert out.solver_called
 
 
+@pytest.mark.parametrize('seed', range(8))
+@pytest.mark.parametrize('options', [{}, dict(slack_penalty=1e3, u_max=2.0)])
+@pytest.mark.parametrize('max_rounds', [1, 8])
+def test_constraint_generation_is_exact(seed, options, max_rounds, monkeypatch):
+    """Hundreds of candidate rows: the working-set rounds give the all-rows optimum."""
+    import herding_ros.qp as qp_module
+    monkeypatch.setattr(qp_module, 'MAX_ROUNDS', max_rounds)
+    rng = np.random.default_rng(100 + seed)
+    n_u, rows = 8, 400
+    soft = rng.uniform(size=rows) < 0.3
+    A = rng.normal(size=(rows, n_u)) * rng.uniform(0.1, 10.0, (rows, 1))
+    b = rng.uniform(-1.0, 0.5, rows) * np.linalg.norm(A, axis=1)    # many violated at u = 0
+    # Feasible: every hard row (every row without slack) holds near a point inside the box.
+    u_feas = rng.uniform(-1.0, 1.0, n_u)
+    hard = ~soft if options else np.ones(rows, dtype=bool)
+    b[hard] = np.maximum(b, A @ u_feas + 0.3 * np.linalg.norm(A, axis=1))[hard]
+    gen, full = BarrierQP(n_u, soft, **options), BarrierQP(n_u, soft, screen=False, **options)
+    runs = []
+    original = gen._run
+    monkeypatch.setattr(gen, '_run', lambda rows_, keep, u: runs.append(keep.size)
+                        or original(rows_, keep, u))
+    a, f = gen.solve(A, b), full.solve(A, b)
+    assert a.status == f.status == 'solved'
+    np.testing.assert_allclose(a.u, f.u, atol=1e-5)
+    assert np.all((A @ a.u - b)[hard] <= 1e-6 * np.linalg.norm(A, axis=1)[hard])
+    assert runs[0] < rows                       # the first round saw a working set only
+    if max_rounds == 1 and len(runs) > 1:
+        assert runs[-1] == rows                 # out of rounds: the whole set, at once
+
+
 @pytest.mark.parametrize('seed', range(10))
 def test_row_screening_is_exact_with_slack_box_and_nominal(seed):
     """Dropping rows that cannot be active never changes the answer (sequences of ticks)."""
