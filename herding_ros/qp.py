@@ -315,11 +315,9 @@ class BarrierQP:
             iters_total += iters
             retried_any |= retried
             if status != 'solved':
-                # Infeasible hard rows on a subset are infeasible on the whole; anything else
-                # is settled on the whole candidate set below.
-                if status == 'infeasible':
-                    return status, z, iters_total, retried_any, subset
-                break
+                # Infeasible hard rows on a subset are infeasible on the whole, and a subset
+                # the solver cannot settle will not be easier with more rows.
+                return status, z, iters_total, retried_any, subset
             seen = np.zeros(self.n_rows, dtype=bool)
             seen[subset] = True
             rest = keep[~seen[keep]]                   # the solver saw the others
