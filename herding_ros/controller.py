@@ -37,7 +37,9 @@ class ControlResult:
     """One control tick: dog velocities and what the solver said about them.
 
     ``u`` (m, 2) is always finite.  ``ok`` is False when the QP gave no certified
-    answer; then ``u`` is the fallback (zeros) and ``status`` says why.
+    answer; then ``u`` is the fallback (zeros) and ``status`` says why.  Status
+    ``'relaxed'`` (only with ``relax_penalty``): the hard rows could not all hold,
+    ``u`` is the optimum with them softened and ``max_violation`` says by how much.
     """
 
     u: np.ndarray
@@ -64,7 +66,10 @@ class HerdingController:
 
     Options beyond the paper, all off by default: ``max_speed`` (box on every
     velocity component), ``slack_penalty`` (soft herding rows), a nominal velocity
-    passed to ``solve``.
+    passed to ``solve``, and ``relax_penalty``: when the hard rows cannot all hold
+    (dogs too slow to keep clear of a fast sheep inside the box), solve once more
+    with them soft at this much higher price and return that least-violating
+    command with status ``'relaxed'`` instead of stopping every dog.
     """
 
     def __init__(self, model: SheepModel, n_sheep: int, n_dogs: int,
@@ -73,6 +78,7 @@ class HerdingController:
                  gamma: float = 1.0, collision: bool = False,
                  collision_radius: float | None = None, dog_separation: float | None = None,
                  max_speed: float | None = None, slack_penalty: float | None = None,
+                 relax_penalty: float | None = None,
                  compile: str | bool = 'auto', rows: str = 'auto') -> None:
         if not isinstance(model, SheepModel):
             raise TypeError(f'model must be a SheepModel, got {type(model).__name__}')
@@ -92,6 +98,8 @@ class HerdingController:
         self.max_speed = None if max_speed is None else check_positive('max_speed', max_speed)
         self.slack_penalty = (None if slack_penalty is None
                               else check_positive('slack_penalty', slack_penalty))
+        self.relax_penalty = (None if relax_penalty is None
+                              else check_positive('relax_penalty', relax_penalty))
         if rows not in ('auto', 'graph', 'per_sheep'):
             raise ValueError(f"rows must be 'auto', 'graph' or 'per_sheep', got {rows!r}")
         if rows == 'per_sheep' and self.custom:
@@ -152,6 +160,12 @@ class HerdingController:
         self._xs = np.zeros(2 * n)
         self._xd = np.zeros(2 * m)
         self._qp = BarrierQP(2 * m, self.soft, self.slack_penalty, self.max_speed)
+        self._relaxed_qp = None
+        if self.relax_penalty is not None:
+            prices = np.where(self.soft, self.slack_penalty or self.relax_penalty,
+                              self.relax_penalty)
+            self._relaxed_qp = BarrierQP(2 * m, np.ones(self.n_rows, dtype=bool), prices,
+                                         self.max_speed)
 
     def _build_graph(self, labelled, compile_mode) -> None:
         """One CasADi graph for all rows, compiled: fastest for small problems."""
@@ -192,6 +206,8 @@ class HerdingController:
     def reset(self) -> None:
         """Forget warm-start state, e.g. between Monte Carlo runs."""
         self._qp.reset()
+        if self._relaxed_qp is not None:
+            self._relaxed_qp.reset()
 
     # -- evaluation --------------------------------------------------------------
     def _positions(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
@@ -277,13 +293,19 @@ class HerdingController:
             if u_nom.size != 2 * self.n_dogs or not np.isfinite(u_nom).all():
                 raise ValueError(f'u_nominal must be {self.n_dogs} finite [vx, vy] rows')
         out = self._qp.solve(A, b, u_nom)
-        ok = out.status == 'solved'
+        status = out.status
+        if status != 'solved' and self._relaxed_qp is not None:
+            relaxed = self._relaxed_qp.solve(A, b, u_nom)
+            if relaxed.status == 'solved':
+                out, status = relaxed, 'relaxed'
+        ok = status in ('solved', 'relaxed')
         u = out.u if ok else np.zeros(2 * self.n_dogs)
-        max_violation = self._qp.max_violation(A, b, u) if out.solver_called else 0.0
+        checked = out.solver_called or status == 'relaxed'
+        max_violation = self._qp.max_violation(A, b, u) if checked else 0.0
         soft_h = h[self._soft_index]
         col_h = h[self._collision_index]
         return ControlResult(
-            u=u.reshape(self.n_dogs, 2), status=out.status, ok=ok,
+            u=u.reshape(self.n_dogs, 2), status=status, ok=ok,
             solve_time=time.perf_counter() - t0,
             min_barrier=float(soft_h.min()) if soft_h.size else np.inf,
             min_collision_barrier=float(col_h.min()) if col_h.size else np.inf,

@@ -15,8 +15,11 @@ hold that is too late.  The practical controller keeps the paper's rows and adds
 2. **Box limits inside the QP** (|u_x|, |u_y| <= v_max / sqrt 2, so |u| <= v_max),
    rather than clipping afterwards.
 3. **Soft herding rows, hard collision rows**: slack with a large penalty keeps
-   the QP feasible when the flock cannot be held; dog-sheep collision rows are
-   never relaxed.
+   the QP feasible when the flock cannot be held.  Dog-sheep collision rows are
+   hard; only when a sheep runs at a dog faster than the dog may retreat can they
+   not all hold, and then (``relax_penalty``) the command that violates them least,
+   at 100 x the herding price, replaces the paper's "stop every dog" fallback,
+   which left dogs standing in front of charging sheep.
 4. **A margin against the sampling period**: the barrier uses the zone radius
    plus ``zone_margin`` (a pen minus it), the distance a sheep can travel in a
    few ticks.
@@ -37,6 +40,8 @@ from herding_ros.model import SheepModel
 from herding_ros.policies import PolicyOutput
 
 SLACK_PENALTY = 1e3
+#: Price of a hard (collision) row's slack when they cannot all hold: 100 x the herding rows'.
+RELAX_PENALTY = 1e5
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,8 @@ class PracticalSettings:
     zone_margin: float = 0.05    # barrier radius inflation against sampling [m]
     cover_angle: float = 0.5     # sheep closer than this angle (rad, seen from the zone
     #                              centre) count as one clump for one dog
+    nominal: str = 'guard'       # 'guard' points, or 'core': a ring inside the zone
+    core_radius: float = 0.5     # core ring radius as a fraction of the zone radius
 
 
 def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pens,
@@ -64,7 +71,7 @@ def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pe
         zones=[ProtectedZone((x, y), r + margin) for x, y, r in zones],
         pens=[Pen((x, y), max(r - margin, 0.5 * r)) for x, y, r in pens],
         gamma=gamma, collision=collision, max_speed=max_speed / np.sqrt(2.0),
-        slack_penalty=SLACK_PENALTY, **kwargs)
+        slack_penalty=SLACK_PENALTY, relax_penalty=RELAX_PENALTY, **kwargs)
 
 
 def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dogs: int,
@@ -106,6 +113,16 @@ def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dog
     return np.array([c[3] for c in chosen])
 
 
+def core_points(sheep_xy: np.ndarray, zones, n_dogs: int,
+                settings: PracticalSettings) -> np.ndarray:
+    """(n_dogs, 2) points evenly on a ring inside the zone nearest the flock's centre."""
+    centres = np.array([z[:2] for z in zones], dtype=float)
+    z = int(np.argmin(np.linalg.norm(centres - sheep_xy.mean(axis=0), axis=1)))
+    ring = settings.core_radius * zones[z][2]
+    ang = 2 * np.pi * np.arange(n_dogs) / n_dogs
+    return centres[z] + ring * np.c_[np.cos(ang), np.sin(ang)]
+
+
 def _wrap(a: float) -> float:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
@@ -137,8 +154,12 @@ class PracticalPolicy:
 
     def nominal(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> np.ndarray:
         """Velocities that drive each dog to its guard point, within the speed cap."""
-        vel = self.controller.model.velocity(sheep_xy, dog_xy)
-        targets = guard_points(sheep_xy, vel, self.zones, self.pens, len(dog_xy), self.settings)
+        if self.settings.nominal == 'core' and self.zones:
+            targets = core_points(sheep_xy, self.zones, len(dog_xy), self.settings)
+        else:
+            vel = self.controller.model.velocity(sheep_xy, dog_xy)
+            targets = guard_points(sheep_xy, vel, self.zones, self.pens, len(dog_xy),
+                                   self.settings)
         order = assign(dog_xy, targets)
         u = self.settings.gain * (targets[order] - dog_xy)
         speed = np.linalg.norm(u, axis=1, keepdims=True)

@@ -81,13 +81,14 @@ def _small_solve(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
 class _FixedQP:
     """One ProxSuite object for ``cap`` rows, built once, warm-started every call."""
 
-    def __init__(self, n_u: int, cap: int, n_slack: int, penalty: float | None,
+    def __init__(self, n_u: int, cap: int, n_slack: int, penalty: np.ndarray | None,
                  u_max: float | None, eps_abs: float, max_iter: int) -> None:
-        n_s = n_slack if penalty else 0
+        n_s = n_slack if penalty is not None else 0
         self.n_u, self.cap, self.n = n_u, cap, n_u + n_s
-        self.slack = bool(penalty)
-        self.H = np.diag(np.r_[np.full(n_u, 2.0), np.full(n_s, 2.0 * (penalty or 0.0))])
-        self.g = np.r_[np.zeros(n_u), np.full(n_s, penalty or 0.0)]
+        self.slack = penalty is not None
+        pen = np.zeros(0) if penalty is None else penalty       # one price per slack
+        self.H = np.diag(np.r_[np.full(n_u, 2.0), 2.0 * pen])
+        self.g = np.r_[np.zeros(n_u), pen]
         self.C = np.zeros((cap, self.n))
         self.lower = np.full(cap, -INF)
         self.upper = np.full(cap, INF)
@@ -186,7 +187,13 @@ class BarrierQP:
                  screen: bool = True) -> None:
         self.soft = np.asarray(soft, dtype=bool)
         self.n_u, self.n_rows = n_u, self.soft.size
-        self.penalty = float(slack_penalty) if slack_penalty else None
+        # Per-row slack prices (0 on hard rows): a scalar, or one value per row.
+        self._row_penalty = np.zeros(self.n_rows)
+        self.penalty: np.ndarray | None = None
+        if slack_penalty is not None and np.any(np.asarray(slack_penalty) > 0):
+            self._row_penalty[:] = np.broadcast_to(np.asarray(slack_penalty, float), self.n_rows)
+            self._row_penalty[~self.soft] = 0.0
+            self.penalty = self._row_penalty[self.soft].copy()
         self.u_max = u_max
         self.screen = screen
         self._args = (eps_abs, max_iter)
@@ -226,7 +233,7 @@ class BarrierQP:
         cost = float((u_c - u_nom) @ (u_c - u_nom))
         if self.penalty is not None:
             s = np.maximum(viol[self.soft], 0.0)
-            cost += self.penalty * float(s @ s + s.sum())
+            cost += float(self.penalty @ (s * s + s))
         return np.sqrt(cost)
 
     def _active_set_guess(self, A, b, r, u_nom) -> np.ndarray | None:
@@ -263,7 +270,7 @@ class BarrierQP:
                 # The multiplier of the unit-norm row is 2 mu |a|; the slack's price is penalty.
                 soft = self.soft[work]
                 if soft.any() and np.any(2.0 * mu[soft] * np.linalg.norm(As[soft], axis=1)
-                                         > self.penalty):
+                                         > self._row_penalty[work][soft]):
                     return None
             if self.u_max is not None and np.any(np.abs(u) >= self.u_max):
                 return None
@@ -364,7 +371,7 @@ class BarrierQP:
         else:
             status, z, iters, retried = self._run(rows, keep, u_nom)
         u = z[:self.n_u]
-        slack = z[self.n_u:] if self.penalty else np.zeros(0)
+        slack = z[self.n_u:] if self.penalty is not None else np.zeros(0)
         self._last_u = u.copy() if status == 'solved' else None
         self._last_active = set()
         if status == 'solved':

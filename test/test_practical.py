@@ -64,3 +64,45 @@ def test_guard_points_sit_between_threat_and_zone():
         assert 0.3 + settings.guard_ring - 1e-9 <= r
     # The nearer sheep (0, 1.2) is the worse threat and gets the first guard point.
     assert pts[0][1] > 0 and abs(pts[0][0]) < 1e-9
+
+
+def _charging_sheep():
+    """One sheep running at a slow dog: the dog cannot retreat fast enough to keep clear."""
+    from herding_ros.barriers import ProtectedZone                     # noqa: PLC0415
+    model = SheepModel(k_s=0.3, k_g=1.0, k_d=0.08, r_s=0.15, goal=(3.0, 0.0))
+    sheep, dog = np.array([[0.0, 0.0]]), np.array([[0.2, 0.0]])      # sheep runs at +x
+    kw = dict(zones=[ProtectedZone((-2.0, 2.0), 0.3)], collision=True, gamma=5.0,
+              max_speed=0.05, slack_penalty=1e3, compile=False)
+    return model, sheep, dog, kw
+
+
+def test_relaxed_fallback_when_collision_rows_cannot_hold():
+    from herding_ros.controller import HerdingController                # noqa: PLC0415
+    model, sheep, dog, kw = _charging_sheep()
+    strict = HerdingController(model, 1, 1, **kw).solve(sheep, dog)
+    assert not strict.ok and strict.fallback and np.all(strict.u == 0.0)
+    relaxed = HerdingController(model, 1, 1, relax_penalty=1e5, **kw).solve(sheep, dog)
+    assert relaxed.ok and relaxed.status == 'relaxed' and not relaxed.fallback
+    u = relaxed.u[0]
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 0.05 + 1e-7)
+    assert u[0] > 0.049                          # retreats from the sheep as fast as allowed
+    assert relaxed.max_violation > 0.0           # and says the collision row is not met
+
+
+def test_practical_controller_relaxes_rather_than_stopping():
+    from herding_ros.practical import practical_controller             # noqa: PLC0415
+    model, sheep, dog, _ = _charging_sheep()
+    ctrl = practical_controller(model, 1, 1, [(-2.0, 2.0, 0.3)], [], max_speed=0.07,
+                                compile=False)
+    res = ctrl.solve(sheep, dog)
+    assert res.status == 'relaxed' and np.linalg.norm(res.u) > 0.0
+
+
+def test_core_points_ring_the_zone_nearest_the_flock():
+    from herding_ros.practical import core_points                       # noqa: PLC0415
+    zones = [(0.0, 0.0, 0.3), (2.0, 0.0, 0.4)]
+    sheep = np.array([[2.5, 0.1], [2.6, -0.2]])
+    pts = core_points(sheep, zones, 5, PracticalSettings(core_radius=0.5))
+    assert pts.shape == (5, 2)
+    np.testing.assert_allclose(np.linalg.norm(pts - (2.0, 0.0), axis=1), 0.2)
+    assert len({tuple(np.round(p, 9)) for p in pts}) == 5          # distinct places

@@ -156,7 +156,8 @@ class DogController(Node):
             pub.publish(twist(v, w))
         self.last_result = out
         if self.ticks % max(1, int(p['rate_hz'] / 5)) == 0 or not out.ok:
-            level = DiagnosticStatus.OK if out.ok else DiagnosticStatus.ERROR
+            level = (DiagnosticStatus.ERROR if not out.ok else
+                     DiagnosticStatus.WARN if out.status == 'relaxed' else DiagnosticStatus.OK)
             self._diagnose(level, out.status, {
                 'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
                 'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
