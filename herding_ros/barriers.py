@@ -97,19 +97,34 @@ class Pen(ProtectedZone):
         return -super().expressions(xs, xd, p)
 
 
+COLLISION_FORMS = ('squared', 'distance')
+
+
+def collision_barrier(dist2, radius, form: str = 'squared'):
+    """h of one dog-sheep pair from its squared distance (see DogSheepCollision)."""
+    return ca.sqrt(dist2) - radius if form == 'distance' else dist2 - radius ** 2
+
+
 @dataclass(frozen=True)
 class DogSheepCollision(Barrier):
     """Each dog keeps ``radius`` from each sheep: b^ik = |x_Si - x_Dk|^2 - R^2 (``allcol``).
 
     Rows are ordered sheep-major, as in ``allcol``: row i*m + k is sheep i, dog k.
+    ``form='distance'`` uses b^ik = |x_Si - x_Dk| - R instead.  Both allow the same
+    closing speed at contact, but the squared form caps it at gamma (d^2 - R^2) / 2d,
+    about 2.4 m/s at 1 m for gamma = 5, so a dog running at an oncoming sheep is
+    braked a metre away; the distance form allows gamma (d - R), 4.25 m/s there.
     """
 
     radius: float = 0.15
+    form: str = 'squared'
     softenable = False
     name = 'collision'
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'radius', check_positive('collision radius', self.radius))
+        if self.form not in COLLISION_FORMS:
+            raise ValueError(f'collision form must be one of {COLLISION_FORMS}, got {self.form!r}')
 
     def parameters(self) -> np.ndarray:
         return np.array([self.radius])
@@ -119,7 +134,7 @@ class DogSheepCollision(Barrier):
         for i in range(xs.shape[0]):
             for k in range(xd.shape[0]):
                 d = xs[i, :] - xd[k, :]
-                rows.append(ca.dot(d, d) - p[0] ** 2)
+                rows.append(collision_barrier(ca.dot(d, d), p[0], self.form))
         return ca.vertcat(*rows)
 
 

@@ -32,6 +32,25 @@ PER_SHEEP_ABOVE = 400
 FALLBACK = 'zero velocity'
 
 
+#: Apothem of the regular octagon inscribed in the unit circle: cos(22.5 deg).
+OCTAGON_APOTHEM = float(np.cos(np.pi / 8))
+
+
+def _octagon_rows(n_dogs: int, limit: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Rows |u_x + u_y|, |u_x - u_y| <= sqrt(2) a per dog (a = apothem x limit), or none.
+
+    With the box |u_x|, |u_y| <= a they make the octagon whose corners lie on the
+    circle |u| = limit: a linear stand-in for the robot's speed limit.
+    """
+    if limit is None:
+        return np.zeros((0, 2 * n_dogs)), np.zeros(0)
+    A = np.zeros((4 * n_dogs, 2 * n_dogs))
+    for k in range(n_dogs):
+        for r, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+            A[4 * k + r, 2 * k:2 * k + 2] = (sx, sy)
+    return A, np.full(4 * n_dogs, np.sqrt(2.0) * OCTAGON_APOTHEM * limit)
+
+
 @dataclass
 class ControlResult:
     """One control tick: dog velocities and what the solver said about them.
@@ -65,7 +84,10 @@ class HerdingController:
     paper's footnote) only when ``dog_separation`` is a radius.
 
     Options beyond the paper, all off by default: ``max_speed`` (box on every
-    velocity component), ``slack_penalty`` (soft herding rows), a nominal velocity
+    velocity component), ``speed_limit`` (each dog's speed, as the regular octagon
+    inscribed in that circle: box rows at 0.924 x the limit plus four diagonal rows
+    per dog, so every direction keeps at least 92 % of the limit where a box keeps
+    71 %), ``slack_penalty`` (soft herding rows), a nominal velocity
     passed to ``solve``, and ``relax_penalty``: when the hard rows cannot all hold
     (dogs too slow to keep clear of a fast sheep inside the box), solve once more
     with them soft at this much higher price and return that least-violating
@@ -76,9 +98,10 @@ class HerdingController:
                  zones: Sequence[ProtectedZone] = (), pens: Sequence[Pen] = (),
                  barriers: Sequence[Barrier] = (), p1: float = 3.0, p2: float = 3.0,
                  gamma: float = 1.0, collision: bool = False,
-                 collision_radius: float | None = None, dog_separation: float | None = None,
-                 max_speed: float | None = None, slack_penalty: float | None = None,
-                 relax_penalty: float | None = None,
+                 collision_radius: float | None = None, collision_form: str = 'squared',
+                 dog_separation: float | None = None,
+                 max_speed: float | None = None, speed_limit: float | None = None,
+                 slack_penalty: float | None = None, relax_penalty: float | None = None,
                  compile: str | bool = 'auto', rows: str = 'auto') -> None:
         if not isinstance(model, SheepModel):
             raise TypeError(f'model must be a SheepModel, got {type(model).__name__}')
@@ -92,10 +115,16 @@ class HerdingController:
         self.custom = [self._typed(z, Barrier, 'barriers') for z in barriers]
         self.collision = bool(collision)
         radius = model.r_s if collision_radius is None else collision_radius
-        self.collision_barrier = DogSheepCollision(radius) if self.collision else None
+        self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
+                                  else None)
         self.separation_barrier = (None if dog_separation is None
                                    else DogDogSeparation(dog_separation))
         self.max_speed = None if max_speed is None else check_positive('max_speed', max_speed)
+        self.speed_limit = (None if speed_limit is None
+                            else check_positive('speed_limit', speed_limit))
+        if self.speed_limit is not None:
+            box = OCTAGON_APOTHEM * self.speed_limit
+            self.max_speed = box if self.max_speed is None else min(self.max_speed, box)
         self.slack_penalty = (None if slack_penalty is None
                               else check_positive('slack_penalty', slack_penalty))
         self.relax_penalty = (None if relax_penalty is None
@@ -141,9 +170,10 @@ class HerdingController:
         self._param_slices = {label: slice(int(a), int(b_))
                               for (label, _), a, b_ in zip(labelled, offsets[:-1], offsets[1:])}
         if self.row_builder == 'per_sheep':
+            form = self.collision_barrier.form if self.collision else 'squared'
             self._flock = PerSheepRows(self.model, n, m, len(self.zones), len(self.pens),
                                        self.collision, self.separation_barrier is not None,
-                                       compile_mode)
+                                       compile_mode, collision_form=form)
             self.rows = self._flock.layout
             self.n_rows = self._flock.n_rows
             self.compiled = self._flock.compiled
@@ -159,12 +189,20 @@ class HerdingController:
         self._collision_index = np.flatnonzero(self.collision_rows)
         self._xs = np.zeros(2 * n)
         self._xd = np.zeros(2 * m)
-        self._qp = BarrierQP(2 * m, self.soft, self.slack_penalty, self.max_speed)
+        self._speed_A, self._speed_b = _octagon_rows(m, self.speed_limit)
+        k = len(self._speed_b)
+        # The QP sees the barrier rows, then the constant speed rows (always hard).
+        self._A_qp = np.zeros((self.n_rows + k, 2 * m))
+        self._b_qp = np.zeros(self.n_rows + k)
+        self._A_qp[self.n_rows:], self._b_qp[self.n_rows:] = self._speed_A, self._speed_b
+        soft = np.r_[self.soft, np.zeros(k, dtype=bool)]
+        self._qp = BarrierQP(2 * m, soft, self.slack_penalty, self.max_speed)
         self._relaxed_qp = None
         if self.relax_penalty is not None:
             prices = np.where(self.soft, self.slack_penalty or self.relax_penalty,
                               self.relax_penalty)
-            self._relaxed_qp = BarrierQP(2 * m, np.ones(self.n_rows, dtype=bool), prices,
+            relax = np.r_[np.ones(self.n_rows, dtype=bool), np.zeros(k, dtype=bool)]
+            self._relaxed_qp = BarrierQP(2 * m, relax, np.r_[prices, np.zeros(k)],
                                          self.max_speed)
 
     def _build_graph(self, labelled, compile_mode) -> None:
@@ -292,6 +330,9 @@ class HerdingController:
             u_nom = np.asarray(u_nominal, dtype=float).reshape(-1)
             if u_nom.size != 2 * self.n_dogs or not np.isfinite(u_nom).all():
                 raise ValueError(f'u_nominal must be {self.n_dogs} finite [vx, vy] rows')
+        if len(self._speed_b):
+            self._A_qp[:self.n_rows], self._b_qp[:self.n_rows] = A, b
+            A, b = self._A_qp, self._b_qp
         out = self._qp.solve(A, b, u_nom)
         status = out.status
         if status != 'solved' and self._relaxed_qp is not None:

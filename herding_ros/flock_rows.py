@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from herding_ros.barriers import collision_barrier
 from herding_ros.codegen import BufferedFunction, maybe_compile
 from herding_ros.model import SheepModel
 
@@ -93,7 +94,8 @@ class PerSheepRows:
     """Rows of zones, pens, collision and dog separation for an n x m problem, mapped."""
 
     def __init__(self, model: SheepModel, n: int, m: int, n_zones: int, n_pens: int,
-                 collision: bool, separation: bool, compile_mode='auto') -> None:
+                 collision: bool, separation: bool, compile_mode='auto',
+                 collision_form: str = 'squared') -> None:
         self.n, self.m, self.nz, self.np_ = n, m, n_zones, n_pens
         self.collision, self.separation = collision, separation
         xs_v, xd_v = ca.SX.sym('xs', 2 * n), ca.SX.sym('xd', 2 * m)
@@ -132,7 +134,8 @@ class PerSheepRows:
         x_one, f_one = ca.SX.sym('x_one', 2), ca.SX.sym('f_one', 2)
         radius, gamma = ca.SX.sym('radius'), ca.SX.sym('gamma')
         xd_cols = ca.reshape(xd_v, 2, m)
-        hc = ca.vertcat(*[ca.sumsqr(x_one - xd_cols[:, k]) - radius ** 2 for k in range(m)])
+        hc = ca.vertcat(*[collision_barrier(ca.sumsqr(x_one - xd_cols[:, k]), radius,
+                                            collision_form) for k in range(m)])
         hc_d = ca.jtimes(hc, x_one, f_one)              # motion of the sheep only
         blocks = -0.5 * ca.vertcat(*[ca.jacobian(hc[k], xd_v[2 * k:2 * k + 2]).T
                                      for k in range(m)])

@@ -4,28 +4,40 @@ The paper's min |u|^2 QP waits until a barrier is nearly active and then asks a
 distant dog for an unbounded velocity; with a speed cap and a 50 Hz zero-order
 hold that is too late.  The practical controller keeps the paper's rows and adds:
 
-1. **Guard points as the nominal velocity.**  Every tick each dog is given a guard
-   point between a threatening sheep and its zone: on the ray from the zone
-   centre to the sheep, ``standoff`` short of the sheep but never inside the
-   zone's ``guard_ring``.  Threat = margin to the zone boundary minus
-   ``lookahead`` x approach speed; dogs are matched to the most threatening,
-   angularly distinct sheep (one dog covers a clump), the rest double up.  The
-   QP then minimises |u - u_nom|^2, so dogs are already in place when the
-   barrier bites.
-2. **Box limits inside the QP** (|u_x|, |u_y| <= v_max / sqrt 2, so |u| <= v_max),
-   rather than clipping afterwards.
+1. **A nominal velocity that pre-positions the dogs**, so the QP
+   min |u - u_nom|^2 starts from a sensible motion instead of waiting for the
+   barrier to bite.  Default ``core``: every dog heads for its
+   place on a small ring (``core_radius`` x the zone radius, first place facing
+   the flock) inside the zone nearest the flock's centre; from there the dogs'
+   1/r^2 repulsion covers every direction of approach, and the barrier rows
+   move them out towards the sheep that actually threaten.  ``guard`` (kept for
+   comparison, measured worse): each dog is given a guard point between a
+   threatening sheep and its zone, on the ray from the zone centre to the sheep,
+   ``standoff`` short of the sheep but never inside the zone's ``guard_ring``;
+   threat = margin to the boundary minus ``lookahead`` x approach speed; dogs
+   are matched to the most threatening, angularly distinct sheep.
+2. **Speed limits inside the QP**, rather than clipping afterwards: the regular
+   octagon inscribed in |u| <= v_max (``speed_limit``), so a dog keeps at least
+   92 % of its top speed in every direction (a box would leave 71 % on the axes).
 3. **Soft herding rows, hard collision rows**: slack with a large penalty keeps
    the QP feasible when the flock cannot be held.  Dog-sheep collision rows are
    hard; only when a sheep runs at a dog faster than the dog may retreat can they
    not all hold, and then (``relax_penalty``) the command that violates them least,
    at 100 x the herding price, replaces the paper's "stop every dog" fallback,
    which left dogs standing in front of charging sheep.
-4. **A margin against the sampling period**: the barrier uses the zone radius
+4. **Collision rows on the distance, not its square** (h = |x_S - x_D| - R):
+   the same closing speed at contact, but the paper's squared form brakes a
+   dog running at an oncoming sheep a metre away (closing speed capped at
+   gamma (d^2 - R^2) / 2d, 2.4 m/s at 1 m for gamma = 5, against 4.25 m/s).
+   On the speed-limited transit study (500 runs, all else equal) it took the
+   practical controller from 41 defended runs to 138.
+5. **A margin against the sampling period**: the barrier uses the zone radius
    plus ``zone_margin`` (a pen minus it), the distance a sheep can travel in a
    few ticks.
 
-It is an option of the same HerdingController (``max_speed``, ``slack_penalty``,
-``u_nominal``), not a second copy of the QP.
+It is a set of options of the same HerdingController (``speed_limit``,
+``slack_penalty``, ``relax_penalty``, ``collision_form``, ``u_nominal``), not a
+second copy of the QP.
 """
 
 from __future__ import annotations
@@ -35,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from herding_ros.barriers import Pen, ProtectedZone
-from herding_ros.controller import HerdingController
+from herding_ros.controller import OCTAGON_APOTHEM, HerdingController
 from herding_ros.model import SheepModel
 from herding_ros.policies import PolicyOutput
 
@@ -56,8 +68,9 @@ class PracticalSettings:
     zone_margin: float = 0.05    # barrier radius inflation against sampling [m]
     cover_angle: float = 0.5     # sheep closer than this angle (rad, seen from the zone
     #                              centre) count as one clump for one dog
-    nominal: str = 'guard'       # 'guard' points, or 'core': a ring inside the zone
-    core_radius: float = 0.5     # core ring radius as a fraction of the zone radius
+    nominal: str = 'core'        # 'core': a ring inside the zone nearest the flock, or
+    #                              'guard' points between threats and zones
+    core_radius: float = 0.1     # core ring radius as a fraction of the zone radius
 
 
 def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pens,
@@ -70,7 +83,7 @@ def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pe
         model, n_sheep, n_dogs,
         zones=[ProtectedZone((x, y), r + margin) for x, y, r in zones],
         pens=[Pen((x, y), max(r - margin, 0.5 * r)) for x, y, r in pens],
-        gamma=gamma, collision=collision, max_speed=max_speed / np.sqrt(2.0),
+        gamma=gamma, collision=collision, collision_form='distance', speed_limit=max_speed,
         slack_penalty=SLACK_PENALTY, relax_penalty=RELAX_PENALTY, **kwargs)
 
 
@@ -115,11 +128,16 @@ def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dog
 
 def core_points(sheep_xy: np.ndarray, zones, n_dogs: int,
                 settings: PracticalSettings) -> np.ndarray:
-    """(n_dogs, 2) points evenly on a ring inside the zone nearest the flock's centre."""
+    """(n_dogs, 2) points evenly on a ring inside the zone nearest the flock's centre.
+
+    The ring is turned so that its first point faces the flock.
+    """
     centres = np.array([z[:2] for z in zones], dtype=float)
-    z = int(np.argmin(np.linalg.norm(centres - sheep_xy.mean(axis=0), axis=1)))
+    flock = sheep_xy.mean(axis=0)
+    z = int(np.argmin(np.linalg.norm(centres - flock, axis=1)))
     ring = settings.core_radius * zones[z][2]
-    ang = 2 * np.pi * np.arange(n_dogs) / n_dogs
+    facing = np.arctan2(*(flock - centres[z])[::-1])
+    ang = facing + 2 * np.pi * np.arange(n_dogs) / n_dogs
     return centres[z] + ring * np.c_[np.cos(ang), np.sin(ang)]
 
 
@@ -163,7 +181,7 @@ class PracticalPolicy:
         order = assign(dog_xy, targets)
         u = self.settings.gain * (targets[order] - dog_xy)
         speed = np.linalg.norm(u, axis=1, keepdims=True)
-        cap = self.max_speed / np.sqrt(2.0)      # keep u_nom inside the QP's box
+        cap = OCTAGON_APOTHEM * self.max_speed   # a disc inside the QP's speed octagon
         return u * np.minimum(1.0, cap / np.maximum(speed, 1e-12))
 
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> PolicyOutput:

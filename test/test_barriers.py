@@ -17,7 +17,8 @@ def _random_state(rng, n, m):
 
 @pytest.mark.parametrize('n,m,n_zones,collision,separation', CASES)
 @pytest.mark.parametrize('seed', [0, 1, 2])
-def test_rows_match_finite_differences(n, m, n_zones, collision, separation, seed):
+@pytest.mark.parametrize('form', ['squared', 'distance'])
+def test_rows_match_finite_differences(n, m, n_zones, collision, separation, seed, form):
     rng = np.random.default_rng(seed + 100 * n + 10 * m)
     model = SheepModel(k_s=0.3, k_g=1.0, k_d=0.08, r_s=0.15, goal=tuple(rng.uniform(-1, 1, 2)))
     zones = [ProtectedZone(tuple(rng.uniform(-1, 1, 2)), rng.uniform(0.1, 0.4))
@@ -27,7 +28,7 @@ def test_rows_match_finite_differences(n, m, n_zones, collision, separation, see
     ctrl = HerdingController(model, n, m, zones=zones, pens=pens, barriers=custom,
                              p1=rng.uniform(0.5, 3), p2=rng.uniform(0.5, 3),
                              gamma=rng.uniform(0.5, 3), collision=collision,
-                             dog_separation=separation, compile=False)
+                             collision_form=form, dog_separation=separation, compile=False)
     xs, xd = _random_state(rng, n, m)
     u = rng.normal(size=(m, 2))
     A, b = ctrl.all_constraints(xs, xd)
@@ -97,13 +98,15 @@ def test_compiled_and_virtual_machine_rows_agree():
 @pytest.mark.parametrize('n,m,n_zones,n_pens,collision,separation', [
     (1, 1, 1, 0, True, False), (3, 2, 2, 1, True, True), (6, 3, 1, 1, False, True),
     (5, 4, 0, 1, True, False)])
-def test_per_sheep_builder_matches_single_graph(n, m, n_zones, n_pens, collision, separation):
+@pytest.mark.parametrize('form', ['squared', 'distance'])
+def test_per_sheep_builder_matches_single_graph(n, m, n_zones, n_pens, collision, separation,
+                                                form):
     rng = np.random.default_rng(n * 7 + m)
     model = SheepModel(goal=tuple(rng.uniform(-1, 1, 2)))
     kw = dict(zones=[ProtectedZone(tuple(rng.uniform(-1, 1, 2)), 0.3) for _ in range(n_zones)],
               pens=[Pen((0.0, 0.1), 2.0 + 0.1 * k) for k in range(n_pens)],
               collision=collision, dog_separation=0.2 if separation else None,
-              p1=1.7, p2=2.3, gamma=1.3)
+              p1=1.7, p2=2.3, gamma=1.3, collision_form=form)
     graph = HerdingController(model, n, m, rows='graph', compile=False, **kw)
     mapped = HerdingController(model, n, m, rows='per_sheep', compile=False, **kw)
     assert graph.n_rows == mapped.n_rows
