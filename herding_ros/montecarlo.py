@@ -216,6 +216,35 @@ def summarise(rows: list[dict]) -> dict:
     return {'cells': out}
 
 
+def _comparison_lines(cells: dict, controllers: list[str], col: bool) -> list[str]:
+    """Cell-by-cell counts (practical against each other controller) and dog effort."""
+    lines = []
+    grid = sorted({(n, m) for (_, c, n, m) in cells if c == col})
+    if 'practical' in controllers:
+        for other in (c for c in controllers if c != 'practical'):
+            tally = {'better': 0, 'equal': 0, 'worse': 0}
+            for n, m in grid:
+                a, b = cells.get(('practical', col, n, m)), cells.get((other, col, n, m))
+                if a and b:
+                    d = a['success_rate'] - b['success_rate']
+                    tally['better' if d > 0 else 'worse' if d < 0 else 'equal'] += 1
+            lines.append(f"practical against {other}: better in {tally['better']} cells, "
+                         f"equal in {tally['equal']}, worse in {tally['worse']}.")
+        ok = sum(1 for n, m in grid if cells.get(('practical', col, n, m))
+                 and cells[('practical', col, n, m)]['success_rate'] >= 95.0)
+        lines.append(f'practical at or above 95 % in {ok} of {len(grid)} cells.')
+    effort = []
+    for ctrl in controllers:
+        dist = [cells[k]['mean_dog_distance'] for k in cells
+                if k[0] == ctrl and k[1] == col and cells[k]['mean_dog_distance'] is not None]
+        if dist:
+            effort.append(f'{ctrl} {np.mean(dist):.2f} m')
+    if effort:
+        lines.append('Dog effort (distance driven per dog per run, mean over cells): '
+                     + ', '.join(effort) + '.')
+    return lines + [''] if lines else []
+
+
 def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> str:
     """The paper's table layout: one table per collision setting, controllers side by side.
 
@@ -251,6 +280,7 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
                 lines.append(f'{ctrl}: {failed:.0f} failed runs, of which {grazed:.0f} are grazes '
                              f'(deepest breach < {GRAZE * 1e3:g} mm).')
         lines.append('')
+        lines.extend(_comparison_lines(cells, controllers, col))
         collided = [c for c in summary['cells'] if c['collision'] == col and c['collision_rate'] > 0]
         if collided:
             lines.append('Cells with dog-sheep collisions (% of runs): ' + ', '.join(

@@ -215,3 +215,26 @@ def test_row_screening_is_exact_with_slack_box_and_nominal(seed):
             np.testing.assert_allclose(a.u, f.u, atol=1e-5)
             assert np.all(np.abs(a.u) <= 1.5 + 1e-7)
     assert solved >= 10
+
+
+@pytest.mark.parametrize('angle', np.linspace(0.0, 2 * np.pi, 17)[:-1])
+def test_speed_limit_octagon_keeps_speed_in_every_direction(angle):
+    """A far-away nominal in any direction: |u| <= limit, and at least 92 % of it is usable."""
+    ctrl = HerdingController(SheepModel(), 1, 2, zones=[ProtectedZone((5.0, 5.0), 0.3)],
+                             speed_limit=2.0, compile=False)
+    want = 10.0 * np.array([np.cos(angle), np.sin(angle)])
+    res = ctrl.solve([[-3.0, -3.0]], [[0.0, 0.0], [1.0, 1.0]], u_nominal=[want, -want])
+    assert res.ok
+    speeds = np.linalg.norm(res.u, axis=1)
+    assert np.all(speeds <= 2.0 + 1e-6)
+    assert np.all(speeds >= 0.92 * 2.0)
+    # The constraint rows stay out of constraints(): the paper's rows only.
+    assert ctrl.constraints([[-3.0, -3.0]], [[0.0, 0.0], [1.0, 1.0]])[0].shape[0] == 1
+
+
+def test_bad_speed_limit_and_collision_form_raise():
+    with pytest.raises(ValueError, match='speed_limit'):
+        HerdingController(SheepModel(), 1, 1, zones=ZONE, speed_limit=-1.0, compile=False)
+    with pytest.raises(ValueError, match='collision form'):
+        HerdingController(SheepModel(), 1, 1, zones=ZONE, collision=True,
+                          collision_form='cubic', compile=False)

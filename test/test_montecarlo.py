@@ -96,3 +96,18 @@ def test_render_rebuilds_the_same_tables(study, tmp_path):
     (folder / 'tables.md').unlink()
     assert main(['--render', str(folder)]) == 0
     assert (folder / 'tables.md').read_text() == before
+
+
+def test_tables_count_cells_where_practical_beats_the_others():
+    from herding_ros.montecarlo import summarise, tables_markdown   # noqa: PLC0415
+    rows = []
+    for ctrl, wins in (('paper', [1, 0]), ('parked', [1, 1]), ('practical', [1, 1])):
+        for n, w in zip((2, 4), wins):
+            rows.append({'controller': ctrl, 'collision': True, 'n_sheep': n, 'n_dogs': 2,
+                         'success': bool(w), 'collided': False, 'closest_zone_margin': 0.1,
+                         'qp_failures': 0, 'dog_distance': 1.0 + w})
+    text = tables_markdown(summarise(rows), [2, 4], [2], 'transit', 'cmd')
+    assert 'practical against paper: better in 1 cells, equal in 1, worse in 0.' in text
+    assert 'practical against parked: better in 0 cells, equal in 2, worse in 0.' in text
+    assert 'practical at or above 95 % in 2 of 2 cells.' in text
+    assert 'paper 1.50 m' in text
