@@ -13,6 +13,7 @@ import sys
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
+from rclpy.duration import Duration
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
@@ -188,8 +189,15 @@ class DogController(Node):
             pub.publish(twist())
 
     def on_shutdown(self) -> None:
-        """Final commands before the process exits: stop every dog."""
+        """Final commands before the process exits: stop every dog.
+
+        The process exits right after this, so wait (briefly) until every robot's
+        reliable subscription has acknowledged the zero: otherwise the last message
+        can die with the publisher and a robot keeps its last non-zero command.
+        """
         self.publish_zero()
+        for pub in self.cmd_pubs:
+            pub.wait_for_all_acked(Duration(seconds=0.5))
 
 
 def main(args=None) -> int:
