@@ -241,6 +241,26 @@ class HerdingController:
         self.model = model
         self._p[:6] = model.gain_vector()
 
+    def set_zones(self, zones: Sequence[ProtectedZone] | None = None,
+                  pens: Sequence[Pen] | None = None) -> None:
+        """Move or resize the keep-out zones and pens (same counts) without rebuilding.
+
+        Their centres and radii are parameters of the compiled rows, so one
+        controller serves every run of a Monte Carlo cell whatever its geometry.
+        """
+        for label, new, old in (('zones', zones, self.zones), ('pens', pens, self.pens)):
+            if new is None:
+                continue
+            kind = ProtectedZone if label == 'zones' else Pen
+            new = [self._typed(z, kind, label) for z in new]
+            if len(new) != len(old):
+                raise ValueError(f'this controller was built for {len(old)} {label}, '
+                                 f'got {len(new)}')
+            old[:] = new
+            prefix = 'zone' if label == 'zones' else 'pen'
+            for i, z in enumerate(new):
+                self._p[self._param_slices[f'{prefix}{i}']] = z.parameters()
+
     def reset(self) -> None:
         """Forget warm-start state, e.g. between Monte Carlo runs."""
         self._qp.reset()

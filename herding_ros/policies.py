@@ -50,9 +50,17 @@ def controller_for(kind: str, model, n_sheep: int, n_dogs: int, zones, pens,
         if max_speed is None:
             raise ValueError('the practical controller needs a dog speed limit')
         return practical_controller(model, n_sheep, n_dogs, zones, pens, max_speed, **options)
-    return HerdingController(model, n_sheep, n_dogs,
-                             zones=[ProtectedZone((x, y), r) for x, y, r in zones],
-                             pens=[Pen((x, y), r) for x, y, r in pens], **options)
+    zone_objects, pen_objects = barrier_geometry(kind, zones, pens)
+    return HerdingController(model, n_sheep, n_dogs, zones=zone_objects, pens=pen_objects,
+                             **options)
+
+
+def barrier_geometry(kind: str, zones, pens):
+    """The ProtectedZone and Pen objects controller ``kind`` puts in its rows."""
+    if kind == 'practical':
+        from herding_ros.practical import practical_geometry  # noqa: PLC0415
+        return practical_geometry(zones, pens)
+    return [ProtectedZone((x, y), r) for x, y, r in zones], [Pen((x, y), r) for x, y, r in pens]
 
 
 def policy_for(kind: str, controller: HerdingController, zones, pens,
@@ -76,8 +84,13 @@ def build_controller(scenario: Scenario, compile: str | bool = 'auto') -> Herdin
 
 
 def configure_gains(controller: HerdingController, scenario: Scenario) -> None:
-    """Apply the scenario's p1, p2 ('auto': chosen from the initial state by the conditions)."""
+    """Apply the scenario's model, zones and p1, p2 ('auto': chosen by the conditions).
+
+    A controller is reused for every run of a size, so everything a run may change
+    (goal, gains, zone and pen positions) is set here, before p1 and p2 are chosen.
+    """
     controller.set_model(scenario.model)
+    controller.set_zones(*barrier_geometry(scenario.controller, scenario.zones, scenario.pens))
     p1, p2 = scenario.p1, scenario.p2
     if 'auto' in (p1, p2):
         a1, a2 = choose_p1_p2(controller, scenario.sheep, scenario.dogs)

@@ -78,13 +78,18 @@ def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pe
                          settings: PracticalSettings = PracticalSettings(),
                          **kwargs) -> HerdingController:
     """A HerdingController with the practical options: box, slack, inflated barriers."""
-    margin = settings.zone_margin
+    zone_objects, pen_objects = practical_geometry(zones, pens, settings)
     return HerdingController(
-        model, n_sheep, n_dogs,
-        zones=[ProtectedZone((x, y), r + margin) for x, y, r in zones],
-        pens=[Pen((x, y), max(r - margin, 0.5 * r)) for x, y, r in pens],
+        model, n_sheep, n_dogs, zones=zone_objects, pens=pen_objects,
         gamma=gamma, collision=collision, collision_form='distance', speed_limit=max_speed,
         slack_penalty=SLACK_PENALTY, relax_penalty=RELAX_PENALTY, **kwargs)
+
+
+def practical_geometry(zones, pens, settings: PracticalSettings = PracticalSettings()):
+    """The barrier discs of (x, y, r) zones and pens, inflated (shrunk) by the margin."""
+    margin = settings.zone_margin
+    return ([ProtectedZone((x, y), r + margin) for x, y, r in zones],
+            [Pen((x, y), max(r - margin, 0.5 * r)) for x, y, r in pens])
 
 
 def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dogs: int,

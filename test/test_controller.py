@@ -238,3 +238,37 @@ def test_bad_speed_limit_and_collision_form_raise():
     with pytest.raises(ValueError, match='collision form'):
         HerdingController(SheepModel(), 1, 1, zones=ZONE, collision=True,
                           collision_form='cubic', compile=False)
+
+
+def test_set_zones_moves_the_rows_like_a_fresh_controller():
+    rng = np.random.default_rng(5)
+    xs, xd = rng.uniform(-1, 1, (3, 2)), rng.uniform(-1, 1, (2, 2))
+    kw = dict(collision=True, compile=False)
+    a = [ProtectedZone((0.5, 0.1), 0.3), ProtectedZone((-0.4, 0.2), 0.25)]
+    b = [ProtectedZone((-0.7, 0.6), 0.2), ProtectedZone((0.3, -0.9), 0.35)]
+    for rows in ('graph', 'per_sheep'):
+        moved = HerdingController(SheepModel(), 3, 2, zones=a, rows=rows, **kw)
+        moved.set_zones(b)
+        fresh = HerdingController(SheepModel(), 3, 2, zones=b, rows=rows, **kw)
+        for got, want in zip(moved.all_constraints(xs, xd), fresh.all_constraints(xs, xd)):
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match='built for 2 zones'):
+        moved.set_zones(b[:1])
+
+
+def test_study_reuses_controllers_across_zone_layouts_exactly():
+    """A Monte Carlo worker reuses one controller per size; runs must equal a fresh replay."""
+    from herding_ros.initial_conditions import random_scenario, run_seed  # noqa: PLC0415
+    from herding_ros.montecarlo import Task, load_config, simulate_task   # noqa: PLC0415
+    from herding_ros.policies import make_policy                          # noqa: PLC0415
+    from herding_ros.simulation import simulate                           # noqa: PLC0415
+    cfg = load_config()
+    cfg.update(duration=1.0, dog_max_speed=2.0)
+    for run in range(3):                                   # zones move from run to run
+        seed = run_seed(11, 2, 2, run)
+        for ctrl in ('paper', 'practical'):
+            task = Task('two-zones', ctrl, 2, 2, True, run, seed)
+            _, reused, _ = simulate_task(task, cfg)
+            sc = random_scenario('two-zones', 2, 2, seed, cfg, controller=ctrl, collision=True)
+            fresh = simulate(sc, make_policy(sc))
+            np.testing.assert_allclose(reused.sheep, fresh.sheep, atol=1e-9)
