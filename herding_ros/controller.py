@@ -21,7 +21,7 @@ from herding_ros.barriers import (Barrier, DogDogSeparation, DogSheepCollision, 
 from herding_ros.codegen import BufferedFunction, maybe_compile
 from herding_ros.flock_rows import PerSheepRows
 from herding_ros.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
-from herding_ros.qp import BarrierQP
+from herding_ros.qp import INF, BarrierQP
 from herding_ros.validation import check_points, check_positive
 
 #: Problems with n (n + m) above this use the per-sheep mapped row builder (flock_rows.py).
@@ -58,7 +58,9 @@ class ControlResult:
     ``u`` (m, 2) is always finite.  ``ok`` is False when the QP gave no certified
     answer; then ``u`` is the fallback (zeros) and ``status`` says why.  Status
     ``'relaxed'`` (only with ``relax_penalty``): the hard rows could not all hold,
-    ``u`` is the optimum with them softened and ``max_violation`` says by how much.
+    ``u`` is the optimum with them softened and ``max_violation`` says by how much;
+    ``'collision_only'``: even that failed, and ``u`` heeds only the collision and
+    speed rows (see ``_relaxed``).
     """
 
     u: np.ndarray
@@ -341,6 +343,25 @@ class HerdingController:
         fn.inputs[2][:] = self._p
         return tuple(out.copy() for out in fn())
 
+    def _relaxed(self, A, b, u_nom, failed):
+        """The ``relax_penalty`` fallbacks, in order; (outcome, status).
+
+        1. every row soft (hard rows at relax_penalty): status 'relaxed';
+        2. if that fails too, the herding rows left out, collision and speed rows
+           kept (soft at relax_penalty): status 'collision_only'.  Dogs far behind
+           a lost flock make the herding slacks enormous and the QP ill-posed;
+           without this stage they would stand still for the rest of the run.
+        """
+        relaxed = self._relaxed_qp.solve(A, b, u_nom)
+        if relaxed.status == 'solved':
+            return relaxed, 'relaxed'
+        b_clear = b.copy()
+        b_clear[:self.n_rows][self.soft] = INF
+        clear = self._relaxed_qp.solve(A, b_clear, u_nom)
+        if clear.status == 'solved':
+            return clear, 'collision_only'
+        return failed, failed.status
+
     def solve(self, sheep_xy, dog_xy, u_nominal=None) -> ControlResult:
         """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``."""
         t0 = time.perf_counter()
@@ -356,12 +377,10 @@ class HerdingController:
         out = self._qp.solve(A, b, u_nom)
         status = out.status
         if status != 'solved' and self._relaxed_qp is not None:
-            relaxed = self._relaxed_qp.solve(A, b, u_nom)
-            if relaxed.status == 'solved':
-                out, status = relaxed, 'relaxed'
-        ok = status in ('solved', 'relaxed')
+            out, status = self._relaxed(A, b, u_nom, out)
+        ok = status in ('solved', 'relaxed', 'collision_only')
         u = out.u if ok else np.zeros(2 * self.n_dogs)
-        checked = out.solver_called or status == 'relaxed'
+        checked = out.solver_called or status in ('relaxed', 'collision_only')
         max_violation = self._qp.max_violation(A, b, u) if checked else 0.0
         soft_h = h[self._soft_index]
         col_h = h[self._collision_index]

@@ -106,3 +106,30 @@ def test_core_points_ring_the_zone_nearest_the_flock():
     assert pts.shape == (5, 2)
     np.testing.assert_allclose(np.linalg.norm(pts - (2.0, 0.0), axis=1), 0.2)
     assert len({tuple(np.round(p, 9)) for p in pts}) == 5          # distinct places
+
+
+def test_collision_only_fallback_when_the_relaxed_qp_fails_too(monkeypatch):
+    """Stage 2 of the fallback: herding rows left out, collision and speed rows kept."""
+    from herding_ros.controller import HerdingController                # noqa: PLC0415
+    from herding_ros.barriers import ProtectedZone                     # noqa: PLC0415
+    from herding_ros.qp import QPOutcome                               # noqa: PLC0415
+    model = SheepModel(goal=(0.0, 0.0))
+    ctrl = HerdingController(model, 1, 1, zones=[ProtectedZone((0.0, 0.0), 0.3)],
+                             collision=True, gamma=5.0, speed_limit=1.0, slack_penalty=1e3,
+                             relax_penalty=1e5, compile=False)
+    sheep, dog = np.array([[0.5, 0.0]]), np.array([[3.0, 2.0]])        # dog far away
+    failed = QPOutcome(np.zeros(2), np.zeros(0), 'max_iter', True, 100, True)
+    monkeypatch.setattr(ctrl._qp, 'solve', lambda A, b, u=None: failed)
+    real = ctrl._relaxed_qp.solve
+    calls = []
+
+    def relaxed(A, b, u=None):
+        calls.append(b.copy())
+        return failed if len(calls) == 1 else real(A, b, u)
+
+    monkeypatch.setattr(ctrl._relaxed_qp, 'solve', relaxed)
+    u_nom = np.array([[-0.5, 0.3]])
+    res = ctrl.solve(sheep, dog, u_nominal=u_nom)
+    assert res.status == 'collision_only' and res.ok
+    assert np.all(calls[1][:1] >= 1e19)                  # the herding row was left out
+    np.testing.assert_allclose(res.u, u_nom, atol=1e-6)   # nothing else binds: the nominal

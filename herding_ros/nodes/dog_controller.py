@@ -158,7 +158,8 @@ class DogController(Node):
         self.last_result = out
         if self.ticks % max(1, int(p['rate_hz'] / 5)) == 0 or not out.ok:
             level = (DiagnosticStatus.ERROR if not out.ok else
-                     DiagnosticStatus.WARN if out.status == 'relaxed' else DiagnosticStatus.OK)
+                     DiagnosticStatus.WARN if out.status in ('relaxed', 'collision_only')
+                     else DiagnosticStatus.OK)
             self._diagnose(level, out.status, {
                 'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
                 'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
