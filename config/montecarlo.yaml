@@ -17,3 +17,5 @@ p1: auto                  # chosen from the initial state by eq:condition_on_p1/
 p2: auto
 gamma: 5.0                # collision rows: hd + gamma h >= 0
 dog_max_speed: null       # paper: no actuator limits; practical: see issue 5 / README
+practical: {}             # PracticalSettings overrides for --controller practical, e.g.
+#                           {nominal: guard, collision_form: squared, slack_penalty: 10}

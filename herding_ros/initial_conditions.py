@@ -91,4 +91,5 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
         sheep=sheep, dogs=dogs, duration=config['duration'],
         control_rate=config['control_rate'], substeps=config['substeps'],
         p1=config['p1'], p2=config['p2'], gamma=config['gamma'], collision=collision,
-        dog_max_speed=config.get('dog_max_speed'), controller=controller)
+        dog_max_speed=config.get('dog_max_speed'), controller=controller,
+        practical=dict(config.get('practical') or {}))

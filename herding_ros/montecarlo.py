@@ -64,16 +64,20 @@ def paper_value(collision: bool, n_sheep: int, n_dogs: int) -> int | None:
     return row[PAPER_GRID.index(n_dogs)]
 
 
-def load_config(path: str | Path | None = None) -> dict:
-    """The study's numbers: config/montecarlo.yaml, or a user file that overrides some."""
+def load_config(path=None) -> dict:
+    """The study's numbers: config/montecarlo.yaml, overridden by user files in order.
+
+    ``path`` is one file, a list of files (later ones win) or None.
+    """
     with open(config_dir() / 'montecarlo.yaml') as fh:
         config = yaml.safe_load(fh)
-    if path is not None:
-        with open(path) as fh:
+    paths = [] if path is None else [path] if isinstance(path, (str, Path)) else list(path)
+    for one in paths:
+        with open(one) as fh:
             user = yaml.safe_load(fh) or {}
         unknown = sorted(set(user) - set(config))
         if unknown:
-            raise ValueError(f'{path}: unknown study keys {unknown}')
+            raise ValueError(f'{one}: unknown study keys {unknown}')
         config.update(user)
     return config
 
@@ -360,7 +364,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--controller', type=_controllers, default=['paper'],
                    help='paper, parked or practical; comma-separated to compare')
     p.add_argument('--scenario', choices=FAMILIES, default='adversarial')
-    p.add_argument('--config', default=None, help='YAML overriding config/montecarlo.yaml')
+    p.add_argument('--config', action='append', default=None,
+                   help='YAML overriding config/montecarlo.yaml (repeat: later files win)')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--workers', type=int, default=1)
     p.add_argument('--out', default='results')

@@ -38,37 +38,41 @@ def cap_speed(u: np.ndarray, max_speed: float | None) -> np.ndarray:
 
 
 def controller_for(kind: str, model, n_sheep: int, n_dogs: int, zones, pens,
-                   max_speed: float | None, **options) -> HerdingController:
+                   max_speed: float | None, settings=None, **options) -> HerdingController:
     """The HerdingController of controller ``kind`` ('paper' or 'practical').
 
     ``zones`` and ``pens`` are (x, y, r) triples; ``options`` go to HerdingController
-    (p1, p2, gamma, collision, collision_radius, dog_separation, compile).  One place
-    for the scenario loop and the ROS node.
+    (p1, p2, gamma, collision, collision_radius, dog_separation, compile);
+    ``settings`` is the practical controller's PracticalSettings (None: defaults).
+    One place for the scenario loop and the ROS node.
     """
     if kind == 'practical':
         from herding_ros.practical import practical_controller  # noqa: PLC0415
         if max_speed is None:
             raise ValueError('the practical controller needs a dog speed limit')
-        return practical_controller(model, n_sheep, n_dogs, zones, pens, max_speed, **options)
+        from herding_ros.practical import PracticalSettings  # noqa: PLC0415
+        return practical_controller(model, n_sheep, n_dogs, zones, pens, max_speed,
+                                    settings=settings or PracticalSettings(), **options)
     zone_objects, pen_objects = barrier_geometry(kind, zones, pens)
     return HerdingController(model, n_sheep, n_dogs, zones=zone_objects, pens=pen_objects,
                              **options)
 
 
-def barrier_geometry(kind: str, zones, pens):
+def barrier_geometry(kind: str, zones, pens, settings=None):
     """The ProtectedZone and Pen objects controller ``kind`` puts in its rows."""
     if kind == 'practical':
-        from herding_ros.practical import practical_geometry  # noqa: PLC0415
-        return practical_geometry(zones, pens)
+        from herding_ros.practical import PracticalSettings, practical_geometry  # noqa: PLC0415
+        return practical_geometry(zones, pens, settings or PracticalSettings())
     return [ProtectedZone((x, y), r) for x, y, r in zones], [Pen((x, y), r) for x, y, r in pens]
 
 
 def policy_for(kind: str, controller: HerdingController, zones, pens,
-               max_speed: float | None, rate: float):
+               max_speed: float | None, rate: float, settings=None):
     """The policy that runs ``controller`` for controller ``kind`` ('paper' or 'practical')."""
     if kind == 'practical':
-        from herding_ros.practical import PracticalPolicy  # noqa: PLC0415
-        return PracticalPolicy(controller, zones, pens, max_speed, rate)
+        from herding_ros.practical import PracticalPolicy, PracticalSettings  # noqa: PLC0415
+        return PracticalPolicy(controller, zones, pens, max_speed, rate,
+                               settings or PracticalSettings())
     return PaperPolicy(controller)
 
 
@@ -77,6 +81,7 @@ def build_controller(scenario: Scenario, compile: str | bool = 'auto') -> Herdin
     return controller_for(
         scenario.controller, scenario.model, len(scenario.sheep), len(scenario.dogs),
         scenario.zones, scenario.pens, scenario.dog_max_speed,
+        settings=scenario.practical_settings if scenario.controller == 'practical' else None,
         p1=3.0 if scenario.p1 == 'auto' else scenario.p1,
         p2=3.0 if scenario.p2 == 'auto' else scenario.p2, gamma=scenario.gamma,
         collision=scenario.collision, collision_radius=scenario.collision_radius,
@@ -90,7 +95,9 @@ def configure_gains(controller: HerdingController, scenario: Scenario) -> None:
     (goal, gains, zone and pen positions) is set here, before p1 and p2 are chosen.
     """
     controller.set_model(scenario.model)
-    controller.set_zones(*barrier_geometry(scenario.controller, scenario.zones, scenario.pens))
+    settings = scenario.practical_settings if scenario.controller == 'practical' else None
+    controller.set_zones(*barrier_geometry(scenario.controller, scenario.zones, scenario.pens,
+                                           settings))
     p1, p2 = scenario.p1, scenario.p2
     if 'auto' in (p1, p2):
         a1, a2 = choose_p1_p2(controller, scenario.sheep, scenario.dogs)
@@ -136,4 +143,5 @@ def make_policy(scenario: Scenario, controller: HerdingController | None = None)
         controller = build_controller(scenario)
     configure_gains(controller, scenario)
     return policy_for(scenario.controller, controller, scenario.zones, scenario.pens,
-                      scenario.dog_max_speed, scenario.control_rate)
+                      scenario.dog_max_speed, scenario.control_rate,
+                      scenario.practical_settings if scenario.controller == 'practical' else None)

@@ -71,6 +71,20 @@ class PracticalSettings:
     nominal: str = 'core'        # 'core': a ring inside the zone nearest the flock, or
     #                              'guard' points between threats and zones
     core_radius: float = 0.1     # core ring radius as a fraction of the zone radius
+    collision_form: str = 'distance'   # collision barrier: 'distance' or the paper's 'squared'
+    slack_penalty: float = SLACK_PENALTY  # price of the herding rows' slack
+
+    @classmethod
+    def from_dict(cls, values: dict | None) -> 'PracticalSettings':
+        """Settings from a config mapping (e.g. the study's ``practical:`` key)."""
+        values = dict(values or {})
+        unknown = sorted(set(values) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f'unknown practical settings {unknown}; known: '
+                             f'{sorted(cls.__dataclass_fields__)}')
+        if values.get('nominal', 'core') not in ('core', 'guard'):
+            raise ValueError(f"practical nominal must be 'core' or 'guard', got {values['nominal']!r}")
+        return cls(**values)
 
 
 def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pens,
@@ -81,8 +95,9 @@ def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pe
     zone_objects, pen_objects = practical_geometry(zones, pens, settings)
     return HerdingController(
         model, n_sheep, n_dogs, zones=zone_objects, pens=pen_objects,
-        gamma=gamma, collision=collision, collision_form='distance', speed_limit=max_speed,
-        slack_penalty=SLACK_PENALTY, relax_penalty=RELAX_PENALTY, **kwargs)
+        gamma=gamma, collision=collision, collision_form=settings.collision_form,
+        speed_limit=max_speed, slack_penalty=settings.slack_penalty,
+        relax_penalty=RELAX_PENALTY, **kwargs)
 
 
 def practical_geometry(zones, pens, settings: PracticalSettings = PracticalSettings()):

@@ -62,6 +62,7 @@ class Scenario:
     controller: str = 'paper'
     offset_distance: float = 0.06
     dog_separation: float | None = None
+    practical: dict = field(default_factory=dict)   # PracticalSettings overrides
 
     def __post_init__(self) -> None:
         for name in ('k_s', 'k_g', 'k_d'):
@@ -86,6 +87,15 @@ class Scenario:
         self.sheep = check_points('sheep', self.sheep)
         self.dogs = check_points('dogs', self.dogs)
         self.collision = bool(self.collision)
+        if not isinstance(self.practical, dict):
+            raise ValueError(f'practical must be a mapping of settings, got {self.practical!r}')
+        self.practical_settings      # validates the keys now, not mid-run
+
+    @property
+    def practical_settings(self):
+        """The PracticalSettings this scenario asks for (defaults plus ``practical``)."""
+        from herding_ros.practical import PracticalSettings  # noqa: PLC0415
+        return PracticalSettings.from_dict(self.practical)
 
     @property
     def model(self) -> SheepModel:

@@ -111,3 +111,29 @@ def test_tables_count_cells_where_practical_beats_the_others():
     assert 'practical against parked: better in 0 cells, equal in 2, worse in 0.' in text
     assert 'practical at or above 95 % in 2 of 2 cells.' in text
     assert 'paper 1.50 m' in text
+
+
+def test_every_study_override_loads_and_practical_settings_reach_the_policy():
+    from pathlib import Path                                             # noqa: PLC0415
+    from herding_ros.policies import make_policy                         # noqa: PLC0415
+    root = Path(__file__).resolve().parents[1] / 'config'
+    for path in sorted(root.glob('montecarlo_*.yaml')):
+        cfg = load_config([root / 'montecarlo_speed_limited.yaml', path])
+        sc = random_scenario('two-zones', 2, 2, 1, cfg, controller='practical')
+        policy = make_policy(sc)
+        for key, value in (cfg.get('practical') or {}).items():
+            assert getattr(policy.settings, key) == value
+    cfg = load_config([root / 'montecarlo_speed_limited.yaml',
+                       root / 'montecarlo_practical_squared_collision.yaml'])
+    policy = make_policy(random_scenario('transit', 2, 2, 1, cfg, controller='practical'))
+    assert policy.controller.collision_barrier.form == 'squared'
+
+
+def test_bad_practical_settings_are_named():
+    cfg = load_config()
+    cfg['practical'] = {'nominal': 'guard', 'standof': 0.3}
+    with pytest.raises(ValueError, match='standof'):
+        random_scenario('transit', 2, 2, 1, cfg, controller='practical')
+    cfg['practical'] = {'nominal': 'circle'}
+    with pytest.raises(ValueError, match='nominal'):
+        random_scenario('transit', 2, 2, 1, cfg, controller='practical')
