@@ -32,6 +32,13 @@ PER_SHEEP_ABOVE = 400
 FALLBACK = 'zero velocity'
 
 
+def _as_slice(index: np.ndarray):
+    """A contiguous index array as a slice (a view, no gather each tick), else the array."""
+    if index.size and np.all(np.diff(index) == 1):
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index
+
+
 #: Apothem of the regular octagon inscribed in the unit circle: cos(22.5 deg).
 OCTAGON_APOTHEM = float(np.cos(np.pi / 8))
 
@@ -187,8 +194,8 @@ class HerdingController:
         self.collision_rows = np.zeros(self.n_rows, dtype=bool)
         if 'collision' in self.rows.slices:
             self.collision_rows[self.rows.slices['collision']] = True
-        self._soft_index = np.flatnonzero(self.soft)
-        self._collision_index = np.flatnonzero(self.collision_rows)
+        self._soft_index = _as_slice(np.flatnonzero(self.soft))
+        self._collision_index = _as_slice(np.flatnonzero(self.collision_rows))
         self._xs = np.zeros(2 * n)
         self._xd = np.zeros(2 * m)
         self._speed_A, self._speed_b = _octagon_rows(m, self.speed_limit)
