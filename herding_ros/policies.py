@@ -47,10 +47,9 @@ def controller_for(kind: str, model, n_sheep: int, n_dogs: int, zones, pens,
     One place for the scenario loop and the ROS node.
     """
     if kind == 'practical':
-        from herding_ros.practical import practical_controller  # noqa: PLC0415
+        from herding_ros.practical import PracticalSettings, practical_controller  # noqa: PLC0415
         if max_speed is None:
             raise ValueError('the practical controller needs a dog speed limit')
-        from herding_ros.practical import PracticalSettings  # noqa: PLC0415
         return practical_controller(model, n_sheep, n_dogs, zones, pens, max_speed,
                                     settings=settings or PracticalSettings(), **options)
     zone_objects, pen_objects = barrier_geometry(kind, zones, pens)
@@ -76,12 +75,17 @@ def policy_for(kind: str, controller: HerdingController, zones, pens,
     return PaperPolicy(controller)
 
 
+def _practical_settings(scenario: Scenario):
+    """The scenario's PracticalSettings when it runs the practical controller, else None."""
+    return scenario.practical_settings if scenario.controller == 'practical' else None
+
+
 def build_controller(scenario: Scenario, compile: str | bool = 'auto') -> HerdingController:
     """The HerdingController a scenario describes (problem size from its initial state)."""
     return controller_for(
         scenario.controller, scenario.model, len(scenario.sheep), len(scenario.dogs),
         scenario.zones, scenario.pens, scenario.dog_max_speed,
-        settings=scenario.practical_settings if scenario.controller == 'practical' else None,
+        settings=_practical_settings(scenario),
         p1=3.0 if scenario.p1 == 'auto' else scenario.p1,
         p2=3.0 if scenario.p2 == 'auto' else scenario.p2, gamma=scenario.gamma,
         collision=scenario.collision, collision_radius=scenario.collision_radius,
@@ -95,9 +99,8 @@ def configure_gains(controller: HerdingController, scenario: Scenario) -> None:
     (goal, gains, zone and pen positions) is set here, before p1 and p2 are chosen.
     """
     controller.set_model(scenario.model)
-    settings = scenario.practical_settings if scenario.controller == 'practical' else None
     controller.set_zones(*barrier_geometry(scenario.controller, scenario.zones, scenario.pens,
-                                           settings))
+                                           _practical_settings(scenario)))
     p1, p2 = scenario.p1, scenario.p2
     if 'auto' in (p1, p2):
         a1, a2 = choose_p1_p2(controller, scenario.sheep, scenario.dogs)
@@ -144,4 +147,4 @@ def make_policy(scenario: Scenario, controller: HerdingController | None = None)
     configure_gains(controller, scenario)
     return policy_for(scenario.controller, controller, scenario.zones, scenario.pens,
                       scenario.dog_max_speed, scenario.control_rate,
-                      scenario.practical_settings if scenario.controller == 'practical' else None)
+                      _practical_settings(scenario))
