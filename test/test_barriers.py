@@ -126,3 +126,17 @@ def test_per_sheep_builder_rejects_custom_barriers():
     with pytest.raises(ValueError, match='custom'):
         HerdingController(SheepModel(), 2, 1, barriers=[CustomBarrier(lambda xs, xd: xs[:, 0])],
                           rows='per_sheep', compile=False)
+
+
+def test_buffered_function_reads_a_bound_array_in_place():
+    from herding_ros.codegen import BufferedFunction                      # noqa: PLC0415
+    x = ca.SX.sym('x', 3)
+    fn = BufferedFunction(ca.Function('twice', [x], [2 * x]))
+    shared = np.array([1.0, 2.0, 3.0])
+    fn.bind_input(0, shared)
+    shared[:] = [4.0, 5.0, 6.0]                 # written by "another function"
+    np.testing.assert_array_equal(fn()[0], [8.0, 10.0, 12.0])
+    with pytest.raises(ValueError, match='3 values'):
+        fn.bind_input(0, np.zeros(4))
+    with pytest.raises(ValueError, match='float64'):
+        fn.bind_input(0, np.zeros(3, dtype=np.float32))
