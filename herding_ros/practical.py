@@ -49,7 +49,7 @@ import numpy as np
 from herding_ros.barriers import Pen, ProtectedZone
 from herding_ros.controller import OCTAGON_APOTHEM, HerdingController
 from herding_ros.model import SheepModel
-from herding_ros.policies import PolicyOutput
+from herding_ros.policies import PolicyOutput, cap_speed
 
 SLACK_PENALTY = 1e3
 #: Price of a hard (collision) row's slack when they cannot all hold: 100 x the herding rows'.
@@ -191,7 +191,7 @@ class PracticalPolicy:
         self.max_speed, self.rate, self.settings = float(max_speed), float(rate), settings
 
     def nominal(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> np.ndarray:
-        """Velocities that drive each dog to its guard point, within the speed cap."""
+        """Velocities that drive each dog to its core or guard point, within the speed cap."""
         if self.settings.nominal == 'core' and self.zones:
             targets = core_points(sheep_xy, self.zones, len(dog_xy), self.settings)
         else:
@@ -200,9 +200,8 @@ class PracticalPolicy:
                                    self.settings)
         order = assign(dog_xy, targets)
         u = self.settings.gain * (targets[order] - dog_xy)
-        speed = np.linalg.norm(u, axis=1, keepdims=True)
-        cap = OCTAGON_APOTHEM * self.max_speed   # a disc inside the QP's speed octagon
-        return u * np.minimum(1.0, cap / np.maximum(speed, 1e-12))
+        # A disc inside the QP's speed octagon, so the nominal is always admissible.
+        return cap_speed(u, OCTAGON_APOTHEM * self.max_speed)
 
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> PolicyOutput:
         u_nom = self.nominal(sheep_xy, dog_xy)
