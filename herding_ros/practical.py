@@ -82,9 +82,11 @@ class PracticalSettings:
         if unknown:
             raise ValueError(f'unknown practical settings {unknown}; known: '
                              f'{sorted(cls.__dataclass_fields__)}')
-        if values.get('nominal', 'core') not in ('core', 'guard'):
-            raise ValueError(f"practical nominal must be 'core' or 'guard', got {values['nominal']!r}")
         return cls(**values)
+
+    def __post_init__(self) -> None:
+        if self.nominal not in ('core', 'guard'):
+            raise ValueError(f"practical nominal must be 'core' or 'guard', got {self.nominal!r}")
 
 
 def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pens,
