@@ -180,7 +180,7 @@ class HerdingController:
                               for (label, _), a, b_ in zip(labelled, offsets[:-1], offsets[1:])}
         if self.row_builder == 'per_sheep':
             form = self.collision_barrier.form if self.collision else 'squared'
-            self._flock = PerSheepRows(self.model, n, m, len(self.zones), len(self.pens),
+            self._flock = PerSheepRows(n, m, len(self.zones), len(self.pens),
                                        self.collision, self.separation_barrier is not None,
                                        compile_mode, collision_form=form)
             self.rows = self._flock.layout

@@ -33,7 +33,6 @@ import numpy as np
 
 from herding_ros.barriers import collision_barrier
 from herding_ros.codegen import BufferedFunction, maybe_compile
-from herding_ros.model import SheepModel
 
 
 @dataclass
@@ -93,7 +92,7 @@ def _flock_acceleration(xi, fi, xs_v, F, pair, xd_v, g):
 class PerSheepRows:
     """Rows of zones, pens, collision and dog separation for an n x m problem, mapped."""
 
-    def __init__(self, model: SheepModel, n: int, m: int, n_zones: int, n_pens: int,
+    def __init__(self, n: int, m: int, n_zones: int, n_pens: int,
                  collision: bool, separation: bool, compile_mode='auto',
                  collision_form: str = 'squared') -> None:
         self.n, self.m, self.nz, self.np_ = n, m, n_zones, n_pens
