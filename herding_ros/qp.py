@@ -13,7 +13,7 @@ previous tick's answer) is feasible, the optimum lies within rho = sqrt(cost(u_c
 of u_nom, so a unit-norm row whose distance from u_nom exceeds rho cannot be
 active at the optimum and is dropped: the answer is exactly the full QP's.  Most
 ticks keep a handful of 110 or 2,100 rows, and a smaller dense QP factorises
-much faster.  Solver objects are kept per row capacity (powers of two), padded
+much faster.  Solver objects are kept per row capacity (see ``_capacity``), padded
 with inactive rows, so sizes stay fixed and warm starts stay valid.
 
 Rows are scaled to unit norm before solving.  That leaves the feasible set
@@ -35,8 +35,10 @@ ACTIVE_SET_STEPS = 6
 MAX_INNER_ITERATIONS = 3
 #: Above this many candidate rows the QP is solved by constraint generation.
 WORKING_SET_START = 48
+#: Rows added per round of constraint generation (the worst violations).
+GENERATION_STEP = 16
 #: Rounds of constraint generation before the whole candidate set is solved at once.
-MAX_ROUNDS = 8
+MAX_ROUNDS = 12
 _STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: 'solved',
     proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: 'max_iter',
@@ -76,6 +78,15 @@ def _small_solve(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
     except np.linalg.LinAlgError:
         return None
     return mu if np.isfinite(mu).all() else None
+
+
+def _capacity(k: int) -> int:
+    """Rows of the solver object that takes k rows: a power of two up to 32, then multiples of 8.
+
+    Fixed sizes keep objects (and their warm starts) reusable, but padding rows are
+    not free: ProxSuite took 1.5 ms on 80 rows padded to 128 and 0.7 ms unpadded.
+    """
+    return max(4, 1 << (k - 1).bit_length()) if k <= 32 else -(-k // 8) * 8
 
 
 class _FixedQP:
@@ -155,6 +166,10 @@ class _FixedQP:
         self.cold_next = status != 'solved'
         return status, z, int(qp.results.info.iter)
 
+    def duals(self, k: int) -> np.ndarray:
+        """Multipliers of the first k rows from the last solve (> 0: the row's upper bound binds)."""
+        return np.array(self.qp.results.z[:k])
+
 
 class _NormalisedRows:
     """Rows A u <= b scaled to unit norm, formed only for the subsets the solver needs.
@@ -172,6 +187,10 @@ class _NormalisedRows:
     def excess(self, idx: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(a_i u - b_i) / |a_i| for rows idx: > 0 means violated."""
         return (self.A[idx] @ u) * self.scale[idx] - self.bn[idx]
+
+    def excess_all(self, u: np.ndarray) -> np.ndarray:
+        """(a_i u - b_i) / |a_i| for every row (trivial rows: -inf)."""
+        return (self.A @ u) * self.scale - self.bn
 
 
 class BarrierQP:
@@ -215,7 +234,7 @@ class BarrierQP:
             obj.cold_next = True
 
     def _object(self, k: int) -> _FixedQP:
-        cap = self.n_rows if not self.screen else min(self.n_rows, max(4, 1 << (k - 1).bit_length()))
+        cap = self.n_rows if not self.screen else min(self.n_rows, _capacity(k))
         if cap not in self._objects:
             self._objects[cap] = _FixedQP(self.n_u, cap, int(self.soft.sum()), self.penalty,
                                           self.u_max, *self._args)
@@ -301,23 +320,29 @@ class BarrierQP:
         The QP on a subset of the rows is a relaxation, so once its answer
         satisfies every candidate row it is the full QP's optimum, exactly.  The
         working set starts from the most violated rows at u_nom and last tick's
-        active rows and grows by the worst violations; after ``MAX_ROUNDS`` the
-        whole candidate set is solved at once.
+        active rows; each round keeps only the rows the subset's answer holds
+        active and adds the ``GENERATION_STEP`` worst violations.  Keeping the
+        active rows keeps the relaxation's optimum, so its cost never decreases
+        and the rounds cannot undo each other; dropping the others keeps every
+        subset small (ProxSuite's time per iteration grows with the row count:
+        measured 0.6 ms at 40 rows, 3.4 ms at 140 on a 100 x 20 tick).  After
+        ``MAX_ROUNDS`` the whole candidate set is solved at once.
         """
-        step = max(self.n_u, 8)
+        step = GENERATION_STEP
         order = keep[np.argsort(margin[keep])]
         last = [i for i in sorted(self._last_active) if margin[i] <= margin[order[-1]]]
         work = list(dict.fromkeys([*order[:step].tolist(), *last]))
-        iters_total, retried_any, cap = 0, False, None
+        iters_total, retried_any, previous = 0, False, None
         tol = 10.0 * self._args[0]
         for _ in range(MAX_ROUNDS):
             subset = np.array(work)
             obj = self._object(subset.size)
-            # New rows are appended, so within one solver object the previous round's duals
-            # still belong to the same rows: a true warm start.  A new object starts cold.
-            if obj.cap != cap:
+            # Within one solver object the previous round's duals belong to the same rows
+            # only if that round's rows are a prefix of this one's: then warm, else cold.
+            if previous is None or previous[0] is not obj or not np.array_equal(
+                    subset[:previous[1].size], previous[1]):
                 obj.cold_next = True
-            cap = obj.cap
+            previous = (obj, subset)
             status, z, iters, retried = self._run(rows, subset, u_nom)
             iters_total += iters
             retried_any |= retried
@@ -325,14 +350,15 @@ class BarrierQP:
                 # Infeasible hard rows on a subset are infeasible on the whole, and a subset
                 # the solver cannot settle will not be easier with more rows.
                 return status, z, iters_total, retried_any, subset
+            excess = rows.excess_all(z[:self.n_u])     # one product beats gathering rows
             seen = np.zeros(self.n_rows, dtype=bool)
             seen[subset] = True
             rest = keep[~seen[keep]]                   # the solver saw the others
-            excess = rows.excess(rest, z[:self.n_u])
-            bad = excess > tol
-            if not bad.any():
+            bad = rest[excess[rest] > tol]
+            if not bad.size:
                 return status, z, iters_total, retried_any, subset
-            work.extend(rest[bad][np.argsort(-excess[bad])[:step]].tolist())
+            held = subset[(excess[subset] > -tol) | (obj.duals(subset.size) > 0)]
+            work = [*held.tolist(), *bad[np.argsort(-excess[bad])[:step]].tolist()]
         self._object(keep.size).cold_next = True
         status, z, iters, retried = self._run(rows, keep, u_nom)
         return status, z, iters_total + iters, retried_any or retried, keep

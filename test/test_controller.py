@@ -165,7 +165,7 @@ def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_se
 
 @pytest.mark.parametrize('seed', range(8))
 @pytest.mark.parametrize('options', [{}, dict(slack_penalty=1e3, u_max=2.0)])
-@pytest.mark.parametrize('max_rounds', [1, 8])
+@pytest.mark.parametrize('max_rounds', [1, 12])
 def test_constraint_generation_is_exact(seed, options, max_rounds, monkeypatch):
     """Hundreds of candidate rows: the working-set rounds give the all-rows optimum."""
     import herding_ros.qp as qp_module
@@ -180,10 +180,15 @@ def test_constraint_generation_is_exact(seed, options, max_rounds, monkeypatch):
     hard = ~soft if options else np.ones(rows, dtype=bool)
     b[hard] = np.maximum(b, A @ u_feas + 0.3 * np.linalg.norm(A, axis=1))[hard]
     gen, full = BarrierQP(n_u, soft, **options), BarrierQP(n_u, soft, screen=False, **options)
-    runs = []
+    runs, subsets = [], []
+
+    def recording_run(rows_, keep, u):
+        out = original(rows_, keep, u)
+        runs.append(keep.size)
+        subsets.append((keep.tolist(), rows_.excess(keep, out[1][:n_u])))
+        return out
     original = gen._run
-    monkeypatch.setattr(gen, '_run', lambda rows_, keep, u: runs.append(keep.size)
-                        or original(rows_, keep, u))
+    monkeypatch.setattr(gen, '_run', recording_run)
     a, f = gen.solve(A, b), full.solve(A, b)
     assert a.status == f.status == 'solved'
     np.testing.assert_allclose(a.u, f.u, atol=1e-5)
@@ -191,6 +196,12 @@ def test_constraint_generation_is_exact(seed, options, max_rounds, monkeypatch):
     assert runs[0] < rows                       # the first round saw a working set only
     if max_rounds == 1 and len(runs) > 1:
         assert runs[-1] == rows                 # out of rounds: the whole set, at once
+    if max_rounds > 1:
+        assert runs[-1] < rows                  # settled on a working set
+        # A round keeps only the rows the previous answer holds (nearly) active.
+        for (before, excess), (after, _) in zip(subsets, subsets[1:]):
+            kept = np.isin(before, after)
+            assert np.all(excess[~kept] < -1e-7)
 
 
 @pytest.mark.parametrize('seed', range(10))
