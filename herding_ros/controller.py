@@ -396,6 +396,6 @@ class HerdingController:
             solve_time=time.perf_counter() - t0,
             min_barrier=float(soft_h.min()) if soft_h.size else np.inf,
             min_collision_barrier=float(col_h.min()) if col_h.size else np.inf,
-            max_slack=float(out.slack.max(initial=0.0)) if ok else 0.0,
+            max_slack=float(out.slack.max()) if ok and out.slack.size else 0.0,
             max_violation=max_violation, solver_called=out.solver_called,
             iterations=out.iterations, fallback=not ok)

@@ -62,7 +62,7 @@ class QPOutcome:
 
 
 def _small_solve(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
-    """gram^-1 rhs for the tiny working sets of the active-set steps (closed form to 2 x 2)."""
+    """gram^-1 rhs for the tiny working sets of the active-set steps (closed form to 3 x 3)."""
     k = rhs.size
     if k == 1:
         g = gram[0, 0]
@@ -73,6 +73,17 @@ def _small_solve(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
         if abs(det) <= 1e-12 * max(abs(a * d), 1e-300):
             return None
         return np.array([(d * rhs[0] - b * rhs[1]) / det, (a * rhs[1] - c * rhs[0]) / det])
+    if k == 3:
+        # Cramer's rule: numpy's general solver costs more than the arithmetic here.
+        (a, b, c), (d, e, f), (g, h, i) = gram.tolist()
+        co = (e * i - f * h, f * g - d * i, d * h - e * g)
+        det = a * co[0] + b * co[1] + c * co[2]
+        if abs(det) <= 1e-12 * max(abs(a * e * i), 1e-300):
+            return None
+        inv = np.array([[co[0], c * h - b * i, b * f - c * e],
+                        [co[1], a * i - c * g, c * d - a * f],
+                        [co[2], b * g - a * h, a * e - b * d]]) / det
+        return inv @ rhs
     try:
         mu = np.linalg.solve(gram, rhs)
     except np.linalg.LinAlgError:
@@ -267,7 +278,9 @@ class BarrierQP:
         strictly inside the box): then it is the QP's unique optimum, found in
         microseconds.  Otherwise ProxSuite solves the tick.
         """
-        work = sorted(set(np.flatnonzero(r < 0).tolist()) | self._last_active)
+        work = np.flatnonzero(r < 0).tolist()
+        if self._last_active:
+            work = sorted(self._last_active.union(work))
         tol = 1e-9 * (1.0 + np.abs(b))
         for _ in range(ACTIVE_SET_STEPS):
             if not work or len(work) > min(self.n_u, 6):

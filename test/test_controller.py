@@ -283,3 +283,20 @@ def test_study_reuses_controllers_across_zone_layouts_exactly():
             sc = random_scenario('two-zones', 2, 2, seed, cfg, controller=ctrl, collision=True)
             fresh = simulate(sc, make_policy(sc))
             np.testing.assert_allclose(reused.sheep, fresh.sheep, atol=1e-9)
+
+
+@pytest.mark.parametrize('k', [1, 2, 3, 4, 6])
+def test_small_gram_solves_match_numpy_and_refuse_singular_sets(k):
+    """The closed forms of the active-set steps agree with numpy; dependent rows give None."""
+    from herding_ros.qp import _small_solve                            # noqa: PLC0415
+    rng = np.random.default_rng(k)
+    for _ in range(50):
+        rows = rng.normal(size=(k, 8)) * rng.uniform(1e-3, 1e3, (k, 1))
+        rhs = rng.normal(size=k)
+        gram = rows @ rows.T
+        np.testing.assert_allclose(_small_solve(gram, rhs), np.linalg.solve(gram, rhs),
+                                   rtol=1e-6, atol=1e-12)
+    if 1 < k <= 3:                                   # the closed forms check the determinant
+        rows = rng.normal(size=(k, 8))
+        rows[-1] = 2.0 * rows[0]
+        assert _small_solve(rows @ rows.T, np.ones(k)) is None
