@@ -8,7 +8,10 @@ hold that is too late.  The practical controller keeps the paper's rows and adds
    min |u - u_nom|^2 starts from a sensible motion instead of waiting for the
    barrier to bite.  Default ``core``: every dog heads for its
    place on a small ring (``core_radius`` x the zone radius, first place facing
-   the flock) inside the zone nearest the flock's centre; from there the dogs'
+   the flock) inside the zone the flock would reach first at its present mean
+   velocity (``core_zone``; the nearest zone when it heads for none: on the
+   speed-limited two-zones study this won 10 runs of 500 and lost none against
+   the nearest zone); from there the dogs'
    1/r^2 repulsion covers every direction of approach, and the barrier rows
    move them out towards the sheep that actually threaten.  ``guard`` (kept for
    comparison, measured worse): each dog is given a guard point between a
@@ -68,9 +71,12 @@ class PracticalSettings:
     zone_margin: float = 0.05    # barrier radius inflation against sampling [m]
     cover_angle: float = 0.5     # sheep closer than this angle (rad, seen from the zone
     #                              centre) count as one clump for one dog
-    nominal: str = 'core'        # 'core': a ring inside the zone nearest the flock, or
+    nominal: str = 'core'        # 'core': a ring inside the threatened zone (core_zone), or
     #                              'guard' points between threats and zones
     core_radius: float = 0.1     # core ring radius as a fraction of the zone radius
+    core_shift: float = 0.0      # core ring moved this fraction of the zone radius towards
+    #                              the flock
+    core_zone: str = 'first'     # core ring in the zone the flock reaches 'first' or 'nearest'
     collision_form: str = 'distance'   # collision barrier: 'distance' or the paper's 'squared'
     slack_penalty: float = SLACK_PENALTY  # price of the herding rows' slack
 
@@ -87,6 +93,11 @@ class PracticalSettings:
     def __post_init__(self) -> None:
         if self.nominal not in ('core', 'guard'):
             raise ValueError(f"practical nominal must be 'core' or 'guard', got {self.nominal!r}")
+        if not (np.isfinite(self.core_shift) and self.core_shift >= 0.0):
+            raise ValueError(f'practical core_shift must be finite and >= 0, got {self.core_shift}')
+        if self.core_zone not in ('nearest', 'first'):
+            raise ValueError("practical core_zone must be 'nearest' or 'first', "
+                             f"got {self.core_zone!r}")
 
 
 def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pens,
@@ -148,19 +159,45 @@ def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dog
     return np.array([c[3] for c in chosen])
 
 
-def core_points(sheep_xy: np.ndarray, zones, n_dogs: int,
-                settings: PracticalSettings) -> np.ndarray:
-    """(n_dogs, 2) points evenly on a ring inside the zone nearest the flock's centre.
+def core_points(sheep_xy: np.ndarray, zones, n_dogs: int, settings: PracticalSettings,
+                sheep_vel: np.ndarray | None = None) -> np.ndarray:
+    """(n_dogs, 2) points evenly on a ring inside the zone the flock threatens.
 
-    The ring is turned so that its first point faces the flock.
+    ``core_zone='nearest'``: the zone nearest the flock's centre; ``'first'``: the
+    zone the flock reaches first at its present mean velocity (``sheep_vel``), the
+    nearest when it heads for none.  The ring is turned so that its first point
+    faces the flock and moved ``core_shift`` x the zone radius towards it.
     """
     centres = np.array([z[:2] for z in zones], dtype=float)
+    radii = np.array([z[2] for z in zones], dtype=float)
     flock = sheep_xy.mean(axis=0)
-    z = int(np.argmin(np.linalg.norm(centres - flock, axis=1)))
-    ring = settings.core_radius * zones[z][2]
-    facing = np.arctan2(*(flock - centres[z])[::-1])
+    z = int(np.argmin(np.linalg.norm(centres - flock, axis=1) - radii))
+    if settings.core_zone == 'first' and sheep_vel is not None:
+        z = _first_reached(flock, sheep_vel.mean(axis=0), centres, radii, z)
+    towards = flock - centres[z]
+    facing = np.arctan2(towards[1], towards[0])
+    centre = centres[z] + settings.core_shift * radii[z] * np.array([np.cos(facing),
+                                                                       np.sin(facing)])
+    ring = settings.core_radius * radii[z]
     ang = facing + 2 * np.pi * np.arange(n_dogs) / n_dogs
-    return centres[z] + ring * np.c_[np.cos(ang), np.sin(ang)]
+    return centre + ring * np.c_[np.cos(ang), np.sin(ang)]
+
+
+def _first_reached(p: np.ndarray, v: np.ndarray, centres: np.ndarray, radii: np.ndarray,
+                   default: int) -> int:
+    """Index of the disc a point moving at constant v from p enters first, else default."""
+    rel = p - centres
+    a = float(v @ v)
+    if a < 1e-12:
+        return default
+    half_b = rel @ v
+    disc = half_b ** 2 - a * (np.einsum('ij,ij->i', rel, rel) - radii ** 2)
+    root = np.sqrt(np.maximum(disc, 0.0))
+    enter, leave = (-half_b - root) / a, (-half_b + root) / a
+    # Entered later, or inside already (now); a disc behind the point or off its line: never.
+    t = np.where((disc >= 0) & (leave >= 0), np.maximum(enter, 0.0), np.inf)
+    # A ray that misses every disc threatens none: keep the nearest.
+    return int(np.argmin(t)) if np.isfinite(t).any() else default
 
 
 def _wrap(a: float) -> float:
@@ -195,7 +232,9 @@ class PracticalPolicy:
     def nominal(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> np.ndarray:
         """Velocities that drive each dog to its core or guard point, within the speed cap."""
         if self.settings.nominal == 'core' and self.zones:
-            targets = core_points(sheep_xy, self.zones, len(dog_xy), self.settings)
+            vel = (self.controller.model.velocity(sheep_xy, dog_xy)
+                   if self.settings.core_zone == 'first' else None)
+            targets = core_points(sheep_xy, self.zones, len(dog_xy), self.settings, vel)
         else:
             vel = self.controller.model.velocity(sheep_xy, dog_xy)
             targets = guard_points(sheep_xy, vel, self.zones, self.pens, len(dog_xy),

@@ -11,6 +11,7 @@ from herding_ros.practical import PracticalSettings, guard_points
 from herding_ros.simulation import SheepIntegrator, simulate
 
 CAP = 2.0
+RUN_2V2 = 7                # two-zones 2 v 2 run whose seed is 2958500352 (README replay)
 
 
 def _runs(controller, family, n, m, seeds, cap=CAP):
@@ -108,6 +109,31 @@ def test_core_points_ring_the_zone_nearest_the_flock():
     assert len({tuple(np.round(p, 9)) for p in pts}) == 5          # distinct places
 
 
+def test_core_points_in_the_zone_reached_first_and_shifted_towards_the_flock():
+    from herding_ros.practical import core_points                       # noqa: PLC0415
+    zones = [(0.0, 0.0, 0.3), (2.0, 0.0, 0.3)]          # B nearer, but the flock heads for A
+    sheep = np.array([[1.3, 1.0], [1.5, 1.0]])
+    vel = np.tile([-1.0, -0.7], (2, 1))
+    near = core_points(sheep, zones, 3, PracticalSettings(core_radius=0.5))
+    np.testing.assert_allclose(np.linalg.norm(near - (2.0, 0.0), axis=1), 0.15)
+    first = core_points(sheep, zones, 3, PracticalSettings(core_radius=0.5, core_zone='first'),
+                        vel)
+    np.testing.assert_allclose(np.linalg.norm(first - (0.0, 0.0), axis=1), 0.15)
+    # Heading for neither zone (or standing still): the nearest one.
+    for v in (np.tile([1.0, 1.0], (2, 1)), np.zeros((2, 2))):
+        away = core_points(sheep, zones, 3, PracticalSettings(core_radius=0.5, core_zone='first'),
+                           v)
+        np.testing.assert_allclose(away, near)
+    shifted = core_points(sheep, zones, 3, PracticalSettings(core_radius=0.5, core_shift=1.0))
+    towards = sheep.mean(axis=0) - (2.0, 0.0)
+    centre = (2.0, 0.0) + 0.3 * towards / np.linalg.norm(towards)
+    np.testing.assert_allclose(np.linalg.norm(shifted - centre, axis=1), 0.15)
+    with pytest.raises(ValueError, match='core_zone'):
+        PracticalSettings(core_zone='closest')
+    with pytest.raises(ValueError, match='core_shift'):
+        PracticalSettings.from_dict({'core_shift': float('nan')})
+
+
 def test_collision_only_fallback_when_the_relaxed_qp_fails_too(monkeypatch):
     """Stage 2 of the fallback: herding rows left out, collision and speed rows kept."""
     from herding_ros.controller import HerdingController                # noqa: PLC0415
@@ -133,3 +159,18 @@ def test_collision_only_fallback_when_the_relaxed_qp_fails_too(monkeypatch):
     assert res.status == 'collision_only' and res.ok
     assert np.all(calls[1][:1] >= 1e19)                  # the herding row was left out
     np.testing.assert_allclose(res.u, u_nom, atol=1e-6)   # nothing else binds: the nominal
+
+
+@pytest.mark.parametrize('core_zone,defended', [('first', True), ('nearest', False)])
+def test_core_ring_follows_the_zone_the_flock_heads_for(core_zone, defended):
+    """Two-zones, 2 v 2 (README replay): held off zone A, the flock runs for its goal zone B.
+
+    With the ring in the zone the flock reaches first the dogs are there before it; with the
+    ring in the nearest zone they stay behind the flock and B is breached.
+    """
+    cfg = load_config()
+    cfg['dog_max_speed'] = CAP
+    cfg['practical'] = {'core_zone': core_zone}
+    sc = random_scenario('two-zones', 2, 2, run_seed(0, 2, 2, RUN_2V2), cfg, controller='practical')
+    tr = simulate(sc, make_policy(sc), SheepIntegrator(SheepModel(), 2, 2))
+    assert tr.metrics['success'] is defended
