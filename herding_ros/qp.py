@@ -278,7 +278,7 @@ class BarrierQP:
         strictly inside the box): then it is the QP's unique optimum, found in
         microseconds.  Otherwise ProxSuite solves the tick.
         """
-        work = np.flatnonzero(r < 0).tolist()
+        work = (r < 0).nonzero()[0].tolist()       # methods: numpy's wrappers cost us here
         if self._last_active:
             work = sorted(self._last_active.union(work))
         tol = 1e-9 * (1.0 + np.abs(b))
@@ -290,11 +290,11 @@ class BarrierQP:
             if mu is None:
                 return None
             if mu.min() < 0:
-                work.pop(int(np.argmin(mu)))
+                work.pop(int(mu.argmin()))
                 continue
             u = u_nom - As.T @ mu
             excess = A @ u - b - tol
-            worst = int(np.argmax(excess))
+            worst = int(excess.argmax())
             if excess[worst] > 0:
                 work = sorted(set(work) | {worst})
                 continue
@@ -304,7 +304,7 @@ class BarrierQP:
                 if soft.any() and np.any(2.0 * mu[soft] * np.linalg.norm(As[soft], axis=1)
                                          > self._row_penalty[work][soft]):
                     return None
-            if self.u_max is not None and np.any(np.abs(u) >= self.u_max):
+            if self.u_max is not None and np.abs(u).max() >= self.u_max:
                 return None
             self._last_active = set(work)
             return u
