@@ -200,7 +200,7 @@ class _NormalisedRows:
         return (self.A[idx] @ u) * self.scale[idx] - self.bn[idx]
 
     def excess_all(self, u: np.ndarray) -> np.ndarray:
-        """(a_i u - b_i) / |a_i| for every row (trivial rows: -inf)."""
+        """(a_i u - b_i) / |a_i| for every row (trivial rows, b = INF: about -1e20)."""
         return (self.A @ u) * self.scale - self.bn
 
 
