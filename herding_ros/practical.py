@@ -163,9 +163,9 @@ def core_points(sheep_xy: np.ndarray, zones, n_dogs: int, settings: PracticalSet
                 sheep_vel: np.ndarray | None = None) -> np.ndarray:
     """(n_dogs, 2) points evenly on a ring inside the zone the flock threatens.
 
-    ``core_zone='nearest'``: the zone nearest the flock's centre; ``'first'``: the
-    zone the flock reaches first at its present mean velocity (``sheep_vel``), the
-    nearest when it heads for none.  The ring is turned so that its first point
+    ``core_zone='nearest'``: the zone whose boundary is nearest the flock's centre;
+    ``'first'``: the zone the flock reaches first at its present mean velocity
+    (``sheep_vel``), the nearest when it heads for none.  The ring is turned so that its first point
     faces the flock and moved ``core_shift`` x the zone radius towards it.
     """
     centres = np.array([z[:2] for z in zones], dtype=float)
