@@ -65,7 +65,8 @@ class PracticalSettings:
 
     standoff: float = 0.3        # guard point this far from the guarded sheep [m]
     guard_ring: float = 0.1      # never closer to a keep-out boundary than this [m]
-    reach: float = float('inf')  # never farther out from a keep-out boundary than this [m]
+    reach: float = 1e9           # never farther out from a keep-out boundary than this [m]
+    #                              (default: unbounded; finite so it can be a ROS parameter)
     lookahead: float = 0.5       # threat uses the margin this many seconds ahead [s]
     gain: float = 4.0            # nominal velocity = gain * (guard - dog) [1/s]
     zone_margin: float = 0.05    # barrier radius inflation against sampling [m]

@@ -126,6 +126,21 @@ def test_invalid_parameters_are_rejected_with_their_name(ros, override, match):
         ros.add(DogController, **{**PARAMS, **override})
 
 
+def test_practical_settings_are_parameters(ros):
+    """practical.<field> reaches the practical controller and policy; bad values name it."""
+    node = ros.add(DogController, **PARAMS, controller='practical',
+                   **{'practical.core_zone': 'nearest', 'practical.slack_penalty': 10,
+                      'practical.zone_margin': 0.1})
+    assert node.policy.settings.core_zone == 'nearest'
+    assert node.policy.settings.slack_penalty == 10.0
+    assert node.controller.zones[0].radius == pytest.approx(0.3 + 0.1)
+    with pytest.raises(ValueError, match='core_zone'):
+        ros.add(DogController, **PARAMS, controller='practical',
+                **{'practical.core_zone': 'closest'})
+    with pytest.raises(ValueError, match='practical.gain'):
+        ros.add(DogController, **PARAMS, controller='practical', **{'practical.gain': 'fast'})
+
+
 def test_transform_stamped_input(ros):
     ros.add(DogController, **PARAMS, pose_type='TransformStamped')
     cmds = ros.collect(Twist, '/d1/cmd_vel')

@@ -8,6 +8,7 @@ shutdown (SIGINT) every dog gets a final zero Twist.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 import numpy as np
@@ -25,6 +26,7 @@ from herding_ros.nodes.messages import (declare, diagnostic, flat_discs, markers
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 from herding_ros.policies import controller_for, policy_for
+from herding_ros.practical import PracticalSettings
 from herding_ros.unicycle import offset_point_command, offset_points
 
 
@@ -102,6 +104,7 @@ class DogController(Node):
         if d['controller'] not in ('paper', 'practical'):
             raise ValueError(f"parameter controller must be paper or practical, "
                              f"got {d['controller']!r}")
+        d['practical'] = self._declare_practical()
         for key in ('sheep_names', 'dog_names'):
             if not d[key] or len(set(d[key])) != len(d[key]) or not all(d[key]):
                 raise ValueError(f'parameter {key} must be non-empty, unique names')
@@ -111,16 +114,33 @@ class DogController(Node):
             raise ValueError(f"parameter goal must be [x, y], got {d['goal']}")
         return d
 
+    def _declare_practical(self) -> PracticalSettings:
+        """``practical.<field>`` for every PracticalSettings field (a ``practical:`` map in YAML).
+
+        The same names and defaults as the study's ``practical:`` config, so a setting
+        measured in the Monte Carlo study is set on the robots under the same name.
+        """
+        values = {}
+        for f in dataclasses.fields(PracticalSettings):
+            values[f.name] = declare(self, f'practical.{f.name}', f.default,
+                                     f'practical controller: PracticalSettings.{f.name} '
+                                     '(README, "The practical controller")')
+        try:
+            return PracticalSettings(**values)
+        except ValueError as exc:
+            raise ValueError(f'parameter practical.*: {exc}') from None
+
     def _make_controller(self, model: SheepModel, p: dict) -> HerdingController:
         return controller_for(p['controller'], model, len(p['sheep_names']),
                               len(p['dog_names']), self.zones, self.pens,
-                              p['max_linear_speed'], p1=p['p1'] or 3.0, p2=p['p2'] or 3.0,
+                              p['max_linear_speed'], settings=p['practical'],
+                              p1=p['p1'] or 3.0, p2=p['p2'] or 3.0,
                               gamma=p['gamma'], collision=p['collision_avoidance'],
                               dog_separation=p['dog_separation'] or None)
 
     def _make_policy(self, p: dict):
         return policy_for(p['controller'], self.controller, self.zones, self.pens,
-                          p['max_linear_speed'], p['rate_hz'])
+                          p['max_linear_speed'], p['rate_hz'], p['practical'])
 
     # -- control loop ------------------------------------------------------------------
     def tick(self) -> None:
