@@ -166,8 +166,9 @@ def core_points(sheep_xy: np.ndarray, zones, n_dogs: int, settings: PracticalSet
 
     ``core_zone='nearest'``: the zone whose boundary is nearest the flock's centre;
     ``'first'``: the zone the flock reaches first at its present mean velocity
-    (``sheep_vel``), the nearest when it heads for none.  The ring is turned so that its first point
-    faces the flock and moved ``core_shift`` x the zone radius towards it.
+    (``sheep_vel``), the nearest when it heads for none.  The ring is turned so
+    that its first point faces the flock and moved ``core_shift`` x the zone
+    radius towards it.
     """
     centres = np.array([z[:2] for z in zones], dtype=float)
     radii = np.array([z[2] for z in zones], dtype=float)
@@ -232,12 +233,13 @@ class PracticalPolicy:
 
     def nominal(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> np.ndarray:
         """Velocities that drive each dog to its core or guard point, within the speed cap."""
-        if self.settings.nominal == 'core' and self.zones:
-            vel = (self.controller.model.velocity(sheep_xy, dog_xy)
-                   if self.settings.core_zone == 'first' else None)
+        core = self.settings.nominal == 'core' and bool(self.zones)
+        # Only the nearest-zone core ring does without the sheep's velocity.
+        vel = (None if core and self.settings.core_zone == 'nearest'
+               else self.controller.model.velocity(sheep_xy, dog_xy))
+        if core:
             targets = core_points(sheep_xy, self.zones, len(dog_xy), self.settings, vel)
         else:
-            vel = self.controller.model.velocity(sheep_xy, dog_xy)
             targets = guard_points(sheep_xy, vel, self.zones, self.pens, len(dog_xy),
                                    self.settings)
         order = assign(dog_xy, targets)

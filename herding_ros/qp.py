@@ -178,7 +178,7 @@ class _FixedQP:
         return status, z, int(qp.results.info.iter)
 
     def duals(self, k: int) -> np.ndarray:
-        """Multipliers of the first k rows from the last solve (> 0: the row's upper bound binds)."""
+        """Multipliers of the first k rows from the last solve (> 0: the upper bound binds)."""
         return np.array(self.qp.results.z[:k])
 
 
