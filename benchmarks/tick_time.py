@@ -61,7 +61,7 @@ def time_naive(sc, ctrl, traj) -> np.ndarray:
     out = []
     for xs, xd in zip(traj.sheep[:-1], traj.dogs[:-1]):
         t0 = time.perf_counter()
-        at, b, _ = fn(xs.ravel(), xd.ravel(), p)
+        at, b = fn(xs.ravel(), xd.ravel(), p)[:2]
         A, b = np.array(at).T, np.array(b).ravel()
         qp = proxsuite.proxqp.dense.QP(k, 0, len(b))
         qp.init(2 * np.eye(k), np.zeros(k), None, None, A, np.full(len(b), -1e20), b)

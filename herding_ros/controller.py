@@ -58,6 +58,22 @@ def _octagon_rows(n_dogs: int, limit: float | None) -> tuple[np.ndarray, np.ndar
     return A, np.full(4 * n_dogs, np.sqrt(2.0) * OCTAGON_APOTHEM * limit)
 
 
+def _row_summary(rows) -> ca.SX:
+    """[sum of A and b, min h of the soft rows, min h of the collision rows], computed in C.
+
+    The sum is finite exactly when every row is (barring overflow), so one scalar
+    replaces two numpy reductions per tick; the minima feed ``ControlResult``.
+    """
+    def minimum(mask) -> ca.SX:
+        index = np.flatnonzero(mask).tolist()
+        return ca.mmin(rows.h[index]) if index else ca.SX(math.inf)
+    collision = np.zeros(rows.h.shape[0], dtype=bool)
+    if 'collision' in rows.slices:
+        collision[rows.slices['collision']] = True
+    return ca.vertcat(ca.sum1(ca.sum2(rows.A)) + ca.sum1(rows.b),
+                      minimum(rows.soft), minimum(collision))
+
+
 @dataclass
 class ControlResult:
     """One control tick: dog velocities and what the solver said about them.
@@ -178,6 +194,10 @@ class HerdingController:
         offsets = np.cumsum([9] + [q.size for q in params])
         self._param_slices = {label: slice(int(a), int(b_))
                               for (label, _), a, b_ in zip(labelled, offsets[:-1], offsets[1:])}
+        # The position and parameter buffers are the compiled functions' inputs (bound below):
+        # one validated copy of the positions per tick, none of the parameters.
+        self._xs = np.zeros(2 * n)
+        self._xd = np.zeros(2 * m)
         if self.row_builder == 'per_sheep':
             form = self.collision_barrier.form if self.collision else 'squared'
             self._flock = PerSheepRows(n, m, len(self.zones), len(self.pens),
@@ -196,8 +216,6 @@ class HerdingController:
             self.collision_rows[self.rows.slices['collision']] = True
         self._soft_index = _as_slice(np.flatnonzero(self.soft))
         self._collision_index = _as_slice(np.flatnonzero(self.collision_rows))
-        self._xs = np.zeros(2 * n)
-        self._xd = np.zeros(2 * m)
         self._speed_A, self._speed_b = _octagon_rows(m, self.speed_limit)
         k = len(self._speed_b)
         # The QP sees the barrier rows, then the constant speed rows (always hard).
@@ -227,12 +245,16 @@ class HerdingController:
         self.rows = rows
         self.n_rows = rows.h.shape[0]
         tick = ca.Function('herding_rows', [xs_v, xd_v, p],
-                           [ca.densify(rows.A.T), ca.densify(rows.b), ca.densify(rows.h)])
+                           [ca.densify(rows.A.T), ca.densify(rows.b), ca.densify(rows.h),
+                            _row_summary(rows)])
         diag = ca.Function('herding_diag', [xs_v, xd_v, p],
                            [ca.densify(rows.h), ca.densify(rows.hd), ca.densify(rows.hdd0)])
         tick, self.compiled = maybe_compile(tick, compile_mode)
         self._tick = BufferedFunction(tick)
         self._diag = BufferedFunction(diag)
+        for fn in (self._tick, self._diag):
+            for i, buffer in enumerate((self._xs, self._xd, self._p)):
+                fn.bind_input(i, buffer)
 
     # -- parameters --------------------------------------------------------------
     def set_gains(self, p1: float | None = None, p2: float | None = None,
@@ -299,14 +321,17 @@ class HerdingController:
             A, b, h = fl.A, fl.b, fl.h
             at = fl.velocities        # finite velocities and b imply finite rows here
         else:
-            fn = self._tick
-            fn.inputs[0][:] = xs
-            fn.inputs[1][:] = xd
-            fn.inputs[2][:] = self._p
-            at, b, h = fn()
+            at, b, h, summary = self._tick()   # reads self._xs, self._xd, self._p in place
             A = at.reshape(self.n_rows, 2 * self.n_dogs)   # column-major A.T is row-major A
+            total, self._min_soft, self._min_collision = summary.tolist()
+            if not math.isfinite(total):
+                self._raise_coincident(xs.reshape(-1, 2), xd.reshape(-1, 2))
+            return A, b, h
         if not (math.isfinite(at.sum()) and math.isfinite(b.sum())):
             self._raise_coincident(xs.reshape(-1, 2), xd.reshape(-1, 2))
+        soft_h, col_h = h[self._soft_index], h[self._collision_index]
+        self._min_soft = float(soft_h.min()) if soft_h.size else math.inf
+        self._min_collision = float(col_h.min()) if col_h.size else math.inf
         return A, b, h
 
     def _layout_params(self) -> dict:
@@ -344,11 +369,7 @@ class HerdingController:
             self._evaluate(xs.reshape(-1, 2), xd.reshape(-1, 2))
             fl = self._flock
             return fl.h.copy(), fl.hd.copy(), fl.hdd0.copy()
-        fn = self._diag
-        fn.inputs[0][:] = xs
-        fn.inputs[1][:] = xd
-        fn.inputs[2][:] = self._p
-        return tuple(out.copy() for out in fn())
+        return tuple(out.copy() for out in self._diag())   # reads the bound buffers
 
     def _relaxed(self, A, b, u_nom, failed):
         """The ``relax_penalty`` fallbacks, in order; (outcome, status).
@@ -389,13 +410,10 @@ class HerdingController:
         u = out.u if ok else np.zeros(2 * self.n_dogs)
         checked = out.solver_called or status in ('relaxed', 'collision_only')
         max_violation = self._qp.max_violation(A, b, u) if checked else 0.0
-        soft_h = h[self._soft_index]
-        col_h = h[self._collision_index]
         return ControlResult(
             u=u.reshape(self.n_dogs, 2), status=status, ok=ok,
             solve_time=time.perf_counter() - t0,
-            min_barrier=float(soft_h.min()) if soft_h.size else np.inf,
-            min_collision_barrier=float(col_h.min()) if col_h.size else np.inf,
+            min_barrier=self._min_soft, min_collision_barrier=self._min_collision,
             max_slack=float(out.slack.max()) if ok and out.slack.size else 0.0,
             max_violation=max_violation, solver_called=out.solver_called,
             iterations=out.iterations, fallback=not ok)

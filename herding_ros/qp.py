@@ -62,33 +62,51 @@ class QPOutcome:
 
 
 def _small_solve(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
-    """gram^-1 rhs for the tiny working sets of the active-set steps (closed form to 3 x 3)."""
+    """gram^-1 rhs for the tiny working sets of the active-set steps (closed form to 3 x 3).
+
+    Up to 3 x 3 the arithmetic is done on Python floats: numpy's per-call and
+    per-scalar overhead costs more than the few multiplications here.
+    """
     k = rhs.size
+    if k > 3:
+        try:
+            mu = np.linalg.solve(gram, rhs)
+        except np.linalg.LinAlgError:
+            return None
+        return mu if np.isfinite(mu).all() else None
+    g, r = gram.tolist(), rhs.tolist()
     if k == 1:
-        g = gram[0, 0]
-        return np.array([rhs[0] / g]) if g > 1e-24 else None
+        return np.array([r[0] / g[0][0]]) if g[0][0] > 1e-24 else None
     if k == 2:
-        a, b, c, d = gram[0, 0], gram[0, 1], gram[1, 0], gram[1, 1]
+        (a, b), (c, d) = g
         det = a * d - b * c
         if abs(det) <= 1e-12 * max(abs(a * d), 1e-300):
             return None
-        return np.array([(d * rhs[0] - b * rhs[1]) / det, (a * rhs[1] - c * rhs[0]) / det])
-    if k == 3:
-        # Cramer's rule: numpy's general solver costs more than the arithmetic here.
-        (a, b, c), (d, e, f), (g, h, i) = gram.tolist()
-        co = (e * i - f * h, f * g - d * i, d * h - e * g)
-        det = a * co[0] + b * co[1] + c * co[2]
-        if abs(det) <= 1e-12 * max(abs(a * e * i), 1e-300):
-            return None
-        inv = np.array([[co[0], c * h - b * i, b * f - c * e],
-                        [co[1], a * i - c * g, c * d - a * f],
-                        [co[2], b * g - a * h, a * e - b * d]]) / det
-        return inv @ rhs
-    try:
-        mu = np.linalg.solve(gram, rhs)
-    except np.linalg.LinAlgError:
+        return np.array([(d * r[0] - b * r[1]) / det, (a * r[1] - c * r[0]) / det])
+    # Cramer's rule.
+    (a, b, c), (d, e, f), (g_, h, i) = g
+    co = (e * i - f * h, f * g_ - d * i, d * h - e * g_)
+    det = a * co[0] + b * co[1] + c * co[2]
+    if abs(det) <= 1e-12 * max(abs(a * e * i), 1e-300):
         return None
-    return mu if np.isfinite(mu).all() else None
+    r0, r1, r2 = r
+    return np.array([co[0] * r0 + (c * h - b * i) * r1 + (b * f - c * e) * r2,
+                     co[1] * r0 + (a * i - c * g_) * r1 + (c * d - a * f) * r2,
+                     co[2] * r0 + (b * g_ - a * h) * r1 + (a * e - b * d) * r2]) / det
+
+
+def _worst_violation(excess: np.ndarray, b: np.ndarray) -> int | None:
+    """Index of the row most violated beyond its tolerance 1e-9 (1 + |b_i|), or None.
+
+    The per-row tolerances are only formed when some row exceeds the smallest
+    one (1e-9): on most ticks one argmax settles it.
+    """
+    worst = int(excess.argmax())
+    if excess[worst] <= 1e-9:
+        return None
+    excess = excess - 1e-9 * (1.0 + np.abs(b))
+    worst = int(excess.argmax())
+    return worst if excess[worst] > 0 else None
 
 
 def _capacity(k: int) -> int:
@@ -278,10 +296,12 @@ class BarrierQP:
         strictly inside the box): then it is the QP's unique optimum, found in
         microseconds.  Otherwise ProxSuite solves the tick.
         """
-        work = (r < 0).nonzero()[0].tolist()       # methods: numpy's wrappers cost us here
-        if self._last_active:
-            work = sorted(self._last_active.union(work))
-        tol = 1e-9 * (1.0 + np.abs(b))
+        # Last tick's active rows alone, when there are any: the flock moves little in one
+        # tick, so they are usually this tick's active set too (measured on the 10 x 10
+        # benchmark: 211 of 218 such ticks), while rows violated at u_nom are often
+        # satisfied once the active ones hold.  Missing rows are added one per step.
+        work = (sorted(self._last_active) if self._last_active
+                else (r < 0).nonzero()[0].tolist())   # methods: numpy's wrappers cost here
         for _ in range(ACTIVE_SET_STEPS):
             if not work or len(work) > min(self.n_u, 6):
                 return None
@@ -293,9 +313,8 @@ class BarrierQP:
                 work.pop(int(mu.argmin()))
                 continue
             u = u_nom - As.T @ mu
-            excess = A @ u - b - tol
-            worst = int(excess.argmax())
-            if excess[worst] > 0:
+            worst = _worst_violation(A @ u - b, b)
+            if worst is not None:
                 work = sorted(set(work) | {worst})
                 continue
             if self.penalty is not None:

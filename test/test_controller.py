@@ -300,3 +300,24 @@ def test_small_gram_solves_match_numpy_and_refuse_singular_sets(k):
         rows = rng.normal(size=(k, 8))
         rows[-1] = 2.0 * rows[0]
         assert _small_solve(rows @ rows.T, np.ones(k)) is None
+
+
+@pytest.mark.parametrize('rows', ['graph', 'per_sheep'])
+@pytest.mark.parametrize('pens,collision', [((), True), ((), False), (('pen',), True)])
+def test_reported_barrier_minima_are_those_of_the_rows(rows, pens, collision):
+    """min_barrier / min_collision_barrier (computed in C on the graph path) equal min h."""
+    from herding_ros import Pen                                          # noqa: PLC0415
+    rng = np.random.default_rng(7)
+    pen = [Pen((0.0, 0.0), 2.0)] if pens else []
+    ctrl = HerdingController(SheepModel(), 4, 3, zones=ZONE, pens=pen, collision=collision,
+                             compile=False, rows=rows)
+    for _ in range(3):
+        xs, xd = _approaching_state(rng, 4, 3)
+        h, _, _ = ctrl.barrier_values(xs, xd)
+        res = ctrl.solve(xs, xd)
+        assert res.min_barrier == pytest.approx(h[ctrl.soft].min(), rel=1e-12)
+        if collision:
+            assert res.min_collision_barrier == pytest.approx(h[ctrl.collision_rows].min(),
+                                                              rel=1e-12)
+        else:
+            assert res.min_collision_barrier == np.inf
