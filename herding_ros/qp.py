@@ -119,16 +119,22 @@ def _capacity(k: int) -> int:
 
 
 class _FixedQP:
-    """One ProxSuite object for ``cap`` rows, built once, warm-started every call."""
+    """One ProxSuite object for ``cap`` rows, built once, warm-started every call.
 
-    def __init__(self, n_u: int, cap: int, n_slack: int, penalty: np.ndarray | None,
-                 u_max: float | None, eps_abs: float, max_iter: int) -> None:
-        n_s = n_slack if penalty is not None else 0
+    With slack, each of the ``cap`` row slots owns one slack variable whose price
+    is that of the row loaded into the slot (hard rows and padding: no column,
+    so their slack is 0).  Slacks per slot rather than per soft row keep the QP
+    at n_u + cap variables: with one per row, the relaxed QP of a 100 x 20
+    problem (every row soft) had 2,200 variables and took ~10 s per solve.
+    """
+
+    def __init__(self, n_u: int, cap: int, slack: bool, u_max: float | None,
+                 eps_abs: float, max_iter: int) -> None:
+        n_s = cap if slack else 0
         self.n_u, self.cap, self.n = n_u, cap, n_u + n_s
-        self.slack = penalty is not None
-        pen = np.zeros(0) if penalty is None else penalty       # one price per slack
-        self.H = np.diag(np.r_[np.full(n_u, 2.0), 2.0 * pen])
-        self.g = np.r_[np.zeros(n_u), pen]
+        self.slack = slack
+        self.H = np.diag(np.full(self.n, 2.0))
+        self.g = np.zeros(self.n)
         self.C = np.zeros((cap, self.n))
         self.lower = np.full(cap, -INF)
         self.upper = np.full(cap, INF)
@@ -151,23 +157,35 @@ class _FixedQP:
         self.initialised = False
         self.cold_next = True
 
-    def load(self, rows: np.ndarray, upper: np.ndarray, slack_cols: np.ndarray,
+    def load(self, rows: np.ndarray, upper: np.ndarray, prices: np.ndarray,
              u_nom: np.ndarray) -> None:
         """Put k <= cap rows in; the rest become inactive padding (0 <= +inf).
 
-        ``slack_cols[i]`` is the slack variable of row i (its index among all soft
-        rows), or -1 for a hard row.  Slacks of rows not loaded cost and so stay 0.
+        ``prices[i]`` is the slack price of row i, 0 for a hard row (ignored
+        without slack): the objective gains price (s^2 + s) for its slot's slack.
         """
         k = rows.shape[0]
-        self.C[:k, :self.n_u] = rows
-        self.C[k:, :self.n_u] = 0.0
+        n_u = self.n_u
+        self.C[:k, :n_u] = rows
+        self.C[k:, :n_u] = 0.0
         self.upper[:k] = upper
         self.upper[k:] = INF
         if self.slack:
-            self.C[:, self.n_u:] = 0.0
-            r = np.flatnonzero(slack_cols >= 0)
-            self.C[r, self.n_u + slack_cols[r]] = -1.0
-        self.g[:self.n_u] = -2.0 * u_nom
+            slot = np.zeros(self.cap)
+            slot[:k] = prices
+            soft = slot > 0
+            # Hard and empty slots: no column and price 1, so that slack is exactly 0.
+            price = np.where(soft, slot, 1.0)
+            self.C[:, n_u:] = 0.0
+            self.C[:, n_u:][np.diag_indices(self.cap)] = np.where(soft, -1.0, 0.0)
+            diag = np.arange(n_u, self.n)
+            self.H[diag, diag] = 2.0 * price
+            self.g[n_u:] = np.where(soft, slot, 0.0)
+        self.g[:n_u] = -2.0 * u_nom
+
+    def slacks(self, z: np.ndarray, k: int) -> np.ndarray:
+        """The slacks of the first k slots in a solution z."""
+        return z[self.n_u:self.n_u + k] if self.slack else np.zeros(k)
 
     def run(self, retry: bool) -> tuple[str, np.ndarray, int]:
         qp, settings = self.qp, self.qp.settings
@@ -180,7 +198,7 @@ class _FixedQP:
                     compute_preconditioner=self.precondition, **box)
             self.initialised = True
         else:
-            qp.update(g=self.g, C=self.C, u=self.upper, **box)
+            qp.update(H=self.H if self.slack else None, g=self.g, C=self.C, u=self.upper, **box)
         if retry:
             settings.max_iter *= 2
         try:
@@ -242,13 +260,15 @@ class BarrierQP:
             self._row_penalty[:] = np.broadcast_to(np.asarray(slack_penalty, float), self.n_rows)
             self._row_penalty[~self.soft] = 0.0
             self.penalty = self._row_penalty[self.soft].copy()
+            if not np.all(self.penalty > 0):
+                raise ValueError('slack_penalty must be > 0 on every soft row')
         self.u_max = u_max
         self.screen = screen
         self._args = (eps_abs, max_iter)
         self._objects: dict[int, _FixedQP] = {}
         self._last_u: np.ndarray | None = None
         self._zero = np.zeros(n_u)
-        # Each soft row owns one slack variable; -1 marks hard rows (or no slack at all).
+        # Index of each soft row among the soft rows (its entry of QPOutcome.slack); -1: hard.
         self._slack_col = np.full(self.n_rows, -1)
         if self.penalty is not None:
             self._slack_col[self.soft] = np.arange(int(self.soft.sum()))
@@ -265,7 +285,7 @@ class BarrierQP:
     def _object(self, k: int) -> _FixedQP:
         cap = self.n_rows if not self.screen else min(self.n_rows, _capacity(k))
         if cap not in self._objects:
-            self._objects[cap] = _FixedQP(self.n_u, cap, int(self.soft.sum()), self.penalty,
+            self._objects[cap] = _FixedQP(self.n_u, cap, self.penalty is not None,
                                           self.u_max, *self._args)
         return self._objects[cap]
 
@@ -332,7 +352,7 @@ class BarrierQP:
     def _run(self, rows: '_NormalisedRows', keep, u_nom) -> tuple[str, np.ndarray, int, bool]:
         """Solve with rows ``keep`` only; a failed warm start is retried cold."""
         obj = self._object(keep.size)
-        obj.load(rows.matrix(keep), rows.bn[keep], self._slack_col[keep], u_nom)
+        obj.load(rows.matrix(keep), rows.bn[keep], self._row_penalty[keep], u_nom)
         warm = not obj.cold_next
         status, z, iters = obj.run(retry=False)
         retried = False
@@ -429,7 +449,12 @@ class BarrierQP:
         else:
             status, z, iters, retried = self._run(rows, keep, u_nom)
         u = z[:self.n_u]
-        slack = z[self.n_u:] if self.penalty is not None else np.zeros(0)
+        slack = np.zeros(0)
+        if self.penalty is not None:            # per soft row, 0 for rows the solver did not see
+            slack = np.zeros(self.penalty.size)
+            cols = self._slack_col[keep]
+            loaded = cols >= 0
+            slack[cols[loaded]] = self._object(keep.size).slacks(z, keep.size)[loaded]
         self._last_u = u.copy() if status == 'solved' else None
         self._last_active = set()
         if status == 'solved':

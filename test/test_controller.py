@@ -192,6 +192,7 @@ def test_constraint_generation_is_exact(seed, options, max_rounds, monkeypatch):
     a, f = gen.solve(A, b), full.solve(A, b)
     assert a.status == f.status == 'solved'
     np.testing.assert_allclose(a.u, f.u, atol=1e-5)
+    np.testing.assert_allclose(a.slack, f.slack, atol=1e-5)   # per soft row, same order
     assert np.all((A @ a.u - b)[hard] <= 1e-6 * np.linalg.norm(A, axis=1)[hard])
     assert runs[0] < rows                       # the first round saw a working set only
     if max_rounds == 1 and len(runs) > 1:
@@ -321,3 +322,36 @@ def test_reported_barrier_minima_are_those_of_the_rows(rows, pens, collision):
                                                               rel=1e-12)
         else:
             assert res.min_collision_barrier == np.inf
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_every_row_soft_keeps_the_qp_small_and_exact(seed):
+    """The relaxed QP's shape (every row soft, per-row prices): slacks live in the row slots.
+
+    One slack variable per row made a 100 x 20 relaxed solve a 2,200-variable dense QP
+    (~10 s); per slot, the solver sees n_u + capacity variables, and the answer and the
+    per-row slacks equal the all-rows QP's.
+    """
+    rng = np.random.default_rng(300 + seed)
+    n_u, rows = 6, 400
+    soft = np.ones(rows, dtype=bool)
+    prices = rng.choice([1e3, 1e5], rows)
+    A = rng.normal(size=(rows, n_u))
+    b = rng.uniform(-0.2, 3.0, rows)              # a few dozen rows violated at u = 0
+    gen = BarrierQP(n_u, soft, slack_penalty=prices, u_max=2.0)
+    full = BarrierQP(n_u, soft, slack_penalty=prices, u_max=2.0, screen=False)
+    a, f = gen.solve(A, b), full.solve(A, b)
+    assert a.status == f.status == 'solved'
+    np.testing.assert_allclose(a.u, f.u, atol=1e-5)
+    np.testing.assert_allclose(a.slack, f.slack, atol=1e-5)
+    assert a.slack.shape == (rows,) and a.slack.min() >= -1e-6, a.slack.min()
+    # A row's violation (rows are solved at unit norm: in m/s) is its slack at the optimum.
+    viol = np.maximum((A @ a.u - b) / np.linalg.norm(A, axis=1), 0.0)
+    np.testing.assert_allclose(viol, np.maximum(a.slack, 0.0), atol=1e-5)
+    assert gen._objects and all(obj.n == n_u + obj.cap for obj in gen._objects.values())
+    assert max(gen._objects) < rows                  # settled on a working set
+
+
+def test_soft_rows_need_a_positive_price():
+    with pytest.raises(ValueError, match='slack_penalty must be > 0'):
+        BarrierQP(2, np.array([True, True]), slack_penalty=np.array([1.0, 0.0]))
