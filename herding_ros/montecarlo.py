@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from herding_ros.head_start import head_start
 from herding_ros.initial_conditions import FAMILIES, random_scenario, run_seed
 from herding_ros.scenario import CONTROLLERS, config_dir
 
@@ -40,7 +41,7 @@ PAPER_TABLES = {
 GRAZE = 1e-3
 COLUMNS = ['scenario', 'controller', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed', 'success',
            'collided', 'breach_time', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
-           'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'error']
+           'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'head_start', 'error']
 
 
 @dataclass(frozen=True)
@@ -115,14 +116,18 @@ def simulate_task(task: Task, config: dict):
 
 
 def run_task(task: Task, config: dict) -> dict:
-    """One CSV row: the task's identity and its outcome."""
+    """One CSV row: the task's identity, its outcome and the dogs' head start."""
     try:
         scenario, traj, policy = simulate_task(task, config)
     except ValueError as exc:          # e.g. no admissible p1, p2 at this initial state
         row = {c: None for c in COLUMNS}
         row.update(vars(task), success=False, collided=False, error=str(exc))
         return row
-    return outcome_row(task, traj, policy)
+    row = outcome_row(task, traj, policy)
+    # After the run: simulate() sets the shared integrator's model again before each use.
+    integrator = _cached(('int', task.n_sheep, task.n_dogs), lambda: None)
+    row['head_start'] = head_start(scenario, integrator)
+    return row
 
 
 def outcome_row(task: Task, traj, policy) -> dict:
@@ -197,9 +202,14 @@ def summarise(rows: list[dict]) -> dict:
     for r in rows:
         key = (r['controller'], bool(r['collision']), int(r['n_sheep']), int(r['n_dogs']))
         c = cells.setdefault(key, {'runs': 0, 'success': 0, 'collided': 0, 'qp_failure_runs': 0,
-                                   'dog_distance': [], 'graze': 0})
+                                   'dog_distance': [], 'graze': 0, 'ahead': 0,
+                                   'ahead_success': 0, 'behind': 0, 'behind_success': 0})
         c['runs'] += 1
         c['success'] += bool(r['success'])
+        if r.get('head_start') is not None:       # older results.csv files lack the column
+            side = 'ahead' if float(r['head_start']) >= 0 else 'behind'
+            c[side] += 1
+            c[f'{side}_success'] += bool(r['success'])
         margin = r.get('closest_zone_margin')
         c['graze'] += (not r['success'] and not r.get('error') and margin is not None
                        and float(margin) > -GRAZE)
@@ -216,7 +226,10 @@ def summarise(rows: list[dict]) -> dict:
                     'graze_rate': 100.0 * c['graze'] / c['runs'],
                     'mean_dog_distance': float(np.mean(c['dog_distance'])) if c['dog_distance']
                     else None,
-                    'paper_success_rate': paper_value(col, n, m)})
+                    'paper_success_rate': paper_value(col, n, m),
+                    # Runs where some dog can (ahead) or no dog can (behind) reach the flock's
+                    # entry point first, and how many of each the controller won (head_start.py).
+                    **{k: c[k] for k in ('ahead', 'ahead_success', 'behind', 'behind_success')}})
     return {'cells': out}
 
 
@@ -247,6 +260,25 @@ def _comparison_lines(cells: dict, controllers: list[str], col: bool) -> list[st
         lines.append('Dog effort (distance driven per dog per run, mean over cells): '
                      + ', '.join(effort) + '.')
     return lines + [''] if lines else []
+
+
+def _head_start_lines(cells: dict, controllers: list[str], col: bool) -> list[str]:
+    """Success split by the dogs' head start (head_start.py), summed over the grid."""
+    parts, counts = [], None
+    for ctrl in controllers:
+        sel = [c for k, c in cells.items() if k[0] == ctrl and k[1] == col]
+        tot = {k: sum(c.get(k, 0) for c in sel)
+               for k in ('ahead', 'ahead_success', 'behind', 'behind_success')}
+        if not tot['ahead'] + tot['behind']:
+            continue
+        counts = counts or tot
+        parts.append(f"{ctrl} {tot['ahead_success']} / {tot['behind_success']}")
+    if not parts:
+        return []
+    return [f"Dogs' head start (can the nearest dog, at full speed, reach the point where the "
+            f"undisturbed flock first breaches before it does? `head_start.py`): yes in "
+            f"{counts['ahead']} runs, no in {counts['behind']}.  Runs won, yes / no: "
+            + ', '.join(parts) + '.', '']
 
 
 def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> str:
@@ -285,6 +317,7 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
                              f'(deepest breach < {GRAZE * 1e3:g} mm).')
         lines.append('')
         lines.extend(_comparison_lines(cells, controllers, col))
+        lines.extend(_head_start_lines(cells, controllers, col))
         collided = [c for c in summary['cells'] if c['collision'] == col and c['collision_rate'] > 0]
         if collided:
             lines.append('Cells with dog-sheep collisions (% of runs): ' + ', '.join(
