@@ -262,8 +262,8 @@ def _comparison_lines(cells: dict, controllers: list[str], col: bool) -> list[st
     return lines + [''] if lines else []
 
 
-def _head_start_lines(cells: dict, controllers: list[str], col: bool) -> list[str]:
-    """Success split by the dogs' head start (head_start.py), summed over the grid."""
+def _head_start_lines(cells: dict, controllers: list[str], col: bool, sheep, dogs) -> list[str]:
+    """Success split by the dogs' head start (head_start.py): totals, then a table per cell."""
     parts, counts = [], None
     for ctrl in controllers:
         sel = [c for k, c in cells.items() if k[0] == ctrl and k[1] == col]
@@ -275,10 +275,23 @@ def _head_start_lines(cells: dict, controllers: list[str], col: bool) -> list[st
         parts.append(f"{ctrl} {tot['ahead_success']} / {tot['behind_success']}")
     if not parts:
         return []
-    return [f"Dogs' head start (can the nearest dog, at full speed, reach the point where the "
-            f"undisturbed flock first breaches before it does? `head_start.py`): yes in "
-            f"{counts['ahead']} runs, no in {counts['behind']}.  Runs won, yes / no: "
-            + ', '.join(parts) + '.', '']
+    lines = [f"Dogs' head start (can the nearest dog, at full speed, reach the point where the "
+             f"undisturbed flock first breaches before it does? `head_start.py`): yes in "
+             f"{counts['ahead']} runs, no in {counts['behind']}.  Runs won, yes / no: "
+             + ', '.join(parts) + '.', '',
+             'Runs per cell where some dog can get there first, then how many of those each '
+             'controller won (' + ' / '.join(controllers) + '):', '',
+             '| N_S \\ N_D | ' + ' | '.join(str(m) for m in dogs) + ' |',
+             '|---|' + '---|' * len(dogs)]
+    for n in sheep:
+        entries = []
+        for m in dogs:
+            vals = [cells.get((c, col, n, m)) for c in controllers]
+            first = next((v for v in vals if v), None)
+            entries.append('-' if first is None else f"{first.get('ahead', 0)}: " + ' / '.join(
+                str(v.get('ahead_success', 0)) if v else '-' for v in vals))
+        lines.append(f'| **{n}** | ' + ' | '.join(entries) + ' |')
+    return lines + ['']
 
 
 def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> str:
@@ -317,7 +330,7 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
                              f'(deepest breach < {GRAZE * 1e3:g} mm).')
         lines.append('')
         lines.extend(_comparison_lines(cells, controllers, col))
-        lines.extend(_head_start_lines(cells, controllers, col))
+        lines.extend(_head_start_lines(cells, controllers, col, sheep, dogs))
         collided = [c for c in summary['cells'] if c['collision'] == col and c['collision_rate'] > 0]
         if collided:
             lines.append('Cells with dog-sheep collisions (% of runs): ' + ', '.join(

@@ -79,3 +79,8 @@ def test_the_study_records_head_start_and_splits_success(tmp_path):
     text = tables_markdown(summarise(rows), [2], [2, 4], 'transit', 'cmd')
     ahead = sum(c['ahead'] for c in cells)
     assert f"yes in {ahead} runs, no in {6 - ahead}" in text
+    by_dogs = {c['n_dogs']: c for c in cells}
+    row = next(line for line in text.splitlines()
+               if line.startswith('| **2** |') and ':' in line)   # the per-cell table
+    assert row == ('| **2** | ' + ' | '.join(f"{by_dogs[m]['ahead']}: {by_dogs[m]['ahead_success']}"
+                                           for m in (2, 4)) + ' |')
