@@ -23,6 +23,7 @@ what keeps the badly scaled rows of a dog close to a sheep (k_D / r^5) solvable.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,8 +38,10 @@ MAX_INNER_ITERATIONS = 3
 WORKING_SET_START = 48
 #: Rows added per round of constraint generation (the worst violations).
 GENERATION_STEP = 16
-#: Rounds of constraint generation before the whole candidate set is solved at once.
+#: Rounds of constraint generation that drop inactive rows; after them the set only grows.
 MAX_ROUNDS = 12
+#: Largest working set (rows) generation hands to ProxSuite; beyond it the tick is unsolved.
+MAX_WORKING_SET = 256
 _STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: 'solved',
     proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: 'max_iter',
@@ -47,6 +50,15 @@ _STATUS = {
     proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: 'closest_feasible',
     proxsuite.proxqp.QPSolverOutput.PROXQP_NOT_RUN: 'not_run',
 }
+
+
+@dataclass
+class _Rounds:
+    """Book-keeping of one tick's constraint generation."""
+
+    iters: int = 0
+    retried: bool = False
+    previous: tuple | None = None
 
 
 @dataclass
@@ -377,43 +389,62 @@ class BarrierQP:
         active rows keeps the relaxation's optimum, so its cost never decreases
         and the rounds cannot undo each other; dropping the others keeps every
         subset small (ProxSuite's time per iteration grows with the row count:
-        measured 0.6 ms at 40 rows, 3.4 ms at 140 on a 100 x 20 tick).  After
-        ``MAX_ROUNDS`` the whole candidate set is solved at once.
+        measured 0.6 ms at 40 rows, 3.4 ms at 140 on a 100 x 20 tick).
+
+        After ``MAX_ROUNDS`` the set only grows (twice the step per round), and
+        the whole candidate set is solved at once only if it has at most
+        ``MAX_WORKING_SET`` rows.  A working set that would outgrow that limit
+        ends the tick unsolved (status ``'max_rounds'``) rather than hand
+        ProxSuite a dense QP of thousands of rows (with slack, as many
+        variables: 160 s for 2,100 soft rows, measured).
+        Soft rows need this: every row with a positive slack at the optimum must
+        be in the set, so the set can need dozens of rounds.
         """
         step = GENERATION_STEP
         order = keep[np.argsort(margin[keep])]
         last = [i for i in sorted(self._last_active) if margin[i] <= margin[order[-1]]]
         work = list(dict.fromkeys([*order[:step].tolist(), *last]))
-        iters_total, retried_any, previous = 0, False, None
-        tol = 10.0 * self._args[0]
-        for _ in range(MAX_ROUNDS):
+        self._rounds = _Rounds()
+        for round_ in itertools.count():
             subset = np.array(work)
-            obj = self._object(subset.size)
-            # Within one solver object the previous round's duals belong to the same rows
-            # only if that round's rows are a prefix of this one's: then warm, else cold.
-            if previous is None or previous[0] is not obj or not np.array_equal(
-                    subset[:previous[1].size], previous[1]):
-                obj.cold_next = True
-            previous = (obj, subset)
-            status, z, iters, retried = self._run(rows, subset, u_nom)
-            iters_total += iters
-            retried_any |= retried
-            if status != 'solved':
+            if round_ >= MAX_ROUNDS and keep.size <= MAX_WORKING_SET:
+                subset = keep                              # small enough: all at once
+            status, z, excess, bad = self._round(rows, keep, subset, u_nom)
+            if status != 'solved' or not bad.size:
                 # Infeasible hard rows on a subset are infeasible on the whole, and a subset
                 # the solver cannot settle will not be easier with more rows.
-                return status, z, iters_total, retried_any, subset
-            excess = rows.excess_all(z[:self.n_u])     # one product beats gathering rows
-            seen = np.zeros(self.n_rows, dtype=bool)
-            seen[subset] = True
-            rest = keep[~seen[keep]]                   # the solver saw the others
-            bad = rest[excess[rest] > tol]
-            if not bad.size:
-                return status, z, iters_total, retried_any, subset
-            held = subset[(excess[subset] > -tol) | (obj.duals(subset.size) > 0)]
-            work = [*held.tolist(), *bad[np.argsort(-excess[bad])[:step]].tolist()]
-        self._object(keep.size).cold_next = True
-        status, z, iters, retried = self._run(rows, keep, u_nom)
-        return status, z, iters_total + iters, retried_any or retried, keep
+                return status, z, self._rounds.iters, self._rounds.retried, subset
+            worst = bad[np.argsort(-excess[bad])]
+            if round_ + 1 < MAX_ROUNDS:
+                tol = 10.0 * self._args[0]
+                obj = self._object(subset.size)
+                held = subset[(excess[subset] > -tol) | (obj.duals(subset.size) > 0)]
+                work = [*held.tolist(), *worst[:step].tolist()]
+            else:
+                work = [*subset.tolist(), *worst[:2 * step].tolist()]
+            if len(work) > MAX_WORKING_SET:
+                return 'max_rounds', z, self._rounds.iters, self._rounds.retried, subset
+
+    def _round(self, rows: '_NormalisedRows', keep, subset, u_nom):
+        """One generation round on ``subset``: (status, z, excess of every row, violated rows)."""
+        obj = self._object(subset.size)
+        previous = self._rounds.previous
+        # Within one solver object the previous round's duals belong to the same rows
+        # only if that round's rows are a prefix of this one's: then warm, else cold.
+        if previous is None or previous[0] is not obj or not np.array_equal(
+                subset[:previous[1].size], previous[1]):
+            obj.cold_next = True
+        self._rounds.previous = (obj, subset)
+        status, z, iters, retried = self._run(rows, subset, u_nom)
+        self._rounds.iters += iters
+        self._rounds.retried |= retried
+        if status != 'solved':
+            return status, z, None, np.zeros(0, dtype=int)
+        excess = rows.excess_all(z[:self.n_u])         # one product beats gathering rows
+        seen = np.zeros(self.n_rows, dtype=bool)
+        seen[subset] = True
+        rest = keep[~seen[keep]]                       # the solver saw the others
+        return status, z, excess, rest[excess[rest] > 10.0 * self._args[0]]
 
     def solve(self, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray | None = None) -> QPOutcome:
         """Solve for u given rows A u <= b (A: rows x n_u) and an optional nominal u."""

@@ -165,11 +165,12 @@ def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_se
 
 @pytest.mark.parametrize('seed', range(8))
 @pytest.mark.parametrize('options', [{}, dict(slack_penalty=1e3, u_max=2.0)])
-@pytest.mark.parametrize('max_rounds', [1, 12])
-def test_constraint_generation_is_exact(seed, options, max_rounds, monkeypatch):
+@pytest.mark.parametrize('max_rounds,max_set', [(1, 512), (1, 256), (12, 256)])
+def test_constraint_generation_is_exact(seed, options, max_rounds, max_set, monkeypatch):
     """Hundreds of candidate rows: the working-set rounds give the all-rows optimum."""
     import herding_ros.qp as qp_module
     monkeypatch.setattr(qp_module, 'MAX_ROUNDS', max_rounds)
+    monkeypatch.setattr(qp_module, 'MAX_WORKING_SET', max_set)
     rng = np.random.default_rng(100 + seed)
     n_u, rows = 8, 400
     soft = rng.uniform(size=rows) < 0.3
@@ -195,8 +196,13 @@ def test_constraint_generation_is_exact(seed, options, max_rounds, monkeypatch):
     np.testing.assert_allclose(a.slack, f.slack, atol=1e-5)   # per soft row, same order
     assert np.all((A @ a.u - b)[hard] <= 1e-6 * np.linalg.norm(A, axis=1)[hard])
     assert runs[0] < rows                       # the first round saw a working set only
-    if max_rounds == 1 and len(runs) > 1:
+    if max_rounds == 1 and len(runs) > 1 and max_set >= rows:
         assert runs[-1] == rows                 # out of rounds: the whole set, at once
+    if max_rounds == 1 and max_set < rows:
+        # Out of rounds and too many rows for one solve: the set only grows until it settles.
+        assert runs[-1] < rows
+        for (before, _), (after, _) in zip(subsets, subsets[1:]):
+            assert set(before) <= set(after)
     if max_rounds > 1:
         assert runs[-1] < rows                  # settled on a working set
         # A round keeps only the rows the previous answer holds (nearly) active.
@@ -355,3 +361,21 @@ def test_every_row_soft_keeps_the_qp_small_and_exact(seed):
 def test_soft_rows_need_a_positive_price():
     with pytest.raises(ValueError, match='slack_penalty must be > 0'):
         BarrierQP(2, np.array([True, True]), slack_penalty=np.array([1.0, 0.0]))
+
+
+def test_generation_gives_up_past_the_working_set_limit(monkeypatch):
+    """Soft rows that all end up slack-positive: past MAX_WORKING_SET the tick is unsolved.
+
+    The alternative, one dense solve with every row and its slack, took 160 s at 2,100 rows.
+    The controller then reports it (not ok) and falls back to a finite command.
+    """
+    import herding_ros.qp as qp_module
+    monkeypatch.setattr(qp_module, 'MAX_WORKING_SET', 64)
+    rng = np.random.default_rng(5)
+    n_u, rows = 6, 400
+    A = rng.normal(size=(rows, n_u))
+    b = -rng.uniform(0.5, 1.0, rows)             # every row violated, none can be met
+    qp = BarrierQP(n_u, np.ones(rows, dtype=bool), slack_penalty=1e3, u_max=2.0)
+    out = qp.solve(A, b)
+    assert out.status == 'max_rounds' and np.all(np.isfinite(out.u))
+    assert max(qp._objects) <= 64
