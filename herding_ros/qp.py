@@ -56,6 +56,7 @@ _STATUS = {
 class _Rounds:
     """Book-keeping of one tick's constraint generation."""
 
+    tol: float                   # a row violated by more than this (m/s) is added
     iters: int = 0
     retried: bool = False
     previous: tuple | None = None
@@ -404,47 +405,45 @@ class BarrierQP:
         order = keep[np.argsort(margin[keep])]
         last = [i for i in sorted(self._last_active) if margin[i] <= margin[order[-1]]]
         work = list(dict.fromkeys([*order[:step].tolist(), *last]))
-        self._rounds = _Rounds()
+        rounds = _Rounds(tol=10.0 * self._args[0])
         for round_ in itertools.count():
             subset = np.array(work)
             if round_ >= MAX_ROUNDS and keep.size <= MAX_WORKING_SET:
                 subset = keep                              # small enough: all at once
-            status, z, excess, bad = self._round(rows, keep, subset, u_nom)
+            status, z, excess, bad = self._round(rows, keep, subset, u_nom, rounds)
             if status != 'solved' or not bad.size:
                 # Infeasible hard rows on a subset are infeasible on the whole, and a subset
                 # the solver cannot settle will not be easier with more rows.
-                return status, z, self._rounds.iters, self._rounds.retried, subset
+                return status, z, rounds.iters, rounds.retried, subset
             worst = bad[np.argsort(-excess[bad])]
             if round_ + 1 < MAX_ROUNDS:
-                tol = 10.0 * self._args[0]
-                obj = self._object(subset.size)
-                held = subset[(excess[subset] > -tol) | (obj.duals(subset.size) > 0)]
+                duals = self._object(subset.size).duals(subset.size)
+                held = subset[(excess[subset] > -rounds.tol) | (duals > 0)]
                 work = [*held.tolist(), *worst[:step].tolist()]
             else:
                 work = [*subset.tolist(), *worst[:2 * step].tolist()]
             if len(work) > MAX_WORKING_SET:
-                return 'max_rounds', z, self._rounds.iters, self._rounds.retried, subset
+                return 'max_rounds', z, rounds.iters, rounds.retried, subset
 
-    def _round(self, rows: '_NormalisedRows', keep, subset, u_nom):
+    def _round(self, rows: '_NormalisedRows', keep, subset, u_nom, rounds: _Rounds):
         """One generation round on ``subset``: (status, z, excess of every row, violated rows)."""
         obj = self._object(subset.size)
-        previous = self._rounds.previous
         # Within one solver object the previous round's duals belong to the same rows
         # only if that round's rows are a prefix of this one's: then warm, else cold.
-        if previous is None or previous[0] is not obj or not np.array_equal(
-                subset[:previous[1].size], previous[1]):
+        if rounds.previous is None or rounds.previous[0] is not obj or not np.array_equal(
+                subset[:rounds.previous[1].size], rounds.previous[1]):
             obj.cold_next = True
-        self._rounds.previous = (obj, subset)
+        rounds.previous = (obj, subset)
         status, z, iters, retried = self._run(rows, subset, u_nom)
-        self._rounds.iters += iters
-        self._rounds.retried |= retried
+        rounds.iters += iters
+        rounds.retried |= retried
         if status != 'solved':
             return status, z, None, np.zeros(0, dtype=int)
         excess = rows.excess_all(z[:self.n_u])         # one product beats gathering rows
         seen = np.zeros(self.n_rows, dtype=bool)
         seen[subset] = True
         rest = keep[~seen[keep]]                       # the solver saw the others
-        return status, z, excess, rest[excess[rest] > 10.0 * self._args[0]]
+        return status, z, excess, rest[excess[rest] > rounds.tol]
 
     def solve(self, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray | None = None) -> QPOutcome:
         """Solve for u given rows A u <= b (A: rows x n_u) and an optional nominal u."""
