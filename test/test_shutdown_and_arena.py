@@ -1,5 +1,6 @@
 """Ctrl-C sends a final zero Twist (separate process), and the closed arena loop holds."""
 
+import json
 import math
 import os
 import signal
@@ -74,6 +75,11 @@ def test_herding_sim_cli_writes_picture_and_csv(tmp_path, capsys):
     assert (tmp_path / 'arena.png').stat().st_size > 1000
     lines = (tmp_path / 'arena.csv').read_text().splitlines()
     assert lines[0].startswith('t,sheep1_x,sheep1_y') and len(lines) > 50
+    # The report ends with the metrics as JSON, the dogs' head start included.
+    from herding_ros.head_start import head_start                        # noqa: PLC0415
+    metrics = json.loads(out.strip().splitlines()[-1])
+    expected = head_start(default_arena().with_(duration=2.0))
+    assert metrics['head_start'] == pytest.approx(expected) and "head start" in out
 
 
 def test_herding_sim_rejects_bad_arguments(tmp_path):

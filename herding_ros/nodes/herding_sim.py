@@ -36,6 +36,7 @@ from herding_ros.nodes.messages import POSE_TYPES, pose_from_msg, topic_for
 from herding_ros.nodes.mock_vicon import MockVicon
 from herding_ros.nodes.sheep_simulator import SheepSimulator
 from herding_ros.scenario import Scenario, default_arena, load_scenario
+from herding_ros.head_start import head_start
 from herding_ros.simulation import Trajectory, outcome_metrics
 from herding_ros.unicycle import offset_points
 
@@ -250,6 +251,11 @@ def main(argv=None) -> int:
         print(f'  closest approach to zone/pen {i}: {c:+.3f} m from its boundary')
     print(f"  closest dog-sheep distance: {m['closest_dog_sheep']:.3f} m")
     print(f"  QP failures: {m['qp_failures']} of {m['controller_ticks']} ticks")
+    lead = head_start(scenario)
+    m['head_start'] = lead if math.isfinite(lead) else None      # JSON has no infinity
+    print('  dogs\' head start: ' + (
+        'the flock, undisturbed, breaches nothing' if m['head_start'] is None else
+        f"{lead:+.2f} s ({'some' if lead >= 0 else 'no'} dog can reach the flock's way in first)"))
     print(f'  picture: {png}\n  poses:   {csv_path}')
     print(json.dumps({k: v for k, v in m.items()}, default=str))
     return 0 if m['error'] is None else 1
