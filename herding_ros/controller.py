@@ -198,6 +198,7 @@ class HerdingController:
         # one validated copy of the positions per tick, none of the parameters.
         self._xs = np.zeros(2 * n)
         self._xd = np.zeros(2 * m)
+        self._min_soft = self._min_collision = math.inf      # of the last evaluated rows
         if self.row_builder == 'per_sheep':
             form = self.collision_barrier.form if self.collision else 'squared'
             self._flock = PerSheepRows(n, m, len(self.zones), len(self.pens),

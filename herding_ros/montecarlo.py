@@ -124,9 +124,8 @@ def run_task(task: Task, config: dict) -> dict:
         row.update(vars(task), success=False, collided=False, error=str(exc))
         return row
     row = outcome_row(task, traj, policy)
-    # After the run: simulate() sets the shared integrator's model again before each use.
-    integrator = _cached(('int', task.n_sheep, task.n_dogs), lambda: None)
-    row['head_start'] = head_start(scenario, integrator)
+    # The run's integrator, reused after the run: simulate() sets its model before each use.
+    row['head_start'] = head_start(scenario, _CACHE.get(('int', task.n_sheep, task.n_dogs)))
     return row
 
 

@@ -31,12 +31,12 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 
+from herding_ros.head_start import head_start
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import POSE_TYPES, pose_from_msg, topic_for
 from herding_ros.nodes.mock_vicon import MockVicon
 from herding_ros.nodes.sheep_simulator import SheepSimulator
 from herding_ros.scenario import Scenario, default_arena, load_scenario
-from herding_ros.head_start import head_start
 from herding_ros.simulation import Trajectory, outcome_metrics
 from herding_ros.unicycle import offset_points
 
