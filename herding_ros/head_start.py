@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from herding_ros.scenario import Scenario
-from herding_ros.simulation import SheepIntegrator
+from herding_ros.simulation import SheepIntegrator, boundary_margins
 
 
 @dataclass(frozen=True)
@@ -60,8 +60,7 @@ def flock_arrival(scenario: Scenario, integrator=None) -> FlockArrival:
 
 def _breach(scenario: Scenario, xs: np.ndarray) -> np.ndarray | None:
     """The position of the deepest breaching sheep, or None."""
-    margins = [np.linalg.norm(xs - (x, y), axis=1) - r for x, y, r in scenario.zones]
-    margins += [r - np.linalg.norm(xs - (x, y), axis=1) for x, y, r in scenario.pens]
+    margins = boundary_margins(scenario, xs)
     if not margins:
         return None
     worst = np.min(np.stack(margins), axis=0)

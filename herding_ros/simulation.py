@@ -137,15 +137,20 @@ def simulate(scenario: Scenario, policy, integrator: SheepIntegrator | None = No
     return traj
 
 
+def boundary_margins(scenario: Scenario, xs: np.ndarray) -> list[np.ndarray]:
+    """Each sheep's distance to each zone's and pen's boundary, > 0 on the right side.
+
+    One array per zone, then per pen, shaped like ``xs`` without its last axis.
+    """
+    margins = [np.linalg.norm(xs - (x, y), axis=-1) - r for x, y, r in scenario.zones]
+    return margins + [r - np.linalg.norm(xs - (x, y), axis=-1) for x, y, r in scenario.pens]
+
+
 def outcome_metrics(scenario: Scenario, traj: Trajectory, qp_failures: int,
                     max_slack: float) -> dict:
     """Success, breach time, closest approaches, collisions, effort: one run's numbers."""
     xs, xd, t = traj.sheep, traj.dogs, traj.times
-    margins = []                                   # > 0 means the sheep is where it should be
-    for x, y, r in scenario.zones:
-        margins.append(np.linalg.norm(xs - (x, y), axis=-1) - r)
-    for x, y, r in scenario.pens:
-        margins.append(r - np.linalg.norm(xs - (x, y), axis=-1))
+    margins = boundary_margins(scenario, xs)
     if margins:
         worst = np.min(np.stack(margins), axis=0).min(axis=1)    # per sample
         breached = worst < 0
