@@ -279,18 +279,23 @@ def _head_start_lines(cells: dict, controllers: list[str], col: bool, sheep, dog
              f"{counts['ahead']} runs, no in {counts['behind']}.  Runs won, yes / no: "
              + ', '.join(parts) + '.', '',
              'Runs per cell where some dog can get there first, then how many of those each '
-             'controller won (' + ' / '.join(controllers) + '):', '',
-             '| N_S \\ N_D | ' + ' | '.join(str(m) for m in dogs) + ' |',
+             'controller won (' + ' / '.join(controllers) + '):', '']
+
+    def entry(n, m):
+        vals = [cells.get((c, col, n, m)) for c in controllers]
+        first = next((v for v in vals if v), None)
+        return '-' if first is None else f"{first.get('ahead', 0)}: " + ' / '.join(
+            str(v.get('ahead_success', 0)) if v else '-' for v in vals)
+    return lines + _grid(sheep, dogs, entry) + ['']
+
+
+def _grid(sheep, dogs, entry) -> list[str]:
+    """A markdown table in the paper's layout: sheep down, dogs across, ``entry(n, m)`` text."""
+    lines = ['| N_S \\ N_D | ' + ' | '.join(str(m) for m in dogs) + ' |',
              '|---|' + '---|' * len(dogs)]
     for n in sheep:
-        entries = []
-        for m in dogs:
-            vals = [cells.get((c, col, n, m)) for c in controllers]
-            first = next((v for v in vals if v), None)
-            entries.append('-' if first is None else f"{first.get('ahead', 0)}: " + ' / '.join(
-                str(v.get('ahead_success', 0)) if v else '-' for v in vals))
-        lines.append(f'| **{n}** | ' + ' | '.join(entries) + ' |')
-    return lines + ['']
+        lines.append(f'| **{n}** | ' + ' | '.join(entry(n, m) for m in dogs) + ' |')
+    return lines
 
 
 def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> str:
@@ -307,18 +312,13 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
         lines.append(f'### {label}: success % as ' + ' / '.join(controllers)
                      + (' (paper)' if family == 'adversarial' else ''))
         lines.append('')
-        lines.append('| N_S \\ N_D | ' + ' | '.join(str(m) for m in dogs) + ' |')
-        lines.append('|---|' + '---|' * len(dogs))
-        for n in sheep:
-            entries = []
-            for m in dogs:
-                vals = [cells.get((c, col, n, m)) for c in controllers]
-                text = ' / '.join(f"{v['success_rate']:.0f}" if v else '-' for v in vals)
-                pv = paper_value(col, n, m)
-                if family == 'adversarial' and pv is not None:
-                    text += f' ({pv})'
-                entries.append(text)
-            lines.append(f'| **{n}** | ' + ' | '.join(entries) + ' |')
+
+        def entry(n, m):
+            vals = [cells.get((c, col, n, m)) for c in controllers]
+            text = ' / '.join(f"{v['success_rate']:.0f}" if v else '-' for v in vals)
+            pv = paper_value(col, n, m)
+            return text + (f' ({pv})' if family == 'adversarial' and pv is not None else '')
+        lines.extend(_grid(sheep, dogs, entry))
         lines.append('')
         for ctrl in controllers:
             sel = [c for c in summary['cells'] if c['collision'] == col and c['controller'] == ctrl]
