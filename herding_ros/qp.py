@@ -302,13 +302,12 @@ class BarrierQP:
                                           self.u_max, *self._args)
         return self._objects[cap]
 
-    def _radius(self, A: np.ndarray, bn: np.ndarray, scale: np.ndarray,
-                u_nom: np.ndarray) -> float:
+    def _radius(self, rows: '_NormalisedRows', u_nom: np.ndarray) -> float:
         """An upper bound on |u* - u_nom| from the previous answer, or inf."""
         if not self.screen or self._last_u is None:
             return np.inf
         u_c = self._last_u if self.u_max is None else np.clip(self._last_u, -self.u_max, self.u_max)
-        viol = (A @ u_c) * scale - bn
+        viol = rows.excess_all(u_c)
         if np.any(viol[~self.soft] > 0) or (self.penalty is None and np.any(viol > 0)):
             return np.inf
         cost = float((u_c - u_nom) @ (u_c - u_nom))
@@ -472,8 +471,8 @@ class BarrierQP:
         bn[trivial] = INF
         margin[trivial] = INF
         self._scale = scale
-        keep = np.flatnonzero(margin <= self._radius(A, bn, scale, u_nom) * (1 + 1e-9) + 1e-12)
         rows = _NormalisedRows(A, scale, bn)
+        keep = np.flatnonzero(margin <= self._radius(rows, u_nom) * (1 + 1e-9) + 1e-12)
         if self.screen and keep.size > WORKING_SET_START:
             status, z, iters, retried, keep = self._generate(rows, margin, keep, u_nom)
         else:
