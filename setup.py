@@ -31,6 +31,7 @@ setup(
             f'mock_vicon = {PACKAGE}.nodes.mock_vicon:main',
             f'herding_sim = {PACKAGE}.nodes.herding_sim:main',
             f'herding_montecarlo = {PACKAGE}.montecarlo:main',
+            f'herding_oracle = {PACKAGE}.oracle:main',
         ],
     },
 )

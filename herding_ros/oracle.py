@@ -1,0 +1,390 @@
+"""The planning oracle: the best dog trajectories an offline optimiser finds for one run.
+
+A closed-loop controller sees one tick at a time.  To tell runs lost to control
+from runs no dogs could win, this module plans the dogs' velocities over the
+first ``horizon`` seconds of a run with full knowledge of the sheep model
+(``sheepdynamics``), solved as one nonlinear program by IPOPT through CasADi:
+
+    max  s   over the dogs' velocities u_0 .. u_{K-1} (zero-order hold, the
+             controller's period) and the sampled sheep states x_1 .. x_K
+    s.t. x_{k+1} = RK4(x_k, dogs_k, u_k)         (multiple shooting, one tick each)
+         |u_jk| <= dog_max_speed                 (the study's speed cap)
+         |x_ik - dog_jk| >= collision radius     (no dog-sheep collision)
+         margin of x_ik to every zone (pen) >= s, s <= target_margin
+
+After the horizon the practical controller takes over, closed loop, for the rest of
+the run.  The plan is *replayed in the study's simulator* (``simulate``, the same
+sub-steps and speed cap) and counts as a defence only if that run succeeds
+without a collision, so a win is a real, reproducible run: it proves the run
+could be won.  A loss proves nothing (the program is nonconvex and IPOPT finds
+a local optimum from the warm start, the practical controller's own run), so
+the oracle's success rate is a lower bound on what is achievable, and the gap
+to the practical controller is what better control could still gain.
+
+``herding_oracle --study DIR`` runs it on the lost runs of a finished study
+(seeds and config from DIR/results.csv and summary.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import multiprocessing as mp
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from herding_ros.head_start import flock_arrival
+from herding_ros.policies import PolicyOutput, cap_speed, make_policy
+from herding_ros.scenario import Scenario
+from herding_ros.simulation import Trajectory, simulate
+
+#: Stop improving once every sampled sheep is this far outside every zone [m].
+TARGET_MARGIN = 0.05
+#: Planned dog-sheep clearance above the collision radius, against the replay's sub-steps [m].
+CLEARANCE = 0.005
+
+
+@dataclass
+class OraclePlan:
+    """One planned defence and its replay."""
+
+    u: np.ndarray                # (K, m, 2) planned dog velocities, one per tick
+    planned_margin: float        # s of the program (> 0: the plan keeps every sheep out)
+    solver_status: str           # IPOPT's return status
+    solve_time: float            # seconds
+    replay: Trajectory           # the plan, then the practical controller, simulated
+
+    @property
+    def defended(self) -> bool:
+        """The replayed run kept the flock out (in) with no dog-sheep collision."""
+        return bool(self.replay.metrics['success'] and not self.replay.metrics['collided'])
+
+
+def tick_map(scenario: Scenario, substeps: int = 1) -> ca.Function:
+    """(sheep, dogs, u) -> sheep one control period later, ``substeps`` RK4 steps.
+
+    One RK4 step per 20 ms tick is enough for the oracle: the stiffest term, the
+    dog repulsion at the collision radius, has rate 2 k_D / R^3 ~ 47 /s, well
+    inside RK4's stability limit at h = 0.02 s; the replay with the study's 10
+    sub-steps is what decides, and a test checks that the two agree.
+    """
+    n, m = len(scenario.sheep), len(scenario.dogs)
+    x0, d0, u = ca.SX.sym('x', 2 * n), ca.SX.sym('d', 2 * m), ca.SX.sym('u', 2 * m)
+    h = 1.0 / scenario.control_rate / substeps
+    model = scenario.model
+
+    def f(xx, dd):
+        return ca.vec(model.symbolic_velocity(ca.reshape(xx, 2, n).T, ca.reshape(dd, 2, m).T).T)
+
+    x, d = x0, d0
+    for _ in range(substeps):
+        k1 = f(x, d)
+        k2 = f(x + 0.5 * h * k1, d + 0.5 * h * u)
+        k3 = f(x + 0.5 * h * k2, d + 0.5 * h * u)
+        k4 = f(x + h * k3, d + h * u)
+        x, d = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), d + h * u
+    return ca.Function('tick', [x0, d0, u], [x])
+
+
+def plan_defence(scenario: Scenario, horizon: float = 1.0, warm_start: np.ndarray | None = None,
+                 max_iter: int = 300, integrator=None, controller=None) -> OraclePlan:
+    """Plan the dogs over ``horizon`` s, then replay the plan and the practical controller.
+
+    ``warm_start`` is a (>= K, m, 2) sequence of dog velocities to start IPOPT from
+    (default: the practical controller's own run of this scenario); ``integrator``
+    and ``controller`` (a practical HerdingController of this size) may be reused.
+    """
+    if scenario.dog_max_speed is None:
+        raise ValueError('the oracle plans for speed-capped dogs: set dog_max_speed')
+    if not (np.isfinite(horizon) and horizon > 0):
+        raise ValueError(f'horizon must be a positive number of seconds, got {horizon!r}')
+    if not (scenario.zones or scenario.pens):
+        raise ValueError('the oracle needs a zone or a pen to defend')
+    practical = scenario.with_(controller='practical')
+    dt = 1.0 / scenario.control_rate
+    ticks = int(round(scenario.duration * scenario.control_rate))
+    K = max(1, min(ticks, int(round(horizon / dt))))
+    m = len(scenario.dogs)
+    if warm_start is None:
+        warm_start = simulate(practical, make_policy(practical, controller),
+                              integrator).dog_velocity
+    guess = np.zeros((K, m, 2))
+    guess[:min(K, len(warm_start))] = np.asarray(warm_start, dtype=float)[:K]
+    start = time.perf_counter()
+    u, margin, status = _solve(scenario, K, guess, max_iter)
+    solve_time = time.perf_counter() - start
+    replay = simulate(practical, _PlanThenPolicy(u, make_policy(practical, controller)),
+                      integrator)
+    return OraclePlan(u, margin, status, solve_time, replay)
+
+
+def best_defence(scenario: Scenario, horizons=(1.0,), integrator=None,
+                 controller=None, max_iter: int = 300,
+                 practical_run: np.ndarray | None = None) -> tuple[OraclePlan, list[dict]]:
+    """Several starts of ``plan_defence``; the first plan that defends, else the best one.
+
+    The program is nonconvex, and which horizon and warm start find a defence
+    differs from run to run, so each horizon is tried from three runs: the
+    practical controller's, the parked baseline's (dogs straight to the zone) and
+    an intercept (dogs straight to where the undisturbed flock first breaches).
+    ``practical_run``: that controller's dog velocities, if already simulated.
+    Returns the chosen plan and one record per attempt.
+    """
+    from herding_ros.policies import ParkedPolicy  # noqa: PLC0415
+    practical = scenario.with_(controller='practical')
+    starts = {
+        'practical': practical_run if practical_run is not None else simulate(
+            practical, make_policy(practical, controller), integrator).dog_velocity,
+        'parked': simulate(scenario, ParkedPolicy(scenario), integrator).dog_velocity,
+        'intercept': _intercept(scenario, integrator),
+    }
+    best, attempts = None, []
+    for name, guess in starts.items():
+        for horizon in horizons:
+            plan = plan_defence(scenario, horizon, guess, max_iter, integrator, controller)
+            attempts.append({'warm_start': name, 'horizon': horizon, 'defended': plan.defended,
+                             'planned_margin': plan.planned_margin,
+                             'solver_status': plan.solver_status,
+                             'solve_time': plan.solve_time})
+            if best is None or _rank(plan) > _rank(best):
+                best = plan
+            if plan.defended:
+                return plan, attempts
+    return best, attempts
+
+
+def _intercept(scenario: Scenario, integrator=None) -> np.ndarray:
+    """(ticks, m, 2) velocities taking every dog at full speed to the flock's first breach."""
+    ticks = int(round(scenario.duration * scenario.control_rate))
+    dogs = np.asarray(scenario.dogs, dtype=float)
+    point = flock_arrival(scenario, integrator).point
+    if point is None:
+        return np.zeros((ticks, len(dogs), 2))
+    dt, vmax = 1.0 / scenario.control_rate, float(scenario.dog_max_speed)
+    out = np.empty((ticks, len(dogs), 2))
+    for k in range(ticks):
+        out[k] = cap_speed((point - dogs) / dt, vmax)
+        dogs = dogs + dt * out[k]
+    return out
+
+
+def _rank(plan: OraclePlan) -> tuple:
+    """Defended first, then the replay's closest approach to a boundary."""
+    margin = plan.replay.metrics['closest_zone_margin']
+    return (plan.defended, -np.inf if margin is None else margin)
+
+
+def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int):
+    """The nonlinear program of the module docstring; (u, s, IPOPT status).
+
+    Dog positions are variables too, tied by the linear d_{k+1} = d_k + dt u_k, so
+    that every constraint touches one tick (the Hessian stays block-sparse), and the
+    ticks are one mapped CasADi function, differentiated once: written tick by tick
+    with positions as sums of velocities the program took ~8 s to build at 2 x 2.
+    """
+    n, m = len(scenario.sheep), len(scenario.dogs)
+    dt = 1.0 / scenario.control_rate
+    step = tick_map(scenario)
+    vmax = float(scenario.dog_max_speed)
+    radius = (scenario.collision_radius or scenario.r_s) + CLEARANCE
+    radii = [r for _, _, r in scenario.zones + scenario.pens]
+    target = min(TARGET_MARGIN, 0.5 * min(radii))
+    x0, d0 = np.asarray(scenario.sheep, float).ravel(), np.asarray(scenario.dogs, float).ravel()
+
+    opti = ca.Opti()
+    U = opti.variable(2 * m, K)
+    X = opti.variable(2 * n, K)           # sheep after ticks 1 .. K
+    s = opti.variable()
+    D = opti.variable(2 * m, K)           # dogs after ticks 1 .. K (local: a sparse Hessian)
+    x_before = ca.horzcat(ca.DM(x0), X[:, :K - 1])
+    d_before = ca.horzcat(ca.DM(d0), D[:, :K - 1])
+    opti.subject_to(ca.vec(d_before + dt * U - D) == 0)
+    opti.subject_to(ca.vec(step.map(K)(x_before, d_before, U) - X) == 0)
+    opti.subject_to(ca.vec(ca.sum1(ca.reshape(U, 2, m * K) ** 2)) <= vmax ** 2)
+    opti.subject_to(ca.vec(_tick_constraints(scenario, radius).map(K)(X, D, ca.repmat(s, 1, K)))
+                    >= 0)
+    opti.subject_to(opti.bounded(-0.99 * min(radii), s, target))
+    opti.minimize(-s)
+    xg, dg, x_guess = x0, d0, []
+    for k in range(K):                    # the warm start's own sheep states
+        xg = np.array(step(xg, dg, guess[k].ravel())).ravel()
+        dg = dg + dt * guess[k].ravel()
+        x_guess.append(xg)
+    opti.set_initial(U, guess.reshape(K, 2 * m).T)
+    opti.set_initial(X, np.array(x_guess).T)
+    opti.set_initial(D, (d0 + dt * np.cumsum(guess.reshape(K, 2 * m), axis=0)).T)
+    opti.set_initial(s, 0.0)
+    opti.solver('ipopt', {'print_time': False},
+                {'print_level': 0, 'max_iter': int(max_iter), 'sb': 'yes'})
+    try:
+        sol = opti.solve()
+    except RuntimeError:                  # not converged: the last iterate is still a plan
+        sol = opti.debug
+    status = str(sol.stats().get('return_status', 'unknown'))
+    u = np.array(sol.value(U)).reshape(2 * m, K).T.reshape(K, m, 2)
+    if not np.isfinite(u).all():
+        u = guess                          # never replay NaN velocities
+    return u, float(sol.value(s)), status
+
+
+def _tick_constraints(scenario: Scenario, radius: float) -> ca.Function:
+    """(sheep, dogs, s) -> values >= 0: zone (pen) margins beyond s, collision clearances."""
+    n, m = len(scenario.sheep), len(scenario.dogs)
+    x, d, s = ca.SX.sym('x', 2 * n), ca.SX.sym('d', 2 * m), ca.SX.sym('s')
+    xs, xd = ca.reshape(x, 2, n), ca.reshape(d, 2, m)
+    rows = []
+    for cx, cy, r in scenario.zones:
+        rows.append(((xs[0, :] - cx) ** 2 + (xs[1, :] - cy) ** 2 - (r + s) ** 2).T)
+    for cx, cy, r in scenario.pens:
+        rows.append(((r - s) ** 2 - (xs[0, :] - cx) ** 2 - (xs[1, :] - cy) ** 2).T)
+    for j in range(m):
+        rows.append(((xs[0, :] - xd[0, j]) ** 2 + (xs[1, :] - xd[1, j]) ** 2 - radius ** 2).T)
+    return ca.Function('tick_constraints', [x, d, s], [ca.vertcat(*rows)])
+
+
+class _PlanThenPolicy:
+    """Replays planned velocities for their ticks, then hands over to ``policy``."""
+
+    def __init__(self, u: np.ndarray, policy) -> None:
+        self.u, self.policy, self.k = u, policy, 0
+
+    def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> PolicyOutput:
+        k, self.k = self.k, self.k + 1
+        if k < len(self.u):
+            return PolicyOutput(self.u[k].copy(), status='planned')
+        return self.policy(sheep_xy, dog_xy)
+
+
+# -- command line: the oracle on a finished study's lost runs --------------------------
+ORACLE_COLUMNS = ['scenario', 'n_sheep', 'n_dogs', 'run', 'seed', 'head_start',
+                  'practical_success', 'planned', 'defended', 'planned_margin',
+                  'closest_zone_margin', 'closest_dog_sheep', 'max_dog_speed', 'warm_start',
+                  'attempts', 'solve_time', 'error']
+
+
+def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300) -> dict:
+    """The oracle's record of one practical run of a study (planned only if it was lost)."""
+    from herding_ros.montecarlo import _CACHE, Task, simulate_task  # noqa: PLC0415
+    out = {k: row.get(k) for k in ('scenario', 'n_sheep', 'n_dogs', 'run', 'seed', 'head_start')}
+    out.update(practical_success=bool(row['success']), planned=False, defended=bool(row['success']))
+    if row['success']:
+        return out
+    task = Task(row['scenario'], 'practical', int(row['n_sheep']), int(row['n_dogs']), True,
+                int(row['run']), int(row['seed']))
+    try:
+        scenario, traj, policy = simulate_task(task, config)
+        integrator = _CACHE.get(('int', task.n_sheep, task.n_dogs))
+        plan, attempts = best_defence(scenario, horizons, integrator, policy.controller, max_iter,
+                                      practical_run=traj.dog_velocity)
+    except (ValueError, RuntimeError) as exc:
+        return {**out, 'planned': True, 'defended': False, 'error': str(exc)}
+    metrics = plan.replay.metrics
+    chosen = next((a for a in attempts if a['defended']), attempts[-1])
+    out.update(planned=True, defended=plan.defended, planned_margin=plan.planned_margin,
+               closest_zone_margin=metrics['closest_zone_margin'],
+               closest_dog_sheep=metrics['closest_dog_sheep'],
+               max_dog_speed=metrics['max_dog_speed'],
+               warm_start=chosen['warm_start'] if plan.defended else None,
+               attempts=len(attempts), solve_time=sum(a['solve_time'] for a in attempts),
+               error=metrics['error'])
+    return out
+
+
+def oracle_table(rows: list[dict]) -> str:
+    """Per cell: runs, won by practical, won by practical or a plan; then totals by head start."""
+    cells: dict = {}
+    for r in rows:
+        c = cells.setdefault((int(r['n_sheep']), int(r['n_dogs'])), [0, 0, 0])
+        c[0] += 1
+        c[1] += bool(r['practical_success'])
+        c[2] += bool(r['defended'])
+    sheep = sorted({k[0] for k in cells})
+    dogs = sorted({k[1] for k in cells})
+    from herding_ros.montecarlo import _grid  # noqa: PLC0415
+
+    def entry(n, m):
+        c = cells.get((n, m))
+        return '-' if c is None else f'{c[1]} / {c[2]} of {c[0]}'
+    lines = ['Runs won: practical / practical or an oracle plan, of the runs tried', '']
+    lines += _grid(sheep, dogs, entry) + ['']
+    for label, keep in (('some dog can get there first', lambda h: h >= 0),
+                        ('no dog can', lambda h: h < 0)):
+        sel = [r for r in rows if r.get('head_start') is not None and keep(float(r['head_start']))]
+        lines.append(f"Head start {label}: {len(sel)} runs, practical won "
+                     f"{sum(bool(r['practical_success']) for r in sel)}, practical or a plan "
+                     f"{sum(bool(r['defended']) for r in sel)}.")
+    return '\n'.join(lines) + '\n'
+
+
+def _oracle_worker(args):
+    index, row, config, horizons, max_iter = args
+    return index, oracle_row(row, config, horizons, max_iter)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from herding_ros.montecarlo import _int_list, read_rows  # noqa: PLC0415
+    p = argparse.ArgumentParser(prog='herding_oracle', description=__doc__.split('\n')[0])
+    p.add_argument('--study', required=True,
+                   help='a herding_montecarlo output folder with practical, collision-on runs')
+    p.add_argument('--sheep', type=_int_list, default=None, help='cells to plan (default: all)')
+    p.add_argument('--dogs', type=_int_list, default=None)
+    p.add_argument('--runs', type=int, default=None, help='the first RUNS runs of each cell')
+    p.add_argument('--horizon', type=float, action='append', default=None,
+                   help='planning horizon in s (repeat to try several; default 1.0)')
+    p.add_argument('--max-iter', type=int, default=300)
+    p.add_argument('--workers', type=int, default=1)
+    p.add_argument('--out', default=None, help='folder for oracle.csv, oracle.md (default: --study)')
+    args = p.parse_args(argv)
+    study = Path(args.study)
+    try:
+        rows = read_rows(study / 'results.csv')
+        config = json.loads((study / 'summary.json').read_text())['config']
+    except (OSError, KeyError, ValueError) as exc:
+        p.error(f'--study: {exc}')
+    horizons = tuple(args.horizon or [1.0])
+    if any(not (np.isfinite(h) and h > 0) for h in horizons):
+        p.error(f'--horizon must be > 0, got {horizons}')
+    if args.workers < 1 or args.max_iter < 1 or (args.runs is not None and args.runs < 1):
+        p.error('--workers, --max-iter and --runs must be >= 1')
+    rows = [r for r in rows if r['controller'] == 'practical' and r['collision']
+            and (args.sheep is None or r['n_sheep'] in args.sheep)
+            and (args.dogs is None or r['n_dogs'] in args.dogs)
+            and (args.runs is None or r['run'] < args.runs)]
+    if not rows:
+        p.error('no practical, collision-on runs of the study match --sheep/--dogs/--runs')
+    jobs = [(i, r, config, horizons, args.max_iter) for i, r in enumerate(rows)]
+    results: list = [None] * len(jobs)
+    start = time.perf_counter()
+    if args.workers == 1:
+        for job in jobs:
+            i, res = _oracle_worker(job)
+            results[i] = res
+    else:
+        ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
+        with ctx.Pool(args.workers) as pool:
+            for i, res in pool.imap_unordered(_oracle_worker, jobs, chunksize=1):
+                results[i] = res
+    elapsed = time.perf_counter() - start
+    out = Path(args.out) if args.out else study
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / 'oracle.csv', 'w', newline='') as fh:
+        writer = csv.DictWriter(fh, fieldnames=ORACLE_COLUMNS)
+        writer.writeheader()
+        writer.writerows({k: r.get(k) for k in ORACLE_COLUMNS} for r in results)
+    command = 'herding_oracle ' + ' '.join(argv if argv is not None else sys.argv[1:])
+    text = f'Command: `{command}`\n\n' + oracle_table(results)
+    (out / 'oracle.md').write_text(text)
+    print(text)
+    print(f'{sum(r["planned"] for r in results)} runs planned in {elapsed:.1f} s; '
+          f'outputs in {out}/')
+    return 0
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())
