@@ -341,17 +341,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--workers', type=int, default=1)
     p.add_argument('--out', default=None, help='folder for oracle.csv, oracle.md (default: --study)')
     args = p.parse_args(argv)
+    horizons = tuple(args.horizon or [1.0])
+    if any(not (np.isfinite(h) and h > 0) for h in horizons):
+        p.error(f'--horizon must be > 0, got {horizons}')
+    for flag, value in (('--workers', args.workers), ('--max-iter', args.max_iter),
+                        ('--runs', args.runs)):
+        if value is not None and value < 1:
+            p.error(f'{flag} must be >= 1, got {value}')
     study = Path(args.study)
     try:
         rows = read_rows(study / 'results.csv')
         config = json.loads((study / 'summary.json').read_text())['config']
     except (OSError, KeyError, ValueError) as exc:
         p.error(f'--study: {exc}')
-    horizons = tuple(args.horizon or [1.0])
-    if any(not (np.isfinite(h) and h > 0) for h in horizons):
-        p.error(f'--horizon must be > 0, got {horizons}')
-    if args.workers < 1 or args.max_iter < 1 or (args.runs is not None and args.runs < 1):
-        p.error('--workers, --max-iter and --runs must be >= 1')
     rows = [r for r in rows if r['controller'] == 'practical' and r['collision']
             and (args.sheep is None or r['n_sheep'] in args.sheep)
             and (args.dogs is None or r['n_dogs'] in args.dogs)

@@ -1,0 +1,123 @@
+"""The planning oracle: its tick map, a planned defence replayed in the simulator, the CLI."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from herding_ros.initial_conditions import random_scenario, run_seed
+from herding_ros.montecarlo import load_config
+from herding_ros.montecarlo import main as montecarlo_main
+from herding_ros.oracle import best_defence, main, oracle_table, plan_defence, tick_map
+from herding_ros.policies import make_policy
+from herding_ros.simulation import SheepIntegrator, simulate
+
+#: Transit, 2 sheep v 2 dogs, study seed 0, run 7: the practical controller lets a sheep
+#: into the zone although a dog can get to the flock's way in first (head start +0.36 s).
+RUN_LOST_BY_PRACTICAL = 7
+
+
+@pytest.fixture(scope='module')
+def transit_2v2():
+    cfg = load_config()
+    cfg['dog_max_speed'] = 2.0          # config/montecarlo_speed_limited.yaml
+    return random_scenario('transit', 2, 2, run_seed(0, 2, 2, RUN_LOST_BY_PRACTICAL), cfg,
+                           controller='practical')
+
+
+def test_one_rk4_step_per_tick_matches_the_studys_ten(transit_2v2):
+    """The oracle integrates coarser than the study; along a run the two stay within 1 mm."""
+    sc = transit_2v2
+    step = tick_map(sc)
+    fine = SheepIntegrator(sc.model, 2, 2)
+    xs, xd = np.array(sc.sheep, float), np.array(sc.dogs, float)
+    u = np.array([[2.0, 0.0], [0.0, -2.0]])
+    worst = 0.0
+    for _ in range(50):
+        coarse = np.array(step(xs.ravel(), xd.ravel(), u.ravel())).reshape(-1, 2)
+        xs, xd = fine.advance(xs, xd, u, 1.0 / sc.control_rate, sc.substeps)
+        worst = max(worst, float(np.abs(coarse - xs).max()))
+    assert 0.0 < worst < 1e-3
+    ten = np.array(tick_map(sc, substeps=10)(xs.ravel(), xd.ravel(), u.ravel())).ravel()
+    again, _ = fine.advance(xs, xd, u, 1.0 / sc.control_rate, 10)
+    np.testing.assert_allclose(ten, again.ravel(), atol=1e-12)
+
+
+def test_plan_defends_a_run_the_practical_controller_loses(transit_2v2):
+    sc = transit_2v2
+    lost = simulate(sc, make_policy(sc))
+    assert not lost.metrics['success']
+    plan = plan_defence(sc, horizon=1.0)
+    m = plan.replay.metrics
+    assert plan.defended and m['success'] and not m['collided']
+    assert plan.planned_margin > 0
+    assert m['max_dog_speed'] <= sc.dog_max_speed + 1e-9
+    assert m['closest_dog_sheep'] >= sc.r_s
+    # The replay applied the plan for its 50 ticks, then the practical controller took over.
+    assert plan.u.shape == (50, 2, 2)
+    np.testing.assert_allclose(plan.replay.dog_velocity[:50], plan.u, atol=1e-9)
+    assert plan.replay.status[:50] == ['planned'] * 50 and plan.replay.status[50] != 'planned'
+
+
+def test_best_defence_stops_at_the_first_start_that_defends(transit_2v2):
+    plan, attempts = best_defence(transit_2v2)
+    assert plan.defended
+    assert attempts[-1]['defended'] and not any(a['defended'] for a in attempts[:-1])
+    assert attempts[0]['warm_start'] == 'practical'
+
+
+@pytest.mark.parametrize('change, match', [
+    ({'dog_max_speed': None}, 'speed-capped'),
+    ({'zones': [], 'pens': []}, 'zone or a pen'),
+])
+def test_bad_scenarios_are_refused(transit_2v2, change, match):
+    with pytest.raises(ValueError, match=match):
+        plan_defence(transit_2v2.with_(**change))
+
+
+@pytest.mark.parametrize('horizon', [0.0, -1.0, float('nan'), float('inf')])
+def test_bad_horizons_are_refused(transit_2v2, horizon):
+    with pytest.raises(ValueError, match='horizon'):
+        plan_defence(transit_2v2, horizon=horizon)
+
+
+def test_table_counts_practical_and_plan_wins():
+    rows = [dict(n_sheep=2, n_dogs=2, practical_success=True, defended=True, head_start=0.1),
+            dict(n_sheep=2, n_dogs=2, practical_success=False, defended=True, head_start=-0.2),
+            dict(n_sheep=2, n_dogs=2, practical_success=False, defended=False, head_start=-0.3)]
+    text = oracle_table(rows)
+    assert '| **2** | 1 / 2 of 3 |' in text
+    assert 'first: 1 runs, practical won 1, practical or a plan 1.' in text
+    assert 'no dog can: 2 runs, practical won 0, practical or a plan 1.' in text
+
+
+def test_cli_plans_only_the_lost_runs_of_a_study(tmp_path, capsys):
+    config = tmp_path / 'limited.yaml'
+    config.write_text('dog_max_speed: 2.0\n')
+    study = tmp_path / 'study'
+    assert montecarlo_main(['--sheep', '2', '--dogs', '2', '--runs', '8', '--collision', 'on',
+                            '--controller', 'practical', '--scenario', 'transit', '--seed', '0',
+                            '--config', str(config), '--no-progress', '--out', str(study)]) == 0
+    assert main(['--study', str(study), '--workers', '2']) == 0
+    with open(study / 'oracle.csv') as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 8
+    for r in rows:
+        assert (r['planned'] == 'True') == (r['practical_success'] == 'False')
+        if r['defended'] == 'True' and r['planned'] == 'True':
+            assert float(r['closest_zone_margin']) >= 0 and float(r['closest_dog_sheep']) >= 0.15
+    assert rows[RUN_LOST_BY_PRACTICAL]['defended'] == 'True'
+    assert 'of 8' in (study / 'oracle.md').read_text()
+
+
+@pytest.mark.parametrize('argv, flag', [
+    (['--study', 'no/such/folder'], '--study'), (['--horizon', '0'], '--horizon'),
+    (['--horizon', 'nan'], '--horizon'), (['--workers', '0'], '--workers'),
+    (['--max-iter', '0'], '--max-iter'), (['--runs', '0'], '--runs')])
+def test_cli_bad_arguments_exit_2(argv, flag, tmp_path, capsys):
+    if argv[0] != '--study':
+        argv = ['--study', str(tmp_path)] + argv
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert f'error: {flag}' in capsys.readouterr().err
