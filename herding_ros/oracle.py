@@ -268,8 +268,12 @@ ORACLE_COLUMNS = ['scenario', 'n_sheep', 'n_dogs', 'run', 'seed', 'head_start',
                   'attempts', 'solve_time', 'error']
 
 
-def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300) -> dict:
-    """The oracle's record of one practical run of a study (planned only if it was lost)."""
+def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
+               draw: Path | None = None) -> dict:
+    """The oracle's record of one practical run of a study (planned only if it was lost).
+
+    ``draw``: a folder for a picture of every defended plan's replay.
+    """
     from herding_ros.montecarlo import _CACHE, Task, simulate_task  # noqa: PLC0415
     out = {k: row.get(k) for k in ('scenario', 'n_sheep', 'n_dogs', 'run', 'seed', 'head_start')}
     out.update(practical_success=bool(row['success']), planned=False, defended=bool(row['success']))
@@ -285,6 +289,13 @@ def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300) ->
     except (ValueError, RuntimeError) as exc:
         return {**out, 'planned': True, 'defended': False, 'error': str(exc)}
     metrics = plan.replay.metrics
+    if draw is not None and plan.defended:
+        from herding_ros.plotting import plot_trajectory  # noqa: PLC0415
+        plot_trajectory(scenario, plan.replay,
+                        Path(draw) / f'oracle_{task.scenario}_{task.n_sheep}v{task.n_dogs}_'
+                        f'{task.seed}.png',
+                        title=f'{task.scenario} {task.n_sheep} v {task.n_dogs}, seed {task.seed}: '
+                        f'planned {horizons[0]:g} s, then practical')
     chosen = next((a for a in attempts if a['defended']), attempts[-1])
     out.update(planned=True, defended=plan.defended, planned_margin=plan.planned_margin,
                closest_zone_margin=metrics['closest_zone_margin'],
@@ -323,12 +334,12 @@ def oracle_table(rows: list[dict]) -> str:
 
 
 def _oracle_worker(args):
-    index, row, config, horizons, max_iter = args
-    return index, oracle_row(row, config, horizons, max_iter)
+    index, row, config, horizons, max_iter, draw = args
+    return index, oracle_row(row, config, horizons, max_iter, draw)
 
 
 def main(argv: list[str] | None = None) -> int:
-    from herding_ros.montecarlo import _int_list, read_rows  # noqa: PLC0415
+    from herding_ros.montecarlo import _int_list, _progress, read_rows  # noqa: PLC0415
     p = argparse.ArgumentParser(prog='herding_oracle', description=__doc__.split('\n')[0])
     p.add_argument('--study', required=True,
                    help='a herding_montecarlo output folder with practical, collision-on runs')
@@ -340,6 +351,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--max-iter', type=int, default=300)
     p.add_argument('--workers', type=int, default=1)
     p.add_argument('--out', default=None, help='folder for oracle.csv, oracle.md (default: --study)')
+    p.add_argument('--draw', metavar='DIR', default=None,
+                   help='draw every defended plan (oracle_<family>_<n>v<m>_<seed>.png)')
     args = p.parse_args(argv)
     horizons = tuple(args.horizon or [1.0])
     if any(not (np.isfinite(h) and h > 0) for h in horizons):
@@ -360,18 +373,23 @@ def main(argv: list[str] | None = None) -> int:
             and (args.runs is None or r['run'] < args.runs)]
     if not rows:
         p.error('no practical, collision-on runs of the study match --sheep/--dogs/--runs')
-    jobs = [(i, r, config, horizons, args.max_iter) for i, r in enumerate(rows)]
+    if args.draw:
+        Path(args.draw).mkdir(parents=True, exist_ok=True)
+    jobs = [(i, r, config, horizons, args.max_iter, args.draw) for i, r in enumerate(rows)]
     results: list = [None] * len(jobs)
     start = time.perf_counter()
     if args.workers == 1:
-        for job in jobs:
+        for done, job in enumerate(jobs, 1):
             i, res = _oracle_worker(job)
             results[i] = res
+            _progress(done, len(jobs), start)
     else:
         ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
         with ctx.Pool(args.workers) as pool:
-            for i, res in pool.imap_unordered(_oracle_worker, jobs, chunksize=1):
+            for done, (i, res) in enumerate(
+                    pool.imap_unordered(_oracle_worker, jobs, chunksize=1), 1):
                 results[i] = res
+                _progress(done, len(jobs), start)
     elapsed = time.perf_counter() - start
     out = Path(args.out) if args.out else study
     out.mkdir(parents=True, exist_ok=True)

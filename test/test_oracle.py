@@ -98,7 +98,7 @@ def test_cli_plans_only_the_lost_runs_of_a_study(tmp_path, capsys):
     assert montecarlo_main(['--sheep', '2', '--dogs', '2', '--runs', '8', '--collision', 'on',
                             '--controller', 'practical', '--scenario', 'transit', '--seed', '0',
                             '--config', str(config), '--no-progress', '--out', str(study)]) == 0
-    assert main(['--study', str(study), '--workers', '2']) == 0
+    assert main(['--study', str(study), '--workers', '2', '--draw', str(tmp_path / 'draw')]) == 0
     with open(study / 'oracle.csv') as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == 8
@@ -107,6 +107,9 @@ def test_cli_plans_only_the_lost_runs_of_a_study(tmp_path, capsys):
         if r['defended'] == 'True' and r['planned'] == 'True':
             assert float(r['closest_zone_margin']) >= 0 and float(r['closest_dog_sheep']) >= 0.15
     assert rows[RUN_LOST_BY_PRACTICAL]['defended'] == 'True'
+    drawn = {p.name for p in (tmp_path / 'draw').glob('oracle_*.png')}
+    assert f"oracle_transit_2v2_{rows[RUN_LOST_BY_PRACTICAL]['seed']}.png" in drawn
+    assert len(drawn) == sum(r['planned'] == 'True' and r['defended'] == 'True' for r in rows)
     assert 'of 8' in (study / 'oracle.md').read_text()
 
 
