@@ -17,9 +17,9 @@ the run.  The plan is *replayed in the study's simulator* (``simulate``, the sam
 sub-steps and speed cap) and counts as a defence only if that run succeeds
 without a collision, so a win is a real, reproducible run: it proves the run
 could be won.  A loss proves nothing (the program is nonconvex and IPOPT finds
-a local optimum from the warm start, the practical controller's own run), so
-the oracle's success rate is a lower bound on what is achievable, and the gap
-to the practical controller is what better control could still gain.
+a local optimum from each warm start; ``best_defence`` tries three), so the
+oracle's success rate is a lower bound on what is achievable, not an upper one,
+and its gap to the practical controller is what better control could still gain.
 
 ``herding_oracle --study DIR`` runs it on the lost runs of a finished study
 (seeds and config from DIR/results.csv and summary.json).
@@ -289,14 +289,14 @@ def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
     except (ValueError, RuntimeError) as exc:
         return {**out, 'planned': True, 'defended': False, 'error': str(exc)}
     metrics = plan.replay.metrics
+    chosen = next((a for a in attempts if a['defended']), attempts[-1])
     if draw is not None and plan.defended:
         from herding_ros.plotting import plot_trajectory  # noqa: PLC0415
         plot_trajectory(scenario, plan.replay,
                         Path(draw) / f'oracle_{task.scenario}_{task.n_sheep}v{task.n_dogs}_'
                         f'{task.seed}.png',
                         title=f'{task.scenario} {task.n_sheep} v {task.n_dogs}, seed {task.seed}: '
-                        f'planned {horizons[0]:g} s, then practical')
-    chosen = next((a for a in attempts if a['defended']), attempts[-1])
+                        f"planned {chosen['horizon']:g} s, then practical")
     out.update(planned=True, defended=plan.defended, planned_margin=plan.planned_margin,
                closest_zone_margin=metrics['closest_zone_margin'],
                closest_dog_sheep=metrics['closest_dog_sheep'],
