@@ -175,24 +175,34 @@ def _progress(done: int, total: int, start: float, stream=sys.stderr) -> None:
 
 def run_study(tasks: list[Task], config: dict, workers: int = 1, progress: bool = True) -> list[dict]:
     """Rows for all tasks, in task order, whatever the number of workers."""
-    rows: list[dict | None] = [None] * len(tasks)
-    start = time.perf_counter()
     jobs = [(i, t, config) for i, t in enumerate(tasks)]
+    chunk = max(1, min(4, len(jobs) // (4 * workers) or 1))   # small: runs vary 100x in cost
+    return map_in_order(_worker, jobs, workers, progress, chunk)
+
+
+def map_in_order(worker, jobs: list, workers: int = 1, progress: bool = True,
+                 chunk: int = 1) -> list:
+    """``worker(job) -> (index, result)`` over jobs, results in index order, with a progress line.
+
+    Serial with one worker; else a process pool (fork on Linux, so compiled objects
+    cached by a worker stay in that worker) handing out ``chunk`` jobs at a time.
+    """
+    results: list = [None] * len(jobs)
+    start = time.perf_counter()
     if workers <= 1:
         for done, job in enumerate(jobs, 1):
-            i, row = _worker(job)
-            rows[i] = row
+            i, result = worker(job)
+            results[i] = result
             if progress:
-                _progress(done, len(tasks), start)
-    else:
-        ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
-        chunk = max(1, min(4, len(jobs) // (4 * workers) or 1))   # small: runs vary 100x in cost
-        with ctx.Pool(workers) as pool:
-            for done, (i, row) in enumerate(pool.imap_unordered(_worker, jobs, chunksize=chunk), 1):
-                rows[i] = row
-                if progress:
-                    _progress(done, len(tasks), start)
-    return rows  # type: ignore[return-value]
+                _progress(done, len(jobs), start)
+        return results
+    ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
+    with ctx.Pool(workers) as pool:
+        for done, (i, result) in enumerate(pool.imap_unordered(worker, jobs, chunksize=chunk), 1):
+            results[i] = result
+            if progress:
+                _progress(done, len(jobs), start)
+    return results
 
 
 def summarise(rows: list[dict]) -> dict:

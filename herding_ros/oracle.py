@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import multiprocessing as mp
 import sys
 import time
 from dataclasses import dataclass
@@ -42,7 +41,7 @@ import numpy as np
 from herding_ros.head_start import flock_arrival
 from herding_ros.policies import PolicyOutput, cap_speed, make_policy
 from herding_ros.scenario import Scenario
-from herding_ros.simulation import Trajectory, simulate
+from herding_ros.simulation import Trajectory, sheep_rk4, simulate
 
 #: Stop improving once every sampled sheep is this far outside every zone [m].
 TARGET_MARGIN = 0.05
@@ -75,20 +74,13 @@ def tick_map(scenario: Scenario, substeps: int = 1) -> ca.Function:
     sub-steps is what decides, and a test checks that the two agree.
     """
     n, m = len(scenario.sheep), len(scenario.dogs)
-    x0, d0, u = ca.SX.sym('x', 2 * n), ca.SX.sym('d', 2 * m), ca.SX.sym('u', 2 * m)
+    step = sheep_rk4(scenario.model, n, m)
+    gains = ca.DM(scenario.model.gain_vector())
     h = 1.0 / scenario.control_rate / substeps
-    model = scenario.model
-
-    def f(xx, dd):
-        return ca.vec(model.symbolic_velocity(ca.reshape(xx, 2, n).T, ca.reshape(dd, 2, m).T).T)
-
+    x0, d0, u = ca.SX.sym('x', 2 * n), ca.SX.sym('d', 2 * m), ca.SX.sym('u', 2 * m)
     x, d = x0, d0
     for _ in range(substeps):
-        k1 = f(x, d)
-        k2 = f(x + 0.5 * h * k1, d + 0.5 * h * u)
-        k3 = f(x + 0.5 * h * k2, d + 0.5 * h * u)
-        k4 = f(x + h * k3, d + h * u)
-        x, d = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), d + h * u
+        x, d = step(x, d, u, gains, h), d + h * u
     return ca.Function('tick', [x0, d0, u], [x])
 
 
@@ -339,7 +331,7 @@ def _oracle_worker(args):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from herding_ros.montecarlo import _int_list, _progress, read_rows  # noqa: PLC0415
+    from herding_ros.montecarlo import _int_list, map_in_order, read_rows  # noqa: PLC0415
     p = argparse.ArgumentParser(prog='herding_oracle', description=__doc__.split('\n')[0])
     p.add_argument('--study', required=True,
                    help='a herding_montecarlo output folder with practical, collision-on runs')
@@ -376,20 +368,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.draw:
         Path(args.draw).mkdir(parents=True, exist_ok=True)
     jobs = [(i, r, config, horizons, args.max_iter, args.draw) for i, r in enumerate(rows)]
-    results: list = [None] * len(jobs)
     start = time.perf_counter()
-    if args.workers == 1:
-        for done, job in enumerate(jobs, 1):
-            i, res = _oracle_worker(job)
-            results[i] = res
-            _progress(done, len(jobs), start)
-    else:
-        ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
-        with ctx.Pool(args.workers) as pool:
-            for done, (i, res) in enumerate(
-                    pool.imap_unordered(_oracle_worker, jobs, chunksize=1), 1):
-                results[i] = res
-                _progress(done, len(jobs), start)
+    results = map_in_order(_oracle_worker, jobs, args.workers)
     elapsed = time.perf_counter() - start
     out = Path(args.out) if args.out else study
     out.mkdir(parents=True, exist_ok=True)

@@ -43,6 +43,28 @@ def sheep_step(model: SheepModel, xs: np.ndarray, xd: np.ndarray, u: np.ndarray,
     return xs + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def sheep_rk4(model: SheepModel, n_sheep: int, n_dogs: int) -> ca.Function:
+    """``sheep_step`` as a CasADi function (xs, xd, u, gains, h) -> xs, flat (x, y) pairs.
+
+    ``gains`` = (k_s, k_g, k_d, r_s, goal_x, goal_y) are an input, so one function
+    serves every model of a size; the simulator compiles it, the oracle inlines it.
+    """
+    xs, xd = ca.SX.sym('xs', 2 * n_sheep), ca.SX.sym('xd', 2 * n_dogs)
+    u, p, h = ca.SX.sym('u', 2 * n_dogs), ca.SX.sym('p', 6), ca.SX.sym('dt')
+    gains = [p[i] for i in range(6)]
+
+    def f(x, d):
+        fx = model.symbolic_velocity(ca.reshape(x, 2, n_sheep).T, ca.reshape(d, 2, n_dogs).T,
+                                     gains)
+        return ca.vec(fx.T)
+
+    k1 = f(xs, xd)
+    k2 = f(xs + 0.5 * h * k1, xd + 0.5 * h * u)
+    k3 = f(xs + 0.5 * h * k2, xd + 0.5 * h * u)
+    k4 = f(xs + h * k3, xd + h * u)
+    return ca.Function('sheep_rk4', [xs, xd, u, p, h], [xs + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
 class SheepIntegrator:
     """``sheep_step`` compiled for one flock size: ~30x faster than numpy for small flocks.
 
@@ -54,22 +76,7 @@ class SheepIntegrator:
 
     def __init__(self, model: SheepModel, n_sheep: int, n_dogs: int,
                  compile: str | bool = 'auto') -> None:
-        xs_v, xd_v = ca.SX.sym('xs', 2 * n_sheep), ca.SX.sym('xd', 2 * n_dogs)
-        u_v, p, dt = ca.SX.sym('u', 2 * n_dogs), ca.SX.sym('p', 6), ca.SX.sym('dt')
-        gains = [p[i] for i in range(6)]
-
-        def f(x, d):
-            fx = model.symbolic_velocity(ca.reshape(x, 2, n_sheep).T, ca.reshape(d, 2, n_dogs).T,
-                                         gains)
-            return ca.vec(fx.T)
-
-        k1 = f(xs_v, xd_v)
-        k2 = f(xs_v + 0.5 * dt * k1, xd_v + 0.5 * dt * u_v)
-        k3 = f(xs_v + 0.5 * dt * k2, xd_v + 0.5 * dt * u_v)
-        k4 = f(xs_v + dt * k3, xd_v + dt * u_v)
-        step = ca.Function('sheep_rk4', [xs_v, xd_v, u_v, p, dt],
-                           [xs_v + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
-        self.function, self.compiled = maybe_compile(step, compile)
+        self.function, self.compiled = maybe_compile(sheep_rk4(model, n_sheep, n_dogs), compile)
         self._buf = BufferedFunction(self.function)
         self.n_sheep, self.n_dogs = n_sheep, n_dogs
         self.set_model(model)
