@@ -50,7 +50,7 @@ def flock_arrival(scenario: Scenario, integrator=None) -> FlockArrival:
     integrator.set_model(model)
     dt = 1.0 / scenario.control_rate
     still = np.zeros((m, 2))
-    for k in range(int(round(scenario.duration * scenario.control_rate)) + 1):
+    for k in range(scenario.ticks + 1):
         point = _breach(scenario, xs)
         if point is not None:
             return FlockArrival(k * dt, point)

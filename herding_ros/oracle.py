@@ -100,7 +100,7 @@ def plan_defence(scenario: Scenario, horizon: float = 1.0, warm_start: np.ndarra
         raise ValueError('the oracle needs a zone or a pen to defend')
     practical = scenario.with_(controller='practical')
     dt = 1.0 / scenario.control_rate
-    ticks = int(round(scenario.duration * scenario.control_rate))
+    ticks = scenario.ticks
     K = max(1, min(ticks, int(round(horizon / dt))))
     m = len(scenario.dogs)
     if warm_start is None:
@@ -153,7 +153,7 @@ def best_defence(scenario: Scenario, horizons=(1.0,), integrator=None,
 
 def _intercept(scenario: Scenario, integrator=None) -> np.ndarray:
     """(ticks, m, 2) velocities taking every dog at full speed to the flock's first breach."""
-    ticks = int(round(scenario.duration * scenario.control_rate))
+    ticks = scenario.ticks
     dogs = np.asarray(scenario.dogs, dtype=float)
     point = flock_arrival(scenario, integrator).point
     if point is None:

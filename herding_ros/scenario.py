@@ -98,6 +98,11 @@ class Scenario:
         return PracticalSettings.from_dict(self.practical)
 
     @property
+    def ticks(self) -> int:
+        """Control ticks in one run (duration x control rate, rounded)."""
+        return int(round(self.duration * self.control_rate))
+
+    @property
     def model(self) -> SheepModel:
         return SheepModel(self.k_s, self.k_g, self.k_d, self.r_s, self.goal)
 

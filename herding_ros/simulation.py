@@ -110,7 +110,7 @@ def simulate(scenario: Scenario, policy, integrator: SheepIntegrator | None = No
     """Run ``policy`` on ``scenario`` for its duration and measure the outcome."""
     model = scenario.model
     dt = 1.0 / scenario.control_rate
-    ticks = int(round(scenario.duration * scenario.control_rate))
+    ticks = scenario.ticks
     xs, xd = np.array(scenario.sheep, dtype=float), np.array(scenario.dogs, dtype=float)
     n, m = len(xs), len(xd)
     if integrator is None:
