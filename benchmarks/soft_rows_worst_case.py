@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-import herding_ros.qp as qp_module
-from herding_ros.qp import BarrierQP
+import herding_ros.core.qp as qp_module
+from herding_ros.core.qp import BarrierQP
 
 
 def solve_once(A, b, whole_set: bool) -> tuple[float, str]:

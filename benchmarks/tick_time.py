@@ -19,10 +19,9 @@ import time
 import numpy as np
 import proxsuite
 
-from herding_ros.initial_conditions import random_scenario, run_seed
-from herding_ros.montecarlo import load_config
-from herding_ros.policies import build_controller, make_policy
-from herding_ros.simulation import SheepIntegrator, simulate
+from herding_ros.study.families import random_scenario, run_seed
+from herding_ros.study.config import load_config
+from herding_ros.sim.simulation import SheepIntegrator, simulate
 
 
 def states(n: int, m: int, ticks: int):
@@ -33,11 +32,11 @@ def states(n: int, m: int, ticks: int):
     cfg['flock_distance'] = [d + extra for d in cfg['flock_distance']]
     sc = random_scenario('adversarial', n, m, run_seed(0, n, m, 0), cfg, collision=True)
     t0 = time.perf_counter()
-    ctrl = build_controller(sc)
+    ctrl = sc.build_controller()
     build = time.perf_counter() - t0
     driver = sc if n * (n + m) <= 200 else sc.with_(controller='practical', dog_max_speed=2.0)
-    traj = simulate(driver, make_policy(driver), SheepIntegrator(sc.model, n, m))
-    make_policy(sc, ctrl)                       # p1, p2 from the initial state, as in use
+    traj = simulate(driver, driver.policy(), SheepIntegrator(sc.model, n, m))
+    sc.policy(ctrl)                       # p1, p2 from the initial state, as in use
     return sc, ctrl, build, traj
 
 
@@ -52,7 +51,7 @@ def time_ours(ctrl, traj) -> np.ndarray:
 
 
 def time_naive(sc, ctrl, traj) -> np.ndarray:
-    from herding_ros.controller import HerdingController  # noqa: PLC0415
+    from herding_ros.core.controller import HerdingController  # noqa: PLC0415
     vm = HerdingController(sc.model, len(sc.sheep), len(sc.dogs), zones=sc.zone_objects,
                            collision=True, p1=ctrl.p1, p2=ctrl.p2, gamma=ctrl.gamma,
                            compile=False, rows='graph')

@@ -1,17 +1,22 @@
 """herding_ros: noncooperative herding with control barrier functions (Grover et al.).
 
-The core (this package minus ``nodes/``) is plain Python on numpy, casadi and
-proxsuite; the ROS 2 nodes in ``herding_ros.nodes`` only convert messages.
+Layers, arrows pointing down only: ``nodes`` (rclpy) -> ``study`` -> ``sim`` ->
+``control`` (controller kinds, registry) -> ``core`` (model, barriers, QP).
+Everything but ``nodes`` is plain Python on numpy, casadi and proxsuite.
 """
 
-from herding_ros.barriers import (CustomBarrier, DogDogSeparation, DogSheepCollision, Pen,
-                                  ProtectedZone)
-from herding_ros.controller import ControlResult, HerdingController
-from herding_ros.model import CoincidentAgentsError, SheepModel
-from herding_ros.unicycle import offset_point, offset_point_command, unicycle_step
+from herding_ros.control.registry import CONTROLLERS, ControlSpec, make_policy
+from herding_ros.core.barriers import (CustomBarrier, DogDogSeparation, DogSheepCollision, Pen,
+                                       ProtectedZone)
+from herding_ros.core.controller import ControlResult, HerdingController
+from herding_ros.core.model import CoincidentAgentsError, SheepModel
+from herding_ros.core.unicycle import offset_point, offset_point_command, unicycle_step
+from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
+from herding_ros.sim.simulation import simulate
 
 __all__ = [
-    'CoincidentAgentsError', 'ControlResult', 'CustomBarrier', 'DogDogSeparation',
-    'DogSheepCollision', 'HerdingController', 'Pen', 'ProtectedZone', 'SheepModel',
-    'offset_point', 'offset_point_command', 'unicycle_step',
+    'CONTROLLERS', 'CoincidentAgentsError', 'ControlResult', 'ControlSpec', 'CustomBarrier',
+    'DogDogSeparation', 'DogSheepCollision', 'HerdingController', 'Pen', 'ProtectedZone',
+    'Scenario', 'SheepModel', 'default_arena', 'load_scenario', 'make_policy',
+    'offset_point', 'offset_point_command', 'simulate', 'unicycle_step',
 ]

@@ -4,7 +4,7 @@ from itertools import combinations
 
 import numpy as np
 
-from herding_ros.simulation import sheep_step
+from herding_ros.sim.simulation import sheep_step
 
 
 def barrier_derivatives_fd(ctrl, xs, xd, u, delta=5e-5, steps=20):

@@ -129,7 +129,7 @@ def test_per_sheep_builder_rejects_custom_barriers():
 
 
 def test_buffered_function_reads_a_bound_array_in_place():
-    from herding_ros.codegen import BufferedFunction                      # noqa: PLC0415
+    from herding_ros.core.codegen import BufferedFunction                      # noqa: PLC0415
     x = ca.SX.sym('x', 3)
     fn = BufferedFunction(ca.Function('twice', [x], [2 * x]))
     shared = np.array([1.0, 2.0, 3.0])

@@ -5,7 +5,7 @@ import pytest
 
 from herding_ros import (CoincidentAgentsError, CustomBarrier, HerdingController, ProtectedZone,
                          SheepModel)
-from herding_ros.qp import BarrierQP
+from herding_ros.core.qp import BarrierQP
 from helpers import brute_force_min_norm
 
 ZONE = [ProtectedZone((0.0, 0.0), 0.3)]
@@ -109,7 +109,7 @@ def test_coincident_dog_and_sheep_raise():
 
 @pytest.mark.parametrize('kwargs,match', [
     ({'p1': 0}, 'p1'), ({'p2': -1}, 'p2'), ({'gamma': 0}, 'gamma'), ({'n_sheep': 0}, 'n_sheep'),
-    ({'n_dogs': 1.5}, 'n_dogs'), ({'max_speed': -1}, 'max_speed'),
+    ({'n_dogs': 1.5}, 'n_dogs'), ({'velocity_box': -1}, 'velocity_box'), ({'dog_max_speed': -1}, 'dog_max_speed'),
     ({'collision': True, 'collision_radius': -0.1}, 'collision radius'),
     ({'dog_separation': 0}, 'separation')])
 def test_bad_parameters_raise_named_errors(kwargs, match):
@@ -143,7 +143,7 @@ def test_set_gains_changes_rows_without_rebuild():
 def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_set_steps, screen,
                                                                  monkeypatch):
     """Random small QPs: the KKT-certified active-set path and ProxSuite give the optimum."""
-    import herding_ros.qp as qp_module
+    import herding_ros.core.qp as qp_module
     monkeypatch.setattr(qp_module, 'ACTIVE_SET_STEPS', active_set_steps)
     rng = np.random.default_rng(seed)
     n_u, rows = 4, 7
@@ -168,7 +168,7 @@ def test_certified_shortcut_and_proxsuite_agree_with_brute_force(seed, active_se
 @pytest.mark.parametrize('max_rounds,max_set', [(1, 512), (1, 256), (12, 256)])
 def test_constraint_generation_is_exact(seed, options, max_rounds, max_set, monkeypatch):
     """Hundreds of candidate rows: the working-set rounds give the all-rows optimum."""
-    import herding_ros.qp as qp_module
+    import herding_ros.core.qp as qp_module
     monkeypatch.setattr(qp_module, 'MAX_ROUNDS', max_rounds)
     monkeypatch.setattr(qp_module, 'MAX_WORKING_SET', max_set)
     rng = np.random.default_rng(100 + seed)
@@ -239,7 +239,7 @@ def test_row_screening_is_exact_with_slack_box_and_nominal(seed):
 def test_speed_limit_octagon_keeps_speed_in_every_direction(angle):
     """A far-away nominal in any direction: |u| <= limit, and at least 92 % of it is usable."""
     ctrl = HerdingController(SheepModel(), 1, 2, zones=[ProtectedZone((5.0, 5.0), 0.3)],
-                             speed_limit=2.0, compile=False)
+                             dog_max_speed=2.0, collision=False, compile=False)
     want = 10.0 * np.array([np.cos(angle), np.sin(angle)])
     res = ctrl.solve([[-3.0, -3.0]], [[0.0, 0.0], [1.0, 1.0]], u_nominal=[want, -want])
     assert res.ok
@@ -251,8 +251,8 @@ def test_speed_limit_octagon_keeps_speed_in_every_direction(angle):
 
 
 def test_bad_speed_limit_and_collision_form_raise():
-    with pytest.raises(ValueError, match='speed_limit'):
-        HerdingController(SheepModel(), 1, 1, zones=ZONE, speed_limit=-1.0, compile=False)
+    with pytest.raises(ValueError, match='dog_max_speed'):
+        HerdingController(SheepModel(), 1, 1, zones=ZONE, dog_max_speed=-1.0, compile=False)
     with pytest.raises(ValueError, match='collision form'):
         HerdingController(SheepModel(), 1, 1, zones=ZONE, collision=True,
                           collision_form='cubic', compile=False)
@@ -276,10 +276,10 @@ def test_set_zones_moves_the_rows_like_a_fresh_controller():
 
 def test_study_reuses_controllers_across_zone_layouts_exactly():
     """A Monte Carlo worker reuses one controller per size; runs must equal a fresh replay."""
-    from herding_ros.initial_conditions import random_scenario, run_seed  # noqa: PLC0415
-    from herding_ros.montecarlo import Task, load_config, simulate_task   # noqa: PLC0415
-    from herding_ros.policies import make_policy                          # noqa: PLC0415
-    from herding_ros.simulation import simulate                           # noqa: PLC0415
+    from herding_ros.study.families import random_scenario, run_seed  # noqa: PLC0415
+    from herding_ros.study.config import load_config  # noqa: PLC0415
+    from herding_ros.study.tasks import Task, simulate_task  # noqa: PLC0415
+    from herding_ros.sim.simulation import simulate                           # noqa: PLC0415
     cfg = load_config()
     cfg.update(duration=1.0, dog_max_speed=2.0)
     for run in range(3):                                   # zones move from run to run
@@ -288,14 +288,14 @@ def test_study_reuses_controllers_across_zone_layouts_exactly():
             task = Task('two-zones', ctrl, 2, 2, True, run, seed)
             _, reused, _ = simulate_task(task, cfg)
             sc = random_scenario('two-zones', 2, 2, seed, cfg, controller=ctrl, collision=True)
-            fresh = simulate(sc, make_policy(sc))
+            fresh = simulate(sc, sc.policy())
             np.testing.assert_allclose(reused.sheep, fresh.sheep, atol=1e-9)
 
 
 @pytest.mark.parametrize('k', [1, 2, 3, 4, 6])
 def test_small_gram_solves_match_numpy_and_refuse_singular_sets(k):
     """The closed forms of the active-set steps agree with numpy; dependent rows give None."""
-    from herding_ros.qp import _small_solve                            # noqa: PLC0415
+    from herding_ros.core.qp import _small_solve                            # noqa: PLC0415
     rng = np.random.default_rng(k)
     for _ in range(50):
         rows = rng.normal(size=(k, 8)) * rng.uniform(1e-3, 1e3, (k, 1))
@@ -369,7 +369,7 @@ def test_generation_gives_up_past_the_working_set_limit(monkeypatch):
     The alternative, one dense solve with every row and its slack, took 160 s at 2,100 rows.
     The controller then reports it (not ok) and falls back to a finite command.
     """
-    import herding_ros.qp as qp_module
+    import herding_ros.core.qp as qp_module
     monkeypatch.setattr(qp_module, 'MAX_WORKING_SET', 64)
     rng = np.random.default_rng(5)
     n_u, rows = 6, 400

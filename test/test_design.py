@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from herding_ros import HerdingController, ProtectedZone, SheepModel
-from herding_ros.design import check_design, choose_p1_p2
+from herding_ros.core.design import check_design, choose_p1_p2
 
 
 def _ctrl():

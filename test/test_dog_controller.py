@@ -10,11 +10,12 @@ from visualization_msgs.msg import MarkerArray
 
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import pose_msg
-from herding_ros.policies import PolicyOutput
+from herding_ros.core.controller import ControlResult
 from ros_helpers import RosHarness
 
 PARAMS = dict(sheep_names=['s1', 's2'], dog_names=['d1'], zones=[0.0, 0.0, 0.3],
-              goal=[0.0, 0.0], rate_hz=50.0, max_linear_speed=0.4, max_angular_speed=3.0)
+              goal=[0.0, 0.0], control_rate=50.0, max_linear_speed=0.4, max_angular_speed=3.0,
+              p1=3.0, p2=3.0)
 
 
 @pytest.fixture
@@ -89,7 +90,7 @@ def test_non_finite_poses_are_dropped(ros, bad):
 
 def test_failed_qp_gives_zero_twist_and_error_diagnostic(ros):
     node = ros.add(DogController, **PARAMS)
-    node.policy = lambda xs, xd: PolicyOutput(np.full((1, 2), np.nan), ok=False,
+    node.policy = lambda xs, xd: ControlResult(np.full((1, 2), np.nan), ok=False,
                                               status='infeasible')
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     diags = ros.collect(DiagnosticArray, '/diagnostics')
@@ -109,14 +110,14 @@ def test_coincident_dog_and_sheep_are_handled_safely(ros):
 
 
 def test_integer_literals_for_double_parameters(ros):
-    node = ros.add(DogController, **{**PARAMS, 'rate_hz': 20, 'k_g': 1, 'p1': 4, 'zones': [0, 0, 1]})
-    assert node.params['rate_hz'] == 20.0 and isinstance(node.params['rate_hz'], float)
+    node = ros.add(DogController, **{**PARAMS, 'control_rate': 20, 'k_g': 1, 'p1': 4, 'zones': [0, 0, 1]})
+    assert node.spec.control_rate == 20.0 and isinstance(node.spec.control_rate, float)
     assert node.controller.p1 == 4.0
     assert node.zones == [(0.0, 0.0, 1.0)]
 
 
 @pytest.mark.parametrize('override,match', [
-    ({'rate_hz': -5.0}, 'rate_hz'), ({'zones': [0.0, 0.0]}, 'zones'),
+    ({'control_rate': -5.0}, 'control_rate'), ({'zones': [0.0, 0.0]}, 'zones'),
     ({'zones': [0.0, 0.0, -1.0]}, 'zones'), ({'controller': 'magic'}, 'controller'),
     ({'dog_names': []}, 'dog_names'), ({'pose_type': 'Odometry'}, 'pose_type'),
     ({'k_d': 'abc'}, 'k_d'), ({'goal': [1.0]}, 'goal'), ({'sheep_names': ['a', 'a']}, 'sheep_names'),
@@ -128,17 +129,18 @@ def test_invalid_parameters_are_rejected_with_their_name(ros, override, match):
 
 def test_practical_settings_are_parameters(ros):
     """practical.<field> reaches the practical controller and policy; bad values name it."""
-    node = ros.add(DogController, **PARAMS, controller='practical',
+    node = ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.4,
                    **{'practical.core_zone': 'nearest', 'practical.slack_penalty': 10,
                       'practical.zone_margin': 0.1})
-    assert node.policy.settings.core_zone == 'nearest'
-    assert node.policy.settings.slack_penalty == 10.0
+    assert node.spec.settings.core_zone == 'nearest'
+    assert node.spec.settings.slack_penalty == 10.0
     assert node.controller.zones[0].radius == pytest.approx(0.3 + 0.1)
     with pytest.raises(ValueError, match='core_zone'):
-        ros.add(DogController, **PARAMS, controller='practical',
+        ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.4,
                 **{'practical.core_zone': 'closest'})
     with pytest.raises(ValueError, match='practical.gain'):
-        ros.add(DogController, **PARAMS, controller='practical', **{'practical.gain': 'fast'})
+        ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.4,
+                **{'practical.gain': 'fast'})
 
 
 def test_transform_stamped_input(ros):
@@ -156,9 +158,9 @@ def test_transform_stamped_input(ros):
 
 
 def test_practical_controller_option(ros):
-    node = ros.add(DogController, **PARAMS, controller='practical')
+    node = ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.4)
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     ros.spin(1.0, every=feed(ros))
-    assert node.controller.max_speed is not None and node.controller.slack_penalty
+    assert node.controller.dog_max_speed == 0.4 and node.controller.slack_penalty
     assert cmds and max(abs(c.linear.x) for c in cmds) <= 0.4 + 1e-9
     assert any(c.linear.x != 0 for c in cmds)

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from herding_ros.head_start import flock_arrival, head_start
-from herding_ros.scenario import Scenario
+from herding_ros.sim.head_start import flock_arrival, head_start
+from herding_ros.sim.scenario import Scenario
 
 RATE = 50.0
 
@@ -63,7 +63,9 @@ def test_a_pen_is_breached_on_the_way_out():
 
 
 def test_the_study_records_head_start_and_splits_success(tmp_path):
-    from herding_ros.montecarlo import main, read_rows, summarise, tables_markdown  # noqa
+    from herding_ros.study.montecarlo import main  # noqa: PLC0415
+    from herding_ros.study.results import read_rows, summarise  # noqa: PLC0415
+    from herding_ros.study.tables import tables_markdown  # noqa: PLC0415
     out = tmp_path / 'mc'
     assert main(['--sheep', '2', '--dogs', '2,4', '--runs', '3', '--collision', 'on',
                  '--seed', '3', '--no-progress', '--controller', 'parked', '--scenario',

@@ -69,7 +69,7 @@ def test_bad_positions_are_rejected(xs, match):
 @pytest.mark.parametrize('compile_mode', [False, 'auto'])
 def test_compiled_integrator_reproduces_numpy_rk4(compile_mode):
     """SheepIntegrator (CasADi, maybe compiled) == sheep_step (numpy), as its docstring says."""
-    from herding_ros.simulation import SheepIntegrator, sheep_step
+    from herding_ros.sim.simulation import SheepIntegrator, sheep_step
     rng = np.random.default_rng(4)
     model = SheepModel(goal=(0.2, -0.3))
     xs, xd, u = rng.uniform(-2, 2, (5, 2)), rng.uniform(-2, 2, (3, 2)), rng.normal(size=(3, 2))

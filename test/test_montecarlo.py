@@ -5,8 +5,10 @@ import json
 
 import pytest
 
-from herding_ros.initial_conditions import FAMILIES, random_scenario, run_seed
-from herding_ros.montecarlo import COLUMNS, load_config, main
+from herding_ros.study.families import FAMILIES, random_scenario, run_seed
+from herding_ros.study.config import load_config
+from herding_ros.study.montecarlo import main
+from herding_ros.study.results import COLUMNS
 
 
 def _rows(path):
@@ -99,7 +101,8 @@ def test_render_rebuilds_the_same_tables(study, tmp_path):
 
 
 def test_tables_count_cells_where_practical_beats_the_others():
-    from herding_ros.montecarlo import summarise, tables_markdown   # noqa: PLC0415
+    from herding_ros.study.results import summarise  # noqa: PLC0415
+    from herding_ros.study.tables import tables_markdown  # noqa: PLC0415
     rows = []
     for ctrl, wins in (('paper', [1, 0]), ('parked', [1, 1]), ('practical', [1, 1])):
         for n, w in zip((2, 4), wins):
@@ -115,17 +118,18 @@ def test_tables_count_cells_where_practical_beats_the_others():
 
 def test_every_study_override_loads_and_practical_settings_reach_the_policy():
     from pathlib import Path                                             # noqa: PLC0415
-    from herding_ros.policies import make_policy                         # noqa: PLC0415
-    root = Path(__file__).resolve().parents[1] / 'config'
-    for path in sorted(root.glob('montecarlo_*.yaml')):
-        cfg = load_config([root / 'montecarlo_speed_limited.yaml', path])
+    root = Path(__file__).resolve().parents[1] / 'experiments'
+    paths = sorted(root.glob('practical_*.yaml'))
+    assert len(paths) >= 5
+    for path in paths:
+        cfg = load_config([root / 'speed_limited.yaml', path])
+        assert cfg['practical'], path
         sc = random_scenario('two-zones', 2, 2, 1, cfg, controller='practical')
-        policy = make_policy(sc)
+        policy = sc.policy()
         for key, value in (cfg.get('practical') or {}).items():
             assert getattr(policy.settings, key) == value
-    cfg = load_config([root / 'montecarlo_speed_limited.yaml',
-                       root / 'montecarlo_practical_squared_collision.yaml'])
-    policy = make_policy(random_scenario('transit', 2, 2, 1, cfg, controller='practical'))
+    cfg = load_config([root / 'speed_limited.yaml', root / 'practical_squared_collision.yaml'])
+    policy = random_scenario('transit', 2, 2, 1, cfg, controller='practical').policy()
     assert policy.controller.collision_barrier.form == 'squared'
 
 

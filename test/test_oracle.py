@@ -5,12 +5,11 @@ import csv
 import numpy as np
 import pytest
 
-from herding_ros.initial_conditions import random_scenario, run_seed
-from herding_ros.montecarlo import load_config
-from herding_ros.montecarlo import main as montecarlo_main
-from herding_ros.oracle import best_defence, main, oracle_table, plan_defence, tick_map
-from herding_ros.policies import make_policy
-from herding_ros.simulation import SheepIntegrator, simulate
+from herding_ros.study.families import random_scenario, run_seed
+from herding_ros.study.config import load_config
+from herding_ros.study.montecarlo import main as montecarlo_main
+from herding_ros.study.oracle import best_defence, main, oracle_table, plan_defence, tick_map
+from herding_ros.sim.simulation import SheepIntegrator, simulate
 
 #: Transit, 2 sheep v 2 dogs, study seed 0, run 7: the practical controller lets a sheep
 #: into the zone although a dog can get to the flock's way in first (head start +0.36 s).
@@ -20,7 +19,7 @@ RUN_LOST_BY_PRACTICAL = 7
 @pytest.fixture(scope='module')
 def transit_2v2():
     cfg = load_config()
-    cfg['dog_max_speed'] = 2.0          # config/montecarlo_speed_limited.yaml
+    cfg['dog_max_speed'] = 2.0          # experiments/speed_limited.yaml
     return random_scenario('transit', 2, 2, run_seed(0, 2, 2, RUN_LOST_BY_PRACTICAL), cfg,
                            controller='practical')
 
@@ -45,7 +44,7 @@ def test_one_rk4_step_per_tick_matches_the_studys_ten(transit_2v2):
 
 def test_plan_defends_a_run_the_practical_controller_loses(transit_2v2):
     sc = transit_2v2
-    lost = simulate(sc, make_policy(sc))
+    lost = simulate(sc, sc.policy())
     assert not lost.metrics['success']
     plan = plan_defence(sc, horizon=1.0)
     m = plan.replay.metrics
@@ -67,7 +66,7 @@ def test_best_defence_stops_at_the_first_start_that_defends(transit_2v2):
 
 
 @pytest.mark.parametrize('change, match', [
-    ({'dog_max_speed': None}, 'speed-capped'),
+    ({'controller': 'paper', 'dog_max_speed': None}, 'speed-capped'),
     ({'zones': [], 'pens': []}, 'zone or a pen'),
 ])
 def test_bad_scenarios_are_refused(transit_2v2, change, match):

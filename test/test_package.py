@@ -9,11 +9,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from herding_ros.scenario import Scenario, default_arena, load_scenario
+from herding_ros.sim.scenario import default_arena, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 EXECUTABLES = ['dog_controller', 'sheep_simulator', 'mock_vicon', 'herding_sim',
-               'herding_montecarlo']
+               'herding_montecarlo', 'herding_oracle']
 
 
 def test_colcon_build_installs_executables_and_config(tmp_path):
@@ -35,6 +35,14 @@ def test_colcon_build_installs_executables_and_config(tmp_path):
     for cfg in ROOT.glob('config/*.yaml'):
         assert (prefix / 'share/herding_ros/config' / cfg.name).exists(), cfg.name
     assert (prefix / 'share/herding_ros/package.xml').exists()
+    # The installed entry points resolve to the installed modules (not to this checkout).
+    site = next(prefix.glob('lib/python3*/site-packages'))
+    env = dict(os.environ, PYTHONPATH=str(site))
+    for exe in ('herding_montecarlo', 'herding_oracle', 'herding_sim'):
+        run = subprocess.run([sys.executable, str(prefix / 'lib' / 'herding_ros' / exe), '--help'],
+                             cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+        assert run.returncode == 0 and 'usage' in run.stdout, exe + run.stderr[-2000:]
+    assert (site / 'herding_ros' / 'sim' / 'default_arena.yaml').exists()
 
 
 def test_package_xml_is_format_3_ament_python():
@@ -54,7 +62,7 @@ def test_setup_cfg_puts_scripts_where_ros2_run_looks():
 def test_every_config_scenario_loads_and_arena_is_the_embedded_default():
     names = []
     for path in sorted(ROOT.glob('config/*.yaml')):
-        if path.name.startswith('montecarlo'):          # study settings, not scenarios
+        if path.name.startswith('montecarlo'):          # study geometry, not a scenario
             continue
         names.append(load_scenario(path).name)
     assert {'arena', 'fig4_1v1', 'fig5_1v2', 'fig6_1v2_two_zones', 'pen'} <= set(names)
@@ -66,7 +74,8 @@ def test_every_config_scenario_loads_and_arena_is_the_embedded_default():
 @pytest.mark.parametrize('change,match', [
     ({'zones': [[0, 0, -1]]}, 'radii'), ({'sheep': [[0, 0, 0]]}, 'shape'),
     ({'controller': 'nope'}, 'controller'), ({'duration': 0}, 'duration'),
-    ({'bogus': 1}, 'unknown')])
+    ({'bogus': 1}, 'unknown'), ({'name': '../../x'}, 'name'), ({'name': 'a/b'}, 'name'),
+    ({'collision': 'yes'}, 'collision')])
 def test_bad_scenarios_are_rejected(tmp_path, change, match):
     data = yaml.safe_load((ROOT / 'config/arena.yaml').read_text())
     data.update(change)
@@ -74,4 +83,3 @@ def test_bad_scenarios_are_rejected(tmp_path, change, match):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises((ValueError, TypeError), match=match):
         load_scenario(path)
-    assert isinstance(default_arena(), Scenario)

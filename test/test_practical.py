@@ -4,11 +4,10 @@ import numpy as np
 import pytest
 
 from herding_ros import SheepModel
-from herding_ros.initial_conditions import random_scenario, run_seed
-from herding_ros.montecarlo import load_config
-from herding_ros.policies import build_controller, make_policy
-from herding_ros.practical import PracticalSettings, guard_points
-from herding_ros.simulation import SheepIntegrator, simulate
+from herding_ros.study.families import random_scenario, run_seed
+from herding_ros.study.config import load_config
+from herding_ros.control.practical import PracticalSettings, guard_points
+from herding_ros.sim.simulation import SheepIntegrator, simulate
 
 CAP = 2.0
 RUN_2V2 = 7                # two-zones 2 v 2 run whose seed is 2958500352 (README replay)
@@ -21,8 +20,8 @@ def _runs(controller, family, n, m, seeds, cap=CAP):
     for r in seeds:
         sc = random_scenario(family, n, m, run_seed(0, n, m, r), cfg, controller=controller)
         if ctrl is None and controller != 'parked':
-            ctrl = build_controller(sc)
-        out.append((sc, simulate(sc, make_policy(sc, ctrl), integ)))
+            ctrl = sc.build_controller()
+        out.append((sc, simulate(sc, sc.policy(ctrl), integ)))
     return out
 
 
@@ -69,16 +68,16 @@ def test_guard_points_sit_between_threat_and_zone():
 
 def _charging_sheep():
     """One sheep running at a slow dog: the dog cannot retreat fast enough to keep clear."""
-    from herding_ros.barriers import ProtectedZone                     # noqa: PLC0415
+    from herding_ros.core.barriers import ProtectedZone                     # noqa: PLC0415
     model = SheepModel(k_s=0.3, k_g=1.0, k_d=0.08, r_s=0.15, goal=(3.0, 0.0))
     sheep, dog = np.array([[0.0, 0.0]]), np.array([[0.2, 0.0]])      # sheep runs at +x
     kw = dict(zones=[ProtectedZone((-2.0, 2.0), 0.3)], collision=True, gamma=5.0,
-              max_speed=0.05, slack_penalty=1e3, compile=False)
+              velocity_box=0.05, slack_penalty=1e3, compile=False)
     return model, sheep, dog, kw
 
 
 def test_relaxed_fallback_when_collision_rows_cannot_hold():
-    from herding_ros.controller import HerdingController                # noqa: PLC0415
+    from herding_ros.core.controller import HerdingController                # noqa: PLC0415
     model, sheep, dog, kw = _charging_sheep()
     strict = HerdingController(model, 1, 1, **kw).solve(sheep, dog)
     assert not strict.ok and strict.fallback and np.all(strict.u == 0.0)
@@ -91,16 +90,16 @@ def test_relaxed_fallback_when_collision_rows_cannot_hold():
 
 
 def test_practical_controller_relaxes_rather_than_stopping():
-    from herding_ros.practical import practical_controller             # noqa: PLC0415
+    from herding_ros.control.practical import practical_controller             # noqa: PLC0415
     model, sheep, dog, _ = _charging_sheep()
-    ctrl = practical_controller(model, 1, 1, [(-2.0, 2.0, 0.3)], [], max_speed=0.07,
+    ctrl = practical_controller(model, 1, 1, [(-2.0, 2.0, 0.3)], [], dog_max_speed=0.07,
                                 compile=False)
     res = ctrl.solve(sheep, dog)
     assert res.status == 'relaxed' and np.linalg.norm(res.u) > 0.0
 
 
 def test_core_points_ring_the_zone_nearest_the_flock():
-    from herding_ros.practical import core_points                       # noqa: PLC0415
+    from herding_ros.control.practical import core_points                       # noqa: PLC0415
     zones = [(0.0, 0.0, 0.3), (2.0, 0.0, 0.4)]
     sheep = np.array([[2.5, 0.1], [2.6, -0.2]])
     pts = core_points(sheep, zones, 5, PracticalSettings(core_radius=0.5))
@@ -110,7 +109,7 @@ def test_core_points_ring_the_zone_nearest_the_flock():
 
 
 def test_core_points_in_the_zone_reached_first_and_shifted_towards_the_flock():
-    from herding_ros.practical import core_points                       # noqa: PLC0415
+    from herding_ros.control.practical import core_points                       # noqa: PLC0415
     zones = [(0.0, 0.0, 0.3), (2.0, 0.0, 0.3)]          # B nearer, but the flock heads for A
     sheep = np.array([[1.3, 1.0], [1.5, 1.0]])
     vel = np.tile([-1.0, -0.7], (2, 1))
@@ -136,12 +135,12 @@ def test_core_points_in_the_zone_reached_first_and_shifted_towards_the_flock():
 
 def test_collision_only_fallback_when_the_relaxed_qp_fails_too(monkeypatch):
     """Stage 2 of the fallback: herding rows left out, collision and speed rows kept."""
-    from herding_ros.controller import HerdingController                # noqa: PLC0415
-    from herding_ros.barriers import ProtectedZone                     # noqa: PLC0415
-    from herding_ros.qp import QPOutcome                               # noqa: PLC0415
+    from herding_ros.core.controller import HerdingController                # noqa: PLC0415
+    from herding_ros.core.barriers import ProtectedZone                     # noqa: PLC0415
+    from herding_ros.core.qp import QPOutcome                               # noqa: PLC0415
     model = SheepModel(goal=(0.0, 0.0))
     ctrl = HerdingController(model, 1, 1, zones=[ProtectedZone((0.0, 0.0), 0.3)],
-                             collision=True, gamma=5.0, speed_limit=1.0, slack_penalty=1e3,
+                             collision=True, gamma=5.0, dog_max_speed=1.0, slack_penalty=1e3,
                              relax_penalty=1e5, compile=False)
     sheep, dog = np.array([[0.5, 0.0]]), np.array([[3.0, 2.0]])        # dog far away
     failed = QPOutcome(np.zeros(2), np.zeros(0), 'max_iter', True, 100, True)
@@ -172,5 +171,5 @@ def test_core_ring_follows_the_zone_the_flock_heads_for(core_zone, defended):
     cfg['dog_max_speed'] = CAP
     cfg['practical'] = {'core_zone': core_zone}
     sc = random_scenario('two-zones', 2, 2, run_seed(0, 2, 2, RUN_2V2), cfg, controller='practical')
-    tr = simulate(sc, make_policy(sc), SheepIntegrator(SheepModel(), 2, 2))
+    tr = simulate(sc, sc.policy(), SheepIntegrator(SheepModel(), 2, 2))
     assert tr.metrics['success'] is defended

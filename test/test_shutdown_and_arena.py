@@ -14,7 +14,7 @@ from geometry_msgs.msg import Twist
 
 from herding_ros.nodes.herding_sim import main as herding_sim_main
 from herding_ros.nodes.herding_sim import run_arena
-from herding_ros.scenario import default_arena
+from herding_ros.sim.scenario import default_arena
 from ros_helpers import RosHarness
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,7 +29,7 @@ def test_sigint_sends_final_zero_twist_and_exits_zero(monkeypatch):
     proc = subprocess.Popen(
         [sys.executable, '-m', 'herding_ros.nodes.dog_controller', '--ros-args',
          '-p', 'sheep_names:=[s1]', '-p', 'dog_names:=[d1]', '-p', 'zones:=[0.0, 0.0, 0.3]',
-         '-p', 'rate_hz:=20', '-p', 'pose_timeout:=5.0'],
+         '-p', 'control_rate:=20', '-p', 'pose_timeout:=5.0', '-p', 'p1:=3.0', '-p', 'p2:=3.0'],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ros = RosHarness()
     try:
@@ -76,7 +76,7 @@ def test_herding_sim_cli_writes_picture_and_csv(tmp_path, capsys):
     lines = (tmp_path / 'arena.csv').read_text().splitlines()
     assert lines[0].startswith('t,sheep1_x,sheep1_y') and len(lines) > 50
     # The report ends with the metrics as JSON, the dogs' head start included.
-    from herding_ros.head_start import head_start                        # noqa: PLC0415
+    from herding_ros.sim.head_start import head_start                        # noqa: PLC0415
     metrics = json.loads(out.strip().splitlines()[-1])
     expected = head_start(default_arena().with_(duration=2.0))
     assert metrics['head_start'] == pytest.approx(expected) and "head start" in out

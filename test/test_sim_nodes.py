@@ -21,7 +21,7 @@ def ros():
 
 def test_mock_vicon_integrates_unicycle_from_cmd_vel(ros):
     node = ros.add(MockVicon, robot_names=['r1'], initial_poses=[0.0, 0.0, math.pi / 2],
-                   rate_hz=100.0)
+                   mocap_rate=100.0)
     poses = ros.collect(PoseStamped, '/vicon/r1/r1', sensor=True)
     ros.spin(1.0, every=lambda: ros.publish(Twist, '/r1/cmd_vel', twist(0.2, 0.0), sensor=False))
     last = pose_from_msg(poses[-1])
@@ -47,7 +47,7 @@ def test_mock_vicon_rejects_non_finite_commands_and_times_out(ros):
 
 
 def test_mock_vicon_imperfections(ros):
-    ros.add(MockVicon, robot_names=['r1'], initial_poses=[1.0, 2.0, 0.0], rate_hz=100.0,
+    ros.add(MockVicon, robot_names=['r1'], initial_poses=[1.0, 2.0, 0.0], mocap_rate=100.0,
             noise_std=0.01, drop_probability=0.5, latency=0.2, nan_probability=0.2, seed=3)
     poses = ros.collect(PoseStamped, '/vicon/r1/r1', sensor=True)
     ros.spin(0.15)
@@ -70,7 +70,7 @@ def test_mock_vicon_transform_stamped(ros):
 
 def test_virtual_sheep_wait_for_dogs_then_follow_the_model(ros):
     ros.add(SheepSimulator, sheep_names=['s1', 's2'], dog_names=['d1'],
-            initial_positions=[1.0, 0.0, 1.0, 0.5], goal=[0.0, 0.0], rate_hz=100.0)
+            initial_positions=[1.0, 0.0, 1.0, 0.5], goal=[0.0, 0.0], sim_rate=100.0)
     poses = {n: ros.collect(PoseStamped, f'/vicon/{n}/{n}', sensor=True) for n in ('s1', 's2')}
     ros.spin(0.4)
     assert poses['s1'] and pose_from_msg(poses['s1'][-1]).x == 1.0   # no dog pose: hold still
@@ -103,7 +103,7 @@ def test_robot_mode_drives_sheep_robots_and_stops_on_stale_poses(ros):
      'coincide'),
     (MockVicon, {'robot_names': ['a'], 'initial_poses': [0.0, 0.0]}, 'initial_poses'),
     (MockVicon, {'drop_probability': 1.5}, 'drop_probability'),
-    (MockVicon, {'rate_hz': 0.0}, 'rate_hz')])
+    (MockVicon, {'mocap_rate': 0.0}, 'mocap_rate')])
 def test_invalid_parameters(ros, cls, params, match):
     with pytest.raises(ValueError, match=match):
         ros.add(cls, **params)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from herding_ros import offset_point, offset_point_command, unicycle_step
-from herding_ros.unicycle import offset_point_velocity, offset_points
+from herding_ros.core.unicycle import offset_point_velocity, offset_points
 
 
 @pytest.mark.parametrize('theta', [0.0, 0.7, -2.5, 3.1])

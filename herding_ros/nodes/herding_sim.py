@@ -31,16 +31,17 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 
-from herding_ros.head_start import head_start
+from herding_ros.sim.head_start import head_start
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import POSE_TYPES, pose_from_msg, topic_for
 from herding_ros.nodes.mock_vicon import MockVicon
+from herding_ros.nodes.parameters import spec_parameters
 from herding_ros.nodes.sheep_simulator import SheepSimulator
-from herding_ros.scenario import Scenario, default_arena, load_scenario
-from herding_ros.simulation import Trajectory, outcome_metrics
-from herding_ros.unicycle import offset_points
+from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
+from herding_ros.sim.simulation import Trajectory, outcome_metrics
+from herding_ros.core.unicycle import offset_points
 
-KHEPERA_TOP_SPEED = 1.0      # m/s, wheel top speed (shared/REFERENCES.md)
+KHEPERA_TOP_SPEED = 1.0      # m/s, wheel top speed (docs/hardware.md)
 RECORD_RATE = 50.0           # Hz
 
 
@@ -59,29 +60,24 @@ def initial_dog_poses(scenario: Scenario) -> np.ndarray:
 
 
 def node_parameters(scenario: Scenario, pose_type: str = 'PoseStamped') -> dict:
-    """Parameter overrides for the three nodes, all derived from one scenario."""
+    """Parameter overrides for the three nodes, all derived from one scenario.
+
+    The controller gets every ControlSpec field under its own name (spec_parameters),
+    so a scenario runs over ROS exactly as it runs in the core simulation.
+    """
     sheep, dogs = _names('sheep', len(scenario.sheep)), _names('dog', len(scenario.dogs))
-    gains = dict(k_s=scenario.k_s, k_g=scenario.k_g, k_d=scenario.k_d, r_s=scenario.r_s,
-                 goal=[float(g) for g in scenario.goal])
-    max_v = scenario.dog_max_speed or KHEPERA_TOP_SPEED
     common = dict(pose_type=pose_type, use_sim_time=True)
-    controller = dict(
-        common, sheep_names=sheep, dog_names=dogs, **gains,
-        zones=[float(v) for z in scenario.zones for v in z],
-        pens=[float(v) for z in scenario.pens for v in z],
-        p1=0.0 if scenario.p1 == 'auto' else float(scenario.p1),
-        p2=0.0 if scenario.p2 == 'auto' else float(scenario.p2),
-        gamma=float(scenario.gamma), collision_avoidance=scenario.collision,
-        controller=scenario.controller if scenario.controller != 'parked' else 'paper',
-        rate_hz=float(scenario.control_rate), offset_distance=scenario.offset_distance,
-        max_linear_speed=float(max_v), max_angular_speed=10.0,
-        dog_separation=float(scenario.dog_separation or 0.0))
-    shepherd = dict(common, sheep_names=sheep, dog_names=dogs, **gains,
+    max_v = scenario.dog_max_speed or KHEPERA_TOP_SPEED
+    controller = dict(common, sheep_names=sheep, dog_names=dogs, **spec_parameters(scenario),
+                      max_linear_speed=float(max_v), max_angular_speed=10.0)
+    shepherd = dict(common, sheep_names=sheep, dog_names=dogs,
+                    **spec_parameters(scenario, ('k_s', 'k_g', 'k_d', 'r_s', 'goal')),
                     initial_positions=[float(v) for v in np.ravel(scenario.sheep)],
-                    rate_hz=100.0, substeps=5, dog_offset_distance=scenario.offset_distance)
+                    sim_rate=100.0, substeps=5, dog_offset_distance=scenario.offset_distance)
     vicon = dict(common, robot_names=dogs,
                  initial_poses=[float(v) for v in initial_dog_poses(scenario).ravel()],
-                 rate_hz=100.0, max_linear_speed=KHEPERA_TOP_SPEED * 1.0, max_angular_speed=20.0)
+                 mocap_rate=100.0, max_linear_speed=KHEPERA_TOP_SPEED * 1.0,
+                 max_angular_speed=20.0)
     return {'dog_controller': controller, 'sheep_simulator': shepherd, 'mock_vicon': vicon}
 
 
@@ -239,7 +235,7 @@ def main(argv=None) -> int:
         parser.error(str(exc))
     result = run_arena(scenario, args.realtime_factor)
     out = Path(args.out)
-    from herding_ros.plotting import plot_trajectory  # noqa: PLC0415
+    from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415
     png = plot_trajectory(scenario, result.trajectory, out / f'{scenario.name}.png')
     csv_path = write_csv(out / f'{scenario.name}.csv', result.trajectory)
     m = result.metrics

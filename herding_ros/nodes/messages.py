@@ -87,7 +87,7 @@ def declare(node: Node, name: str, default, description: str, lo: float | None =
             hi: float | None = None):
     """Declare a parameter with a descriptor; doubles also accept integer literals.
 
-    ``-p rate_hz:=20`` arrives as an integer; doubles are declared with dynamic
+    ``-p control_rate:=20`` arrives as an integer; doubles are declared with dynamic
     typing and converted here, with the range checked by ``check_range``.
     """
     desc = ParameterDescriptor(description=description)

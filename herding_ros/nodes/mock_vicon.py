@@ -1,7 +1,7 @@
 """mock_vicon: the arena and its motion capture, for robots that do not exist.
 
 For each robot it integrates unicycle kinematics from the robot's latest
-``cmd_vel`` and publishes its pose at ``rate_hz`` in frame ``world``, as a Vicon
+``cmd_vel`` and publishes its pose at ``mocap_rate`` in frame ``world``, as a Vicon
 receiver would.  Imperfections can be switched on to exercise the controller's
 watchdog and filtering: Gaussian position noise, dropped frames, latency, NaN
 frames.  A robot whose last command is older than ``cmd_timeout`` stops, like a
@@ -21,7 +21,7 @@ from rclpy.qos import qos_profile_sensor_data
 
 from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg, topic_for)
 from herding_ros.nodes.runner import run_node
-from herding_ros.unicycle import unicycle_step
+from herding_ros.core.unicycle import unicycle_step
 
 
 class MockVicon(Node):
@@ -33,7 +33,7 @@ class MockVicon(Node):
         p['robot_names'] = declare(self, 'robot_names', ['dog1'], 'robots to simulate')
         p['initial_poses'] = declare(self, 'initial_poses', [0.0, 0.0, 0.0],
                                      'flat [x, y, theta, ...] in m and rad')
-        p['rate_hz'] = declare(self, 'rate_hz', 100.0, 'pose publish rate [Hz]', 0.1, 5000.0)
+        p['mocap_rate'] = declare(self, 'mocap_rate', 100.0, 'pose publish rate [Hz]', 0.1, 5000.0)
         p['pose_topic'] = declare(self, 'pose_topic', '/vicon/{name}/{name}', 'pose topic template')
         p['pose_type'] = declare(self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped')
         p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel', 'Twist topic template')
@@ -68,7 +68,7 @@ class MockVicon(Node):
         self.subs = [self.create_subscription(Twist, topic_for(p['cmd_vel_topic'], n),
                                               lambda m, k=k: self._on_cmd(k, m), 10)
                      for k, n in enumerate(names)]
-        self.dt = 1.0 / p['rate_hz']
+        self.dt = 1.0 / p['mocap_rate']
         self.timer = self.create_timer(self.dt, self.tick)
 
     def _on_cmd(self, k: int, msg: Twist) -> None:

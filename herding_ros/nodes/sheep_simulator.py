@@ -21,13 +21,14 @@ from geometry_msgs.msg import Twist
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from herding_ros.model import SheepModel
+from herding_ros.core.model import SheepModel
 from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg, topic_for,
                                         twist)
+from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
-from herding_ros.simulation import sheep_step
-from herding_ros.unicycle import offset_point_command, offset_points
+from herding_ros.sim.simulation import sheep_step
+from herding_ros.core.unicycle import offset_point_command, offset_points
 
 
 class SheepSimulator(Node):
@@ -47,12 +48,9 @@ class SheepSimulator(Node):
         p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel',
                                      'Twist topic template (robot mode)')
         p['frame_id'] = declare(self, 'frame_id', 'world', 'frame of published poses')
-        p['k_s'] = declare(self, 'k_s', 0.3, 'cohesion gain', 0.0, 1e3)
-        p['k_g'] = declare(self, 'k_g', 1.0, 'goal gain', 0.0, 1e3)
-        p['k_d'] = declare(self, 'k_d', 0.08, 'repulsion from dogs', 0.0, 1e3)
-        p['r_s'] = declare(self, 'r_s', 0.15, 'safety radius [m]', 1e-3, 10.0)
-        p['goal'] = declare(self, 'goal', [0.0, 0.0], 'goal [x, y] in m')
-        p['rate_hz'] = declare(self, 'rate_hz', 100.0, 'integration / publish rate [Hz]', 0.1, 5000.0)
+        p.update(declare_spec(self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal')))
+        p['sim_rate'] = declare(self, 'sim_rate', 100.0, 'integration / publish rate [Hz]',
+                                0.1, 5000.0)
         p['substeps'] = declare(self, 'substeps', 5, 'RK4 sub-steps per period', 1, 1000)
         p['dog_offset_distance'] = declare(self, 'dog_offset_distance', 0.06,
                                            'dogs repel from their offset point [m]', 0.0, 1.0)
@@ -67,12 +65,10 @@ class SheepSimulator(Node):
             raise ValueError(f"parameter mode must be virtual or robot, got {p['mode']!r}")
         if p['pose_type'] not in POSE_TYPES:
             raise ValueError(f"parameter pose_type must be one of {sorted(POSE_TYPES)}")
-        if len(p['goal']) != 2:
-            raise ValueError('parameter goal must be [x, y]')
         self.p = p
         self.model = SheepModel(p['k_s'], p['k_g'], p['k_d'], p['r_s'], tuple(p['goal']))
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], False)
-        self.dt = 1.0 / p['rate_hz']
+        self.dt = 1.0 / p['sim_rate']
         if p['mode'] == 'virtual':
             self.xs = np.array(flat_points('initial_positions', p['initial_positions'],
                                            len(p['sheep_names'])), dtype=float)

@@ -22,8 +22,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from herding_ros.scenario import Scenario
-from herding_ros.simulation import SheepIntegrator, boundary_margins
+from herding_ros.sim.scenario import Scenario
+from herding_ros.sim.simulation import SheepIntegrator, boundary_margins
 
 
 @dataclass(frozen=True)

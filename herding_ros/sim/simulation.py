@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from herding_ros.codegen import BufferedFunction, maybe_compile
-from herding_ros.model import CoincidentAgentsError, SheepModel
-from herding_ros.policies import cap_speed
-from herding_ros.scenario import Scenario
+from herding_ros.core.codegen import BufferedFunction, maybe_compile
+from herding_ros.core.model import CoincidentAgentsError, SheepModel
+from herding_ros.core.limits import cap_speed
+from herding_ros.sim.scenario import Scenario
 
 
 @dataclass

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from herding_ros.scenario import Scenario
+from herding_ros.sim.scenario import Scenario
+from herding_ros.study.config import scenario_keys
 
 FAMILIES = ('adversarial', 'transit', 'two-zones')
 _MAX_TRIES = 10_000
@@ -84,12 +85,6 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
         return all(np.linalg.norm(p - q) >= sep for q in placed)
 
     dogs = _place(rng, n_dogs, lambda: rng.uniform([xmin, ymin], [xmax, ymax]), dog_ok)
-    model = config['model']
-    return Scenario(
-        name=f'{family} n={n_sheep} m={n_dogs} seed={seed}', k_s=model['k_s'],
-        k_g=model['k_g'], k_d=model['k_d'], r_s=model['r_s'], goal=goal, zones=zones,
-        sheep=sheep, dogs=dogs, duration=config['duration'],
-        control_rate=config['control_rate'], substeps=config['substeps'],
-        p1=config['p1'], p2=config['p2'], gamma=config['gamma'], collision=collision,
-        dog_max_speed=config.get('dog_max_speed'), controller=controller,
-        practical=dict(config.get('practical') or {}))
+    return Scenario(**scenario_keys(config), name=f'{family}_{n_sheep}v{n_dogs}_{seed}',
+                    goal=goal, zones=zones, sheep=sheep, dogs=dogs, collision=collision,
+                    controller=controller)

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from herding_ros.barriers import collision_barrier
-from herding_ros.codegen import BufferedFunction, maybe_compile
+from herding_ros.core.barriers import collision_barrier
+from herding_ros.core.codegen import BufferedFunction, maybe_compile
 
 
 @dataclass

@@ -16,13 +16,18 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from herding_ros.barriers import (Barrier, DogDogSeparation, DogSheepCollision, Pen,
+from herding_ros.core.barriers import (Barrier, DogDogSeparation, DogSheepCollision, Pen,
                                   ProtectedZone, derive_rows)
-from herding_ros.codegen import BufferedFunction, maybe_compile
-from herding_ros.flock_rows import PerSheepRows
-from herding_ros.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
-from herding_ros.qp import INF, BarrierQP
-from herding_ros.validation import check_points, check_positive
+from herding_ros.core.codegen import BufferedFunction, maybe_compile
+from herding_ros.core.flock_rows import PerSheepRows
+from herding_ros.core.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
+from herding_ros.core.qp import INF, BarrierQP
+from herding_ros.core.validation import check_points, check_positive
+
+#: The collision barrier's gain and whether its rows are on: the defaults of every
+#: controller kind, the study and dog_controller (ControlSpec reads them from here).
+GAMMA = 5.0
+COLLISION = True
 
 #: Problems with n (n + m) above this use the per-sheep mapped row builder (flock_rows.py).
 PER_SHEEP_ABOVE = 400
@@ -84,17 +89,20 @@ class ControlResult:
     ``u`` is the optimum with them softened and ``max_violation`` says by how much;
     ``'collision_only'``: even that failed, and ``u`` heeds only the collision and
     speed rows (see ``_relaxed``).
+
+    It is the one per-tick result of every controller kind: a policy without a QP
+    (parked, an open-loop plan) returns it with only ``u`` and ``status`` set.
     """
 
     u: np.ndarray
-    status: str
-    ok: bool
-    solve_time: float
-    min_barrier: float
-    min_collision_barrier: float
-    max_slack: float
-    max_violation: float
-    solver_called: bool
+    status: str = 'solved'
+    ok: bool = True
+    solve_time: float = 0.0
+    min_barrier: float = math.inf
+    min_collision_barrier: float = math.inf
+    max_slack: float = 0.0
+    max_violation: float = 0.0
+    solver_called: bool = False
     iterations: int = 0
     fallback: bool = False
     extras: dict = field(default_factory=dict)
@@ -108,8 +116,8 @@ class HerdingController:
     dog-sheep rows of ``allcol`` when ``collision`` is on; dog-dog rows (the
     paper's footnote) only when ``dog_separation`` is a radius.
 
-    Options beyond the paper, all off by default: ``max_speed`` (box on every
-    velocity component), ``speed_limit`` (each dog's speed, as the regular octagon
+    Options beyond the paper, all off by default: ``velocity_box`` (box on every
+    velocity component), ``dog_max_speed`` (each dog's speed, as the regular octagon
     inscribed in that circle: box rows at 0.924 x the limit plus four diagonal rows
     per dog, so every direction keeps at least 92 % of the limit where a box keeps
     71 %), ``slack_penalty`` (soft herding rows), a nominal velocity
@@ -122,10 +130,10 @@ class HerdingController:
     def __init__(self, model: SheepModel, n_sheep: int, n_dogs: int,
                  zones: Sequence[ProtectedZone] = (), pens: Sequence[Pen] = (),
                  barriers: Sequence[Barrier] = (), p1: float = 3.0, p2: float = 3.0,
-                 gamma: float = 1.0, collision: bool = False,
+                 gamma: float = GAMMA, collision: bool = COLLISION,
                  collision_radius: float | None = None, collision_form: str = 'squared',
                  dog_separation: float | None = None,
-                 max_speed: float | None = None, speed_limit: float | None = None,
+                 velocity_box: float | None = None, dog_max_speed: float | None = None,
                  slack_penalty: float | None = None, relax_penalty: float | None = None,
                  compile: str | bool = 'auto', rows: str = 'auto') -> None:
         if not isinstance(model, SheepModel):
@@ -144,12 +152,13 @@ class HerdingController:
                                   else None)
         self.separation_barrier = (None if dog_separation is None
                                    else DogDogSeparation(dog_separation))
-        self.max_speed = None if max_speed is None else check_positive('max_speed', max_speed)
-        self.speed_limit = (None if speed_limit is None
-                            else check_positive('speed_limit', speed_limit))
-        if self.speed_limit is not None:
-            box = OCTAGON_APOTHEM * self.speed_limit
-            self.max_speed = box if self.max_speed is None else min(self.max_speed, box)
+        self.velocity_box = (None if velocity_box is None
+                             else check_positive('velocity_box', velocity_box))
+        self.dog_max_speed = (None if dog_max_speed is None
+                              else check_positive('dog_max_speed', dog_max_speed))
+        if self.dog_max_speed is not None:
+            box = OCTAGON_APOTHEM * self.dog_max_speed
+            self.velocity_box = box if self.velocity_box is None else min(self.velocity_box, box)
         self.slack_penalty = (None if slack_penalty is None
                               else check_positive('slack_penalty', slack_penalty))
         self.relax_penalty = (None if relax_penalty is None
@@ -217,21 +226,21 @@ class HerdingController:
             self.collision_rows[self.rows.slices['collision']] = True
         self._soft_index = _as_slice(np.flatnonzero(self.soft))
         self._collision_index = _as_slice(np.flatnonzero(self.collision_rows))
-        self._speed_A, self._speed_b = _octagon_rows(m, self.speed_limit)
+        self._speed_A, self._speed_b = _octagon_rows(m, self.dog_max_speed)
         k = len(self._speed_b)
         # The QP sees the barrier rows, then the constant speed rows (always hard).
         self._A_qp = np.zeros((self.n_rows + k, 2 * m))
         self._b_qp = np.zeros(self.n_rows + k)
         self._A_qp[self.n_rows:], self._b_qp[self.n_rows:] = self._speed_A, self._speed_b
         soft = np.r_[self.soft, np.zeros(k, dtype=bool)]
-        self._qp = BarrierQP(2 * m, soft, self.slack_penalty, self.max_speed)
+        self._qp = BarrierQP(2 * m, soft, self.slack_penalty, self.velocity_box)
         self._relaxed_qp = None
         if self.relax_penalty is not None:
             prices = np.where(self.soft, self.slack_penalty or self.relax_penalty,
                               self.relax_penalty)
             relax = np.r_[np.ones(self.n_rows, dtype=bool), np.zeros(k, dtype=bool)]
             self._relaxed_qp = BarrierQP(2 * m, relax, np.r_[prices, np.zeros(k)],
-                                         self.max_speed)
+                                         self.velocity_box)
 
     def _build_graph(self, labelled, compile_mode) -> None:
         """One CasADi graph for all rows, compiled: fastest for small problems."""

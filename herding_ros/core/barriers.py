@@ -27,7 +27,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from herding_ros.validation import check_finite, check_positive
+from herding_ros.core.validation import check_finite, check_positive
 
 HARD = 'hard'
 SOFT = 'soft'

@@ -18,7 +18,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from herding_ros.validation import check_nonnegative, check_positive, check_points
+from herding_ros.core.validation import check_nonnegative, check_positive, check_points
 
 #: Distances below this are treated as coincident agents.  The model has a
 #: 1/r^3 singularity there, so we refuse rather than return inf or NaN.

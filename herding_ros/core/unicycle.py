@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from herding_ros.validation import check_finite, check_positive
+from herding_ros.core.validation import check_finite, check_positive
 
 
 def offset_point(x: float, y: float, theta: float, d: float) -> tuple[float, float]:

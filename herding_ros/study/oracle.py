@@ -38,10 +38,16 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from herding_ros.head_start import flock_arrival
-from herding_ros.policies import PolicyOutput, cap_speed, make_policy
-from herding_ros.scenario import Scenario
-from herding_ros.simulation import Trajectory, sheep_rk4, simulate
+from herding_ros.core.controller import ControlResult
+from herding_ros.core.limits import cap_speed
+from herding_ros.sim.head_start import flock_arrival
+from herding_ros.sim.scenario import Scenario
+from herding_ros.sim.simulation import Trajectory, sheep_rk4, simulate
+from herding_ros.study.backends import map_in_order
+from herding_ros.study.montecarlo import Progress, _int_list
+from herding_ros.study.results import read_rows
+from herding_ros.study.tables import grid
+from herding_ros.study.tasks import COMPILED, Task, simulate_task
 
 #: Stop improving once every sampled sheep is this far outside every zone [m].
 TARGET_MARGIN = 0.05
@@ -104,14 +110,14 @@ def plan_defence(scenario: Scenario, horizon: float = 1.0, warm_start: np.ndarra
     K = max(1, min(ticks, int(round(horizon / dt))))
     m = len(scenario.dogs)
     if warm_start is None:
-        warm_start = simulate(practical, make_policy(practical, controller),
+        warm_start = simulate(practical, practical.policy(controller),
                               integrator).dog_velocity
     guess = np.zeros((K, m, 2))
     guess[:min(K, len(warm_start))] = np.asarray(warm_start, dtype=float)[:K]
     start = time.perf_counter()
     u, margin, status = _solve(scenario, K, guess, max_iter)
     solve_time = time.perf_counter() - start
-    replay = simulate(practical, _PlanThenPolicy(u, make_policy(practical, controller)),
+    replay = simulate(practical, _PlanThenPolicy(u, practical.policy(controller)),
                       integrator)
     return OraclePlan(u, margin, status, solve_time, replay)
 
@@ -128,12 +134,11 @@ def best_defence(scenario: Scenario, horizons=(1.0,), integrator=None,
     ``practical_run``: that controller's dog velocities, if already simulated.
     Returns the chosen plan and one record per attempt.
     """
-    from herding_ros.policies import ParkedPolicy  # noqa: PLC0415
     practical = scenario.with_(controller='practical')
     starts = {
         'practical': practical_run if practical_run is not None else simulate(
-            practical, make_policy(practical, controller), integrator).dog_velocity,
-        'parked': simulate(scenario, ParkedPolicy(scenario), integrator).dog_velocity,
+            practical, practical.policy(controller), integrator).dog_velocity,
+        'parked': simulate(scenario, scenario.with_(controller="parked").policy(), integrator).dog_velocity,
         'intercept': _intercept(scenario, integrator),
     }
     best, attempts = None, []
@@ -246,10 +251,10 @@ class _PlanThenPolicy:
     def __init__(self, u: np.ndarray, policy) -> None:
         self.u, self.policy, self.k = u, policy, 0
 
-    def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> PolicyOutput:
+    def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
         k, self.k = self.k, self.k + 1
         if k < len(self.u):
-            return PolicyOutput(self.u[k].copy(), status='planned')
+            return ControlResult(self.u[k].copy(), status='planned')
         return self.policy(sheep_xy, dog_xy)
 
 
@@ -266,7 +271,6 @@ def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
 
     ``draw``: a folder for a picture of every defended plan's replay.
     """
-    from herding_ros.montecarlo import _CACHE, Task, simulate_task  # noqa: PLC0415
     out = {k: row.get(k) for k in ('scenario', 'n_sheep', 'n_dogs', 'run', 'seed', 'head_start')}
     out.update(practical_success=bool(row['success']), planned=False, defended=bool(row['success']))
     if row['success']:
@@ -275,7 +279,7 @@ def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
                 int(row['run']), int(row['seed']))
     try:
         scenario, traj, policy = simulate_task(task, config)
-        integrator = _CACHE.get(('int', task.n_sheep, task.n_dogs))
+        integrator = COMPILED.integrator(scenario)
         plan, attempts = best_defence(scenario, horizons, integrator, policy.controller, max_iter,
                                       practical_run=traj.dog_velocity)
     except (ValueError, RuntimeError) as exc:
@@ -283,7 +287,7 @@ def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
     metrics = plan.replay.metrics
     chosen = next((a for a in attempts if a['defended']), attempts[-1])
     if draw is not None and plan.defended:
-        from herding_ros.plotting import plot_trajectory  # noqa: PLC0415
+        from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415
         plot_trajectory(scenario, plan.replay,
                         Path(draw) / f'oracle_{task.scenario}_{task.n_sheep}v{task.n_dogs}_'
                         f'{task.seed}.png',
@@ -309,13 +313,12 @@ def oracle_table(rows: list[dict]) -> str:
         c[2] += bool(r['defended'])
     sheep = sorted({k[0] for k in cells})
     dogs = sorted({k[1] for k in cells})
-    from herding_ros.montecarlo import _grid  # noqa: PLC0415
 
     def entry(n, m):
         c = cells.get((n, m))
         return '-' if c is None else f'{c[1]} / {c[2]} of {c[0]}'
     lines = ['Runs won: practical / practical or an oracle plan, of the runs tried', '']
-    lines += _grid(sheep, dogs, entry) + ['']
+    lines += grid(sheep, dogs, entry) + ['']
     for label, keep in (('some dog can get there first', lambda h: h >= 0),
                         ('no dog can', lambda h: h < 0)):
         sel = [r for r in rows if r.get('head_start') is not None and keep(float(r['head_start']))]
@@ -331,7 +334,6 @@ def _oracle_worker(args):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from herding_ros.montecarlo import _int_list, map_in_order, read_rows  # noqa: PLC0415
     p = argparse.ArgumentParser(prog='herding_oracle', description=__doc__.split('\n')[0])
     p.add_argument('--study', required=True,
                    help='a herding_montecarlo output folder with practical, collision-on runs')
@@ -369,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.draw).mkdir(parents=True, exist_ok=True)
     jobs = [(i, r, config, horizons, args.max_iter, args.draw) for i, r in enumerate(rows)]
     start = time.perf_counter()
-    results = map_in_order(_oracle_worker, jobs, args.workers)
+    results = map_in_order(_oracle_worker, jobs, args.workers, Progress(len(jobs)))
     elapsed = time.perf_counter() - start
     out = Path(args.out) if args.out else study
     out.mkdir(parents=True, exist_ok=True)

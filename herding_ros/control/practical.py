@@ -20,7 +20,7 @@ hold that is too late.  The practical controller keeps the paper's rows and adds
    threat = margin to the boundary minus ``lookahead`` x approach speed; dogs
    are matched to the most threatening, angularly distinct sheep.
 2. **Speed limits inside the QP**, rather than clipping afterwards: the regular
-   octagon inscribed in |u| <= v_max (``speed_limit``), so a dog keeps at least
+   octagon inscribed in |u| <= v_max (``dog_max_speed``), so a dog keeps at least
    92 % of its top speed in every direction (a box would leave 71 % on the axes).
 3. **Soft herding rows, hard collision rows**: slack with a large penalty keeps
    the QP feasible when the flock cannot be held.  Dog-sheep collision rows are
@@ -38,7 +38,7 @@ hold that is too late.  The practical controller keeps the paper's rows and adds
    plus ``zone_margin`` (a pen minus it), the distance a sheep can travel in a
    few ticks.
 
-It is a set of options of the same HerdingController (``speed_limit``,
+It is a set of options of the same HerdingController (``dog_max_speed``,
 ``slack_penalty``, ``relax_penalty``, ``collision_form``, ``u_nominal``), not a
 second copy of the QP.
 """
@@ -49,10 +49,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from herding_ros.barriers import Pen, ProtectedZone
-from herding_ros.controller import OCTAGON_APOTHEM, HerdingController
-from herding_ros.model import SheepModel
-from herding_ros.policies import PolicyOutput, cap_speed
+from herding_ros.core.barriers import Pen, ProtectedZone
+from herding_ros.core.controller import OCTAGON_APOTHEM, ControlResult, HerdingController
+from herding_ros.core.limits import cap_speed
+from herding_ros.core.model import SheepModel
 
 SLACK_PENALTY = 1e3
 #: Price of a hard (collision) row's slack when they cannot all hold: 100 x the herding rows'.
@@ -102,21 +102,23 @@ class PracticalSettings:
 
 
 def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pens,
-                         max_speed: float, collision: bool = True, gamma: float = 5.0,
-                         settings: PracticalSettings = PracticalSettings(),
+                         dog_max_speed: float | None, settings: PracticalSettings | None = None,
                          **kwargs) -> HerdingController:
-    """A HerdingController with the practical options: box, slack, inflated barriers."""
+    """A HerdingController with the practical options: speed octagon, slack, margins."""
+    if dog_max_speed is None:
+        raise ValueError('the practical controller needs a dog speed limit (dog_max_speed)')
+    settings = settings or PracticalSettings()
     zone_objects, pen_objects = practical_geometry(zones, pens, settings)
     return HerdingController(
         model, n_sheep, n_dogs, zones=zone_objects, pens=pen_objects,
-        gamma=gamma, collision=collision, collision_form=settings.collision_form,
-        speed_limit=max_speed, slack_penalty=settings.slack_penalty,
+        collision_form=settings.collision_form,
+        dog_max_speed=dog_max_speed, slack_penalty=settings.slack_penalty,
         relax_penalty=RELAX_PENALTY, **kwargs)
 
 
-def practical_geometry(zones, pens, settings: PracticalSettings = PracticalSettings()):
+def practical_geometry(zones, pens, settings: PracticalSettings | None = None):
     """The barrier discs of (x, y, r) zones and pens, inflated (shrunk) by the margin."""
-    margin = settings.zone_margin
+    margin = (settings or PracticalSettings()).zone_margin
     return ([ProtectedZone((x, y), r + margin) for x, y, r in zones],
             [Pen((x, y), max(r - margin, 0.5 * r)) for x, y, r in pens])
 
@@ -226,10 +228,11 @@ def assign(dogs_xy: np.ndarray, targets: np.ndarray) -> np.ndarray:
 class PracticalPolicy:
     """Guard-point nominal + CBF-QP with box, slack and margin; see the module docstring."""
 
-    def __init__(self, controller: HerdingController, zones, pens, max_speed: float,
-                 rate: float, settings: PracticalSettings = PracticalSettings()) -> None:
+    def __init__(self, controller: HerdingController, zones, pens, dog_max_speed: float,
+                 settings: PracticalSettings | None = None) -> None:
         self.controller, self.zones, self.pens = controller, list(zones), list(pens)
-        self.max_speed, self.rate, self.settings = float(max_speed), float(rate), settings
+        self.dog_max_speed = float(dog_max_speed)
+        self.settings = settings or PracticalSettings()
 
     def nominal(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> np.ndarray:
         """Velocities that drive each dog to its core or guard point, within the speed cap."""
@@ -245,10 +248,7 @@ class PracticalPolicy:
         order = assign(dog_xy, targets)
         u = self.settings.gain * (targets[order] - dog_xy)
         # A disc inside the QP's speed octagon, so the nominal is always admissible.
-        return cap_speed(u, OCTAGON_APOTHEM * self.max_speed)
+        return cap_speed(u, OCTAGON_APOTHEM * self.dog_max_speed)
 
-    def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> PolicyOutput:
-        u_nom = self.nominal(sheep_xy, dog_xy)
-        res = self.controller.solve(sheep_xy, dog_xy, u_nominal=u_nom)
-        return PolicyOutput(res.u, res.ok, res.status, res.min_barrier, res.max_slack,
-                            res.solve_time)
+    def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
+        return self.controller.solve(sheep_xy, dog_xy, u_nominal=self.nominal(sheep_xy, dog_xy))

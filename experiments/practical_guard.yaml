@@ -1,0 +1,2 @@
+# Practical controller with guard points as nominal. Stack after experiments/speed_limited.yaml.
+practical: {nominal: guard}

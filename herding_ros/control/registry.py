@@ -1,0 +1,248 @@
+"""Controller kinds by name, and ``ControlSpec``: the numbers every controller is built from.
+
+``ControlSpec`` holds one name and one default per concept (the vocabulary table in
+docs/vocabulary.md is generated from the metadata here).  A scenario extends it
+with an initial state and a duration; dog_controller declares one ROS parameter
+per field.  ``KINDS`` is the only place that knows which controllers exist:
+
+    spec = ControlSpec(controller='practical', dog_max_speed=0.5)
+    policy = make_policy(spec, sheep_xy, dog_xy)
+    result = policy(sheep_xy, dog_xy)         # a ControlResult, whatever the kind
+
+A kind with a QP builds its HerdingController once per problem size
+(``build_controller``); ``configure`` then applies everything a run may change
+(model, zone positions, p1/p2), so one compiled controller serves many runs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable
+
+import numpy as np
+
+from herding_ros.control.paper import PaperPolicy, paper_controller, paper_geometry
+from herding_ros.control.parked import ParkedPolicy
+from herding_ros.control.practical import (PracticalPolicy, PracticalSettings,
+                                           practical_controller, practical_geometry)
+from herding_ros.core.controller import COLLISION, GAMMA, HerdingController
+from herding_ros.core.design import choose_p1_p2
+from herding_ros.core.model import SheepModel
+from herding_ros.core.validation import check_nonnegative, check_points, check_positive
+
+_MODEL = SheepModel()
+
+
+def _field(default, doc: str, unit: str = '', lo: float | None = None, hi: float | None = None,
+           factory: Callable | None = None):
+    """A dataclass field carrying its documentation, unit and admissible range."""
+    meta = {'doc': doc, 'unit': unit, 'range': (lo, hi)}
+    if factory is not None:
+        return field(default_factory=factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def discs(name: str, value) -> list[tuple[float, float, float]]:
+    """(x, y, r) discs from nested [[x, y, r], ...] or flat [x, y, r, ...], checked."""
+    arr = np.asarray(value if value is not None else [], dtype=float)
+    if arr.size == 0:
+        return []
+    if arr.ndim == 1:
+        if arr.size % 3:
+            raise ValueError(f'{name} must be [x, y, r] triples, got {arr.size} numbers')
+        arr = arr.reshape(-1, 3)
+    if arr.ndim != 2 or arr.shape[1] != 3 or not np.isfinite(arr).all():
+        raise ValueError(f'{name} must be a list of finite [x, y, r], got {value!r}')
+    if (arr[:, 2] <= 0).any():
+        raise ValueError(f'{name} radii must be > 0, got {arr[:, 2].tolist()}')
+    return [tuple(map(float, row)) for row in arr]
+
+
+@dataclass
+class ControlSpec:
+    """What a dog controller needs to know, independent of ROS and of any one run.
+
+    Units: metres, seconds, radians.  ``None`` means "off" (ROS parameters write 0).
+    """
+
+    k_s: float = _field(_MODEL.k_s, 'sheep cohesion gain k_S', '1/s', 0.0, 1e3)
+    k_g: float = _field(_MODEL.k_g, 'sheep goal gain k_G', '1/s', 0.0, 1e3)
+    k_d: float = _field(_MODEL.k_d, 'sheep repulsion from dogs k_D', 'm^3/s', 0.0, 1e3)
+    r_s: float = _field(_MODEL.r_s, 'sheep safety radius R_S', 'm', 1e-3, 10.0)
+    goal: tuple = _field(_MODEL.goal, 'sheep goal x_G [x, y]', 'm')
+    zones: list = _field(None, 'keep-out discs [[x, y, r], ...] (flat in ROS)', 'm',
+                         factory=lambda: [(0.0, 0.0, 0.3)])
+    pens: list = _field(None, 'keep-in discs [[x, y, r], ...] (flat in ROS)', 'm',
+                        factory=list)
+    controller: str = _field('paper', 'controller kind: ' + ', '.join(
+        ('paper', 'practical', 'parked')))
+    control_rate: float = _field(50.0, 'control rate (zero-order hold)', 'Hz', 0.1, 1000.0)
+    p1: Any = _field('auto', "barrier pole p1 (eq. 15); 'auto': chosen from the first poses",
+                     '1/s', 0.0, 1e3)
+    p2: Any = _field('auto', "barrier pole p2 (eq. 16); 'auto': chosen from the first poses",
+                     '1/s', 0.0, 1e3)
+    gamma: float = _field(GAMMA, 'collision barrier gain gamma', '1/s', 1e-6, 1e3)
+    collision: bool = _field(COLLISION, 'dog-sheep collision rows on')
+    collision_radius: float | None = _field(None, 'dog-sheep collision radius (None: R_S)',
+                                            'm', 0.0, 10.0)
+    dog_separation: float | None = _field(None, 'dog-dog separation radius (None: off)',
+                                          'm', 0.0, 10.0)
+    dog_max_speed: float | None = _field(None, "cap on each dog's (offset point's) speed "
+                                         '(None: unbounded, the paper)', 'm/s', 0.0, 100.0)
+    offset_distance: float = _field(0.06, 'offset point ahead of the robot centre', 'm',
+                                    1e-3, 1.0)
+    practical: dict = _field(None, 'practical controller settings (PracticalSettings fields)',
+                             factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ('k_s', 'k_g', 'k_d'):
+            check_nonnegative(name, getattr(self, name))
+        for name in ('r_s', 'control_rate', 'gamma', 'offset_distance'):
+            check_positive(name, getattr(self, name))
+        for name in ('p1', 'p2'):
+            value = getattr(self, name)
+            if value != 'auto':
+                setattr(self, name, check_positive(name, value))
+        for name in ('dog_max_speed', 'collision_radius', 'dog_separation'):
+            if getattr(self, name) is not None:
+                setattr(self, name, check_positive(name, getattr(self, name)))
+        self.zones = discs('zones', self.zones)
+        self.pens = discs('pens', self.pens)
+        self.goal = tuple(check_points('goal', self.goal, 1)[0].tolist())
+        if not isinstance(self.collision, (bool, np.bool_)):
+            raise ValueError(f'collision must be true or false, got {self.collision!r}')
+        self.collision = bool(self.collision)
+        if not isinstance(self.practical, dict):
+            raise ValueError(f'practical must be a mapping of settings, got {self.practical!r}')
+        kind(self.controller).check(self)
+
+    @property
+    def model(self) -> SheepModel:
+        return SheepModel(self.k_s, self.k_g, self.k_d, self.r_s, self.goal)
+
+    @property
+    def settings(self):
+        """The controller kind's own settings object (PracticalSettings, or None)."""
+        return kind(self.controller).settings_from(self)
+
+
+def spec_fields() -> tuple:
+    """The ControlSpec fields, with their metadata (doc, unit, range)."""
+    return fields(ControlSpec)
+
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """How to build and run one kind of controller from a ControlSpec.
+
+    ``build`` makes the HerdingController (None: a kind without a QP);
+    ``geometry`` gives the barrier discs it puts in its rows; ``policy`` wraps
+    the controller into the per-tick callable.
+    """
+
+    name: str
+    doc: str
+    policy: Callable
+    build: Callable | None = None
+    geometry: Callable | None = None
+    settings_type: type | None = None
+    needs_speed_limit: bool = False
+
+    def settings_from(self, spec: ControlSpec):
+        if self.settings_type is None:
+            return None
+        return self.settings_type.from_dict(spec.practical)
+
+    def check(self, spec: ControlSpec) -> None:
+        """Refuse a spec this kind cannot run, naming the value (before any run starts)."""
+        if self.settings_type is not None:
+            self.settings_from(spec)
+        elif spec.practical:
+            # The practical settings are validated even when another kind runs: a study
+            # compares kinds under one config, and a typo must not wait for that kind.
+            PracticalSettings.from_dict(spec.practical)
+        if self.needs_speed_limit and spec.dog_max_speed is None:
+            raise ValueError(f'controller {self.name!r} needs dog_max_speed (a number in m/s)')
+
+
+KINDS: dict[str, ControllerKind] = {
+    'paper': ControllerKind(
+        'paper', "the paper's QP as printed: min |u|^2, no limits",
+        policy=lambda ctrl, spec: PaperPolicy(ctrl), build=paper_controller,
+        geometry=paper_geometry),
+    'practical': ControllerKind(
+        'practical', 'speed-limited: nominal pre-positioning, octagon speed rows, soft '
+        'herding rows, hard collision rows (docs/practical.md)',
+        policy=lambda ctrl, spec: PracticalPolicy(ctrl, spec.zones, spec.pens,
+                                                  spec.dog_max_speed, spec.settings),
+        build=practical_controller, geometry=practical_geometry,
+        settings_type=PracticalSettings, needs_speed_limit=True),
+    'parked': ControllerKind(
+        'parked', 'baseline: dogs drive to the zone nearest the flock and stay (no QP)',
+        policy=lambda ctrl, spec: ParkedPolicy(spec.zones, spec.goal, spec.dog_max_speed,
+                                               spec.control_rate)),
+}
+CONTROLLERS = tuple(KINDS)
+
+
+def kind(name: str) -> ControllerKind:
+    """The registered kind ``name``; a ValueError listing the known ones otherwise."""
+    try:
+        return KINDS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f'controller must be one of {", ".join(KINDS)}, got {name!r}') from None
+
+
+def _auto(value) -> float:
+    """The gain a controller is built with before 'auto' is resolved from a state."""
+    return 3.0 if value == 'auto' else float(value)
+
+
+def build_controller(spec: ControlSpec, n_sheep: int, n_dogs: int,
+                     compile: str | bool = 'auto') -> HerdingController | None:
+    """The HerdingController of ``spec.controller`` for n sheep and m dogs (None: no QP)."""
+    k = kind(spec.controller)
+    if k.build is None:
+        return None
+    return k.build(spec.model, n_sheep, n_dogs, spec.zones, spec.pens, spec.dog_max_speed,
+                   settings=spec.settings, p1=_auto(spec.p1), p2=_auto(spec.p2),
+                   gamma=spec.gamma, collision=spec.collision,
+                   collision_radius=spec.collision_radius, dog_separation=spec.dog_separation,
+                   compile=compile)
+
+
+def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy) -> None:
+    """Apply the spec's model, zones and p1, p2 ('auto': chosen at this state).
+
+    A controller is reused for every run of a size, so everything a run may change
+    (goal, gains, zone and pen positions) is set here, before p1 and p2 are chosen.
+    """
+    controller.set_model(spec.model)
+    controller.set_zones(*kind(spec.controller).geometry(spec.zones, spec.pens, spec.settings))
+    p1, p2 = spec.p1, spec.p2
+    if 'auto' in (p1, p2):
+        a1, a2 = choose_p1_p2(controller, sheep_xy, dog_xy)
+        p1 = a1 if p1 == 'auto' else p1
+        p2 = a2 if p2 == 'auto' else p2
+    controller.set_gains(p1=p1, p2=p2, gamma=spec.gamma)
+    controller.reset()
+
+
+def make_policy(spec: ControlSpec, sheep_xy, dog_xy,
+                controller: HerdingController | None = None) -> Callable:
+    """The per-tick policy of ``spec.controller`` (controller built here when not given).
+
+    ``sheep_xy`` and ``dog_xy`` are the state at which 'auto' gains are chosen.
+    """
+    k = kind(spec.controller)
+    if k.build is not None:
+        if controller is None:
+            controller = build_controller(spec, len(sheep_xy), len(dog_xy))
+        configure(controller, spec, sheep_xy, dog_xy)
+    return k.policy(controller, spec)
+
+
+def finite_or_none(value: float) -> float | None:
+    """ROS writes 'off' as 0 (parameters cannot be None): 0 -> None, else the value."""
+    return None if value == 0 or not math.isfinite(value) else float(value)

@@ -1,0 +1,1 @@
+"""The paper's science, no policy and no ROS: model, barriers, QP, codegen, unicycle, design."""

@@ -1,0 +1,1 @@
+"""Thin rclpy nodes, one file per executable; parameters generated from the core dataclasses."""

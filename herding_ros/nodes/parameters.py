@@ -1,0 +1,119 @@
+"""ROS parameters generated from the core's dataclasses: one name, default and range each.
+
+dog_controller declares one parameter per ``ControlSpec`` field and one
+``practical.<field>`` per ``PracticalSettings`` field; herding_sim turns a
+Scenario into the same parameters with ``spec_parameters``.  ROS parameters
+cannot be None or nested, so "off" is written 0 and discs are flat
+[x, y, r, x, y, r, ...] lists; p1 and p2 take a number or the string 'auto'.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Iterable
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+
+from herding_ros.control.practical import PracticalSettings
+from herding_ros.control.registry import ControlSpec, discs, spec_fields
+from herding_ros.nodes.messages import declare
+
+_DISCS = ('zones', 'pens')
+
+
+def _default(f: dataclasses.Field):
+    return f.default_factory() if f.default is dataclasses.MISSING else f.default
+
+
+def _description(f: dataclasses.Field, extra: str = '') -> str:
+    unit = f.metadata.get('unit')
+    return f.metadata.get('doc', f.name) + (f' [{unit}]' if unit else '') + extra
+
+
+def _declare_auto(node: Node, f: dataclasses.Field):
+    """A gain that is a positive number or 'auto' (dynamic typing, checked here)."""
+    desc = ParameterDescriptor(description=_description(f), dynamic_typing=True)
+    try:
+        value = node.declare_parameter(f.name, 'auto', desc).value
+    except ParameterException as exc:
+        raise ValueError(f'parameter {f.name}: {exc}') from None
+    if value == 'auto':
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ValueError(f"parameter {f.name} must be 'auto' or a number > 0, got {value!r}")
+    return float(value)
+
+
+def declare_field(node: Node, f: dataclasses.Field):
+    """Declare the parameter of one ControlSpec field; its value as the field takes it."""
+    default = _default(f)
+    lo, hi = f.metadata.get('range', (None, None))
+    if f.name in _DISCS:
+        flat = [float(v) for disc in default for v in disc]
+        return discs(f'parameter {f.name}', declare(node, f.name, flat, _description(f)))
+    if f.name == 'goal':
+        return tuple(declare(node, f.name, [float(v) for v in default], _description(f)))
+    if default == 'auto':
+        return _declare_auto(node, f)
+    if default is None:                 # optional number: 0 = off
+        value = declare(node, f.name, 0.0, _description(f, ' (0 = off)'), 0.0, hi)
+        return None if value == 0.0 else value
+    if isinstance(default, float):
+        return declare(node, f.name, default, _description(f), lo, hi)
+    return declare(node, f.name, default, _description(f))
+
+
+def declare_practical(node: Node) -> dict:
+    """``practical.<field>`` for every PracticalSettings field (a ``practical:`` map in YAML).
+
+    The same names and defaults as the study's ``practical:`` config, so a setting
+    measured in the Monte Carlo study is set on the robots under the same name.
+    """
+    values = {}
+    for f in dataclasses.fields(PracticalSettings):
+        values[f.name] = declare(node, f'practical.{f.name}', f.default,
+                                 f'practical controller: PracticalSettings.{f.name} '
+                                 '(docs/practical.md)')
+    try:
+        PracticalSettings(**values)
+    except ValueError as exc:
+        raise ValueError(f'parameter practical.*: {exc}') from None
+    return values
+
+
+def declare_spec(node: Node, names: Iterable[str] | None = None) -> dict:
+    """Declare the parameters of ControlSpec fields ``names`` (default: all); their values."""
+    wanted = None if names is None else set(names)
+    values = {}
+    for f in spec_fields():
+        if wanted is not None and f.name not in wanted:
+            continue
+        values[f.name] = declare_practical(node) if f.name == 'practical' \
+            else declare_field(node, f)
+    return values
+
+
+def spec_parameters(spec: ControlSpec, names: Iterable[str] | None = None) -> dict:
+    """The parameter values that declare_spec reads back as ``spec`` (for herding_sim)."""
+    wanted = None if names is None else set(names)
+    out = {}
+    for f in spec_fields():
+        if wanted is not None and f.name not in wanted:
+            continue
+        value = getattr(spec, f.name)
+        if f.name in _DISCS:
+            out[f.name] = [float(v) for disc in value for v in disc]
+        elif f.name == 'goal':
+            out[f.name] = [float(v) for v in value]
+        elif f.name == 'practical':
+            out.update({f'practical.{k}': v for k, v in
+                        dataclasses.asdict(PracticalSettings.from_dict(value)).items()})
+        elif value is None:
+            out[f.name] = 0.0
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[f.name] = float(value)
+        else:
+            out[f.name] = value
+    return out

@@ -1,0 +1,1 @@
+"""The sampled-data arena loop shared by herding_sim, tests and studies; scenarios."""

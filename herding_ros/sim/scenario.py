@@ -1,0 +1,123 @@
+"""Scenarios: every number of an arena run in one validated place, loaded from YAML.
+
+A scenario fixes the sheep model, the zones and pens, initial positions, the loop
+(controller rate, sheep sub-steps, duration) and the controller's options.  The
+same object drives ``herding_sim``, the tests and the Monte Carlo study.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from herding_ros.control.registry import ControlSpec, _field, build_controller, make_policy
+from herding_ros.core.barriers import Pen, ProtectedZone
+from herding_ros.core.validation import check_points, check_positive
+
+#: Characters a scenario name may hold: it names output files, so no path separators.
+_NAME = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
+
+
+@dataclass
+class Scenario(ControlSpec):
+    """One arena run: a ControlSpec plus its initial state and loop.  Units: m, s, rad."""
+
+    name: str = _field('scenario', 'scenario name (names output files: letters, digits, _.-)')
+    sheep: Any = _field(None, 'initial sheep positions [[x, y], ...]', 'm')
+    dogs: Any = _field(None, "initial dog (offset point) positions [[x, y], ...]", 'm')
+    duration: float = _field(20.0, 'simulated time of one run', 's', 1e-3, 1e6)
+    substeps: int = _field(10, 'RK4 sub-steps of the sheep per control tick', '', 1, 1000)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.name, str) or not _NAME.match(self.name):
+            raise ValueError(f'name must be letters, digits and _.- (it names files), '
+                             f'got {self.name!r}')
+        check_positive('duration', self.duration)
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise ValueError(f'substeps must be a positive integer, got {self.substeps!r}')
+        self.substeps = int(self.substeps)
+        self.sheep = check_points('sheep', self.sheep)
+        self.dogs = check_points('dogs', self.dogs)
+
+    @property
+    def ticks(self) -> int:
+        """Control ticks in one run (duration x control rate, rounded)."""
+        return int(round(self.duration * self.control_rate))
+
+    @property
+    def zone_objects(self) -> list[ProtectedZone]:
+        return [ProtectedZone((x, y), r) for x, y, r in self.zones]
+
+    @property
+    def pen_objects(self) -> list[Pen]:
+        return [Pen((x, y), r) for x, y, r in self.pens]
+
+    def build_controller(self, compile: str | bool = 'auto'):
+        """The HerdingController this scenario's controller uses (None: no QP), sized by it."""
+        return build_controller(self, len(self.sheep), len(self.dogs), compile)
+
+    def policy(self, controller=None):
+        """The per-tick policy of this scenario's controller, 'auto' gains chosen at t = 0.
+
+        ``controller`` (from ``build_controller``, maybe of an earlier run of the same
+        size) is reconfigured for this scenario instead of building a new one.
+        """
+        return make_policy(self, self.sheep, self.dogs, controller)
+
+    def with_(self, **changes) -> 'Scenario':
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d['sheep'] = np.asarray(self.sheep).tolist()
+        d['dogs'] = np.asarray(self.dogs).tolist()
+        d['goal'] = list(self.goal)
+        d['zones'] = [list(z) for z in self.zones]
+        d['pens'] = [list(z) for z in self.pens]
+        return d
+
+
+def scenario_from_dict(data: dict, source: str = 'scenario') -> Scenario:
+    """Build a Scenario from a mapping, rejecting unknown keys by name."""
+    if not isinstance(data, dict):
+        raise ValueError(f'{source}: expected a mapping of scenario fields')
+    known = {f.name for f in fields(Scenario)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f'{source}: unknown scenario keys {unknown}; known: {sorted(known)}')
+    return Scenario(**data)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load a scenario YAML file (see config/arena.yaml)."""
+    path = Path(path)
+    with path.open() as fh:
+        data = yaml.safe_load(fh)
+    return scenario_from_dict(data or {}, str(path))
+
+
+def config_dir() -> Path:
+    """The package's config folder: the installed share/ copy or the source tree's."""
+    here = Path(__file__).resolve().parent
+    candidates = [here.parents[1] / 'config']
+    try:
+        from ament_index_python.packages import get_package_share_directory  # noqa: PLC0415
+        candidates.insert(0, Path(get_package_share_directory('herding_ros')) / 'config')
+    except Exception:  # noqa: BLE001 - not a ROS install, or package not indexed
+        pass
+    for c in candidates:
+        if c.is_dir():
+            return c
+    return candidates[-1]
+
+
+def default_arena() -> Scenario:
+    """The embedded default scenario (herding_ros/default_arena.yaml = config/arena.yaml)."""
+    return load_scenario(Path(__file__).resolve().parent / 'default_arena.yaml')

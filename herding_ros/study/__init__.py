@@ -1,0 +1,1 @@
+"""Monte Carlo studies: families, tasks, backends, results, tables, the planning oracle."""

@@ -1,0 +1,140 @@
+"""Where the study's runs execute: this machine's processes, or a Ray cluster.
+
+Both backends take a function and an iterable of jobs and yield results as they
+finish, in any order, with at most ``window`` jobs handed out at a time: the task
+stream is consumed lazily, so memory stays bounded whatever the study's size.
+The study puts the rows back into task order (results.Journal), so every backend
+writes the same results.csv.
+
+* ``local`` (default): serial with one worker, else a process pool (fork on
+  Linux, so each worker keeps its compiled objects across the runs it is given).
+* ``ray``: Ray tasks on a local Ray instance (``--workers`` CPUs) or an existing
+  cluster (``--address``); Ray reuses worker processes, which keep their compiled
+  objects the same way.  Ray is an optional dependency (``pip install ray``).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import queue
+import sys
+from typing import Callable, Iterable, Iterator
+
+BACKENDS = ('local', 'ray')
+_END = object()
+
+
+class BackendError(RuntimeError):
+    """A backend could not start (e.g. Ray not installed, cluster unreachable)."""
+
+
+class LocalBackend:
+    """Serial, or a process pool of ``workers``."""
+
+    def __init__(self, workers: int = 1) -> None:
+        self.workers = int(workers)
+
+    def map_unordered(self, fn: Callable, jobs: Iterable, window: int) -> Iterator:
+        if self.workers <= 1:
+            for job in jobs:
+                yield fn(job)
+            return
+        ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
+        pool = ctx.Pool(self.workers)
+        try:
+            yield from _bounded(pool, fn, iter(jobs), window)
+            pool.close()
+        finally:
+            pool.terminate()
+            pool.join()
+
+    def close(self) -> None:
+        pass
+
+
+def _bounded(pool, fn: Callable, jobs: Iterator, window: int) -> Iterator:
+    """apply_async with at most ``window`` jobs in flight; results as they finish."""
+    done: queue.Queue = queue.Queue()
+    inflight = 0
+
+    def submit() -> bool:
+        nonlocal inflight
+        job = next(jobs, _END)
+        if job is _END:
+            return False
+        pool.apply_async(fn, (job,), callback=done.put, error_callback=done.put)
+        inflight += 1
+        return True
+
+    while inflight < window and submit():
+        pass
+    while inflight:
+        result = done.get()
+        inflight -= 1
+        if isinstance(result, BaseException):
+            raise result
+        yield result
+        submit()
+
+
+class RayBackend:
+    """Ray tasks: a local instance with ``workers`` CPUs, or the cluster at ``address``."""
+
+    def __init__(self, workers: int = 1, address: str | None = None) -> None:
+        try:
+            import ray  # noqa: PLC0415 - optional dependency
+        except ImportError:
+            raise BackendError('--backend ray needs Ray: pip install "ray>=2.9"') from None
+        self.ray = ray
+        try:
+            if address:
+                ray.init(address=address, log_to_driver=False, ignore_reinit_error=True)
+            else:
+                ray.init(num_cpus=int(workers), include_dashboard=False, log_to_driver=False,
+                         ignore_reinit_error=True)
+        except Exception as exc:  # noqa: BLE001 - Ray raises many kinds; report one line
+            raise BackendError(f'Ray could not start ({type(exc).__name__}: {exc})') from None
+        self._call = ray.remote(_call)
+
+    def map_unordered(self, fn: Callable, jobs: Iterable, window: int) -> Iterator:
+        ray, pending = self.ray, []
+        for job in jobs:
+            if len(pending) >= window:
+                ready, pending = ray.wait(pending, num_returns=1)
+                yield from ray.get(ready)
+            pending.append(self._call.remote(fn, job))
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield from ray.get(ready)
+
+    def close(self) -> None:
+        self.ray.shutdown()
+
+
+def _call(fn: Callable, job):
+    return fn(job)
+
+
+def make_backend(name: str, workers: int = 1, address: str | None = None):
+    """The backend ``name`` ('local' or 'ray'); BackendError when it cannot start."""
+    if name == 'local':
+        if address:
+            raise BackendError('--address is for --backend ray')
+        return LocalBackend(workers)
+    if name == 'ray':
+        return RayBackend(workers, address)
+    raise BackendError(f'--backend must be one of {", ".join(BACKENDS)}, got {name!r}')
+
+
+def map_in_order(worker: Callable, jobs: list, workers: int = 1, progress=None) -> list:
+    """``worker(job) -> (index, result)`` over a list of jobs, results in index order.
+
+    For small job lists (the oracle's); ``progress(done)`` after each.
+    """
+    results: list = [None] * len(jobs)
+    backend = LocalBackend(workers)
+    for done, (i, result) in enumerate(backend.map_unordered(worker, jobs, 4 * workers), 1):
+        results[i] = result
+        if progress is not None:
+            progress(done)
+    return results

@@ -1,0 +1,123 @@
+"""The study's numbers: installed defaults, user files and ``--set`` overrides, deep-merged.
+
+``config/montecarlo.yaml`` holds what only the study has (the families' geometry);
+every other key is a Scenario field, whose default lives in the Scenario/ControlSpec
+dataclasses and nowhere else.  Files given with ``--config`` and ``key=value``
+pairs given with ``--set`` are merged in order, nested mappings key by key
+(``practical: {nominal: guard}`` then ``--set practical.slack_penalty=10`` keeps
+both).  ``check_config`` validates every key before any run starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from pathlib import Path
+
+import yaml
+
+from herding_ros.sim.scenario import Scenario, config_dir
+
+#: The study-only keys (the families' geometry) with a check each: (kind, rule text).
+GEOMETRY = {
+    'zone_radius': 'positive', 'arena': 'box', 'flock_distance': 'interval',
+    'flock_radius': 'positive', 'min_sheep_separation': 'nonnegative',
+    'min_dog_sheep_distance': 'nonnegative', 'min_dog_zone_clearance': 'nonnegative',
+    'transit_goal_distance': 'positive', 'two_zones_separation': 'positive',
+}
+#: Scenario fields a study sets per run, not from its config.
+PER_RUN = {'name', 'sheep', 'dogs', 'zones', 'pens', 'goal', 'controller', 'collision'}
+SCENARIO_KEYS = {f.name for f in fields(Scenario)} - PER_RUN
+
+
+def deep_merge(base: dict, update: dict) -> dict:
+    """``base`` with ``update`` merged in: nested mappings key by key, the rest replaced."""
+    out = dict(base)
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def parse_set(text: str) -> dict:
+    """``a.b=value`` -> {'a': {'b': value}}; the value is read as YAML (numbers, null, lists)."""
+    key, sep, raw = text.partition('=')
+    if not sep or not key.strip():
+        raise ValueError(f'--set needs key=value, got {text!r}')
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise ValueError(f'--set {key}: cannot read {raw!r} ({exc.problem})') from None
+    for part in reversed(key.strip().split('.')):
+        value = {part: value}
+    return value
+
+
+def load_config(paths=None, sets=()) -> dict:
+    """The installed defaults, then each file of ``paths``, then each ``--set`` pair, checked."""
+    with open(config_dir() / 'montecarlo.yaml') as fh:
+        config = yaml.safe_load(fh) or {}
+    paths = [] if paths is None else [paths] if isinstance(paths, (str, Path)) else list(paths)
+    for one in paths:
+        with open(one) as fh:
+            user = yaml.safe_load(fh) or {}
+        if not isinstance(user, dict):
+            raise ValueError(f'{one}: expected a mapping of study keys')
+        _known(user, str(one))
+        config = deep_merge(config, user)
+    for text in sets:
+        user = parse_set(text)
+        _known(user, '--set')
+        config = deep_merge(config, user)
+    check_config(config)
+    return config
+
+
+def _known(user: dict, source: str) -> None:
+    unknown = sorted(set(user) - set(GEOMETRY) - SCENARIO_KEYS)
+    if unknown:
+        raise ValueError(f'{source}: unknown study keys {unknown}; known: '
+                         f'{sorted(set(GEOMETRY) | SCENARIO_KEYS)}')
+
+
+def _number(key: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value \
+            or value in (float('inf'), float('-inf')):
+        raise ValueError(f'study key {key} must be a finite number, got {value!r}')
+    return float(value)
+
+
+def check_config(config: dict) -> None:
+    """Raise a ValueError naming the first bad key and value (study geometry keys).
+
+    Scenario keys are checked by building a Scenario from them (``scenario_keys``),
+    which the study does for every controller before its first run.
+    """
+    for key, rule in GEOMETRY.items():
+        if key not in config:
+            raise ValueError(f'study key {key} is missing')
+        value = config[key]
+        if rule in ('positive', 'nonnegative'):
+            v = _number(key, value)
+            if v < 0 or (rule == 'positive' and v == 0):
+                raise ValueError(f'study key {key} must be {rule}, got {value!r}')
+        elif rule == 'interval':
+            if not isinstance(value, list) or len(value) != 2:
+                raise ValueError(f'study key {key} must be [low, high], got {value!r}')
+            lo, hi = (_number(key, v) for v in value)
+            if not 0 <= lo <= hi:
+                raise ValueError(f'study key {key} must be 0 <= low <= high, got {value!r}')
+        elif rule == 'box':
+            if not isinstance(value, list) or len(value) != 4:
+                raise ValueError(f'study key {key} must be [xmin, xmax, ymin, ymax], '
+                                 f'got {value!r}')
+            xmin, xmax, ymin, ymax = (_number(key, v) for v in value)
+            if not (xmin < xmax and ymin < ymax):
+                raise ValueError(f'study key {key} needs xmin < xmax and ymin < ymax, '
+                                 f'got {value!r}')
+
+
+def scenario_keys(config: dict) -> dict:
+    """The Scenario fields the config sets (everything but the families' geometry)."""
+    return {k: v for k, v in config.items() if k in SCENARIO_KEYS}

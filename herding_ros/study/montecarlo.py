@@ -1,0 +1,302 @@
+"""herding_montecarlo: the Monte Carlo study of Tables I-II, a grid of (sheep, dogs) cells.
+
+``herding_montecarlo --sheep 2,4 --dogs 2,4 --runs 100 --collision both --seed 0 --out results/``
+
+Before the first run the whole config is checked and ``--out`` is made writable;
+rows reach the disk as runs finish (results.Journal), so Ctrl-C keeps every
+finished run and ``--resume DIR`` completes the study with the same results.csv.
+Any run can be replayed alone (``--replay N_SHEEP N_DOGS SEED``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from herding_ros.control.registry import CONTROLLERS
+from herding_ros.study.backends import BACKENDS, BackendError, make_backend
+from herding_ros.study.config import load_config
+from herding_ros.study.families import FAMILIES
+from herding_ros.study.results import Journal, iter_rows, summarise
+from herding_ros.study.tables import tables_markdown
+from herding_ros.study.tasks import Task, iter_tasks, outcome_row, run_task, scenario_for, \
+    simulate_task
+
+#: Refused above these, by name: a typo must not start a study that cannot end.
+MAX_AGENTS = 1000
+MAX_RUNS = 1_000_000
+MAX_WORKERS = 1024
+MAX_SEED = 2 ** 63 - 1
+
+
+# -- progress ------------------------------------------------------------------------
+class Progress:
+    """A one-line progress bar with runs/s and time left, redrawn at most twice a second."""
+
+    def __init__(self, total: int, done: int = 0, stream=sys.stderr) -> None:
+        self.total, self.first, self.stream = total, done, stream
+        self.start = self.last = time.perf_counter()
+
+    def __call__(self, done: int) -> None:
+        now = time.perf_counter()
+        if done < self.total and now - self.last < 0.5:
+            return
+        self.last = now
+        elapsed = now - self.start
+        rate = (done - self.first) / elapsed if elapsed > 0 else 0.0
+        left = (self.total - done) / rate if rate > 0 else float('inf')
+        width = 30
+        filled = int(width * done / self.total)
+        eta = f'{left:5.0f}s' if math.isfinite(left) else '    ?'
+        self.stream.write(f'\r[{"#" * filled}{"-" * (width - filled)}] {done}/{self.total} runs'
+                          f'  {rate:5.1f} runs/s  ETA {eta}')
+        if done == self.total:
+            self.stream.write('\n')
+        self.stream.flush()
+
+
+# -- running -------------------------------------------------------------------------
+def _worker(job):
+    index, task, config = job
+    return index, run_task(task, config)
+
+
+def run_study(tasks, total: int, config: dict, journal: Journal, backend,
+              progress: Progress | None = None, window: int = 64) -> None:
+    """Run every task the journal has not recorded yet, recording each as it finishes."""
+    jobs = ((i, t, config) for i, t in enumerate(tasks) if not journal.finished(i))
+    done = journal.done + len(journal.waiting)
+    for index, row in backend.map_unordered(_worker, jobs, window):
+        journal.add(index, row)
+        done += 1
+        if progress is not None:
+            progress(done)
+
+
+def write_outputs(out: Path, summary, sheep, dogs, family, command, meta) -> None:
+    """summary.json, tables.md, success_heatmap.png from a finished results.csv."""
+    with open(out / 'summary.json', 'w') as fh:
+        json.dump({**meta, **summary}, fh, indent=2)
+    (out / 'tables.md').write_text(tables_markdown(summary, sheep, dogs, family, command) + '\n')
+    from herding_ros.sim.plotting import plot_heatmaps  # noqa: PLC0415 - matplotlib is slow
+    panels = []
+    for ctrl in sorted({c['controller'] for c in summary['cells']}):
+        for col in sorted({c['collision'] for c in summary['cells']}):
+            grid = np.full((len(sheep), len(dogs)), np.nan)
+            for c in summary['cells']:
+                if c['controller'] == ctrl and c['collision'] == col:
+                    grid[sheep.index(c['n_sheep']), dogs.index(c['n_dogs'])] = c['success_rate']
+            panels.append((f"{family}, {ctrl}, collision {'on' if col else 'off'}", grid))
+    plot_heatmaps(panels, sheep, dogs, out / 'success_heatmap.png')
+
+
+# -- arguments -----------------------------------------------------------------------
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected comma-separated integers, got {text!r}') from None
+    if not values:
+        raise argparse.ArgumentTypeError('the grid is empty')
+    if any(v < 1 or v > MAX_AGENTS for v in values):
+        raise argparse.ArgumentTypeError(f'counts must be 1..{MAX_AGENTS}, got {text!r}')
+    return values
+
+
+def _bounded_int(lo: int, hi: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'expected an integer, got {text!r}') from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f'must be {lo}..{hi}, got {value}')
+        return value
+    return parse
+
+
+def _controllers(text: str) -> list[str]:
+    values = [v.strip() for v in text.split(',') if v.strip()]
+    bad = [v for v in values if v not in CONTROLLERS]
+    if not values or bad:
+        raise argparse.ArgumentTypeError(f'unknown controller {bad or text!r}; choose from '
+                                         f'{", ".join(CONTROLLERS)} (comma-separated)')
+    return values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='herding_montecarlo', description=__doc__.split('\n')[0])
+    p.add_argument('--sheep', type=_int_list, default=[2, 4, 6, 8, 10])
+    p.add_argument('--dogs', type=_int_list, default=[2, 4, 6, 8, 10])
+    p.add_argument('--runs', type=_bounded_int(1, MAX_RUNS), default=100, help='runs per cell')
+    p.add_argument('--collision', choices=['on', 'off', 'both'], default='both')
+    p.add_argument('--controller', type=_controllers, default=['paper'],
+                   help=f'{", ".join(CONTROLLERS)}; comma-separated to compare')
+    p.add_argument('--scenario', choices=FAMILIES, default='adversarial')
+    p.add_argument('--config', action='append', default=None,
+                   help='YAML overriding config/montecarlo.yaml (repeat: merged in order)')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                   help='one study key (dotted for nested: practical.nominal=guard); repeat')
+    p.add_argument('--seed', type=_bounded_int(0, MAX_SEED), default=0)
+    p.add_argument('--workers', type=_bounded_int(1, MAX_WORKERS), default=1)
+    p.add_argument('--backend', choices=BACKENDS, default='local',
+                   help='local: this machine (process pool); ray: a Ray instance or cluster')
+    p.add_argument('--address', default=None, help='Ray cluster address (with --backend ray)')
+    p.add_argument('--out', default='results')
+    p.add_argument('--no-progress', action='store_true')
+    p.add_argument('--resume', metavar='DIR', default=None,
+                   help='finish the interrupted study in DIR (its own arguments are reused)')
+    p.add_argument('--render', metavar='DIR', default=None,
+                   help='rebuild summary.json, tables.md and the heatmap from DIR/results.csv')
+    p.add_argument('--replay', nargs=3, type=_bounded_int(0, MAX_SEED),
+                   metavar=('N_SHEEP', 'N_DOGS', 'SEED'),
+                   help='re-simulate one run (seed from results.csv) and draw it')
+    return p
+
+
+def check_runnable(parser, args, config: dict, collisions) -> None:
+    """Build every controller's scenario at the largest cell once: bad values exit 2 now."""
+    for ctrl in args.controller:
+        for col in collisions:
+            task = Task(args.scenario, ctrl, max(args.sheep), max(args.dogs), col, 0, args.seed)
+            try:
+                scenario_for(task, config)
+            except ValueError as exc:
+                parser.error(f'--controller {ctrl}: {exc}')
+
+
+def _prepare_out(parser, out: Path, resume: bool) -> None:
+    """Make ``out`` and prove it writable before any run (not after the whole study)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / '.write_test'
+        probe.write_text('ok')
+        probe.unlink()
+    except OSError as exc:
+        parser.error(f'--out {out}: not writable ({exc.strerror or exc})')
+    if not resume and (out / 'pending.csv').exists():
+        parser.error(f'--out {out} holds an interrupted study: --resume {out} finishes it, '
+                     'or choose another --out')
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.resume:
+        argv, args = _resumed_args(parser, Path(args.resume))
+    try:
+        config = load_config(args.config, args.set)
+    except (OSError, ValueError, yaml.YAMLError) as exc:
+        parser.error(f'--config/--set: {exc}')
+    collisions = {'on': [True], 'off': [False], 'both': [False, True]}[args.collision]
+    out = Path(args.out)
+    if args.replay:
+        return replay(parser, args, config, collisions, out)
+    if args.render:
+        return render(Path(args.render), argv)
+    check_runnable(parser, args, config, collisions)
+    _prepare_out(parser, out, bool(args.resume))
+    command = 'herding_montecarlo ' + shlex.join(argv)
+    if not args.resume:
+        (out / 'study.json').write_text(json.dumps({'argv': argv, 'config': config}, indent=2))
+    try:
+        backend = make_backend(args.backend, args.workers, args.address)
+    except BackendError as exc:
+        parser.error(str(exc))
+    try:
+        journal = Journal(out, resume=bool(args.resume))
+    except ValueError as exc:
+        parser.error(f'--resume: {exc}')
+    total = len(args.controller) * len(collisions) * len(args.sheep) * len(args.dogs) * args.runs
+    tasks = iter_tasks(args.sheep, args.dogs, args.runs, collisions, args.controller,
+                       args.scenario, args.seed)
+    progress = None if args.no_progress else Progress(total, journal.done + len(journal.waiting))
+    start = time.perf_counter()
+    try:
+        run_study(tasks, total, config, journal, backend, progress, window=16 * args.workers)
+    except KeyboardInterrupt:
+        journal.close(complete=False)
+        backend.close()
+        print(f'\ninterrupted: {journal.done + len(journal.waiting)} of {total} runs saved in '
+              f'{out}/; finish with: herding_montecarlo --resume {out}', file=sys.stderr)
+        return 130
+    journal.close(complete=True)
+    backend.close()
+    elapsed = time.perf_counter() - start
+    summary = summarise(iter_rows(out / 'results.csv'))
+    meta = {'command': command, 'scenario': args.scenario, 'seed': args.seed, 'runs': args.runs,
+            'workers': args.workers, 'backend': args.backend, 'resumed': bool(args.resume),
+            'elapsed_s': elapsed, 'runs_per_second': total / elapsed if elapsed > 0 else None,
+            'config': config}
+    write_outputs(out, summary, args.sheep, args.dogs, args.scenario, command, meta)
+    print(tables_markdown(summary, args.sheep, args.dogs, args.scenario, command))
+    print(f'{total} runs in {elapsed:.1f} s with {args.workers} worker(s) ({args.backend}); '
+          f'outputs in {out}/')
+    return 0
+
+
+def _resumed_args(parser, folder: Path):
+    """The interrupted study's own arguments (from DIR/study.json), writing into DIR."""
+    try:
+        saved = json.loads((folder / 'study.json').read_text())['argv']
+    except (OSError, KeyError, ValueError) as exc:
+        parser.error(f'--resume {folder}: no study to resume ({exc})')
+    argv = list(saved)
+    args = parser.parse_args(argv + ['--out', str(folder)])
+    args.resume = str(folder)
+    return argv, args
+
+
+def render(folder: Path, argv) -> int:
+    """Re-render a finished study's summary, tables and heatmap without simulating."""
+    path = folder / 'results.csv'
+    if not path.exists() or next(iter_rows(path), None) is None:
+        raise SystemExit(f'{path} has no rows')
+    meta_path = folder / 'summary.json'
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    meta.pop('cells', None)
+    sheep, dogs, family = set(), set(), None
+    for r in iter_rows(path):
+        sheep.add(r['n_sheep'])
+        dogs.add(r['n_dogs'])
+        family = family or r['scenario']
+    command = meta.get('command', 'herding_montecarlo ' + ' '.join(argv or []))
+    summary = summarise(iter_rows(path))
+    write_outputs(folder, summary, sorted(sheep), sorted(dogs), family, command, meta)
+    print(tables_markdown(summary, sorted(sheep), sorted(dogs), family, command))
+    return 0
+
+
+def replay(parser, args, config, collisions, out: Path) -> int:
+    """Re-simulate runs with the given seed, print their rows, draw their trajectories."""
+    from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415
+    n, m, seed = args.replay
+    if n < 1 or m < 1 or n > MAX_AGENTS or m > MAX_AGENTS:
+        parser.error(f'--replay N_SHEEP and N_DOGS must be 1..{MAX_AGENTS}, got {n} {m}')
+    out.mkdir(parents=True, exist_ok=True)
+    for ctrl in args.controller:
+        for col in collisions:
+            task = Task(args.scenario, ctrl, n, m, col, -1, seed)
+            try:
+                scenario, traj, policy = simulate_task(task, config)
+            except ValueError as exc:
+                parser.error(f'--replay {n} {m} {seed}: {exc}')
+            row = outcome_row(task, traj, policy)
+            name = f"replay_{args.scenario}_{ctrl}_{'col' if col else 'nocol'}_{n}v{m}_{seed}.png"
+            path = plot_trajectory(scenario, traj, out / name)
+            print(json.dumps(row))
+            print(f'trajectory: {path}')
+    return 0
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

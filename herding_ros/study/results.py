@@ -1,0 +1,168 @@
+"""results.csv: its columns, writing it as runs finish, reading it back, and the summary.
+
+Rows reach the disk as they finish, so an interrupted study keeps every finished
+run: ``pending.csv`` takes each row at once (with its task index), and whenever
+the next rows in task order are all there they move to ``results.csv``, which
+therefore always holds a prefix of the study in task order (the same file
+whatever the number of workers or interruptions).  Reading and summarising
+stream row by row: memory grows with the number of cells, not of runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+from typing import Iterable, Iterator
+
+COLUMNS = ['scenario', 'controller', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed', 'success',
+           'collided', 'breach_time', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
+           'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'head_start', 'error']
+#: Breaches shallower than this (1 mm) are counted separately as grazes in summary.json:
+#: still failures, but they show where h -> 0 meets the sampling period.
+GRAZE = 1e-3
+#: The paper's Table I (no collision rows) and Table II (with), [n_sheep][n_dogs].
+PAPER_GRID = (2, 4, 6, 8, 10)
+PAPER_TABLES = {
+    False: {2: [100, 100, 100, 100, 100], 4: [100, 100, 100, 100, 100],
+            6: [100, 98, 100, 100, 100], 8: [100, 98, 100, 100, 98],
+            10: [100, 98, 98, 100, 96]},
+    True: {2: [72, 99, 99, 100, 100], 4: [62, 74, 90, 97, 100], 6: [28, 83, 99, 99, 100],
+           8: [63, 82, 100, 100, 100], 10: [70, 79, 90, 91, 94]},
+}
+_INT = ('n_sheep', 'n_dogs', 'run', 'seed', 'qp_failures', 'index')
+_BOOL = ('success', 'collided', 'collision')
+_TEXT = ('scenario', 'controller', 'error')
+
+
+def _value(key: str, text: str):
+    if text == '':
+        return None
+    if key in _BOOL:
+        return text == 'True'
+    if key in _TEXT:
+        return text
+    if key in _INT:
+        return int(text)
+    return float(text)
+
+
+def iter_rows(path: Path) -> Iterator[dict]:
+    """Rows of a results.csv with their types restored, one at a time."""
+    with open(path, newline='') as fh:
+        for row in csv.DictReader(fh):
+            yield {k: _value(k, v) for k, v in row.items()}
+
+
+def read_rows(path: Path) -> list[dict]:
+    """All rows of a results.csv with their types restored."""
+    return list(iter_rows(path))
+
+
+class Journal:
+    """results.csv (a task-order prefix) plus pending.csv (finished rows out of order)."""
+
+    def __init__(self, folder: Path, resume: bool = False) -> None:
+        self.folder = Path(folder)
+        self.results = self.folder / 'results.csv'
+        self.pending_path = self.folder / 'pending.csv'
+        self.done = 0                    # rows in results.csv
+        self.waiting: dict[int, dict] = {}
+        if resume:
+            self._load()
+        else:
+            with open(self.results, 'w', newline='') as fh:
+                csv.DictWriter(fh, fieldnames=COLUMNS).writeheader()
+            self.pending_path.unlink(missing_ok=True)
+        self._res = open(self.results, 'a', newline='')
+        self._res_w = csv.DictWriter(self._res, fieldnames=COLUMNS)
+        self._pend = open(self.pending_path, 'a', newline='')
+        self._pend_w = csv.DictWriter(self._pend, fieldnames=['index'] + COLUMNS)
+        if self._pend.tell() == 0:
+            self._pend_w.writeheader()
+
+    def _load(self) -> None:
+        if not self.results.exists():
+            raise ValueError(f'{self.results} does not exist: nothing to resume')
+        with open(self.results, newline='') as fh:
+            header = next(csv.reader(fh), None)
+            if header != COLUMNS:
+                raise ValueError(f'{self.results} has other columns than this version writes')
+            self.done = sum(1 for _ in fh)
+        if self.pending_path.exists():
+            for row in iter_rows(self.pending_path):
+                if row['index'] >= self.done:
+                    self.waiting[row.pop('index')] = row
+
+    def finished(self, index: int) -> bool:
+        return index < self.done or index in self.waiting
+
+    def add(self, index: int, row: dict) -> None:
+        """Record a finished run now; move every row that is next in task order."""
+        self._pend_w.writerow({'index': index, **{k: row.get(k) for k in COLUMNS}})
+        self._pend.flush()
+        self.waiting[index] = row
+        moved = False
+        while self.done in self.waiting:
+            r = self.waiting.pop(self.done)
+            self._res_w.writerow({k: r.get(k) for k in COLUMNS})
+            self.done += 1
+            moved = True
+        if moved:
+            self._res.flush()
+            os.fsync(self._res.fileno())
+
+    def close(self, complete: bool) -> None:
+        """Close both files; a complete study needs no pending.csv any more."""
+        self._res.close()
+        self._pend.close()
+        if complete and not self.waiting:
+            self.pending_path.unlink(missing_ok=True)
+
+
+def paper_value(collision: bool, n_sheep: int, n_dogs: int) -> int | None:
+    """The paper's success rate for a cell, or None outside its grid."""
+    row = PAPER_TABLES[collision].get(n_sheep)
+    if row is None or n_dogs not in PAPER_GRID:
+        return None
+    return row[PAPER_GRID.index(n_dogs)]
+
+
+def summarise(rows: Iterable[dict]) -> dict:
+    """Success and collision rates per (controller, collision, n, m) cell, streaming."""
+    cells: dict = {}
+    for r in rows:
+        key = (r['controller'], bool(r['collision']), int(r['n_sheep']), int(r['n_dogs']))
+        c = cells.setdefault(key, {'runs': 0, 'success': 0, 'collided': 0, 'qp_failure_runs': 0,
+                                   'distance_sum': 0.0, 'distance_runs': 0, 'graze': 0,
+                                   'ahead': 0, 'ahead_success': 0, 'behind': 0,
+                                   'behind_success': 0})
+        c['runs'] += 1
+        c['success'] += bool(r['success'])
+        if r.get('head_start') is not None:       # older results.csv files lack the column
+            side = 'ahead' if float(r['head_start']) >= 0 else 'behind'
+            c[side] += 1
+            c[f'{side}_success'] += bool(r['success'])
+        margin = r.get('closest_zone_margin')
+        c['graze'] += (not r['success'] and not r.get('error') and margin is not None
+                       and float(margin) > -GRAZE)
+        c['collided'] += bool(r['collided'])
+        c['qp_failure_runs'] += bool(r.get('qp_failures'))
+        if r.get('dog_distance') is not None:
+            c['distance_sum'] += float(r['dog_distance'])
+            c['distance_runs'] += 1
+    out = []
+    for (ctrl, col, n, m), c in sorted(cells.items()):
+        out.append({'controller': ctrl, 'collision': col, 'n_sheep': n, 'n_dogs': m,
+                    'runs': c['runs'], 'success_rate': 100.0 * c['success'] / c['runs'],
+                    'collision_rate': 100.0 * c['collided'] / c['runs'],
+                    'qp_failure_runs': c['qp_failure_runs'],
+                    'graze_rate': 100.0 * c['graze'] / c['runs'],
+                    'mean_dog_distance': c['distance_sum'] / c['distance_runs']
+                    if c['distance_runs'] else None,
+                    'paper_success_rate': paper_value(col, n, m),
+                    # Runs where some dog can (ahead) or no dog can (behind) reach the flock's
+                    # entry point first, and how many of each the controller won (head_start.py).
+                    **{k: c[k] for k in ('ahead', 'ahead_success', 'behind', 'behind_success')}})
+    return {'cells': out}
+
