@@ -141,3 +141,123 @@ def test_bad_practical_settings_are_named():
     cfg['practical'] = {'nominal': 'circle'}
     with pytest.raises(ValueError, match='nominal'):
         random_scenario('transit', 2, 2, 1, cfg, controller='practical')
+
+
+# -- a study that survives faults ------------------------------------------------------
+SMALL = ['--sheep', '2', '--dogs', '2,3', '--runs', '3', '--collision', 'on', '--seed', '5',
+         '--controller', 'paper,parked', '--no-progress']
+
+
+@pytest.mark.parametrize('argv, named', [
+    (['--set', 'gamma=-1'], 'gamma'), (['--set', 'zone_radius=0'], 'zone_radius'),
+    (['--set', 'practical.nominal=bogus'], 'nominal'), (['--set', 'bogus=1'], 'bogus'),
+    (['--set', 'arena=[1, 0, 0, 1]'], 'arena'), (['--set', 'duration=abc'], 'duration'),
+    (['--sheep', '100000'], '--sheep'), (['--runs', '1000000000'], '--runs'),
+    (['--seed', '-1'], '--seed'), (['--workers', '0'], '--workers'),
+    (['--replay', '0', '0', '0'], '--replay'), (['--controller', 'practical'], 'dog_max_speed'),
+    (['--backend', 'local', '--address', 'x:1'], '--address')])
+def test_bad_studies_exit_2_naming_the_value_before_any_run(argv, named, tmp_path, capsys):
+    out = tmp_path / 'out'
+    with pytest.raises(SystemExit) as exc:
+        main(SMALL + argv + ['--out', str(out)])
+    assert exc.value.code == 2
+    assert named in capsys.readouterr().err
+    assert not (out / 'results.csv').exists()            # refused before the first run
+
+
+def test_unwritable_out_is_refused_first(tmp_path, capsys):
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('x')
+    with pytest.raises(SystemExit) as exc:
+        main(SMALL + ['--out', str(blocker / 'sub')])
+    assert exc.value.code == 2 and '--out' in capsys.readouterr().err
+
+
+def test_set_and_config_merge_nested_keys(tmp_path):
+    extra = tmp_path / 'x.yaml'
+    extra.write_text('practical: {nominal: guard}\ndog_max_speed: 2.0\n')
+    cfg = load_config([extra], ['practical.slack_penalty=10', 'gamma=4'])
+    assert cfg['practical'] == {'nominal': 'guard', 'slack_penalty': 10}
+    assert cfg['gamma'] == 4 and cfg['dog_max_speed'] == 2.0
+    sc = random_scenario('transit', 2, 2, 1, cfg, controller='practical')
+    assert sc.settings.nominal == 'guard' and sc.settings.slack_penalty == 10
+
+
+def _interrupt_after(monkeypatch, count):
+    """Make the journal raise KeyboardInterrupt (as Ctrl-C would) after ``count`` rows."""
+    from herding_ros.study import results                     # noqa: PLC0415
+    original, seen = results.Journal.add, []
+
+    def add(self, index, row):
+        original(self, index, row)
+        seen.append(index)
+        if len(seen) == count:
+            raise KeyboardInterrupt
+    monkeypatch.setattr(results.Journal, 'add', add)
+
+
+@pytest.mark.parametrize('workers', ['1', '2'])
+def test_interrupted_study_keeps_its_runs_and_resume_gives_the_same_csv(workers, tmp_path,
+                                                                        monkeypatch, capsys):
+    whole, part = tmp_path / 'whole', tmp_path / 'part'
+    assert main(SMALL + ['--workers', workers, '--out', str(whole)]) == 0
+    with monkeypatch.context() as m:
+        _interrupt_after(m, 5)
+        assert main(SMALL + ['--workers', workers, '--out', str(part)]) == 130
+    assert 'resume' in capsys.readouterr().err
+    kept = len(_rows(part / 'results.csv')) + len(_rows(part / 'pending.csv'))
+    assert kept >= 5                                        # every finished run is on disk
+    with pytest.raises(SystemExit):                         # no silent overwrite
+        main(SMALL + ['--out', str(part)])
+    assert main(['--resume', str(part)]) == 0
+    assert (part / 'results.csv').read_text() == (whole / 'results.csv').read_text()
+    assert not (part / 'pending.csv').exists()
+    assert json.loads((part / 'summary.json').read_text())['resumed'] is True
+
+
+def test_tasks_are_streamed_not_listed():
+    from herding_ros.study.tasks import iter_tasks             # noqa: PLC0415
+    tasks = iter_tasks([2], [2], 10 ** 9, [True], ['paper'], 'adversarial', 0)
+    first = [next(tasks) for _ in range(3)]                 # instant: nothing is built ahead
+    assert [t.run for t in first] == [0, 1, 2]
+
+
+def test_ray_backend_gives_the_local_csv(study, tmp_path):
+    args = ['--sheep', '2,3', '--dogs', '2', '--runs', '3', '--collision', 'both',
+            '--seed', '7', '--no-progress', '--controller', 'paper,parked']
+    assert main(args + ['--backend', 'ray', '--workers', '2', '--out', str(tmp_path)]) == 0
+    assert (tmp_path / 'results.csv').read_text() == \
+        (study / 'serial' / 'results.csv').read_text()
+
+
+def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
+    """A real SIGINT to the study's process group (as a terminal sends it), then --resume."""
+    import os                                                   # noqa: PLC0415
+    import signal                                               # noqa: PLC0415
+    import subprocess                                           # noqa: PLC0415
+    import sys                                                  # noqa: PLC0415
+    import time                                                 # noqa: PLC0415
+    from pathlib import Path                                    # noqa: PLC0415
+    args = ['--sheep', '2,4,6', '--dogs', '2', '--runs', '300', '--collision', 'on',
+            '--controller', 'parked', '--no-progress', '--workers', '2']
+    out = tmp_path / 'cut'
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.Popen([sys.executable, '-m', 'herding_ros.study.montecarlo', *args,
+                             '--out', str(out)], cwd=root, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300             # generous: only a bound on a hang
+    while time.monotonic() < deadline and proc.poll() is None:
+        if (out / 'results.csv').exists() and len(_rows(out / 'results.csv')) >= 3:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, 'the study ended before it could be interrupted'
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert 'herding_montecarlo --resume' in err
+    kept = len(_rows(out / 'results.csv'))
+    assert 3 <= kept < 900
+    assert main(['--resume', str(out)]) == 0
+    whole = tmp_path / 'whole'
+    assert main(args + ['--out', str(whole)]) == 0
+    assert (out / 'results.csv').read_text() == (whole / 'results.csv').read_text()
