@@ -1,12 +1,25 @@
-"""Helpers for node tests: a fresh context per test, spinning until a condition holds."""
+"""Helpers for node tests: a fresh context per test, nodes on simulated time.
+
+In-process node tests never wait on wall-clock windows: the harness owns /clock,
+every node it adds runs on ``use_sim_time``, and ``advance(seconds)`` moves
+simulated time in small steps, each step only after every node's clock has
+caught up (an event, however loaded the machine).  ``spin`` (wall clock, until
+a condition) is for tests that talk to another process.
+"""
 
 import time
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ShutdownException, SingleThreadedExecutor, TimeoutException
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+
+#: Simulated time at the start of every test (0 would read as "no clock yet").
+START_NS = 1_000_000_000
+#: How long a step may wait for the nodes' clocks before the test fails (a hang, not a timing).
+SYNC_LIMIT = 60.0
 
 from herding_ros.nodes.messages import pose_msg
 
@@ -14,18 +27,27 @@ from herding_ros.nodes.messages import pose_msg
 class RosHarness:
     """A Context, an executor and a helper node for publishing and collecting messages."""
 
-    def __init__(self) -> None:
+    def __init__(self, sim_time: bool = True) -> None:
         self.context = Context()
         rclpy.init(context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
-        self.node = rclpy.create_node('test_harness', context=self.context)
+        self.sim_time = sim_time
+        self.node = rclpy.create_node(
+            'test_harness', context=self.context,
+            parameter_overrides=[Parameter('use_sim_time', value=sim_time)])
         self.executor.add_node(self.node)
         self.nodes = [self.node]
         self.inbox: dict[str, list] = {}
         self._pubs: dict = {}
+        self.now_ns = START_NS
+        if sim_time:
+            self._clock = self.node.create_publisher(Clock, '/clock', 10)
+            self._tick()
 
     def add(self, cls, **params):
-        """Create a node of ``cls`` with parameter overrides and spin it with the harness."""
+        """Create a node of ``cls`` with parameter overrides, on the harness's clock."""
+        if self.sim_time:
+            params.setdefault('use_sim_time', True)
         node = cls(context=self.context,
                    parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
         self.executor.add_node(node)
@@ -49,6 +71,40 @@ class RosHarness:
         from herding_ros.nodes.messages import POSE_TYPES
         msg = pose_msg(pose_type, x, y, theta, self.node.get_clock().now().to_msg(), 'world', name)
         self.publish(POSE_TYPES[pose_type], f'/vicon/{name}/{name}', msg)
+
+    def _tick(self) -> None:
+        """Publish the harness time; return when every node's clock reads it."""
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(self.now_ns, 1_000_000_000)
+        self._clock.publish(msg)
+        deadline = time.monotonic() + SYNC_LIMIT
+        while any(n.get_clock().now().nanoseconds < self.now_ns for n in self.nodes):
+            if time.monotonic() > deadline:
+                raise AssertionError('the nodes never received the simulated clock')
+            self.executor.spin_once(timeout_sec=0.01)
+        self.drain()
+
+    def drain(self, limit: int = 10_000) -> None:
+        """Run every callback that is ready now."""
+        for _ in range(limit):
+            try:
+                handler, _, _ = self.executor.wait_for_ready_callbacks(timeout_sec=0.0)
+            except (TimeoutException, ShutdownException):
+                return
+            handler()
+            if handler.exception() is not None:
+                raise handler.exception()
+
+    def advance(self, seconds: float, until=None, every=None, step: float = 0.005) -> bool:
+        """Move simulated time by ``seconds``; ``every()`` each step; stop when ``until()``."""
+        for _ in range(max(1, int(round(seconds / step)))):
+            if every is not None:
+                every()
+            self.now_ns += int(round(step * 1e9))
+            self._tick()
+            if until is not None and until():
+                return True
+        return until is None
 
     def spin(self, seconds: float, until=None, every=None) -> bool:
         """Spin for up to ``seconds``; call ``every()`` between spins; stop when ``until()``."""

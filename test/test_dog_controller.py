@@ -38,7 +38,7 @@ def test_commands_flow_and_respect_limits(ros):
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     diags = ros.collect(DiagnosticArray, '/diagnostics')
     marks = ros.collect(MarkerArray, '/herding/markers')
-    assert ros.spin(3.0, until=lambda: len(cmds) > 30 and diags and marks, every=feed(ros))
+    assert ros.advance(3.0, until=lambda: len(cmds) > 30 and diags and marks, every=feed(ros))
     assert node.controller.n_rows == 2 + 2          # zone block + allcol (collision default on)
     v = np.array([c.linear.x for c in cmds])
     w = np.array([c.angular.z for c in cmds])
@@ -53,13 +53,13 @@ def test_commands_flow_and_respect_limits(ros):
 def test_missing_and_stale_poses_give_zero_twist(ros):
     node = ros.add(DogController, **PARAMS, pose_timeout=0.2)
     cmds = ros.collect(Twist, '/d1/cmd_vel')
-    ros.spin(0.5)                                             # no poses at all
+    ros.advance(0.5)                                             # no poses at all
     assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
-    ros.spin(1.0, every=feed(ros))                           # fresh poses: moving
+    ros.advance(1.0, every=feed(ros))                           # fresh poses: moving
     assert any(c.linear.x != 0 or c.angular.z != 0 for c in cmds)
-    ros.spin(0.3)                                             # poses stop, still within timeout
+    ros.advance(0.3)                                             # poses stop, still within timeout
     del cmds[:]
-    ros.spin(0.6)                                             # now older than 0.2 s
+    ros.advance(0.6)                                             # now older than 0.2 s
     assert cmds and cmds[-1].linear.x == 0 and cmds[-1].angular.z == 0
     assert node.stale_ticks > 0
 
@@ -83,7 +83,7 @@ def test_non_finite_poses_are_dropped(ros, bad):
         from geometry_msgs.msg import PoseStamped
         ros.publish(PoseStamped, '/vicon/d1/d1', msg)
 
-    ros.spin(0.8, every=publish)
+    ros.advance(0.8, every=publish)
     assert node.dogs.dropped > 0
     assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
 
@@ -94,7 +94,7 @@ def test_failed_qp_gives_zero_twist_and_error_diagnostic(ros):
                                               status='infeasible')
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     diags = ros.collect(DiagnosticArray, '/diagnostics')
-    ros.spin(0.8, every=feed(ros))
+    ros.advance(0.8, every=feed(ros))
     assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
     levels = [s.level for d in diags for s in d.status]
     assert DiagnosticStatus.ERROR in levels and node.failures > 0
@@ -104,7 +104,7 @@ def test_coincident_dog_and_sheep_are_handled_safely(ros):
     node = ros.add(DogController, **PARAMS, offset_distance=0.06)
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     # The dog's offset point (x + 0.06) lands exactly on sheep s1.
-    ros.spin(0.6, every=feed(ros, sheep=((1.06, 0.5), (0.7, -0.1)), dog=(1.0, 0.5, 0.0)))
+    ros.advance(0.6, every=feed(ros, sheep=((1.06, 0.5), (0.7, -0.1)), dog=(1.0, 0.5, 0.0)))
     assert node.failures > 0
     assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
 
@@ -152,7 +152,7 @@ def test_transform_stamped_input(ros):
                                  'd1': (1.2, 0.5, math.pi)}.items():
             ros.publish_pose(name, x, y, th, pose_type='TransformStamped')
 
-    ros.spin(1.5, until=lambda: any(c.linear.x != 0 or c.angular.z != 0 for c in cmds),
+    ros.advance(1.5, until=lambda: any(c.linear.x != 0 or c.angular.z != 0 for c in cmds),
              every=publish)
     assert any(c.linear.x != 0 or c.angular.z != 0 for c in cmds)
 
@@ -160,7 +160,7 @@ def test_transform_stamped_input(ros):
 def test_practical_controller_option(ros):
     node = ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.4)
     cmds = ros.collect(Twist, '/d1/cmd_vel')
-    ros.spin(1.0, every=feed(ros))
+    ros.advance(1.0, every=feed(ros))
     assert node.controller.dog_max_speed == 0.4 and node.controller.slack_penalty
     assert cmds and max(abs(c.linear.x) for c in cmds) <= 0.4 + 1e-9
     assert any(c.linear.x != 0 for c in cmds)

@@ -13,6 +13,18 @@ CAP = 2.0
 RUN_2V2 = 7                # two-zones 2 v 2 run whose seed is 2958500352 (README replay)
 
 
+class _Recording:
+    """Wraps a policy and keeps what it asked for, before the simulator caps anything."""
+
+    def __init__(self, policy) -> None:
+        self.policy, self.asked = policy, []
+
+    def __call__(self, sheep_xy, dog_xy):
+        out = self.policy(sheep_xy, dog_xy)
+        self.asked.append(np.array(out.u, dtype=float))
+        return out
+
+
 def _runs(controller, family, n, m, seeds, cap=CAP):
     cfg = load_config()
     cfg['dog_max_speed'] = cap
@@ -21,7 +33,10 @@ def _runs(controller, family, n, m, seeds, cap=CAP):
         sc = random_scenario(family, n, m, run_seed(0, n, m, r), cfg, controller=controller)
         if ctrl is None and controller != 'parked':
             ctrl = sc.build_controller()
-        out.append((sc, simulate(sc, sc.policy(ctrl), integ)))
+        policy = _Recording(sc.policy(ctrl))
+        traj = simulate(sc, policy, integ)
+        traj.asked = np.array(policy.asked)
+        out.append((sc, traj))
     return out
 
 
@@ -32,10 +47,15 @@ def adversarial_10v2():
 
 
 def test_speed_limit_is_never_exceeded(adversarial_10v2):
-    practical, _ = adversarial_10v2
+    """The controller itself asks for no more than the cap (the simulator's cap is a backstop).
+
+    The paper's controller, on the same runs, asks for far more: the check can fail.
+    """
+    practical, paper = adversarial_10v2
     for sc, tr in practical:
-        speeds = np.linalg.norm(tr.dog_velocity, axis=-1)
-        assert speeds.max() <= CAP * (1 + 1e-6)
+        asked = np.linalg.norm(tr.asked, axis=-1)
+        assert asked.max() <= CAP * (1 + 1e-6), sc.name
+    assert max(np.linalg.norm(tr.asked, axis=-1).max() for _, tr in paper) > 2 * CAP
 
 
 def test_collision_rows_hold_to_tolerance(adversarial_10v2):

@@ -31,7 +31,7 @@ def test_sigint_sends_final_zero_twist_and_exits_zero(monkeypatch):
          '-p', 'sheep_names:=[s1]', '-p', 'dog_names:=[d1]', '-p', 'zones:=[0.0, 0.0, 0.3]',
          '-p', 'control_rate:=20', '-p', 'pose_timeout:=5.0', '-p', 'p1:=3.0', '-p', 'p2:=3.0'],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    ros = RosHarness()
+    ros = RosHarness(sim_time=False)
     try:
         cmds = ros.collect(Twist, '/d1/cmd_vel')
 

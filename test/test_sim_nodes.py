@@ -23,7 +23,7 @@ def test_mock_vicon_integrates_unicycle_from_cmd_vel(ros):
     node = ros.add(MockVicon, robot_names=['r1'], initial_poses=[0.0, 0.0, math.pi / 2],
                    mocap_rate=100.0)
     poses = ros.collect(PoseStamped, '/vicon/r1/r1', sensor=True)
-    ros.spin(1.0, every=lambda: ros.publish(Twist, '/r1/cmd_vel', twist(0.2, 0.0), sensor=False))
+    ros.advance(1.0, every=lambda: ros.publish(Twist, '/r1/cmd_vel', twist(0.2, 0.0), sensor=False))
     last = pose_from_msg(poses[-1])
     assert poses[-1].header.frame_id == 'world'
     assert abs(last.x) < 1e-6 and 0.1 < last.y < 0.25          # moved along +y at ~0.2 m/s
@@ -35,14 +35,14 @@ def test_mock_vicon_integrates_unicycle_from_cmd_vel(ros):
 def test_mock_vicon_rejects_non_finite_commands_and_times_out(ros):
     node = ros.add(MockVicon, robot_names=['r1'], initial_poses=[0.0, 0.0, 0.0], cmd_timeout=0.2)
     poses = ros.collect(PoseStamped, '/vicon/r1/r1', sensor=True)
-    ros.spin(0.3, every=lambda: ros.publish(Twist, '/r1/cmd_vel', twist(float('nan'), 1.0),
+    ros.advance(0.3, every=lambda: ros.publish(Twist, '/r1/cmd_vel', twist(float('nan'), 1.0),
                                             sensor=False))
     assert node.rejected_commands > 0
     assert pose_from_msg(poses[-1]).x == 0.0
     ros.publish(Twist, '/r1/cmd_vel', twist(0.5, 0.0), sensor=False)
-    ros.spin(0.8)                                              # no more commands: robot stops
+    ros.advance(0.8)                                              # no more commands: robot stops
     x1 = pose_from_msg(poses[-1]).x
-    ros.spin(0.3)
+    ros.advance(0.3)
     assert 0 < x1 < 0.5 * 0.3 and pose_from_msg(poses[-1]).x == pytest.approx(x1)
 
 
@@ -50,9 +50,9 @@ def test_mock_vicon_imperfections(ros):
     ros.add(MockVicon, robot_names=['r1'], initial_poses=[1.0, 2.0, 0.0], mocap_rate=100.0,
             noise_std=0.01, drop_probability=0.5, latency=0.2, nan_probability=0.2, seed=3)
     poses = ros.collect(PoseStamped, '/vicon/r1/r1', sensor=True)
-    ros.spin(0.15)
+    ros.advance(0.15)
     assert not poses                                           # latency holds frames back
-    ros.spin(1.0)
+    ros.advance(1.0)
     assert 20 < len(poses) < 90                                # about half dropped
     xs = np.array([p.pose.position.x for p in poses])
     assert np.isnan(xs).any() and np.nanstd(xs) > 0.002
@@ -62,7 +62,7 @@ def test_mock_vicon_transform_stamped(ros):
     ros.add(MockVicon, robot_names=['r1'], initial_poses=[1.0, 2.0, 0.3],
             pose_type='TransformStamped')
     msgs = ros.collect(TransformStamped, '/vicon/r1/r1', sensor=True)
-    ros.spin(0.5, until=lambda: msgs)
+    ros.advance(0.5, until=lambda: msgs)
     p = pose_from_msg(msgs[-1])
     assert (p.x, p.y) == (1.0, 2.0) and p.theta == pytest.approx(0.3)
     assert msgs[-1].child_frame_id == 'r1'
@@ -72,9 +72,9 @@ def test_virtual_sheep_wait_for_dogs_then_follow_the_model(ros):
     ros.add(SheepSimulator, sheep_names=['s1', 's2'], dog_names=['d1'],
             initial_positions=[1.0, 0.0, 1.0, 0.5], goal=[0.0, 0.0], sim_rate=100.0)
     poses = {n: ros.collect(PoseStamped, f'/vicon/{n}/{n}', sensor=True) for n in ('s1', 's2')}
-    ros.spin(0.4)
+    ros.advance(0.4)
     assert poses['s1'] and pose_from_msg(poses['s1'][-1]).x == 1.0   # no dog pose: hold still
-    ros.spin(1.0, every=lambda: ros.publish_pose('d1', 3.0, 3.0))
+    ros.advance(1.0, every=lambda: ros.publish_pose('d1', 3.0, 3.0))
     s1 = pose_from_msg(poses['s1'][-1])
     assert s1.x < 0.9                                                  # drawn to the goal
 
@@ -88,9 +88,9 @@ def test_robot_mode_drives_sheep_robots_and_stops_on_stale_poses(ros):
         ros.publish_pose('s1', 1.0, 0.0, math.pi)     # facing the goal
         ros.publish_pose('d1', 2.0, 2.0, 0.0)
 
-    ros.spin(0.6, every=publish)
+    ros.advance(0.6, every=publish)
     assert any(c.linear.x > 0 for c in cmds) and max(c.linear.x for c in cmds) <= 0.3 + 1e-9
-    ros.spin(0.5)
+    ros.advance(0.5)
     assert cmds[-1].linear.x == 0 and cmds[-1].angular.z == 0
     node.on_shutdown()
 
