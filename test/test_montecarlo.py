@@ -222,6 +222,7 @@ def test_tasks_are_streamed_not_listed():
     assert [t.run for t in first] == [0, 1, 2]
 
 
+@pytest.mark.slow
 def test_ray_backend_gives_the_local_csv(study, tmp_path):
     args = ['--sheep', '2,3', '--dogs', '2', '--runs', '3', '--collision', 'both',
             '--seed', '7', '--no-progress', '--controller', 'paper,parked']
@@ -230,6 +231,7 @@ def test_ray_backend_gives_the_local_csv(study, tmp_path):
         (study / 'serial' / 'results.csv').read_text()
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
     """A real SIGINT to the study's process group (as a terminal sends it), then --resume."""
     import os                                                   # noqa: PLC0415
@@ -238,8 +240,8 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
     import sys                                                  # noqa: PLC0415
     import time                                                 # noqa: PLC0415
     from pathlib import Path                                    # noqa: PLC0415
-    args = ['--sheep', '2,4,6', '--dogs', '2', '--runs', '300', '--collision', 'on',
-            '--controller', 'parked', '--no-progress', '--workers', '2']
+    args = ['--sheep', '2,4,6', '--dogs', '2', '--runs', '500', '--collision', 'on',
+            '--controller', 'parked', '--no-progress', '--workers', '2', '--set', 'duration=2']
     out = tmp_path / 'cut'
     root = Path(__file__).resolve().parents[1]
     proc = subprocess.Popen([sys.executable, '-m', 'herding_ros.study.montecarlo', *args,
@@ -256,7 +258,7 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
     assert proc.returncode == 130, err[-2000:]
     assert 'herding_montecarlo --resume' in err
     kept = len(_rows(out / 'results.csv'))
-    assert 3 <= kept < 900
+    assert 3 <= kept < 1500
     assert main(['--resume', str(out)]) == 0
     whole = tmp_path / 'whole'
     assert main(args + ['--out', str(whole)]) == 0

@@ -90,6 +90,7 @@ def test_table_counts_practical_and_plan_wins():
     assert 'no dog can: 2 runs, practical won 0, practical or a plan 1.' in text
 
 
+@pytest.mark.slow
 def test_cli_plans_only_the_lost_runs_of_a_study(tmp_path, capsys):
     config = tmp_path / 'limited.yaml'
     config.write_text('dog_max_speed: 2.0\n')

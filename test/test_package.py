@@ -16,6 +16,7 @@ EXECUTABLES = ['dog_controller', 'sheep_simulator', 'mock_vicon', 'herding_sim',
                'herding_montecarlo', 'herding_oracle']
 
 
+@pytest.mark.slow
 def test_colcon_build_installs_executables_and_config(tmp_path):
     colcon = shutil.which('colcon') or str(Path(sys.executable).parent / 'colcon')
     if not Path(colcon).exists():

@@ -57,6 +57,7 @@ def test_sigint_sends_final_zero_twist_and_exits_zero(monkeypatch):
         ros.close()
 
 
+@pytest.mark.slow
 def test_closed_loop_default_arena_keeps_sheep_out():
     """mock_vicon + sheep_simulator + dog_controller in one executor, real topics."""
     scenario = default_arena().with_(duration=12.0)
