@@ -61,7 +61,7 @@ RELAX_PENALTY = 1e5
 
 @dataclass(frozen=True)
 class PracticalSettings:
-    """Tuning of the practical controller (defaults documented in README)."""
+    """Tuning of the practical controller (docs/practical.md; table in docs/vocabulary.md)."""
 
     standoff: float = 0.3        # guard point this far from the guarded sheep [m]
     guard_ring: float = 0.1      # never closer to a keep-out boundary than this [m]

@@ -4,9 +4,9 @@
     s.t. A_soft u - s <= b_soft,  A_hard u <= b_hard,  s >= 0,  -u_max <= u <= u_max
 
 With u_nom = 0, no slack and no box this is exactly the paper's QP.  The ProxSuite
-object is built once per problem size and warm-started every tick; the facts
-behind the settings are in shared/REFERENCES.md (duality-gap check on, cold
-start after any unsolved tick, iteration cap, status checked every time).
+object is built once per problem size and warm-started every tick, with the
+settings docs/performance.md explains (duality-gap check on, cold start after
+any unsolved tick, iteration cap, status checked every time).
 
 Only rows that can be active are handed to the solver.  If a candidate u_c (the
 previous tick's answer) is feasible, the optimum lies within rho = sqrt(cost(u_c))

@@ -19,5 +19,5 @@ p2: auto
 gamma: 5.0
 collision: true
 dog_max_speed: 1.0              # m/s, Khepera IV wheel top speed
-controller: practical             # paper | practical (issue 5) | parked
+controller: practical             # paper | practical | parked (docs/vocabulary.md)
 offset_distance: 0.06

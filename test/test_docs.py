@@ -1,0 +1,35 @@
+"""The docs say what the code does: the vocabulary table is generated, links resolve."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_vocabulary_table_is_current():
+    out = subprocess.run([sys.executable, str(ROOT / 'tools' / 'vocabulary.py')],
+                         capture_output=True, text=True, check=True).stdout
+    assert out == (ROOT / 'docs' / 'vocabulary.md').read_text(), \
+        'regenerate: .venv/bin/python tools/vocabulary.py > docs/vocabulary.md'
+
+
+def test_every_relative_link_in_readme_and_docs_resolves():
+    for page in [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md'))]:
+        for target in re.findall(r'\]\(([^)#:]+)(?:#[^)]*)?\)', page.read_text()):
+            assert (page.parent / target).exists(), f'{page.name}: broken link {target}'
+
+
+def test_the_repository_stands_alone():
+    """No pointer to files or trackers a user of the repository does not have."""
+    bad = re.compile(r'\.\./shared|REFERENCES\.md|[Ii]ssue #?\d+')
+    pages = [ROOT / 'README.md', *(ROOT / 'docs').glob('*.md'), *(ROOT / 'herding_ros').rglob('*.py'),
+             *(ROOT / 'config').glob('*.yaml'), *(ROOT / 'experiments').glob('*')]
+    hits = [f'{p.relative_to(ROOT)}: {m.group(0)}' for p in pages if p.is_file()
+            for m in bad.finditer(p.read_text())]
+    assert not hits, hits
+
+
+def test_readme_stays_short():
+    assert len((ROOT / 'README.md').read_text().splitlines()) <= 300

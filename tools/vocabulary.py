@@ -1,0 +1,107 @@
+"""Print docs/vocabulary.md: one name per concept, from the dataclasses that hold the defaults.
+
+    .venv/bin/python tools/vocabulary.py > docs/vocabulary.md
+
+test/test_docs.py checks that the committed file equals this output, so the table
+cannot drift from the code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from herding_ros.control.practical import PracticalSettings  # noqa: E402
+from herding_ros.control.registry import KINDS, spec_fields  # noqa: E402
+from herding_ros.sim.scenario import Scenario  # noqa: E402
+
+HEADER = """# Vocabulary: one name per concept
+
+Every concept has one name in the Python API, the scenario YAML, the study config
+(`--config FILE`, `--set key=value`) and the ROS parameters of `dog_controller`.
+Defaults live once, in the dataclasses this table is generated from
+(`.venv/bin/python tools/vocabulary.py > docs/vocabulary.md`; a test keeps it current).
+ROS parameters cannot be None or nested: "off" is written `0` there, discs are flat
+`[x, y, r, x, y, r, ...]` lists, and `p1`/`p2` take a number or the string `auto`.
+
+## Controller and scenario (`ControlSpec`, `Scenario`)
+
+| name | meaning | unit | default | range |
+|---|---|---|---|---|
+"""
+
+ROBOT = """
+## Robots and nodes (ROS parameters only)
+
+| name | node | meaning | unit |
+|---|---|---|---|
+| `sheep_names`, `dog_names` | dog_controller, sheep_simulator | robot names (Vicon subjects) | |
+| `pose_topic`, `cmd_vel_topic` | all | topic templates, `{name}` = robot name | |
+| `pose_type` | all | `PoseStamped` or `TransformStamped` | |
+| `max_linear_speed`, `max_angular_speed` | dog_controller, sheep_simulator, mock_vicon | the robot's own limits on (v, omega) of every Twist (distinct from `dog_max_speed`, the controller's cap on the offset point) | m/s, rad/s |
+| `pose_timeout` | dog_controller, sheep_simulator | poses older than this stop the robots | s |
+| `sim_rate` | sheep_simulator | integration and publish rate of virtual sheep | Hz |
+| `mocap_rate` | mock_vicon | motion-capture frame rate | Hz |
+| `dog_offset_distance` | sheep_simulator | the dogs' offset point, where the sheep see them | m |
+
+## Renamed in this version
+
+| old name | new name |
+|---|---|
+| `rate_hz` (dog_controller) | `control_rate` |
+| `rate_hz` (sheep_simulator / mock_vicon) | `sim_rate` / `mocap_rate` |
+| `collision_avoidance` (dog_controller) | `collision` |
+| `p1: 0`, `p2: 0` (dog_controller, "choose") | `p1: auto`, `p2: auto` (the default everywhere) |
+| `HerdingController(speed_limit=)` | `HerdingController(dog_max_speed=)` |
+| `HerdingController(max_speed=)` (per-component box) | `HerdingController(velocity_box=)` |
+| `max_linear_speed` as the practical controller's planning cap | `dog_max_speed` |
+| study `model: {k_s, ...}` | `k_s`, `k_g`, `k_d`, `r_s` at the top level |
+"""
+
+
+def _cell(value) -> str:
+    if isinstance(value, tuple):
+        value = list(value)
+    return '`' + (repr(value) if isinstance(value, str) else str(value)) + '`'
+
+
+def _comments(cls) -> dict[str, str]:
+    """The trailing comment of each field line of a dataclass (its documentation)."""
+    lines, _ = inspect.getsourcelines(cls)
+    out, last = {}, None
+    for line in lines:
+        text = line.strip()
+        if ':' in text and '#' in text and not text.startswith('#'):
+            last = text.split(':')[0].strip()
+            out[last] = text.split('#', 1)[1].strip()
+        elif text.startswith('#') and last:
+            out[last] += ' ' + text.lstrip('#').strip()
+    return out
+
+
+def main() -> None:
+    rows = []
+    for f in dataclasses.fields(Scenario):
+        default = f.default_factory() if f.default is dataclasses.MISSING else f.default
+        lo, hi = f.metadata.get('range', (None, None))
+        span = '' if lo is None else f'{lo:g} .. {hi:g}'
+        rows.append(f"| `{f.name}` | {f.metadata.get('doc', '')} | {f.metadata.get('unit', '')} "
+                    f"| {_cell(default)} | {span} |")
+    text = HEADER + '\n'.join(rows) + '\n'
+    text += '\nController kinds (`controller`): ' + '; '.join(
+        f'`{k.name}`: {k.doc}' for k in KINDS.values()) + '.\n'
+    text += ('\n## Practical controller (`PracticalSettings`; YAML `practical: {...}`, '
+             'ROS `practical.<name>`)\n\n| name | meaning | default |\n|---|---|---|\n')
+    docs = _comments(PracticalSettings)
+    for f in dataclasses.fields(PracticalSettings):
+        text += f'| `{f.name}` | {docs.get(f.name, "")} | {_cell(f.default)} |\n'
+    text += ROBOT
+    sys.stdout.write(text)
+
+
+if __name__ == '__main__':
+    main()
