@@ -164,3 +164,34 @@ def test_practical_controller_option(ros):
     assert node.controller.dog_max_speed == 0.4 and node.controller.slack_penalty
     assert cmds and max(abs(c.linear.x) for c in cmds) <= 0.4 + 1e-9
     assert any(c.linear.x != 0 for c in cmds)
+
+
+def test_parked_runs_as_parked_under_ros(ros):
+    """controller:=parked is the parked baseline (no QP), not the paper controller."""
+    node = ros.add(DogController, **{**PARAMS, 'controller': 'parked'})
+    assert node.controller is None
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    ros.advance(0.5, every=feed(ros, dog=(1.2, 0.5, math.pi)))   # facing the zone centre
+    assert node.policy is not None and type(node.policy).__name__ == 'ParkedPolicy'
+    assert cmds and max(c.linear.x for c in cmds) > 0.3          # drives at the robot's cap
+
+
+def test_herding_sim_gives_the_node_the_scenario_under_the_same_names(ros):
+    """Every ControlSpec field of a scenario reaches dog_controller unchanged."""
+    import dataclasses                                               # noqa: PLC0415
+
+    from herding_ros.control.registry import spec_fields            # noqa: PLC0415
+    from herding_ros.nodes.herding_sim import node_parameters        # noqa: PLC0415
+    from herding_ros.sim.scenario import default_arena               # noqa: PLC0415
+    scenario = default_arena().with_(gamma=3.5, p1=2.5, collision_radius=0.12,
+                                     practical={'core_zone': 'nearest'})
+    params = node_parameters(scenario)['dog_controller']
+    params.pop('use_sim_time')
+    node = ros.add(DogController, **params)
+    for f in spec_fields():
+        mine, theirs = getattr(node.spec, f.name), getattr(scenario, f.name)
+        if f.name == 'practical':
+            assert node.spec.settings == scenario.settings
+        else:
+            assert mine == theirs, f.name
+    assert dataclasses.asdict(node.spec.settings)['core_zone'] == 'nearest'
