@@ -55,7 +55,7 @@ def time_naive(sc, ctrl, traj) -> np.ndarray:
     vm = HerdingController(sc.model, len(sc.sheep), len(sc.dogs), zones=sc.zone_objects,
                            collision=True, p1=ctrl.p1, p2=ctrl.p2, gamma=ctrl.gamma,
                            compile=False, rows='graph')
-    fn, p = vm._tick.function, vm._p.copy()
+    fn, p = vm._builder._tick.function, vm._p.copy()
     k = 2 * len(sc.dogs)
     out = []
     for xs, xd in zip(traj.sheep[:-1], traj.dogs[:-1]):

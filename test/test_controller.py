@@ -130,10 +130,10 @@ def test_set_gains_changes_rows_without_rebuild():
     ctrl = HerdingController(SheepModel(), 1, 1, zones=ZONE, p1=1.0, p2=1.0, compile=False)
     xs, xd = [[1.0, 0.2]], [[1.5, 0.0]]
     b1 = ctrl.constraints(xs, xd)[1]
-    fn = ctrl._tick
+    fn = ctrl._builder._tick
     ctrl.set_gains(p1=2.0, p2=3.0)
     b2 = ctrl.constraints(xs, xd)[1]
-    assert ctrl._tick is fn and not np.allclose(b1, b2)
+    assert ctrl._builder._tick is fn and not np.allclose(b1, b2)
     with pytest.raises(ValueError, match='p2'):
         ctrl.set_gains(p2=float('nan'))
 

@@ -13,13 +13,12 @@ import time
 from dataclasses import dataclass, field
 from typing import Sequence
 
-import casadi as ca
 import numpy as np
 
 from herding_ros.core.barriers import (Barrier, DogDogSeparation, DogSheepCollision, Pen,
-                                  ProtectedZone, derive_rows)
-from herding_ros.core.codegen import BufferedFunction, maybe_compile
-from herding_ros.core.flock_rows import PerSheepRows
+                                       ProtectedZone)
+from herding_ros.core.flock_rows import FlockRows, PerSheepRows
+from herding_ros.core.graph_rows import GraphRows
 from herding_ros.core.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
 from herding_ros.core.qp import INF, BarrierQP
 from herding_ros.core.validation import check_points, check_positive
@@ -35,13 +34,6 @@ PER_SHEEP_ABOVE = 400
 #: What ``solve`` returns when no certified command exists this tick: dogs stop.
 #: Zero is finite, inside every speed limit, and what peers (Robotarium) do.
 FALLBACK = 'zero velocity'
-
-
-def _as_slice(index: np.ndarray):
-    """A contiguous index array as a slice (a view, no gather each tick), else the array."""
-    if index.size and np.all(np.diff(index) == 1):
-        return slice(int(index[0]), int(index[-1]) + 1)
-    return index
 
 
 #: Apothem of the regular octagon inscribed in the unit circle: cos(22.5 deg).
@@ -61,22 +53,6 @@ def _octagon_rows(n_dogs: int, limit: float | None) -> tuple[np.ndarray, np.ndar
         for r, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
             A[4 * k + r, 2 * k:2 * k + 2] = (sx, sy)
     return A, np.full(4 * n_dogs, np.sqrt(2.0) * OCTAGON_APOTHEM * limit)
-
-
-def _row_summary(rows) -> ca.SX:
-    """[sum of A and b, min h of the soft rows, min h of the collision rows], computed in C.
-
-    The sum is finite exactly when every row is (barring overflow), so one scalar
-    replaces two numpy reductions per tick; the minima feed ``ControlResult``.
-    """
-    def minimum(mask) -> ca.SX:
-        index = np.flatnonzero(mask).tolist()
-        return ca.mmin(rows.h[index]) if index else ca.SX(math.inf)
-    collision = np.zeros(rows.h.shape[0], dtype=bool)
-    if 'collision' in rows.slices:
-        collision[rows.slices['collision']] = True
-    return ca.vertcat(ca.sum1(ca.sum2(rows.A)) + ca.sum1(rows.b),
-                      minimum(rows.soft), minimum(collision))
 
 
 @dataclass
@@ -210,22 +186,22 @@ class HerdingController:
         self._min_soft = self._min_collision = math.inf      # of the last evaluated rows
         if self.row_builder == 'per_sheep':
             form = self.collision_barrier.form if self.collision else 'squared'
-            self._flock = PerSheepRows(n, m, len(self.zones), len(self.pens),
-                                       self.collision, self.separation_barrier is not None,
-                                       compile_mode, collision_form=form)
-            self.rows = self._flock.layout
-            self.n_rows = self._flock.n_rows
-            self.compiled = self._flock.compiled
+            self._builder = FlockRows(
+                PerSheepRows(n, m, len(self.zones), len(self.pens), self.collision,
+                             self.separation_barrier is not None, compile_mode,
+                             collision_form=form),
+                self._xs, self._xd, self._p, self._layout_params)
         else:
-            self._build_graph(labelled, compile_mode)
+            self._builder = GraphRows(self.model, labelled, self._param_slices, self._xs,
+                                      self._xd, self._p, compile_mode)
+        self.rows, self.n_rows = self._builder.rows, self._builder.n_rows
+        self.compiled = self._builder.compiled
         sep = self.rows.slices.get('dog_separation', slice(self.n_rows, self.n_rows))
         self.n_paper_rows = sep.start
         self.soft = self.rows.soft
         self.collision_rows = np.zeros(self.n_rows, dtype=bool)
         if 'collision' in self.rows.slices:
             self.collision_rows[self.rows.slices['collision']] = True
-        self._soft_index = _as_slice(np.flatnonzero(self.soft))
-        self._collision_index = _as_slice(np.flatnonzero(self.collision_rows))
         self._speed_A, self._speed_b = _octagon_rows(m, self.dog_max_speed)
         k = len(self._speed_b)
         # The QP sees the barrier rows, then the constant speed rows (always hard).
@@ -241,30 +217,6 @@ class HerdingController:
             relax = np.r_[np.ones(self.n_rows, dtype=bool), np.zeros(k, dtype=bool)]
             self._relaxed_qp = BarrierQP(2 * m, relax, np.r_[prices, np.zeros(k)],
                                          self.velocity_box)
-
-    def _build_graph(self, labelled, compile_mode) -> None:
-        """One CasADi graph for all rows, compiled: fastest for small problems."""
-        n, m = self.n_sheep, self.n_dogs
-        xs_v, xd_v = ca.SX.sym('xs', 2 * n), ca.SX.sym('xd', 2 * m)
-        xs, xd = ca.reshape(xs_v, 2, n).T, ca.reshape(xd_v, 2, m).T
-        p = ca.SX.sym('p', self._p.size)
-        f = self.model.symbolic_velocity(xs, xd, [p[i] for i in range(6)])
-        with_params = [(label, barrier, p[self._param_slices[label]])
-                       for label, barrier in labelled]
-        rows = derive_rows(with_params, xs, xd, f, p[6], p[7], p[8])
-        self.rows = rows
-        self.n_rows = rows.h.shape[0]
-        tick = ca.Function('herding_rows', [xs_v, xd_v, p],
-                           [ca.densify(rows.A.T), ca.densify(rows.b), ca.densify(rows.h),
-                            _row_summary(rows)])
-        diag = ca.Function('herding_diag', [xs_v, xd_v, p],
-                           [ca.densify(rows.h), ca.densify(rows.hd), ca.densify(rows.hdd0)])
-        tick, self.compiled = maybe_compile(tick, compile_mode)
-        self._tick = BufferedFunction(tick)
-        self._diag = BufferedFunction(diag)
-        for fn in (self._tick, self._diag):
-            for i, buffer in enumerate((self._xs, self._xd, self._p)):
-                fn.bind_input(i, buffer)
 
     # -- parameters --------------------------------------------------------------
     def set_gains(self, p1: float | None = None, p2: float | None = None,
@@ -325,23 +277,9 @@ class HerdingController:
     def _evaluate(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rows for one state; the arrays returned are overwritten by the next call."""
         xs, xd = self._positions(sheep_xy, dog_xy)
-        if self.row_builder == 'per_sheep':
-            fl = self._flock
-            fl.evaluate(xs, xd, self._p, self._layout_params())
-            A, b, h = fl.A, fl.b, fl.h
-            at = fl.velocities        # finite velocities and b imply finite rows here
-        else:
-            at, b, h, summary = self._tick()   # reads self._xs, self._xd, self._p in place
-            A = at.reshape(self.n_rows, 2 * self.n_dogs)   # column-major A.T is row-major A
-            total, self._min_soft, self._min_collision = summary.tolist()
-            if not math.isfinite(total):
-                self._raise_coincident(xs.reshape(-1, 2), xd.reshape(-1, 2))
-            return A, b, h
-        if not (math.isfinite(at.sum()) and math.isfinite(b.sum())):
+        A, b, h, finite, self._min_soft, self._min_collision = self._builder.evaluate()
+        if not finite:
             self._raise_coincident(xs.reshape(-1, 2), xd.reshape(-1, 2))
-        soft_h, col_h = h[self._soft_index], h[self._collision_index]
-        self._min_soft = float(soft_h.min()) if soft_h.size else math.inf
-        self._min_collision = float(col_h.min()) if col_h.size else math.inf
         return A, b, h
 
     def _layout_params(self) -> dict:
@@ -374,12 +312,8 @@ class HerdingController:
 
     def barrier_values(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """h, hd and hdd (dogs at rest) for every row, e.g. for the p1/p2 conditions."""
-        xs, xd = self._positions(sheep_xy, dog_xy)
-        if self.row_builder == 'per_sheep':
-            self._evaluate(xs.reshape(-1, 2), xd.reshape(-1, 2))
-            fl = self._flock
-            return fl.h.copy(), fl.hd.copy(), fl.hdd0.copy()
-        return tuple(out.copy() for out in self._diag())   # reads the bound buffers
+        self._positions(sheep_xy, dog_xy)
+        return tuple(out.copy() for out in self._builder.values())   # reads the buffers
 
     def _relaxed(self, A, b, u_nom, failed):
         """The ``relax_penalty`` fallbacks, in order; (outcome, status).

@@ -26,6 +26,8 @@ in the same order and with the same values as the single graph (tested).
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import casadi as ca
@@ -246,3 +248,39 @@ class PerSheepRows:
             self.A[r, 2 * j], self.A[r, 2 * j + 1] = blk[:, 0], blk[:, 1]
             self.A[r, 2 * i], self.A[r, 2 * i + 1] = -blk[:, 0], -blk[:, 1]
             self.b[r], self.h[r], self.hd[r] = b, h, 0.0
+
+
+def _as_slice(index: np.ndarray):
+    """A contiguous index array as a slice (a view, no gather each tick), else the array."""
+    if index.size and np.all(np.diff(index) == 1):
+        return slice(int(index[0]), int(index[-1]) + 1)
+    return index
+
+
+class FlockRows:
+    """PerSheepRows behind the row-builder interface of graph_rows.py, on bound buffers."""
+
+    def __init__(self, flock: PerSheepRows, xs: np.ndarray, xd: np.ndarray, p: np.ndarray,
+                 layout_params) -> None:
+        self.flock, self._xs, self._xd, self._p = flock, xs, xd, p
+        self._layout_params = layout_params
+        self.rows, self.n_rows, self.compiled = flock.layout, flock.n_rows, flock.compiled
+        collision = np.zeros(self.n_rows, dtype=bool)
+        if 'collision' in self.rows.slices:
+            collision[self.rows.slices['collision']] = True
+        self._soft_index = _as_slice(np.flatnonzero(self.rows.soft))
+        self._collision_index = _as_slice(np.flatnonzero(collision))
+
+    def evaluate(self):
+        fl = self.flock
+        fl.evaluate(self._xs, self._xd, self._p, self._layout_params())
+        # Finite velocities and b imply finite rows here.
+        finite = math.isfinite(fl.velocities.sum()) and math.isfinite(fl.b.sum())
+        soft_h, col_h = fl.h[self._soft_index], fl.h[self._collision_index]
+        min_soft = float(soft_h.min()) if soft_h.size else math.inf
+        min_collision = float(col_h.min()) if col_h.size else math.inf
+        return fl.A, fl.b, fl.h, finite, min_soft, min_collision
+
+    def values(self):
+        self.evaluate()
+        return self.flock.h, self.flock.hd, self.flock.hdd0
