@@ -233,7 +233,11 @@ def test_ray_backend_gives_the_local_csv(study, tmp_path):
 
 @pytest.mark.slow
 def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
-    """A real SIGINT to the study's process group (as a terminal sends it), then --resume."""
+    """A real SIGINT to the study's process group (as a terminal sends it), then --resume.
+
+    The study is started with SIGINT ignored, as a script's background job inherits it:
+    it must still stop and keep its runs.
+    """
     import os                                                   # noqa: PLC0415
     import signal                                               # noqa: PLC0415
     import subprocess                                           # noqa: PLC0415
@@ -246,7 +250,8 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
     root = Path(__file__).resolve().parents[1]
     proc = subprocess.Popen([sys.executable, '-m', 'herding_ros.study.montecarlo', *args,
                              '--out', str(out)], cwd=root, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     deadline = time.monotonic() + 300             # generous: only a bound on a hang
     while time.monotonic() < deadline and proc.poll() is None:
         if (out / 'results.csv').exists() and len(_rows(out / 'results.csv')) >= 3:

@@ -20,9 +20,17 @@ from ros_helpers import RosHarness
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_sigint_sends_final_zero_twist_and_exits_zero(monkeypatch):
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # as a script's background job inherits it
+
+
+@pytest.mark.parametrize('sig, parent_ignores_sigint', [
+    (signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGINT, True)])
+def test_stop_signals_send_final_zero_twist_and_exit_zero(monkeypatch, sig,
+                                                          parent_ignores_sigint):
+    """SIGINT and SIGTERM both stop the robots (zero Twist acknowledged) and exit 0."""
     # Two processes: discovery must reach localhost, on a domain of this test's own.
-    domain = str(60 + os.getpid() % 40)
+    domain = str(60 + (os.getpid() + int(sig) + 7 * parent_ignores_sigint) % 40)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('ROS_DOMAIN_ID', domain)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -30,7 +38,8 @@ def test_sigint_sends_final_zero_twist_and_exits_zero(monkeypatch):
         [sys.executable, '-m', 'herding_ros.nodes.dog_controller', '--ros-args',
          '-p', 'sheep_names:=[s1]', '-p', 'dog_names:=[d1]', '-p', 'zones:=[0.0, 0.0, 0.3]',
          '-p', 'control_rate:=20', '-p', 'pose_timeout:=5.0', '-p', 'p1:=3.0', '-p', 'p2:=3.0'],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        preexec_fn=_ignore_sigint if parent_ignores_sigint else None)
     ros = RosHarness(sim_time=False)
     try:
         cmds = ros.collect(Twist, '/d1/cmd_vel')
@@ -44,12 +53,15 @@ def test_sigint_sends_final_zero_twist_and_exits_zero(monkeypatch):
 
         assert ros.spin(60.0, until=moving, every=publish), \
             'controller never commanded a non-zero velocity'
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         deadline = time.monotonic() + 15
         while proc.poll() is None and time.monotonic() < deadline:
             ros.spin(0.05)
         ros.spin(0.5)
-        assert proc.poll() == 0, proc.stdout.read()
+        code = proc.poll()
+        if code is None:
+            proc.kill()
+        assert code == 0, proc.communicate(timeout=30)[0]
         assert cmds[-1].linear.x == 0.0 and cmds[-1].angular.z == 0.0
     finally:
         if proc.poll() is None:

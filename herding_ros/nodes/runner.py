@@ -4,11 +4,16 @@ rclpy's default SIGINT handler shuts the context down before ``except
 KeyboardInterrupt`` runs, so a last zero Twist could not be published.  We
 initialise with ``SignalHandlerOptions.NO``, catch the interrupt ourselves, let
 the node publish its final commands (``on_shutdown``), then shut down.
-Exit codes: 0 on a normal stop or Ctrl-C, 2 on an invalid parameter.
+
+SIGTERM (kill, systemd, docker stop, a launch system's escalation) takes the same
+path as SIGINT, and SIGINT is handled even when the parent started the node with
+it ignored (a script's background job): a robot must stop however its node ends.
+Exit codes: 0 on a normal stop, Ctrl-C or SIGTERM, 2 on an invalid parameter.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 from typing import Callable
 
@@ -19,8 +24,19 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
+def install_stop_signals() -> None:
+    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread (the shutdown path)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _interrupt)
+
+
 def run_node(factory: Callable[[], Node], name: str, args=None) -> int:
-    """Build the node with ``factory`` and spin it until Ctrl-C or shutdown."""
+    """Build the node with ``factory`` and spin it until Ctrl-C, SIGTERM or shutdown."""
+    install_stop_signals()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0

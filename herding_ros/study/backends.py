@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import queue
+import signal
 import sys
 from typing import Callable, Iterable, Iterator
 
@@ -40,7 +41,7 @@ class LocalBackend:
                 yield fn(job)
             return
         ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
-        pool = ctx.Pool(self.workers)
+        pool = ctx.Pool(self.workers, initializer=_worker_signals)
         try:
             yield from _bounded(pool, fn, iter(jobs), window)
             pool.close()
@@ -50,6 +51,11 @@ class LocalBackend:
 
     def close(self) -> None:
         pass
+
+
+def _worker_signals() -> None:
+    """Workers leave Ctrl-C to the main process, which saves the finished runs and stops them."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _bounded(pool, fn: Callable, jobs: Iterator, window: int) -> Iterator:

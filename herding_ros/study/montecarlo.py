@@ -14,7 +14,9 @@ import argparse
 import json
 import math
 import shlex
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -187,6 +189,13 @@ def _prepare_out(parser, out: Path, resume: bool) -> None:
                      'or choose another --out')
 
 
+def _stop_on_signals() -> None:
+    """Ctrl-C and SIGTERM interrupt the study (finished runs are on disk), even when the
+    parent started it with SIGINT ignored."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -221,6 +230,8 @@ def main(argv: list[str] | None = None) -> int:
                        args.scenario, args.seed)
     progress = None if args.no_progress else Progress(total, journal.done + len(journal.waiting))
     start = time.perf_counter()
+    if threading.current_thread() is threading.main_thread():
+        _stop_on_signals()
     try:
         run_study(tasks, total, config, journal, backend, progress, window=16 * args.workers)
     except KeyboardInterrupt:
