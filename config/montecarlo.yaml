@@ -4,7 +4,8 @@
 # dataclasses, set here or with --config FILE / --set key=value to change it.
 # Why each value: docs/study.md, "The benchmark scenario".
 zone_radius: 0.3          # R_p; with R_S = 0.15 a dog can still hold a sheep
-arena: [-2.1, 2.1, -2.1, 2.1]   # xmin, xmax, ymin, ymax where dogs start
+dog_area: [-2.1, 2.1, -2.1, 2.1]  # xmin, xmax, ymin, ymax where dogs start
+arena: null               # the paper's families run on an unbounded plane: no walls
 flock_distance: [1.2, 1.6]      # flock centre's distance from the zone centre at t = 0
 flock_radius: 0.35              # sheep start within this disc around the flock centre
 min_sheep_separation: 0.15      # >= R_S: closer sheep repel violently

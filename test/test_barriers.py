@@ -140,3 +140,25 @@ def test_buffered_function_reads_a_bound_array_in_place():
         fn.bind_input(0, np.zeros(4))
     with pytest.raises(ValueError, match='float64'):
         fn.bind_input(0, np.zeros(3, dtype=np.float32))
+
+
+def test_wall_rows_keep_dogs_inside_and_match_finite_differences():
+    """ArenaWalls: hard first-order rows; a dog driven at a wall is slowed to gamma * h."""
+    from herding_ros import HerdingController, ProtectedZone, SheepModel   # noqa: PLC0415
+    from herding_ros.core.barriers import ArenaWalls                       # noqa: PLC0415
+    walls = ArenaWalls((-1.0, 1.0, -1.0, 1.0), margin=0.1)
+    ctrl = HerdingController(SheepModel(), 1, 1, zones=[ProtectedZone((5.0, 5.0), 0.3)],
+                             walls=walls, collision=False, gamma=5.0, compile=False)
+    sheep, dog = np.array([[-0.5, -0.5]]), np.array([[0.8, 0.0]])   # 0.1 m from the wall
+    A, b = ctrl.all_constraints(sheep, dog)
+    sl = ctrl.rows.slices['walls']
+    assert sl.stop - sl.start == 4 and not ctrl.soft[sl].any()
+    res = ctrl.solve(sheep, dog, u_nominal=[[10.0, 0.0]])           # straight at x = 1
+    assert res.ok and res.u[0, 0] == pytest.approx(5.0 * (0.9 - 0.8), abs=1e-6)
+    h, hd, _ = ctrl.barrier_values(sheep, dog)
+    assert h[sl] == pytest.approx([0.8 + 0.9, 0.9 - 0.8, 0.0 + 0.9, 0.9 - 0.0])
+    assert ctrl.n_paper_rows == sl.start                             # constraints(): paper rows only
+    with pytest.raises(ValueError, match='arena'):
+        ArenaWalls((1.0, -1.0, 0.0, 1.0))
+    with pytest.raises(ValueError, match='margin'):
+        ArenaWalls((-1.0, 1.0, -1.0, 1.0), margin=1.5)

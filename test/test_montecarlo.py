@@ -3,6 +3,7 @@
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from herding_ros.study.families import FAMILIES, random_scenario, run_seed
@@ -76,7 +77,7 @@ def test_bad_arguments_exit_2_with_message(argv, capsys):
 
 @pytest.mark.parametrize('family', FAMILIES)
 def test_initial_conditions_follow_the_rules(family):
-    cfg = load_config()
+    cfg = load_config(family=family)
     for run in range(5):
         sc = random_scenario(family, 6, 4, run_seed(0, 6, 4, run), cfg)
         again = random_scenario(family, 6, 4, run_seed(0, 6, 4, run), cfg)
@@ -87,6 +88,15 @@ def test_initial_conditions_follow_the_rules(family):
         for x, y, r in sc.zones:
             assert (((sc.sheep - (x, y)) ** 2).sum(axis=1) ** 0.5 > r).all()
             assert (((sc.dogs - (x, y)) ** 2).sum(axis=1) ** 0.5 > r).all()
+        if family == 'arena':                       # everything starts on the table
+            xmin, xmax, ymin, ymax = sc.arena
+            pts = np.r_[sc.sheep, sc.dogs, [list(z[:2]) for z in sc.zones]]
+            assert (pts[:, 0] > xmin).all() and (pts[:, 0] < xmax).all()
+            assert (pts[:, 1] > ymin).all() and (pts[:, 1] < ymax).all()
+            assert sc.dog_mode == sc.sheep_mode == 'robot' and sc.mocap_noise > 0
+            assert sc.dog_max_speed == pytest.approx(cfg['speed_ratio'] * cfg['sheep_max_speed'])
+        else:
+            assert sc.ideal                         # the paper's agents, exactly
     assert run_seed(0, 6, 4, 1) != run_seed(0, 6, 4, 2) != run_seed(1, 6, 4, 2)
 
 
@@ -151,7 +161,7 @@ SMALL = ['--sheep', '2', '--dogs', '2,3', '--runs', '3', '--collision', 'on', '-
 @pytest.mark.parametrize('argv, named', [
     (['--set', 'gamma=-1'], 'gamma'), (['--set', 'zone_radius=0'], 'zone_radius'),
     (['--set', 'practical.nominal=bogus'], 'nominal'), (['--set', 'bogus=1'], 'bogus'),
-    (['--set', 'arena=[1, 0, 0, 1]'], 'arena'), (['--set', 'duration=abc'], 'duration'),
+    (['--set', 'dog_area=[1, 0, 0, 1]'], 'dog_area'), (['--set', 'arena=[1, 0, 0, 1]'], 'arena'), (['--set', 'duration=abc'], 'duration'),
     (['--sheep', '100000'], '--sheep'), (['--runs', '1000000000'], '--runs'),
     (['--seed', '-1'], '--seed'), (['--workers', '0'], '--workers'),
     (['--replay', '0', '0', '0'], '--replay'), (['--controller', 'practical'], 'dog_max_speed'),

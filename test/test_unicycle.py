@@ -54,3 +54,23 @@ def test_unicycle_step_straight_and_turning():
 def test_bad_inputs_raise(args, match):
     with pytest.raises(ValueError, match=match):
         offset_point_command(*args)
+
+
+def test_diff_drive_limit_saturates_v_and_omega_together():
+    from herding_ros.core.unicycle import diff_drive_limit, wheel_speeds  # noqa: PLC0415
+    b, top = 0.1054, 0.8
+    for v, w in [(1.0, 0.0), (0.5, 10.0), (-0.3, -20.0), (0.1, 0.5)]:
+        lv, lw = diff_drive_limit(v, w, b, top)
+        left, right = wheel_speeds(lv, lw, b)
+        assert max(abs(left), abs(right)) <= top + 1e-12
+        if abs(v) + 0.5 * b * abs(w) > top:               # saturated: same ratio, on the limit
+            assert lv * w == pytest.approx(lw * v) and max(abs(left), abs(right)) == pytest.approx(top)
+        else:
+            assert (lv, lw) == (v, w)
+
+
+def test_accelerate_wheels_bounds_the_change_and_keeps_its_shape():
+    from herding_ros.core.unicycle import accelerate_wheels   # noqa: PLC0415
+    assert accelerate_wheels((0.0, 0.0), (0.1, -0.05), 0.2) == (0.1, -0.05)
+    left, right = accelerate_wheels((0.0, 0.0), (1.0, 0.5), 0.1)
+    assert (left, right) == pytest.approx((0.1, 0.05))

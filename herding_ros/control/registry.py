@@ -26,12 +26,17 @@ from herding_ros.control.paper import PaperPolicy, paper_controller, paper_geome
 from herding_ros.control.parked import ParkedPolicy
 from herding_ros.control.practical import (PracticalPolicy, PracticalSettings,
                                            practical_controller, practical_geometry)
+from herding_ros.core.barriers import ArenaWalls, check_bounds
 from herding_ros.core.controller import COLLISION, GAMMA, HerdingController
 from herding_ros.core.design import choose_p1_p2
 from herding_ros.core.model import SheepModel
 from herding_ros.core.validation import check_nonnegative, check_points, check_positive
 
 _MODEL = SheepModel()
+#: The paper group's table (about 14 ft x 7 ft): [xmin, xmax, ymin, ymax] in m.
+TABLE = (-1.44, 2.43, -0.95, 1.08)
+SHEEP_MODES = ('virtual', 'robot')
+WALLS = ('auto', 'on', 'off')
 
 
 def _field(default, doc: str, unit: str = '', lo: float | None = None, hi: float | None = None,
@@ -91,6 +96,18 @@ class ControlSpec:
                                          '(None: unbounded, the paper)', 'm/s', 0.0, 100.0)
     offset_distance: float = _field(0.06, 'offset point ahead of the robot centre', 'm',
                                     1e-3, 1.0)
+    sheep_mode: str = _field('virtual', "'virtual': sheep are points (the paper); 'robot': "
+                             'unicycle robots steering their offset point, which the '
+                             'controller then models')
+    sheep_max_speed: float | None = _field(None, "the sheep's top speed, where simulated sheep "
+                                           'saturate (None: unbounded, the paper)', 'm/s',
+                                           0.0, 100.0)
+    arena: Any = _field(TABLE, 'the table [xmin, xmax, ymin, ymax]: robots cannot leave it '
+                        '(None: an unbounded plane)', 'm')
+    walls: str = _field('auto', "keep every dog inside the arena with wall rows: 'auto' (the "
+                        "kind's choice: practical yes, paper no), 'on' or 'off'")
+    wall_margin: float = _field(0.15, 'distance the wall rows keep offset points from the '
+                                'walls (robot radius plus offset distance)', 'm', 0.0, 1.0)
     practical: dict = _field(None, 'practical controller settings (PracticalSettings fields)',
                              factory=dict)
 
@@ -103,9 +120,20 @@ class ControlSpec:
             value = getattr(self, name)
             if value != 'auto':
                 setattr(self, name, check_positive(name, value))
-        for name in ('dog_max_speed', 'collision_radius', 'dog_separation'):
+        for name in ('dog_max_speed', 'collision_radius', 'dog_separation', 'sheep_max_speed'):
             if getattr(self, name) is not None:
                 setattr(self, name, check_positive(name, getattr(self, name)))
+        if self.sheep_mode not in SHEEP_MODES:
+            raise ValueError(f'sheep_mode must be one of {SHEEP_MODES}, got {self.sheep_mode!r}')
+        if self.walls not in WALLS:
+            raise ValueError(f'walls must be one of {WALLS}, got {self.walls!r}')
+        if self.arena is not None and len(np.ravel(self.arena)) == 0:
+            self.arena = None                   # ROS writes "no arena" as []
+        if self.arena is not None:
+            self.arena = check_bounds('arena', self.arena)
+        check_nonnegative('wall_margin', self.wall_margin)
+        if self.walls == 'on' and self.arena is None:
+            raise ValueError("walls 'on' needs an arena [xmin, xmax, ymin, ymax]")
         self.zones = discs('zones', self.zones)
         self.pens = discs('pens', self.pens)
         self.goal = tuple(check_points('goal', self.goal, 1)[0].tolist())
@@ -124,6 +152,14 @@ class ControlSpec:
     def settings(self):
         """The controller kind's own settings object (PracticalSettings, or None)."""
         return kind(self.controller).settings_from(self)
+
+    @property
+    def wall_barrier(self) -> ArenaWalls | None:
+        """The wall rows this spec's controller gets, or None (see ``walls``)."""
+        use = {'on': True, 'off': False, 'auto': kind(self.controller).walls_default}[self.walls]
+        if not use or self.arena is None:
+            return None
+        return ArenaWalls(self.arena, self.wall_margin)
 
 
 def spec_fields() -> tuple:
@@ -147,6 +183,7 @@ class ControllerKind:
     geometry: Callable | None = None
     settings_type: type | None = None
     needs_speed_limit: bool = False
+    walls_default: bool = False
 
     def settings_from(self, spec: ControlSpec):
         if self.settings_type is None:
@@ -176,7 +213,7 @@ KINDS: dict[str, ControllerKind] = {
         policy=lambda ctrl, spec: PracticalPolicy(ctrl, spec.zones, spec.pens,
                                                   spec.dog_max_speed, spec.settings),
         build=practical_controller, geometry=practical_geometry,
-        settings_type=PracticalSettings, needs_speed_limit=True),
+        settings_type=PracticalSettings, needs_speed_limit=True, walls_default=True),
     'parked': ControllerKind(
         'parked', 'baseline: dogs drive to the zone nearest the flock and stay (no QP)',
         policy=lambda ctrl, spec: ParkedPolicy(spec.zones, spec.goal, spec.dog_max_speed,
@@ -208,7 +245,7 @@ def build_controller(spec: ControlSpec, n_sheep: int, n_dogs: int,
                    settings=spec.settings, p1=_auto(spec.p1), p2=_auto(spec.p2),
                    gamma=spec.gamma, collision=spec.collision,
                    collision_radius=spec.collision_radius, dog_separation=spec.dog_separation,
-                   compile=compile)
+                   walls=spec.wall_barrier, compile=compile)
 
 
 def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy) -> None:

@@ -160,6 +160,53 @@ class DogDogSeparation(Barrier):
 
 
 @dataclass(frozen=True)
+class ArenaWalls(Barrier):
+    """Every dog stays ``margin`` inside the table [xmin, xmax] x [ymin, ymax].
+
+    Four rows per dog, h = x_D - (xmin + margin), (xmax - margin) - x_D, and the
+    same in y: they depend on the dogs, so they are first-order rows
+    hd + gamma h >= 0 (a dog may approach a wall no faster than gamma times its
+    distance), hard like the collision rows.  ``margin`` keeps the robot's body,
+    not only its offset point, off the wall (robot radius plus offset distance).
+    """
+
+    bounds: tuple[float, float, float, float] = (-1.44, 2.43, -0.95, 1.08)
+    margin: float = 0.15
+    softenable = False
+    name = 'walls'
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'bounds', check_bounds('arena', self.bounds))
+        margin = check_finite('wall margin', self.margin)
+        xmin, xmax, ymin, ymax = self.bounds
+        if margin < 0 or 2 * margin >= min(xmax - xmin, ymax - ymin):
+            raise ValueError(f'wall margin must be >= 0 and leave room inside the arena, '
+                             f'got {self.margin}')
+        object.__setattr__(self, 'margin', margin)
+
+    def parameters(self) -> np.ndarray:
+        xmin, xmax, ymin, ymax = self.bounds
+        return np.array([xmin + self.margin, xmax - self.margin,
+                         ymin + self.margin, ymax - self.margin])
+
+    def expressions(self, xs, xd, p):
+        rows = []
+        for k in range(xd.shape[0]):
+            rows += [xd[k, 0] - p[0], p[1] - xd[k, 0], xd[k, 1] - p[2], p[3] - xd[k, 1]]
+        return ca.vertcat(*rows)
+
+
+def check_bounds(name: str, bounds) -> tuple[float, float, float, float]:
+    """[xmin, xmax, ymin, ymax] with xmin < xmax and ymin < ymax, finite; else ValueError."""
+    arr = np.asarray(bounds, dtype=float).ravel() if bounds is not None else np.zeros(0)
+    if arr.size != 4 or not np.isfinite(arr).all():
+        raise ValueError(f'{name} must be [xmin, xmax, ymin, ymax], got {bounds!r}')
+    if not (arr[0] < arr[1] and arr[2] < arr[3]):
+        raise ValueError(f'{name} needs xmin < xmax and ymin < ymax, got {bounds!r}')
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
 class CustomBarrier(Barrier):
     """A user-supplied h: ``function(xs, xd) -> SX`` column, xs (n, 2) and xd (m, 2) SX.
 

@@ -15,8 +15,8 @@ from typing import Sequence
 
 import numpy as np
 
-from herding_ros.core.barriers import (Barrier, DogDogSeparation, DogSheepCollision, Pen,
-                                       ProtectedZone)
+from herding_ros.core.barriers import (ArenaWalls, Barrier, DogDogSeparation,
+                                       DogSheepCollision, Pen, ProtectedZone)
 from herding_ros.core.flock_rows import FlockRows, PerSheepRows
 from herding_ros.core.graph_rows import GraphRows
 from herding_ros.core.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
@@ -89,8 +89,9 @@ class HerdingController:
 
     Rows (``constraints``): one block of n rows per keep-out zone (``herdingcon1``),
     then one block per pen (keep-in, Fig. 1b), then custom barriers, then the n*m
-    dog-sheep rows of ``allcol`` when ``collision`` is on; dog-dog rows (the
-    paper's footnote) only when ``dog_separation`` is a radius.
+    dog-sheep rows of ``allcol`` when ``collision`` is on; four wall rows per dog
+    when ``walls`` (ArenaWalls) is given; dog-dog rows (the paper's footnote) only
+    when ``dog_separation`` is a radius.
 
     Options beyond the paper, all off by default: ``velocity_box`` (box on every
     velocity component), ``dog_max_speed`` (each dog's speed, as the regular octagon
@@ -111,6 +112,7 @@ class HerdingController:
                  dog_separation: float | None = None,
                  velocity_box: float | None = None, dog_max_speed: float | None = None,
                  slack_penalty: float | None = None, relax_penalty: float | None = None,
+                 walls: ArenaWalls | None = None,
                  compile: str | bool = 'auto', rows: str = 'auto') -> None:
         if not isinstance(model, SheepModel):
             raise TypeError(f'model must be a SheepModel, got {type(model).__name__}')
@@ -122,6 +124,7 @@ class HerdingController:
         self.zones = [self._typed(z, ProtectedZone, 'zones') for z in zones]
         self.pens = [self._typed(z, Pen, 'pens') for z in pens]
         self.custom = [self._typed(z, Barrier, 'barriers') for z in barriers]
+        self.walls = None if walls is None else self._typed(walls, ArenaWalls, 'walls')
         self.collision = bool(collision)
         radius = model.r_s if collision_radius is None else collision_radius
         self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
@@ -141,12 +144,12 @@ class HerdingController:
                               else check_positive('relax_penalty', relax_penalty))
         if rows not in ('auto', 'graph', 'per_sheep'):
             raise ValueError(f"rows must be 'auto', 'graph' or 'per_sheep', got {rows!r}")
-        if rows == 'per_sheep' and self.custom:
+        if rows == 'per_sheep' and (self.custom or self.walls):
             raise ValueError("rows='per_sheep' handles zones, pens and collision rows; "
-                             'custom barriers need the single graph')
+                             'custom barriers and walls need the single graph')
         if rows == 'auto':
             big = self.n_sheep * (self.n_sheep + self.n_dogs) > PER_SHEEP_ABOVE
-            rows = 'per_sheep' if big and not self.custom else 'graph'
+            rows = 'per_sheep' if big and not (self.custom or self.walls) else 'graph'
         self.row_builder = rows
         self._p = np.zeros(9)
         self._build(compile)
@@ -166,6 +169,8 @@ class HerdingController:
         out += [(f'custom{i}', z) for i, z in enumerate(self.custom)]
         if self.collision_barrier is not None:
             out.append(('collision', self.collision_barrier))
+        if self.walls is not None:
+            out.append(('walls', self.walls))
         if self.separation_barrier is not None:
             out.append(('dog_separation', self.separation_barrier))
         return out
@@ -196,8 +201,9 @@ class HerdingController:
                                       self._xd, self._p, compile_mode)
         self.rows, self.n_rows = self._builder.rows, self._builder.n_rows
         self.compiled = self._builder.compiled
-        sep = self.rows.slices.get('dog_separation', slice(self.n_rows, self.n_rows))
-        self.n_paper_rows = sep.start
+        beyond = [self.rows.slices[k].start for k in ('walls', 'dog_separation')
+                  if k in self.rows.slices]
+        self.n_paper_rows = min(beyond, default=self.n_rows)   # rows the paper prints
         self.soft = self.rows.soft
         self.collision_rows = np.zeros(self.n_rows, dtype=bool)
         if 'collision' in self.rows.slices:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from herding_ros.sim.arena import sheep_rk4_capped
 from herding_ros.sim.scenario import Scenario
 from herding_ros.sim.simulation import SheepIntegrator, boundary_margins
 
@@ -45,6 +46,8 @@ def flock_arrival(scenario: Scenario, integrator=None) -> FlockArrival:
     xs = np.array(scenario.sheep, dtype=float)
     xd = np.array(scenario.dogs, dtype=float)
     n, m = len(xs), len(xd)
+    if scenario.sheep_max_speed is not None:        # capped sheep: the arena's model
+        return _capped_arrival(scenario, model, xs, xd)
     if integrator is None:
         integrator = SheepIntegrator(model, n, m)
     integrator.set_model(model)
@@ -55,6 +58,19 @@ def flock_arrival(scenario: Scenario, integrator=None) -> FlockArrival:
         if point is not None:
             return FlockArrival(k * dt, point)
         xs, _ = integrator.advance(xs, xd, still, dt, scenario.substeps)
+    return FlockArrival(None, None)
+
+
+def _capped_arrival(scenario: Scenario, model, xs: np.ndarray, xd: np.ndarray) -> FlockArrival:
+    """flock_arrival for sheep that saturate at ``sheep_max_speed`` (numpy RK4)."""
+    dt = 1.0 / scenario.control_rate
+    h = dt / scenario.substeps
+    for k in range(scenario.ticks + 1):
+        point = _breach(scenario, xs)
+        if point is not None:
+            return FlockArrival(k * dt, point)
+        for _ in range(scenario.substeps):
+            xs = sheep_rk4_capped(model, xs, xd, h, scenario.sheep_max_speed)
     return FlockArrival(None, None)
 
 

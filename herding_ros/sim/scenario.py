@@ -19,6 +19,12 @@ from herding_ros.control.registry import ControlSpec, _field, build_controller, 
 from herding_ros.core.barriers import Pen, ProtectedZone
 from herding_ros.core.validation import check_points, check_positive
 
+DOG_MODES = ('point', 'robot')
+#: Robot and sensing fields, range-checked from their metadata.
+ROBOT_FIELDS = ('wheel_base', 'wheel_max_speed', 'max_acceleration', 'robot_radius',
+                'mocap_rate', 'mocap_noise', 'mocap_heading_noise', 'mocap_latency',
+                'mocap_drop', 'cmd_latency', 'cmd_drop', 'seed')
+
 #: Characters a scenario name may hold: it names output files, so no path separators.
 _NAME = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
 
@@ -32,6 +38,28 @@ class Scenario(ControlSpec):
     dogs: Any = _field(None, "initial dog (offset point) positions [[x, y], ...]", 'm')
     duration: float = _field(20.0, 'simulated time of one run', 's', 1e-3, 1e6)
     substeps: int = _field(10, 'RK4 sub-steps of the sheep per control tick', '', 1, 1000)
+    # -- robots as they are (docs/hardware.md); the defaults are the paper's ideal agents --
+    dog_mode: str = _field('point', "'point': dogs are single integrators (the paper); "
+                           "'robot': differential-drive unicycles through the offset point")
+    wheel_base: float = _field(0.1054, 'distance between the wheels (Khepera IV)', 'm',
+                               1e-3, 10.0)
+    wheel_max_speed: float = _field(1.0, "each wheel's top speed (Khepera IV: about 1 m/s)",
+                                    'm/s', 1e-3, 100.0)
+    max_acceleration: float | None = _field(None, "each wheel's acceleration limit (None: "
+                                            'instant)', 'm/s^2', 0.0, 1e3)
+    robot_radius: float = _field(0.07, "a robot body's radius, kept inside the arena "
+                                 '(Khepera IV: 140 mm across)', 'm', 0.0, 1.0)
+    mocap_rate: float = _field(100.0, 'motion-capture frame rate', 'Hz', 1.0, 10000.0)
+    mocap_noise: float = _field(0.0, 'motion-capture position noise (std per axis)', 'm',
+                                0.0, 1.0)
+    mocap_heading_noise: float = _field(0.0, 'motion-capture heading noise (std)', 'rad',
+                                        0.0, 3.2)
+    mocap_latency: float = _field(0.0, 'motion capture to controller delay', 's', 0.0, 10.0)
+    mocap_drop: float = _field(0.0, 'probability that a robot misses a frame', '', 0.0, 1.0)
+    cmd_latency: float = _field(0.0, 'command to wheels delay', 's', 0.0, 10.0)
+    cmd_drop: float = _field(0.0, 'probability that a command is lost (the robot keeps the '
+                             'last one)', '', 0.0, 1.0)
+    seed: int = _field(0, 'random stream of noise and drops', '', 0, 2 ** 63 - 1)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -44,6 +72,29 @@ class Scenario(ControlSpec):
         self.substeps = int(self.substeps)
         self.sheep = check_points('sheep', self.sheep)
         self.dogs = check_points('dogs', self.dogs)
+        if self.dog_mode not in DOG_MODES:
+            raise ValueError(f'dog_mode must be one of {DOG_MODES}, got {self.dog_mode!r}')
+        for f in fields(self):
+            lo, hi = f.metadata.get('range', (None, None))
+            value = getattr(self, f.name)
+            if f.name in ROBOT_FIELDS and value is not None and lo is not None:
+                if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                        or not lo <= value <= hi:
+                    raise ValueError(f'{f.name} must be a number in [{lo:g}, {hi:g}], '
+                                     f'got {value!r}')
+        if int(self.seed) != self.seed:
+            raise ValueError(f'seed must be an integer, got {self.seed!r}')
+        self.seed = int(self.seed)
+
+    @property
+    def ideal(self) -> bool:
+        """True for the paper's agents: point dogs, virtual uncapped sheep, perfect sensing,
+        no walls (the exact single-integrator loop of ``simulate``)."""
+        return (self.dog_mode == 'point' and self.sheep_mode == 'virtual'
+                and self.sheep_max_speed is None and self.arena is None
+                and not any(getattr(self, k) for k in ('mocap_noise', 'mocap_heading_noise',
+                                                       'mocap_latency', 'mocap_drop',
+                                                       'cmd_latency', 'cmd_drop')))
 
     @property
     def ticks(self) -> int:

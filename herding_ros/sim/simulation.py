@@ -9,28 +9,18 @@ state, then dogs and sheep are integrated together over the tick with
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import casadi as ca
 import numpy as np
 
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
 from herding_ros.core.model import CoincidentAgentsError, SheepModel
 from herding_ros.core.limits import cap_speed
+from herding_ros.sim.arena import simulate_arena
+from herding_ros.sim.outcome import Trajectory, boundary_margins, outcome_metrics
 from herding_ros.sim.scenario import Scenario
 
-
-@dataclass
-class Trajectory:
-    """Sampled states (one per tick, plus the initial one) and the run's outcome."""
-
-    times: np.ndarray
-    sheep: np.ndarray            # (T, n, 2)
-    dogs: np.ndarray             # (T, m, 2)
-    dog_velocity: np.ndarray     # (T-1, m, 2), as applied
-    status: list = field(default_factory=list)
-    error: str | None = None
-    metrics: dict = field(default_factory=dict)
+__all__ = ['SheepIntegrator', 'Trajectory', 'boundary_margins', 'outcome_metrics', 'sheep_rk4',
+           'sheep_step', 'simulate']
 
 
 def sheep_step(model: SheepModel, xs: np.ndarray, xd: np.ndarray, u: np.ndarray,
@@ -107,7 +97,13 @@ class SheepIntegrator:
 
 
 def simulate(scenario: Scenario, policy, integrator: SheepIntegrator | None = None) -> Trajectory:
-    """Run ``policy`` on ``scenario`` for its duration and measure the outcome."""
+    """Run ``policy`` on ``scenario`` for its duration and measure the outcome.
+
+    The paper's ideal agents (``scenario.ideal``) run the compiled single-integrator
+    loop below; robots, sensing effects, capped sheep or walls run ``arena.py``.
+    """
+    if not scenario.ideal:
+        return simulate_arena(scenario, policy)
     model = scenario.model
     dt = 1.0 / scenario.control_rate
     ticks = scenario.ticks
@@ -142,43 +138,3 @@ def simulate(scenario: Scenario, policy, integrator: SheepIntegrator | None = No
         traj.dog_velocity = vel[:done]
     traj.metrics = outcome_metrics(scenario, traj, fails, slack)
     return traj
-
-
-def boundary_margins(scenario: Scenario, xs: np.ndarray) -> list[np.ndarray]:
-    """Each sheep's distance to each zone's and pen's boundary, > 0 on the right side.
-
-    One array per zone, then per pen, shaped like ``xs`` without its last axis.
-    """
-    margins = [np.linalg.norm(xs - (x, y), axis=-1) - r for x, y, r in scenario.zones]
-    return margins + [r - np.linalg.norm(xs - (x, y), axis=-1) for x, y, r in scenario.pens]
-
-
-def outcome_metrics(scenario: Scenario, traj: Trajectory, qp_failures: int,
-                    max_slack: float) -> dict:
-    """Success, breach time, closest approaches, collisions, effort: one run's numbers."""
-    xs, xd, t = traj.sheep, traj.dogs, traj.times
-    margins = boundary_margins(scenario, xs)
-    if margins:
-        worst = np.min(np.stack(margins), axis=0).min(axis=1)    # per sample
-        breached = worst < 0
-        breach_time = float(t[np.argmax(breached)]) if breached.any() else None
-        closest = [float(mg.min()) for mg in margins]
-    else:
-        breached, breach_time, closest = np.zeros(len(t), bool), None, []
-    d_sd = np.linalg.norm(xs[:, :, None, :] - xd[:, None, :, :], axis=-1)
-    radius = scenario.collision_radius or scenario.r_s
-    speeds = np.linalg.norm(traj.dog_velocity, axis=-1)
-    return {
-        'success': bool(not breached.any() and traj.error is None),
-        'breach_time': breach_time,
-        'closest_zone_margin': min(closest) if closest else None,
-        'closest_per_zone': closest,
-        'closest_dog_sheep': float(d_sd.min()),
-        'collided': bool(d_sd.min() < radius),
-        'qp_failures': int(qp_failures),
-        'max_slack': float(max_slack),
-        'max_dog_speed': float(speeds.max(initial=0.0)),
-        'dog_distance': float((speeds.sum(axis=0) / scenario.control_rate).mean())
-        if speeds.size else 0.0,
-        'error': traj.error,
-    }

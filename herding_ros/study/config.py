@@ -17,13 +17,25 @@ import yaml
 
 from herding_ros.sim.scenario import Scenario, config_dir
 
-#: The study-only keys (the families' geometry) with a check each: (kind, rule text).
-GEOMETRY = {
-    'zone_radius': 'positive', 'arena': 'box', 'flock_distance': 'interval',
+#: The study-only keys (each family's geometry) with the rule each value must meet.
+PAPER_GEOMETRY = {
+    'zone_radius': 'positive', 'dog_area': 'box', 'flock_distance': 'interval',
     'flock_radius': 'positive', 'min_sheep_separation': 'nonnegative',
     'min_dog_sheep_distance': 'nonnegative', 'min_dog_zone_clearance': 'nonnegative',
     'transit_goal_distance': 'positive', 'two_zones_separation': 'positive',
 }
+ARENA_GEOMETRY = {
+    'placement_margin': 'nonnegative', 'zone_radius': 'interval', 'zone_count': 'count',
+    'goal_in_zone': 'probability', 'goal_beyond': 'nonnegative', 'flock_radius': 'positive',
+    'min_flock_zone_distance': 'nonnegative', 'min_sheep_separation': 'nonnegative',
+    'min_dog_sheep_distance': 'nonnegative', 'min_dog_zone_clearance': 'nonnegative',
+    'speed_ratio': 'positive',
+}
+#: Installed defaults and geometry rules per family.
+FAMILY_CONFIG = {'adversarial': ('montecarlo.yaml', PAPER_GEOMETRY),
+                 'transit': ('montecarlo.yaml', PAPER_GEOMETRY),
+                 'two-zones': ('montecarlo.yaml', PAPER_GEOMETRY),
+                 'arena': ('montecarlo_arena.yaml', ARENA_GEOMETRY)}
 #: Scenario fields a study sets per run, not from its config.
 PER_RUN = {'name', 'sheep', 'dogs', 'zones', 'pens', 'goal', 'controller', 'collision'}
 SCENARIO_KEYS = {f.name for f in fields(Scenario)} - PER_RUN
@@ -54,9 +66,12 @@ def parse_set(text: str) -> dict:
     return value
 
 
-def load_config(paths=None, sets=()) -> dict:
-    """The installed defaults, then each file of ``paths``, then each ``--set`` pair, checked."""
-    with open(config_dir() / 'montecarlo.yaml') as fh:
+def load_config(paths=None, sets=(), family: str = 'adversarial') -> dict:
+    """The family's installed defaults, then each file of ``paths``, then each ``--set``."""
+    if family not in FAMILY_CONFIG:
+        raise ValueError(f'unknown scenario family {family!r}; known: {sorted(FAMILY_CONFIG)}')
+    base, geometry = FAMILY_CONFIG[family]
+    with open(config_dir() / base) as fh:
         config = yaml.safe_load(fh) or {}
     paths = [] if paths is None else [paths] if isinstance(paths, (str, Path)) else list(paths)
     for one in paths:
@@ -64,21 +79,21 @@ def load_config(paths=None, sets=()) -> dict:
             user = yaml.safe_load(fh) or {}
         if not isinstance(user, dict):
             raise ValueError(f'{one}: expected a mapping of study keys')
-        _known(user, str(one))
+        _known(user, str(one), geometry)
         config = deep_merge(config, user)
     for text in sets:
         user = parse_set(text)
-        _known(user, '--set')
+        _known(user, '--set', geometry)
         config = deep_merge(config, user)
-    check_config(config)
+    check_config(config, geometry)
     return config
 
 
-def _known(user: dict, source: str) -> None:
-    unknown = sorted(set(user) - set(GEOMETRY) - SCENARIO_KEYS)
+def _known(user: dict, source: str, geometry: dict) -> None:
+    unknown = sorted(set(user) - set(geometry) - SCENARIO_KEYS)
     if unknown:
         raise ValueError(f'{source}: unknown study keys {unknown}; known: '
-                         f'{sorted(set(GEOMETRY) | SCENARIO_KEYS)}')
+                         f'{sorted(set(geometry) | SCENARIO_KEYS)}')
 
 
 def _number(key: str, value) -> float:
@@ -88,17 +103,26 @@ def _number(key: str, value) -> float:
     return float(value)
 
 
-def check_config(config: dict) -> None:
+def check_config(config: dict, geometry: dict = PAPER_GEOMETRY) -> None:
     """Raise a ValueError naming the first bad key and value (study geometry keys).
 
     Scenario keys are checked by building a Scenario from them (``scenario_keys``),
     which the study does for every controller before its first run.
     """
-    for key, rule in GEOMETRY.items():
+    for key, rule in geometry.items():
         if key not in config:
             raise ValueError(f'study key {key} is missing')
         value = config[key]
-        if rule in ('positive', 'nonnegative'):
+        if rule == 'probability':
+            if not 0 <= _number(key, value) <= 1:
+                raise ValueError(f'study key {key} must be in [0, 1], got {value!r}')
+        elif rule == 'count':
+            if (not isinstance(value, list) or len(value) != 2
+                    or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+                    or not 1 <= value[0] <= value[1]):
+                raise ValueError(f'study key {key} must be integers [low, high], '
+                                 f'1 <= low <= high, got {value!r}')
+        elif rule in ('positive', 'nonnegative'):
             v = _number(key, value)
             if v < 0 or (rule == 'positive' and v == 0):
                 raise ValueError(f'study key {key} must be {rule}, got {value!r}')

@@ -3,6 +3,9 @@
 * ``adversarial``: the paper's layout, goal at the centre of the one zone.
 * ``transit``: one zone on the flock's straight way to a goal beyond it.
 * ``two-zones``: the paper's Fig. 6: goal inside zone B, zone A on the way.
+* ``arena``: the real table: flock, dogs and zones anywhere on it, the goal in a
+  zone or beyond one, every agent a speed-capped Khepera robot, motion capture
+  with noise and latency, walls (config/montecarlo_arena.yaml).
 
 Every number comes from the study config (config/montecarlo.yaml); the random
 stream comes only from ``seed``, so any single run can be rebuilt alone.
@@ -15,7 +18,7 @@ import numpy as np
 from herding_ros.sim.scenario import Scenario
 from herding_ros.study.config import scenario_keys
 
-FAMILIES = ('adversarial', 'transit', 'two-zones')
+FAMILIES = ('adversarial', 'transit', 'two-zones', 'arena')
 _MAX_TRIES = 10_000
 
 
@@ -45,6 +48,10 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
     if family not in FAMILIES:
         raise ValueError(f'scenario family must be one of {FAMILIES}, got {family!r}')
     rng = np.random.default_rng(seed)
+    if family == 'arena':
+        if 'placement_margin' not in config:
+            raise ValueError("the arena family needs its own config: load_config(family='arena')")
+        return _arena(rng, n_sheep, n_dogs, seed, config, controller, collision)
     rp = float(config['zone_radius'])
     phi = rng.uniform(0.0, 2.0 * np.pi)
     way = np.array([np.cos(phi), np.sin(phi)])    # from the protected zone towards the flock
@@ -73,7 +80,7 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
 
     sheep = _place(rng, n_sheep, in_flock,
                    lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl))
-    xmin, xmax, ymin, ymax = config['arena']
+    xmin, xmax, ymin, ymax = config['dog_area']
     clear_s = float(config['min_dog_sheep_distance'])
     clear_z = float(config['min_dog_zone_clearance'])
 
@@ -88,3 +95,71 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
     return Scenario(**scenario_keys(config), name=f'{family}_{n_sheep}v{n_dogs}_{seed}',
                     goal=goal, zones=zones, sheep=sheep, dogs=dogs, collision=collision,
                     controller=controller)
+
+
+def _arena(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str,
+           collision: bool) -> Scenario:
+    """A random layout on the table: zones inside it, flock and dogs anywhere on it.
+
+    The goal is the centre of one zone (with probability ``goal_in_zone``) or a point
+    ``goal_beyond`` past a zone on the far side from the flock, kept on the table.
+    Dogs drive at ``speed_ratio`` x the sheep's top speed.
+    """
+    xmin, xmax, ymin, ymax = config['arena']
+    inset = float(config['placement_margin'])
+    lo_r, hi_r = config['zone_radius']
+    count = int(rng.integers(config['zone_count'][0], config['zone_count'][1] + 1))
+    box_lo, box_hi = np.array([xmin + inset, ymin + inset]), np.array([xmax - inset, ymax - inset])
+
+    def free_zone(z, placed):
+        return all(np.hypot(*(z[:2] - q[:2])) > z[2] + q[2] + 0.1 for q in placed)
+    zones = []
+    for _ in range(_MAX_TRIES):
+        if len(zones) == count:
+            break
+        r = rng.uniform(lo_r, hi_r)
+        c = rng.uniform(box_lo + r, box_hi - r)
+        z = np.array([c[0], c[1], r])
+        if free_zone(z, zones):
+            zones.append(z)
+    if len(zones) < count:
+        raise ValueError('could not place the zones on the table; shrink zone_radius')
+    clear = float(config['min_flock_zone_distance'])
+    sep = float(config['min_sheep_separation'])
+    r_flock = float(config['flock_radius'])
+
+    def outside_zones(p, margin):
+        return all(np.hypot(p[0] - x, p[1] - y) > r + margin for x, y, r in zones)
+    centre = _place(rng, 1, lambda: rng.uniform(box_lo, box_hi),
+                    lambda p, _: outside_zones(p, clear + r_flock))[0]
+
+    def in_flock():
+        rho, ang = r_flock * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+        return centre + rho * np.array([np.cos(ang), np.sin(ang)])
+    sheep = _place(rng, n_sheep, in_flock,
+                   lambda p, pl: (np.all(p >= box_lo) and np.all(p <= box_hi)
+                                  and outside_zones(p, clear)
+                                  and all(np.linalg.norm(p - q) >= sep for q in pl)))
+    clear_s = float(config['min_dog_sheep_distance'])
+
+    def dog_ok(p, placed):
+        return (np.linalg.norm(sheep - p, axis=1).min() >= clear_s
+                and outside_zones(p, float(config['min_dog_zone_clearance']))
+                and all(np.linalg.norm(p - q) >= sep for q in placed))
+    dogs = _place(rng, n_dogs, lambda: rng.uniform(box_lo, box_hi), dog_ok)
+    target = zones[int(rng.integers(len(zones)))]
+    if rng.uniform() < float(config['goal_in_zone']):
+        goal = target[:2]
+    else:                               # beyond the zone, seen from the flock, on the table
+        way = target[:2] - sheep.mean(axis=0)
+        way /= max(np.linalg.norm(way), 1e-9)
+        goal = np.clip(target[:2] + way * (target[2] + float(config['goal_beyond'])),
+                       box_lo, box_hi)
+    keys = scenario_keys(config)
+    sheep_cap = keys.get('sheep_max_speed')
+    if sheep_cap is not None and config.get('speed_ratio') is not None:
+        keys['dog_max_speed'] = float(config['speed_ratio']) * float(sheep_cap)
+    return Scenario(**{**keys, 'seed': int(seed) % (2 ** 63)},
+                    name=f'arena_{n_sheep}v{n_dogs}_{seed}', goal=tuple(goal),
+                    zones=[tuple(map(float, z)) for z in zones], sheep=sheep, dogs=dogs,
+                    collision=collision, controller=controller)

@@ -203,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.resume:
         argv, args = _resumed_args(parser, Path(args.resume))
     try:
-        config = load_config(args.config, args.set)
+        config = load_config(args.config, args.set, args.scenario)
     except (OSError, ValueError, yaml.YAMLError) as exc:
         parser.error(f'--config/--set: {exc}')
     collisions = {'on': [True], 'off': [False], 'both': [False, True]}[args.collision]

@@ -1,0 +1,289 @@
+"""The arena as it is: robots with wheels, motion capture with noise and delay, walls.
+
+``simulate`` runs this loop for every scenario that is not the paper's ideal one
+(``Scenario.ideal``).  Per control tick (``control_rate``, zero-order hold):
+
+1. The controller reads the newest motion-capture frame of each robot that has
+   arrived: frames are taken at ``mocap_rate`` from the true state, with Gaussian
+   position and heading noise, reach the controller ``mocap_latency`` later, and
+   each robot misses a frame with probability ``mocap_drop`` (it then keeps its
+   last pose).  Robots are seen at their offset points, sheep robots too, so the
+   controller models the point a sheep robot actually steers.
+2. The policy's dog velocities are capped at ``dog_max_speed`` and, for robot
+   dogs, turned into (v, omega) by the offset-point map and the differential-
+   drive limit (``wheel_max_speed``: v and omega saturate together).  Sheep
+   robots do the same with ``sheepdynamics`` at their offset points, from the
+   same frames, capped at ``sheep_max_speed``.  Commands reach the wheels
+   ``cmd_latency`` later; one is lost with probability ``cmd_drop`` (the robot
+   keeps the previous one).
+3. Physics over the tick in ``substeps``: wheel speeds follow their commands
+   within ``max_acceleration``; unicycles move on exact arcs; virtual sheep follow
+   the (capped) model by RK4 from the true dog offset points; nothing leaves the
+   arena (a robot's body, radius ``robot_radius``, is stopped at the wall and the
+   contact counted).
+
+The trajectory holds the *true* positions (robot centres, virtual sheep points),
+so margins, distances and speeds are measured, not estimated from noisy frames.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from herding_ros.core.limits import cap_speed
+from herding_ros.core.model import CoincidentAgentsError
+from herding_ros.core.unicycle import offset_points
+from herding_ros.sim.outcome import Trajectory, outcome_metrics
+
+
+def initial_headings(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Dogs face the flock's centre, sheep face their goal (as placed in the arena)."""
+    sheep = np.asarray(scenario.sheep, dtype=float)
+    dogs = np.asarray(scenario.dogs, dtype=float)
+    flock = sheep.mean(axis=0)
+    dog_th = np.arctan2(flock[1] - dogs[:, 1], flock[0] - dogs[:, 0])
+    goal = np.asarray(scenario.goal, dtype=float)
+    sheep_th = np.arctan2(goal[1] - sheep[:, 1], goal[0] - sheep[:, 0])
+    return dog_th, sheep_th
+
+
+def _poses(points: np.ndarray, theta: np.ndarray, d: float) -> np.ndarray:
+    """Unicycle poses (k, 3) whose offset points are ``points``."""
+    centres = points - d * np.c_[np.cos(theta), np.sin(theta)]
+    return np.c_[centres, theta]
+
+
+class MotionCapture:
+    """Frames of every robot: taken at a rate, noisy, delayed, sometimes missed."""
+
+    def __init__(self, scenario, rng: np.random.Generator, first: np.ndarray) -> None:
+        self.period = 1.0 / scenario.mocap_rate
+        self.latency = scenario.mocap_latency
+        self.noise, self.heading_noise = scenario.mocap_noise, scenario.mocap_heading_noise
+        self.drop, self.rng = scenario.mocap_drop, rng
+        self.frames: deque = deque()
+        self.seen = first.copy()                  # what the controller has, per robot
+        self.age = np.zeros(len(first))
+        self.next_frame = 0.0
+
+    def capture(self, t: float, truth: np.ndarray) -> None:
+        while self.next_frame <= t + 1e-12:
+            frame = truth.copy()
+            if self.noise:
+                frame[:, :2] += self.rng.normal(0.0, self.noise, (len(frame), 2))
+            if self.heading_noise:
+                frame[:, 2] += self.rng.normal(0.0, self.heading_noise, len(frame))
+            kept = (self.rng.random(len(frame)) >= self.drop) if self.drop else \
+                np.ones(len(frame), dtype=bool)
+            self.frames.append((self.next_frame, frame, kept))
+            self.next_frame += self.period
+
+    def read(self, t: float) -> np.ndarray:
+        """Poses as the controller sees them at time t (newest frame that has arrived)."""
+        while self.frames and self.frames[0][0] + self.latency <= t + 1e-12:
+            stamp, frame, kept = self.frames.popleft()
+            self.seen[kept] = frame[kept]
+            self.age[kept] = stamp
+        return self.seen
+
+
+class CommandLink:
+    """Wheel-speed commands that reach the robots late, or not at all."""
+
+    def __init__(self, count: int, latency: float, drop: float,
+                 rng: np.random.Generator) -> None:
+        self.latency, self.drop, self.rng = latency, drop, rng
+        self.queue: deque = deque()
+        self.target = np.zeros((count, 2))        # commanded (left, right) per robot
+
+    def send(self, t: float, wheels: np.ndarray) -> None:
+        kept = (self.rng.random(len(wheels)) >= self.drop) if self.drop else \
+            np.ones(len(wheels), dtype=bool)
+        self.queue.append((t + self.latency, wheels.copy(), kept))
+
+    def deliver(self, t: float) -> None:
+        while self.queue and self.queue[0][0] <= t + 1e-12:
+            _, wheels, kept = self.queue.popleft()
+            self.target[kept] = wheels[kept]
+
+
+def wheel_commands(u: np.ndarray, theta: np.ndarray, d: float, wheel_base: float,
+                   wheel_max: float) -> np.ndarray:
+    """(k, 2) wheel speeds moving each offset point at u, scaled to the wheels' top speed.
+
+    The offset-point map gives (v, omega); one factor per robot keeps the faster
+    wheel at ``wheel_max``, so the offset point keeps its direction of motion.
+    """
+    c, s = np.cos(theta), np.sin(theta)
+    v = c * u[:, 0] + s * u[:, 1]
+    w = (-s * u[:, 0] + c * u[:, 1]) / d
+    fastest = np.abs(v) + 0.5 * wheel_base * np.abs(w)
+    scale = np.minimum(1.0, wheel_max / np.maximum(fastest, 1e-12))
+    v, w = v * scale, w * scale
+    half = 0.5 * wheel_base * w
+    return np.c_[v - half, v + half]
+
+
+def _follow(wheels: np.ndarray, target: np.ndarray, max_change: float | None) -> np.ndarray:
+    """Wheel speeds moved towards their targets within the acceleration limit."""
+    if max_change is None:
+        return target.copy()
+    delta = target - wheels
+    biggest = np.abs(delta).max(axis=1, keepdims=True)
+    k = np.minimum(1.0, max_change / np.maximum(biggest, 1e-12))
+    return wheels + k * delta
+
+
+def _drive(poses: np.ndarray, wheels: np.ndarray, wheel_base: float, h: float) -> None:
+    """Unicycles on exact arcs over h with constant wheel speeds (in place)."""
+    v = 0.5 * (wheels[:, 0] + wheels[:, 1])
+    w = (wheels[:, 1] - wheels[:, 0]) / wheel_base
+    th = poses[:, 2]
+    th2 = th + w * h
+    straight = np.abs(w) < 1e-9
+    safe_w = np.where(straight, 1.0, w)
+    r = v / safe_w
+    dx = np.where(straight, v * h * np.cos(th), r * (np.sin(th2) - np.sin(th)))
+    dy = np.where(straight, v * h * np.sin(th), -r * (np.cos(th2) - np.cos(th)))
+    poses[:, 0] += dx
+    poses[:, 1] += dy
+    poses[:, 2] = np.arctan2(np.sin(th2), np.cos(th2))
+
+
+def _clamp(xy: np.ndarray, bounds, radius: float) -> int:
+    """Keep points (bodies of ``radius``) inside the arena; how many touched a wall."""
+    if bounds is None:
+        return 0
+    xmin, xmax, ymin, ymax = bounds
+    lo = np.array([xmin + radius, ymin + radius])
+    hi = np.array([xmax - radius, ymax - radius])
+    outside = (xy < lo) | (xy > hi)
+    np.clip(xy, lo, hi, out=xy)
+    return int(outside.any(axis=1).sum())
+
+
+def simulate_arena(scenario, policy):
+    """Run ``policy`` on a non-ideal scenario; returns a Trajectory with its metrics."""
+    rng = np.random.default_rng(scenario.seed)
+    model, d = scenario.model, scenario.offset_distance
+    dt = 1.0 / scenario.control_rate
+    ticks, sub = scenario.ticks, scenario.substeps
+    h = dt / sub
+    n, m = len(scenario.sheep), len(scenario.dogs)
+    dog_robot, sheep_robot = scenario.dog_mode == 'robot', scenario.sheep_mode == 'robot'
+    dog_th, sheep_th = initial_headings(scenario)
+    dogs = _poses(np.asarray(scenario.dogs, float), dog_th, d if dog_robot else 0.0)
+    sheep = _poses(np.asarray(scenario.sheep, float), sheep_th, d if sheep_robot else 0.0)
+    if not dog_robot:
+        dogs[:, 2] = 0.0
+    if not sheep_robot:
+        sheep[:, 2] = 0.0
+    bounds, radius = scenario.arena, scenario.robot_radius
+    contacts = {'dogs': _clamp(dogs[:, :2], bounds, radius if dog_robot else 0.0),
+                'sheep': _clamp(sheep[:, :2], bounds, radius if sheep_robot else 0.0)}
+    truth = np.r_[dogs, sheep]
+    mocap = MotionCapture(scenario, rng, truth)
+    link = CommandLink(m + n, scenario.cmd_latency, scenario.cmd_drop, rng)
+    wheels = np.zeros((m + n, 2))
+    point_u = np.zeros((m, 2))                     # point dogs' velocity as delivered
+    max_change = None if scenario.max_acceleration is None else scenario.max_acceleration * h
+
+    times = np.arange(ticks + 1) * dt
+    sheep_rec = np.empty((ticks + 1, n, 2))
+    dog_rec = np.empty((ticks + 1, m, 2))
+    vel = np.zeros((ticks, m, 2))
+    sheep_rec[0], dog_rec[0] = sheep[:, :2], dogs[:, :2]
+    traj = Trajectory(times, sheep_rec, dog_rec, vel)
+    fails, slack, done, top_sheep = 0, 0.0, ticks, 0.0
+    mocap.capture(0.0, np.r_[dogs, sheep])
+    for k in range(ticks):
+        t = k * dt
+        seen = mocap.read(t)
+        seen_dogs, seen_sheep = seen[:m], seen[m:]
+        dog_pts = offset_points(seen_dogs, d) if dog_robot else seen_dogs[:, :2]
+        sheep_pts = offset_points(seen_sheep, d) if sheep_robot else seen_sheep[:, :2]
+        try:
+            out = policy(sheep_pts, dog_pts)
+            u = cap_speed(np.asarray(out.u, dtype=float).reshape(m, 2), scenario.dog_max_speed)
+            if not np.isfinite(u).all():
+                u = np.zeros((m, 2))
+            cmd = np.zeros((m + n, 2))
+            if dog_robot:
+                cmd[:m] = wheel_commands(u, seen_dogs[:, 2], d, scenario.wheel_base,
+                                         scenario.wheel_max_speed)
+            else:
+                cmd[:m] = u                          # a point dog's "wheels" are its velocity
+            if sheep_robot:
+                u_s = cap_speed(model.velocity(sheep_pts, dog_pts), scenario.sheep_max_speed)
+                cmd[m:] = wheel_commands(u_s, seen_sheep[:, 2], d, scenario.wheel_base,
+                                         scenario.wheel_max_speed)
+            link.send(t, cmd)
+            for s in range(sub):
+                ts = t + s * h
+                link.deliver(ts)
+                if dog_robot:
+                    wheels[:m] = _follow(wheels[:m], link.target[:m], max_change)
+                    _drive(dogs, wheels[:m], scenario.wheel_base, h)
+                else:
+                    point_u = link.target[:m].copy()
+                    dogs[:, :2] += h * point_u
+                dog_now = offset_points(dogs, d) if dog_robot else dogs[:, :2]
+                if sheep_robot:
+                    wheels[m:] = _follow(wheels[m:], link.target[m:], max_change)
+                    _drive(sheep, wheels[m:], scenario.wheel_base, h)
+                else:
+                    sheep[:, :2] = sheep_rk4_capped(model, sheep[:, :2], dog_now, h,
+                                              scenario.sheep_max_speed)
+                contacts['dogs'] += _clamp(dogs[:, :2], bounds, radius if dog_robot else 0.0)
+                contacts['sheep'] += _clamp(sheep[:, :2], bounds,
+                                            radius if sheep_robot else 0.0)
+                mocap.capture(ts + h, np.r_[dogs, sheep])
+            if not np.isfinite(sheep).all():
+                raise CoincidentAgentsError('sheep state became non-finite')
+        except CoincidentAgentsError as exc:
+            traj.error = f'tick {k}: {exc}'
+            done = k
+            break
+        fails += not out.ok
+        slack = max(slack, out.max_slack)
+        traj.status.append(out.status)
+        step = dogs[:, :2] - dog_rec[k]
+        vel[k] = step / dt
+        top_sheep = max(top_sheep, float(np.linalg.norm(sheep[:, :2] - sheep_rec[k],
+                                                        axis=1).max()) / dt)
+        sheep_rec[k + 1], dog_rec[k + 1] = sheep[:, :2], dogs[:, :2]
+    if done < ticks:
+        traj.times, traj.sheep, traj.dogs = times[:done + 1], sheep_rec[:done + 1], \
+            dog_rec[:done + 1]
+        traj.dog_velocity = vel[:done]
+    traj.metrics = outcome_metrics(scenario, traj, fails, slack)
+    traj.metrics.update(wall_contacts_dogs=contacts['dogs'],
+                        wall_contacts_sheep=contacts['sheep'],
+                        max_sheep_speed=top_sheep,
+                        off_table=_off_table(traj, bounds))
+    return traj
+
+
+def sheep_rk4_capped(model, xs: np.ndarray, xd: np.ndarray, h: float,
+               cap: float | None) -> np.ndarray:
+    """One RK4 step of the (capped) sheep model with the dogs held at xd."""
+    def f(x):
+        return cap_speed(model._velocity(x, xd), cap)
+    k1 = f(xs)
+    k2 = f(xs + 0.5 * h * k1)
+    k3 = f(xs + 0.5 * h * k2)
+    k4 = f(xs + h * k3)
+    return xs + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _off_table(traj, bounds) -> bool:
+    """Whether any recorded position lies outside the arena (never, with the walls)."""
+    if bounds is None:
+        return False
+    xmin, xmax, ymin, ymax = bounds
+    pts = np.concatenate([traj.sheep.reshape(-1, 2), traj.dogs.reshape(-1, 2)])
+    return bool(((pts[:, 0] < xmin - 1e-9) | (pts[:, 0] > xmax + 1e-9)
+                 | (pts[:, 1] < ymin - 1e-9) | (pts[:, 1] > ymax + 1e-9)).any())
+
