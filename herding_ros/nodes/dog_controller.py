@@ -39,7 +39,10 @@ class DogController(Node):
         self.zones, self.pens = spec.zones, spec.pens
         self.controller = build_controller(spec, len(p['sheep_names']), len(p['dog_names']))
         self.policy = None             # made at the first full set of poses ('auto' gains)
-        self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'], False)
+        # Sheep robots are seen at the point they steer (their offset point): need headings.
+        self.sheep_robots = spec.sheep_mode == 'robot'
+        self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'],
+                                 self.sheep_robots)
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True)
         self.cmd_pubs = [self.create_publisher(Twist, topic_for(p['cmd_vel_topic'], n), 10)
                          for n in p['dog_names']]
@@ -103,7 +106,9 @@ class DogController(Node):
             self.publish_zero()
             self._diagnose(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
             return
-        sheep_xy = self.sheep.poses()[:, :2]
+        sheep_poses = self.sheep.poses()
+        sheep_xy = (offset_points(sheep_poses, self.spec.offset_distance) if self.sheep_robots
+                    else sheep_poses[:, :2])
         dog_poses = self.dogs.poses()
         dog_xy = offset_points(dog_poses, self.spec.offset_distance)
         try:

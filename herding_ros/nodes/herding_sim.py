@@ -1,12 +1,17 @@
 """herding_sim: the whole arena in one process, over real ROS topics, in simulated time.
 
-mock_vicon (the dog robots and their motion capture), sheep_simulator (virtual
-sheep) and dog_controller run in one executor exactly as they would on the
-arena, talking over their topics.  A /clock publisher drives simulated time
-(every node has use_sim_time), so ``--realtime-factor 10`` runs ten times faster
-than the wall clock and ``inf`` as fast as the machine can.  At the end it
-prints the outcome, and writes a trajectory picture (Fig. 3 style) and a CSV of
-all poses.
+mock_vicon (the robots and their motion capture), sheep_simulator (virtual sheep,
+or the sheep robots' controller) and dog_controller run in one executor exactly
+as they would on the arena, talking over their topics.  A /clock publisher drives
+simulated time (every node has use_sim_time), so ``--realtime-factor 10`` runs
+ten times faster than the wall clock and ``inf`` as fast as the machine can.
+
+The run is isolated: its ROS graph does not discover other processes (so two runs
+on one domain never read each other's clock or poses), and a check reports any
+foreign publisher on its topics anyway.  The outcome is measured on the *true*
+simulated states, not on the noisy motion-capture frames.  It prints the
+outcome, writes a trajectory picture (Fig. 3 style) and a CSV of all true
+positions, and with ``--check`` exits 1 when a sheep breached or a dog collided.
 
     herding_sim --scenario config/arena.yaml --realtime-factor inf --out herding_sim_out
 """
@@ -17,6 +22,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -24,60 +30,87 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+import yaml
 from rclpy.context import Context
 from rclpy.executors import ShutdownException, SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 
-from herding_ros.sim.head_start import head_start
 from herding_ros.nodes.dog_controller import DogController
-from herding_ros.nodes.messages import POSE_TYPES, pose_from_msg, topic_for
+from herding_ros.nodes.messages import topic_for
 from herding_ros.nodes.mock_vicon import MockVicon
 from herding_ros.nodes.parameters import spec_parameters
 from herding_ros.nodes.sheep_simulator import SheepSimulator
+from herding_ros.sim.arena import initial_headings
+from herding_ros.sim.head_start import head_start
+from herding_ros.sim.outcome import Trajectory, outcome_metrics
 from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
-from herding_ros.sim.simulation import Trajectory, outcome_metrics
-from herding_ros.core.unicycle import offset_points
 
-KHEPERA_TOP_SPEED = 1.0      # m/s, wheel top speed (docs/hardware.md)
 RECORD_RATE = 50.0           # Hz
+#: Exit status of ``--check`` when a sheep breached or a dog collided with a sheep.
+EXIT_LOST = 1
+#: Flags that override the scenario key of the same name (dashes for underscores).
+FLAG_KEYS = {
+    'controller': str, 'sheep_mode': str, 'dog_mode': str, 'sheep_max_speed': float,
+    'dog_max_speed': float, 'mocap_noise': float, 'mocap_heading_noise': float,
+    'mocap_latency': float, 'mocap_drop': float, 'mocap_rate': float, 'control_rate': float,
+    'seed': int, 'duration': float, 'walls': str,
+}
 
 
 def _names(prefix: str, count: int) -> list[str]:
     return [f'{prefix}{i + 1}' for i in range(count)]
 
 
-def initial_dog_poses(scenario: Scenario) -> np.ndarray:
-    """Unicycle poses whose offset points are the scenario's dog positions, facing the flock."""
-    dogs = np.asarray(scenario.dogs)
-    flock = np.asarray(scenario.sheep).mean(axis=0)
-    theta = np.arctan2(flock[1] - dogs[:, 1], flock[0] - dogs[:, 0])
-    d = scenario.offset_distance
-    centres = dogs - d * np.c_[np.cos(theta), np.sin(theta)]
-    return np.c_[centres, theta]
+def initial_poses(points, theta: np.ndarray, d: float) -> np.ndarray:
+    """Unicycle poses whose offset points are ``points`` with headings ``theta``."""
+    pts = np.asarray(points, dtype=float)
+    return np.c_[pts - d * np.c_[np.cos(theta), np.sin(theta)], theta]
 
 
 def node_parameters(scenario: Scenario, pose_type: str = 'PoseStamped') -> dict:
     """Parameter overrides for the three nodes, all derived from one scenario.
 
     The controller gets every ControlSpec field under its own name (spec_parameters),
-    so a scenario runs over ROS exactly as it runs in the core simulation.
+    so a scenario runs over ROS as it runs in the core loop.  mock_vicon simulates
+    every robot (the dogs, and the sheep in robot mode) with the scenario's wheels,
+    walls and motion-capture imperfections; sheep_simulator integrates virtual
+    sheep or drives the sheep robots.
     """
     sheep, dogs = _names('sheep', len(scenario.sheep)), _names('dog', len(scenario.dogs))
+    robot_sheep = scenario.sheep_mode == 'robot'
     common = dict(pose_type=pose_type, use_sim_time=True)
-    max_v = scenario.dog_max_speed or KHEPERA_TOP_SPEED
+    top_v = float(scenario.wheel_max_speed)
+    top_turn = 2.0 * top_v / scenario.wheel_base
     controller = dict(common, sheep_names=sheep, dog_names=dogs, **spec_parameters(scenario),
-                      max_linear_speed=float(max_v), max_angular_speed=10.0)
+                      max_linear_speed=min(float(scenario.dog_max_speed or top_v), top_v),
+                      max_angular_speed=top_turn)
     shepherd = dict(common, sheep_names=sheep, dog_names=dogs,
-                    **spec_parameters(scenario, ('k_s', 'k_g', 'k_d', 'r_s', 'goal')),
+                    mode='robot' if robot_sheep else 'virtual',
+                    **spec_parameters(scenario, ('k_s', 'k_g', 'k_d', 'r_s', 'goal',
+                                                 'sheep_max_speed')),
                     initial_positions=[float(v) for v in np.ravel(scenario.sheep)],
-                    sim_rate=100.0, substeps=5, dog_offset_distance=scenario.offset_distance)
-    vicon = dict(common, robot_names=dogs,
-                 initial_poses=[float(v) for v in initial_dog_poses(scenario).ravel()],
-                 mocap_rate=100.0, max_linear_speed=KHEPERA_TOP_SPEED * 1.0,
-                 max_angular_speed=20.0)
+                    sim_rate=100.0, substeps=5, dog_offset_distance=scenario.offset_distance,
+                    offset_distance=scenario.offset_distance,
+                    max_linear_speed=min(float(scenario.sheep_max_speed or top_v), top_v),
+                    max_angular_speed=top_turn)
+    dog_th, sheep_th = initial_headings(scenario)
+    poses = [initial_poses(scenario.dogs, dog_th, scenario.offset_distance)]
+    robots = list(dogs)
+    if robot_sheep:
+        poses.append(initial_poses(scenario.sheep, sheep_th, scenario.offset_distance))
+        robots += sheep
+    vicon = dict(common, robot_names=robots,
+                 initial_poses=[float(v) for v in np.concatenate(poses).ravel()],
+                 mocap_rate=float(scenario.mocap_rate), noise_std=float(scenario.mocap_noise),
+                 heading_noise_std=float(scenario.mocap_heading_noise),
+                 latency=float(scenario.mocap_latency),
+                 drop_probability=float(scenario.mocap_drop), seed=int(scenario.seed % 2 ** 31),
+                 max_linear_speed=top_v, max_angular_speed=top_turn,
+                 wheel_base=float(scenario.wheel_base), wheel_max_speed=top_v,
+                 arena=[float(v) for v in scenario.arena] if scenario.arena else [],
+                 robot_radius=float(scenario.robot_radius))
     return {'dog_controller': controller, 'sheep_simulator': shepherd, 'mock_vicon': vicon}
 
 
@@ -85,33 +118,20 @@ def overrides(values: dict) -> list[Parameter]:
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
-class Recorder(Node):
-    """Samples the latest pose of every robot at RECORD_RATE (sim time)."""
+class TrueState:
+    """Samples the simulated robots' and sheep's true positions (not the noisy frames)."""
 
-    def __init__(self, sheep, dogs, offset, pose_type='PoseStamped', **kwargs) -> None:
-        super().__init__('herding_recorder', **kwargs)
-        self.names = list(sheep) + list(dogs)
-        self.n_sheep, self.offset = len(sheep), offset
-        self.latest: dict = {}
+    def __init__(self, vicon: MockVicon, shepherd: SheepSimulator, n_sheep: int, n_dogs: int,
+                 robot_sheep: bool) -> None:
+        self.vicon, self.shepherd = vicon, shepherd
+        self.n, self.m, self.robot_sheep = n_sheep, n_dogs, robot_sheep
         self.samples: list = []
-        self.subs = [self.create_subscription(POSE_TYPES[pose_type],
-                                              topic_for('/vicon/{name}/{name}', n),
-                                              lambda m, n=n: self._on(n, m), qos_profile_sensor_data)
-                     for n in self.names]
-        self.timer = self.create_timer(1.0 / RECORD_RATE, self.sample)
 
-    def _on(self, name, msg) -> None:
-        pose = pose_from_msg(msg)
-        if pose is not None:
-            self.latest[name] = (pose.x, pose.y, pose.theta or 0.0)
-
-    def sample(self) -> None:
-        if len(self.latest) < len(self.names):
-            return
-        t = self.get_clock().now().nanoseconds * 1e-9
-        poses = np.array([self.latest[n] for n in self.names])
-        sheep = poses[:self.n_sheep, :2]
-        dogs = offset_points(poses[self.n_sheep:], self.offset)
+    def sample(self, t: float) -> None:
+        poses = self.vicon.poses
+        dogs = poses[:self.m, :2].copy()
+        sheep = (poses[self.m:self.m + self.n, :2] if self.robot_sheep
+                 else self.shepherd.xs).copy()
         self.samples.append((t, sheep, dogs))
 
 
@@ -139,7 +159,11 @@ class ArenaResult:
 
 def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
               context: Context | None = None, step: float = 0.005) -> ArenaResult:
-    """Run the three nodes on ``scenario`` for its duration in simulated time."""
+    """Run the three nodes on ``scenario`` for its duration in simulated time.
+
+    The metrics are those of the true simulated states; ``foreign_publishers``
+    lists topics on which publishers outside this run were seen.
+    """
     own = context is None
     if own:
         context = Context()
@@ -153,32 +177,36 @@ def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
                                   parameter_overrides=overrides(params['sheep_simulator']))
         controller = DogController(context=context,
                                    parameter_overrides=overrides(params['dog_controller']))
-        recorder = Recorder(params['dog_controller']['sheep_names'],
-                            params['dog_controller']['dog_names'], scenario.offset_distance,
-                            context=context, parameter_overrides=[Parameter('use_sim_time',
-                                                                            value=True)])
         clock_node = Node('herding_clock', context=context)
         clock_pub = clock_node.create_publisher(Clock, '/clock', 10)
-        nodes = [vicon, shepherd, controller, recorder, clock_node]
+        nodes = [vicon, shepherd, controller, clock_node]
         for n in nodes:
             executor.add_node(n)
+        truth = TrueState(vicon, shepherd, len(scenario.sheep), len(scenario.dogs),
+                          scenario.sheep_mode == 'robot')
+        record_every = max(1, int(round(1.0 / (RECORD_RATE * step))))
         start = time.perf_counter()
         steps = int(round(scenario.duration / step))
+        foreign: set = set()
         for k in range(steps + 1):
             ns = int(round(k * step * 1e9))
             msg = Clock()
             msg.clock.sec, msg.clock.nanosec = divmod(ns, 1_000_000_000)
             clock_pub.publish(msg)
             drain(executor)
+            if k % record_every == 0:
+                truth.sample(k * step)
+            if k % 200 == 0:
+                foreign |= foreign_publishers(clock_node, params)
             if math.isfinite(realtime_factor):
                 ahead = k * step / realtime_factor - (time.perf_counter() - start)
                 if ahead > 0:
                     time.sleep(ahead)
         wall = time.perf_counter() - start
-        traj = _trajectory(recorder.samples, len(scenario.sheep), len(scenario.dogs))
+        traj = _trajectory(truth.samples, len(scenario.sheep), len(scenario.dogs))
         metrics = outcome_metrics(scenario, traj, controller.failures, 0.0)
         metrics.update(controller_ticks=controller.ticks, stale_ticks=controller.stale_ticks,
-                       samples=len(recorder.samples))
+                       samples=len(truth.samples), foreign_publishers=sorted(foreign))
         traj.metrics = metrics
         controller.on_shutdown()
         return ArenaResult(traj, metrics, wall)
@@ -188,6 +216,19 @@ def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
             n.destroy_node()
         if own:
             rclpy.try_shutdown(context=context)
+
+
+def foreign_publishers(node: Node, params: dict) -> set:
+    """Topics of this run with more publishers than the run itself has (another graph)."""
+    ours = {'/clock': 1}
+    for name in params['mock_vicon']['robot_names']:
+        ours[topic_for('/vicon/{name}/{name}', name)] = 1
+    if params['sheep_simulator']['mode'] == 'virtual':
+        for name in params['sheep_simulator']['sheep_names']:
+            ours[topic_for('/vicon/{name}/{name}', name)] = 1
+    for name in params['dog_controller']['dog_names']:
+        ours[topic_for('/{name}/cmd_vel', name)] = 1
+    return {t for t, count in ours.items() if node.count_publishers(t) > count}
 
 
 def _trajectory(samples, n, m) -> Trajectory:
@@ -203,7 +244,7 @@ def _trajectory(samples, n, m) -> Trajectory:
 
 
 def write_csv(path: Path, traj: Trajectory) -> Path:
-    """All recorded poses: t, sheep{i}_x, sheep{i}_y, ..., dog{k}_x, dog{k}_y."""
+    """All recorded true positions: t, sheep{i}_x, sheep{i}_y, ..., dog{k}_x, dog{k}_y."""
     n, m = traj.sheep.shape[1], traj.dogs.shape[1]
     header = ['t'] + [f'sheep{i + 1}_{c}' for i in range(n) for c in 'xy'] + \
         [f'dog{k + 1}_{c}' for k in range(m) for c in 'xy']
@@ -216,26 +257,77 @@ def write_csv(path: Path, traj: Trajectory) -> Path:
     return path
 
 
-def main(argv=None) -> int:
+def isolate() -> None:
+    """This process's ROS graph discovers no other process (set before rclpy.init)."""
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='herding_sim', description=__doc__.split('\n')[0])
     parser.add_argument('--scenario', default=None,
                         help='scenario YAML (default: the embedded arena scenario)')
     parser.add_argument('--realtime-factor', type=float, default=1.0,
                         help='simulated seconds per wall second; inf = as fast as possible')
-    parser.add_argument('--duration', type=float, default=None, help='override the duration [s]')
     parser.add_argument('--out', default='herding_sim_out', help='folder for PNG and CSV')
+    parser.add_argument('--check', action='store_true',
+                        help=f'exit {EXIT_LOST} when a sheep breached or a dog collided')
+    parser.add_argument('--visible', action='store_true',
+                        help='let other processes (RViz, Foxglove) discover this run; it then '
+                             'refuses to report an outcome if foreign publishers appear')
+    for key, kind in FLAG_KEYS.items():
+        parser.add_argument('--' + key.replace('_', '-'), dest=key, default=None,
+                            metavar=kind.__name__.upper(),
+                            help=f'override the scenario key {key} (none for off)')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='override any scenario key (YAML value), e.g. --set mocap_drop=0.1')
+    return parser
+
+
+def scenario_from_args(parser, args) -> Scenario:
+    """The scenario file (or the default arena) with every flag applied; exit 2 if bad."""
+    try:
+        scenario = load_scenario(args.scenario) if args.scenario else default_arena()
+    except (OSError, ValueError, yaml.YAMLError) as exc:
+        parser.error(f'--scenario: {exc}')
+    changes = {}
+    for key, kind in FLAG_KEYS.items():
+        text = getattr(args, key)
+        if text is None:
+            continue
+        if text.lower() in ('none', 'null', 'off') and kind is float:
+            changes[key] = None
+            continue
+        try:
+            changes[key] = kind(text)
+        except ValueError:
+            parser.error(f"--{key.replace('_', '-')}: expected {kind.__name__}, got {text!r}")
+    for item in args.set:
+        key, sep, raw = item.partition('=')
+        if not sep:
+            parser.error(f'--set needs key=value, got {item!r}')
+        try:
+            changes[key.strip()] = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            parser.error(f'--set {key}: cannot read {raw!r}')
+    try:
+        return scenario.with_(**changes)
+    except TypeError as exc:
+        parser.error(f'unknown scenario key: {exc}')
+    except ValueError as exc:
+        parser.error(str(exc))
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if not args.realtime_factor > 0:
         parser.error('--realtime-factor must be > 0 (inf for as fast as possible)')
-    try:
-        scenario = load_scenario(args.scenario) if args.scenario else default_arena()
-        if args.duration is not None:
-            scenario = scenario.with_(duration=args.duration)
-    except (OSError, ValueError) as exc:
-        parser.error(str(exc))
+    scenario = scenario_from_args(parser, args)
+    if not args.visible:
+        isolate()
     result = run_arena(scenario, args.realtime_factor)
     out = Path(args.out)
-    from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415
+    from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415 - matplotlib is slow
     png = plot_trajectory(scenario, result.trajectory, out / f'{scenario.name}.png')
     csv_path = write_csv(out / f'{scenario.name}.csv', result.trajectory)
     m = result.metrics
@@ -245,16 +337,27 @@ def main(argv=None) -> int:
           + (f" (first at t = {m['breach_time']:.2f} s)" if m['breach_time'] is not None else ''))
     for i, c in enumerate(m['closest_per_zone']):
         print(f'  closest approach to zone/pen {i}: {c:+.3f} m from its boundary')
-    print(f"  closest dog-sheep distance: {m['closest_dog_sheep']:.3f} m")
+    print(f"  closest dog-sheep distance: {m['closest_dog_sheep']:.3f} m"
+          + (' (COLLISION)' if m['collided'] else ''))
+    print(f"  largest dog speed: {m['max_dog_speed']:.3f} m/s (true states)")
     print(f"  QP failures: {m['qp_failures']} of {m['controller_ticks']} ticks")
     lead = head_start(scenario)
     m['head_start'] = lead if math.isfinite(lead) else None      # JSON has no infinity
     print('  dogs\' head start: ' + (
         'the flock, undisturbed, breaches nothing' if m['head_start'] is None else
         f"{lead:+.2f} s ({'some' if lead >= 0 else 'no'} dog can reach the flock's way in first)"))
-    print(f'  picture: {png}\n  poses:   {csv_path}')
+    print(f'  picture: {png}\n  positions: {csv_path}')
     print(json.dumps({k: v for k, v in m.items()}, default=str))
-    return 0 if m['error'] is None else 1
+    if m['foreign_publishers']:
+        print(f"herding_sim: foreign publishers on {m['foreign_publishers']}: another ROS graph "
+              'shares this domain, so this outcome is not trustworthy (run without --visible, '
+              'or choose another ROS_DOMAIN_ID)', file=sys.stderr)
+        return 3
+    if m['error'] is not None:
+        return EXIT_LOST if args.check else 1
+    if args.check and (not m['success'] or m['collided']):
+        return EXIT_LOST
+    return 0
 
 
 if __name__ == '__main__':  # pragma: no cover

@@ -21,7 +21,8 @@ from rclpy.qos import qos_profile_sensor_data
 
 from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg, topic_for)
 from herding_ros.nodes.runner import run_node
-from herding_ros.core.unicycle import unicycle_step
+from herding_ros.core.barriers import check_bounds
+from herding_ros.core.unicycle import diff_drive_limit, unicycle_step
 
 
 class MockVicon(Node):
@@ -51,7 +52,19 @@ class MockVicon(Node):
                                         1e-3, 100.0)
         p['max_angular_speed'] = declare(self, 'max_angular_speed', 20.0, 'robot top |w|',
                                          1e-3, 1000.0)
+        p['heading_noise_std'] = declare(self, 'heading_noise_std', 0.0,
+                                         'heading noise std [rad]', 0.0, 3.2)
+        p['wheel_base'] = declare(self, 'wheel_base', 0.1054, 'distance between the wheels [m]',
+                                  1e-3, 10.0)
+        p['wheel_max_speed'] = declare(self, 'wheel_max_speed', 0.0,
+                                       "each wheel's top speed [m/s]; v and omega saturate "
+                                       'together (0 = off)', 0.0, 100.0)
+        p['arena'] = declare(self, 'arena', [], 'walls [xmin, xmax, ymin, ymax] the robots '
+                             'cannot pass ([] = none)')
+        p['robot_radius'] = declare(self, 'robot_radius', 0.07, "robot body's radius [m]",
+                                    0.0, 1.0)
         p['seed'] = declare(self, 'seed', 0, 'random seed of noise and drops', 0, 2 ** 31 - 1)
+        self.arena = check_bounds('parameter arena', p['arena']) if p['arena'] else None
         if p['pose_type'] not in POSE_TYPES:
             raise ValueError(f"parameter pose_type must be one of {sorted(POSE_TYPES)}")
         self.p = p
@@ -78,9 +91,12 @@ class MockVicon(Node):
             self.get_logger().error(f"non-finite cmd_vel for {self.p['robot_names'][k]}: stopped",
                                     throttle_duration_sec=2.0)
             v = w = 0.0
-        # A real robot saturates at its top speed.
-        self.cmd[k] = (float(np.clip(v, -self.p['max_linear_speed'], self.p['max_linear_speed'])),
-                       float(np.clip(w, -self.p['max_angular_speed'], self.p['max_angular_speed'])))
+        # A real robot saturates at its top speed (both wheels: v and omega together).
+        v = float(np.clip(v, -self.p['max_linear_speed'], self.p['max_linear_speed']))
+        w = float(np.clip(w, -self.p['max_angular_speed'], self.p['max_angular_speed']))
+        if self.p['wheel_max_speed'] > 0:
+            v, w = diff_drive_limit(v, w, self.p['wheel_base'], self.p['wheel_max_speed'])
+        self.cmd[k] = (v, w)
         self.cmd_time[k] = self.get_clock().now().nanoseconds
 
     def tick(self) -> None:
@@ -90,6 +106,11 @@ class MockVicon(Node):
             if t is None or (now.nanoseconds - t) * 1e-9 > self.p['cmd_timeout']:
                 self.cmd[k] = 0.0
             self.poses[k] = unicycle_step(self.poses[k], self.cmd[k, 0], self.cmd[k, 1], self.dt)
+        if self.arena is not None:
+            xmin, xmax, ymin, ymax = self.arena
+            r = self.p['robot_radius']
+            np.clip(self.poses[:, :2], [xmin + r, ymin + r], [xmax - r, ymax - r],
+                    out=self.poses[:, :2])
         release = now.nanoseconds + int(self.p['latency'] * 1e9)
         for k, name in enumerate(self.p['robot_names']):
             if self.rng.uniform() < self.p['drop_probability']:
@@ -97,6 +118,8 @@ class MockVicon(Node):
             x, y, th = self.poses[k]
             if self.p['noise_std'] > 0:
                 x, y = np.array([x, y]) + self.rng.normal(0.0, self.p['noise_std'], 2)
+            if self.p['heading_noise_std'] > 0:
+                th = th + self.rng.normal(0.0, self.p['heading_noise_std'])
             if self.rng.uniform() < self.p['nan_probability']:
                 x = y = float('nan')
             msg = pose_msg(self.p['pose_type'], x, y, th, now.to_msg(), self.p['frame_id'], name)

@@ -27,7 +27,8 @@ from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_m
 from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
-from herding_ros.sim.simulation import sheep_step
+from herding_ros.core.limits import cap_speed
+from herding_ros.sim.arena import sheep_rk4_capped
 from herding_ros.core.unicycle import offset_point_command, offset_points
 
 
@@ -48,7 +49,7 @@ class SheepSimulator(Node):
         p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel',
                                      'Twist topic template (robot mode)')
         p['frame_id'] = declare(self, 'frame_id', 'world', 'frame of published poses')
-        p.update(declare_spec(self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal')))
+        p.update(declare_spec(self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed')))
         p['sim_rate'] = declare(self, 'sim_rate', 100.0, 'integration / publish rate [Hz]',
                                 0.1, 5000.0)
         p['substeps'] = declare(self, 'substeps', 5, 'RK4 sub-steps per period', 1, 1000)
@@ -104,7 +105,8 @@ class SheepSimulator(Node):
             h = self.dt / self.p['substeps']
             try:
                 for _ in range(self.p['substeps']):
-                    self.xs = sheep_step(self.model, self.xs, xd, np.zeros_like(xd), h)
+                    self.xs = sheep_rk4_capped(self.model, self.xs, xd, h,
+                                               self.p['sheep_max_speed'])
             except ValueError as exc:
                 self.errors += 1
                 self.get_logger().error(f'sheep not advanced: {exc}', throttle_duration_sec=2.0)
@@ -120,7 +122,7 @@ class SheepSimulator(Node):
         poses = self.sheep.poses()
         pts = offset_points(poses, self.p['offset_distance'])
         try:
-            u = self.model.velocity(pts, xd)
+            u = cap_speed(self.model.velocity(pts, xd), self.p['sheep_max_speed'])
         except ValueError as exc:
             self.errors += 1
             self.get_logger().error(f'sheep robots stopped: {exc}', throttle_duration_sec=2.0)
