@@ -19,3 +19,5 @@ collision: true
 dog_max_speed: 1.0
 controller: practical
 offset_distance: 0.06
+arena: null               # the paper's plane: in hardware conditions this pen leaves the dogs
+#                           0.1-0.2 m between pen and walls, and they collide (docs/arena.md)

@@ -92,7 +92,8 @@ def test_herding_sim_cli_writes_picture_and_csv(tmp_path, capsys):
     from herding_ros.sim.head_start import head_start                        # noqa: PLC0415
     metrics = json.loads(out.strip().splitlines()[-1])
     expected = head_start(default_arena().with_(duration=2.0))
-    assert metrics['head_start'] == pytest.approx(expected) and "head start" in out
+    assert "head start" in out
+    assert metrics['head_start'] == (pytest.approx(expected) if math.isfinite(expected) else None)
 
 
 def test_herding_sim_rejects_bad_arguments(tmp_path):

@@ -1,0 +1,152 @@
+"""The arena as it is: robot dogs and sheep, wheel limits, motion capture, walls."""
+
+import numpy as np
+import pytest
+
+from herding_ros import Scenario, load_scenario, simulate
+from herding_ros.core.controller import ControlResult
+from herding_ros.sim.arena import MotionCapture, initial_headings
+from herding_ros.sim.scenario import config_dir
+
+HARDWARE = dict(dog_mode='robot', sheep_mode='robot', mocap_noise=0.002,
+                mocap_latency=0.05, mocap_drop=0.1)
+
+
+class Constant:
+    """A policy that asks every dog for one velocity, and records what it was shown."""
+
+    def __init__(self, u) -> None:
+        self.u, self.seen = np.asarray(u, dtype=float), []
+
+    def __call__(self, sheep_xy, dog_xy):
+        self.seen.append((sheep_xy.copy(), dog_xy.copy()))
+        return ControlResult(np.tile(self.u, (len(dog_xy), 1)))
+
+
+def _scenario(**kw):
+    base = dict(sheep=[[1.5, 0.5]], dogs=[[0.0, 0.0]], zones=[(0.5, 0.0, 0.2)],
+                goal=(0.5, 0.0), duration=2.0, control_rate=50.0, substeps=5,
+                dog_mode='robot', sheep_mode='robot', sheep_max_speed=0.3, k_d=0.0)
+    base.update(kw)
+    return Scenario(**base)
+
+
+@pytest.mark.parametrize('name', ['arena', 'fig4_1v1', 'fig5_1v2'])
+@pytest.mark.parametrize('cap, rate', [(0.2, 20.0), (1.0, 50.0)])
+def test_hardware_figures_are_held_under_noise_latency_and_drops(name, cap, rate):
+    sc = load_scenario(config_dir() / f'{name}.yaml').with_(
+        **HARDWARE, dog_max_speed=cap, sheep_max_speed=cap, control_rate=rate)
+    m = simulate(sc, sc.policy()).metrics
+    assert m['success'] and not m['collided'], m
+    assert m['closest_zone_margin'] > 0.03 and not m['off_table']
+    assert m['max_dog_speed'] <= sc.wheel_max_speed + 1e-9
+
+
+def test_the_default_arena_is_the_hardware_setup():
+    from herding_ros import default_arena                          # noqa: PLC0415
+    sc = default_arena()
+    assert sc.dog_mode == sc.sheep_mode == 'robot' and sc.arena is not None
+    assert sc.mocap_noise > 0 and sc.mocap_latency > 0 and sc.sheep_max_speed is not None
+    assert sc.dog_max_speed <= sc.wheel_max_speed
+    m = simulate(sc, sc.policy()).metrics
+    assert m['success'] and m['closest_zone_margin'] > 0.05 and not m['collided']
+
+
+def test_wheels_saturate_and_the_controller_sees_sheep_robots_at_their_offset_points():
+    sc = _scenario(wheel_max_speed=0.25, sheep_max_speed=0.2)
+    policy = Constant([5.0, 0.0])                                   # far above the wheels
+    traj = simulate(sc, policy)
+    speeds = np.linalg.norm(np.diff(traj.dogs, axis=0), axis=-1) * sc.control_rate
+    assert speeds.max() <= 0.25 + 1e-9 and speeds.max() > 0.2
+    sheep_v = np.linalg.norm(np.diff(traj.sheep, axis=0), axis=-1) * sc.control_rate
+    assert sheep_v.max() <= 0.2 + 1e-6
+    # No noise, no latency: the controller's sheep point is the robot's offset point.
+
+    first_sheep, first_dogs = policy.seen[0]
+    np.testing.assert_allclose(first_sheep, sc.sheep, atol=1e-12)
+    np.testing.assert_allclose(first_dogs, sc.dogs, atol=1e-12)
+    assert traj.metrics['max_sheep_speed'] <= 0.2 + 1e-6
+
+
+def test_acceleration_limit_slows_the_start():
+    fast = simulate(_scenario(), Constant([0.3, 0.0]))
+    slow = simulate(_scenario(max_acceleration=0.5), Constant([0.3, 0.0]))
+    d_fast = np.linalg.norm(fast.dogs[10] - fast.dogs[0])
+    d_slow = np.linalg.norm(slow.dogs[10] - slow.dogs[0])
+    assert d_slow < 0.7 * d_fast                                    # 0.2 s at 0.5 m/s^2
+
+
+def test_walls_stop_robots_and_wall_rows_keep_dogs_inside():
+    # The paper controller with walls off, pushed at the wall by a constant policy.
+    sc = _scenario(dogs=[[2.2, 0.0]], duration=3.0)
+    traj = simulate(sc, Constant([0.5, 0.0]))
+    xmax = sc.arena[1]
+    assert traj.dogs[:, :, 0].max() <= xmax - sc.robot_radius + 1e-9
+    assert traj.metrics['wall_contacts_dogs'] > 0 and not traj.metrics['off_table']
+    # The practical controller keeps its dogs off the walls (wall rows on by default).
+    sc = load_scenario(config_dir() / 'fig5_1v2.yaml')
+    m = simulate(sc, sc.policy()).metrics
+    assert m['wall_contacts_dogs'] == 0
+
+
+def test_motion_capture_latency_drops_and_noise():
+    sc = _scenario(mocap_latency=0.05, mocap_rate=100.0)
+    rng = np.random.default_rng(0)
+    truth = np.zeros((2, 3))
+    cap = MotionCapture(sc, rng, truth)
+    for k in range(11):                                            # 0 .. 0.1 s
+        truth[:, 0] = k * 0.01
+        cap.capture(k * 0.01, truth)
+    seen = cap.read(0.1)
+    assert seen[:, 0] == pytest.approx(0.05)                        # the frame of t = 0.05
+    dropped = MotionCapture(_scenario(mocap_drop=1.0), rng, np.zeros((1, 3)))
+    dropped.capture(0.0, np.ones((1, 3)))
+    assert dropped.read(1.0)[0, 0] == 0.0                           # every frame missed
+    noisy = MotionCapture(_scenario(mocap_noise=0.01), rng, np.zeros((1, 3)))
+    for k in range(2000):
+        noisy.capture(k * 0.01, np.zeros((1, 3)))
+    xs = [f[1][0, 0] for f in noisy.frames]
+    assert np.std(xs) == pytest.approx(0.01, rel=0.1)
+
+
+def test_command_latency_delays_the_start():
+    on_time = simulate(_scenario(), Constant([0.3, 0.0]))
+    late = simulate(_scenario(cmd_latency=0.1), Constant([0.3, 0.0]))
+    assert np.allclose(late.dogs[4], late.dogs[0])                 # 80 ms: not yet moving
+    assert not np.allclose(on_time.dogs[4], on_time.dogs[0])
+
+
+def test_same_seed_same_run_other_seed_other_noise():
+    sc = load_scenario(config_dir() / 'fig4_1v1.yaml').with_(duration=3.0)
+    a, b = simulate(sc, sc.policy()), simulate(sc, sc.policy())
+    c = simulate(sc.with_(seed=1), sc.with_(seed=1).policy())
+    np.testing.assert_array_equal(a.sheep, b.sheep)
+    assert not np.array_equal(a.sheep, c.sheep)
+
+
+@pytest.mark.parametrize('change, named', [
+    ({'dog_mode': 'wheels'}, 'dog_mode'), ({'sheep_mode': 'ghost'}, 'sheep_mode'),
+    ({'sheep_max_speed': -1.0}, 'sheep_max_speed'), ({'wheel_base': 0.0}, 'wheel_base'),
+    ({'wheel_max_speed': float('nan')}, 'wheel_max_speed'),
+    ({'max_acceleration': -2.0}, 'max_acceleration'), ({'mocap_drop': 1.5}, 'mocap_drop'),
+    ({'mocap_noise': -0.1}, 'mocap_noise'), ({'mocap_latency': 'soon'}, 'mocap_latency'),
+    ({'cmd_drop': 2.0}, 'cmd_drop'), ({'mocap_rate': 0.0}, 'mocap_rate'),
+    ({'arena': [1.0, 0.0, 0.0, 1.0]}, 'arena'), ({'arena': [0, 1]}, 'arena'),
+    ({'walls': 'maybe'}, 'walls'), ({'seed': -1}, 'seed'), ({'seed': 1.5}, 'seed'),
+    ({'robot_radius': 2.0}, 'robot_radius')])
+def test_bad_arena_values_are_refused_by_name(change, named):
+    with pytest.raises(ValueError, match=named):
+        _scenario(**change)
+
+
+def test_arena_family_study_runs_on_the_table(tmp_path):
+    from herding_ros.study.montecarlo import main                  # noqa: PLC0415
+    from herding_ros.study.results import read_rows                # noqa: PLC0415
+    assert main(['--scenario', 'arena', '--sheep', '1,2', '--dogs', '1', '--runs', '2',
+                 '--collision', 'on', '--controller', 'practical,parked', '--no-progress',
+                 '--set', 'duration=6', '--out', str(tmp_path)]) == 0
+    rows = read_rows(tmp_path / 'results.csv')
+    assert len(rows) == 8 and all(r['error'] is None for r in rows)
+    assert all(r['max_dog_speed'] <= 0.3 + 1e-6 for r in rows)
+    text = (tmp_path / 'tables.md').read_text()
+    assert 'arena' in text and 'head start' in text

@@ -1,0 +1,55 @@
+"""Print the hardware-conditions table: scenario files x dog caps x control rates.
+
+    .venv/bin/python tools/hardware_matrix.py                 # the core loop
+    .venv/bin/python tools/hardware_matrix.py --ros           # herding_sim over ROS topics
+
+Every agent is a Khepera robot capped like the dogs (sheep_max_speed = dog_max_speed),
+with 2 mm motion-capture noise, 50 ms latency and 10 % dropped frames together.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from herding_ros import load_scenario, simulate  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+STRESS = dict(mocap_noise=0.002, mocap_latency=0.05, mocap_drop=0.1)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    p.add_argument('--files', default='arena,fig4_1v1,fig5_1v2')
+    p.add_argument('--caps', default='0.2,0.3,0.5,1.0')
+    p.add_argument('--rates', default='20,50')
+    p.add_argument('--ros', action='store_true', help='run herding_sim (ROS topics) instead')
+    args = p.parse_args(argv)
+    if args.ros:
+        from herding_ros.nodes.herding_sim import isolate, run_arena  # noqa: PLC0415
+        isolate()
+    print('| scenario | dog cap [m/s] | rate [Hz] | held | closest to a zone [m] | '
+          'closest dog-sheep [m] |')
+    print('|---|---|---|---|---|---|')
+    held = total = 0
+    for name, cap, rate in itertools.product(args.files.split(','),
+                                             map(float, args.caps.split(',')),
+                                             map(float, args.rates.split(','))):
+        sc = load_scenario(ROOT / 'config' / f'{name}.yaml').with_(
+            **STRESS, dog_max_speed=cap, sheep_max_speed=cap, control_rate=rate)
+        m = run_arena(sc).metrics if args.ros else simulate(sc, sc.policy()).metrics
+        ok = m['success'] and not m['collided']
+        held += ok
+        total += 1
+        print(f"| {name} | {cap:g} | {rate:g} | {'yes' if ok else 'NO'} | "
+              f"{m['closest_zone_margin']:+.3f} | {m['closest_dog_sheep']:.3f} |", flush=True)
+    print(f'\nheld {held} of {total}')
+    return 0 if held == total else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
