@@ -108,3 +108,25 @@ def test_parallel_runs_on_one_domain_give_the_outcome_of_each_alone(tmp_path):
     a, b = start('va', '--visible'), start('vb', '--visible')
     codes = [result(p) for p in (a, b)]
     assert any(c == 3 and '/clock' in m['foreign_publishers'] for c, m, _ in codes)
+
+
+def test_bag_records_every_topic_and_reads_back(tmp_path, capsys):
+    from rosbags.rosbag2 import Reader                       # noqa: PLC0415
+    from rosbags.typesys import Stores, get_typestore        # noqa: PLC0415
+    bag = tmp_path / 'run_bag'
+    assert main(['--duration', '1', '--realtime-factor', 'inf', '--out', str(tmp_path),
+                 '--bag', str(bag)]) == 0
+    metrics = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as reader:
+        topics = {c.topic for c in reader.connections}
+        assert {'/clock', '/dog1/cmd_vel', '/vicon/dog1/dog1', '/vicon/sheep1/sheep1',
+                '/diagnostics'} <= topics
+        assert reader.message_count == metrics['bag_messages'] > 100
+        twists = [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages()
+                  if c.topic == '/dog1/cmd_vel']
+    assert twists and all(abs(t.linear.x) <= 0.3 + 1e-9 for t in twists)
+    assert any(t.linear.x != 0 for t in twists)
+    with pytest.raises(SystemExit) as exc:                   # never overwrite a bag
+        main(['--duration', '1', '--out', str(tmp_path), '--bag', str(bag)])
+    assert exc.value.code == 2

@@ -37,6 +37,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
+from herding_ros.nodes.bag import BagRecorder
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import topic_for
 from herding_ros.nodes.mock_vicon import MockVicon
@@ -158,11 +159,13 @@ class ArenaResult:
 
 
 def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
-              context: Context | None = None, step: float = 0.005) -> ArenaResult:
+              context: Context | None = None, step: float = 0.005,
+              bag: Path | None = None) -> ArenaResult:
     """Run the three nodes on ``scenario`` for its duration in simulated time.
 
     The metrics are those of the true simulated states; ``foreign_publishers``
-    lists topics on which publishers outside this run were seen.
+    lists topics on which publishers outside this run were seen.  ``bag``: a new
+    folder for a rosbag2 (MCAP) of every topic.
     """
     own = context is None
     if own:
@@ -180,6 +183,12 @@ def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
         clock_node = Node('herding_clock', context=context)
         clock_pub = clock_node.create_publisher(Clock, '/clock', 10)
         nodes = [vicon, shepherd, controller, clock_node]
+        recorder = None
+        if bag is not None:
+            recorder = BagRecorder(Node('herding_bag', context=context, parameter_overrides=[
+                Parameter('use_sim_time', value=True)]), bag)
+            nodes.append(recorder.node)
+            recorder.subscribe_all()
         for n in nodes:
             executor.add_node(n)
         truth = TrueState(vicon, shepherd, len(scenario.sheep), len(scenario.dogs),
@@ -203,10 +212,13 @@ def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
                 if ahead > 0:
                     time.sleep(ahead)
         wall = time.perf_counter() - start
+        if recorder is not None:
+            recorder.close()
         traj = _trajectory(truth.samples, len(scenario.sheep), len(scenario.dogs))
         metrics = outcome_metrics(scenario, traj, controller.failures, 0.0)
         metrics.update(controller_ticks=controller.ticks, stale_ticks=controller.stale_ticks,
-                       samples=len(truth.samples), foreign_publishers=sorted(foreign))
+                       samples=len(truth.samples), foreign_publishers=sorted(foreign),
+                       bag_messages=recorder.count if recorder else None)
         traj.metrics = metrics
         controller.on_shutdown()
         return ArenaResult(traj, metrics, wall)
@@ -271,6 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--out', default='herding_sim_out', help='folder for PNG and CSV')
     parser.add_argument('--check', action='store_true',
                         help=f'exit {EXIT_LOST} when a sheep breached or a dog collided')
+    parser.add_argument('--bag', metavar='DIR', default=None,
+                        help='record every topic into a new rosbag2 folder (MCAP)')
     parser.add_argument('--visible', action='store_true',
                         help='let other processes (RViz, Foxglove) discover this run; it then '
                              'refuses to report an outcome if foreign publishers appear')
@@ -323,9 +337,15 @@ def main(argv=None) -> int:
     if not args.realtime_factor > 0:
         parser.error('--realtime-factor must be > 0 (inf for as fast as possible)')
     scenario = scenario_from_args(parser, args)
+    if args.bag and Path(args.bag).exists():
+        parser.error(f'--bag {args.bag}: already exists (rosbag2 writes a new folder)')
     if not args.visible:
         isolate()
-    result = run_arena(scenario, args.realtime_factor)
+    try:
+        result = run_arena(scenario, args.realtime_factor,
+                           bag=Path(args.bag) if args.bag else None)
+    except ValueError as exc:
+        parser.error(str(exc))
     out = Path(args.out)
     from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415 - matplotlib is slow
     png = plot_trajectory(scenario, result.trajectory, out / f'{scenario.name}.png')
