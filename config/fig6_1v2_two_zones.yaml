@@ -5,10 +5,10 @@ k_g: 1.0
 k_d: 0.08
 r_s: 0.15
 goal: [-0.6, 0.05]
-zones: [[-0.6, 0.05, 0.3], [0.9, 0.1, 0.3]]
+zones: [[-0.6, 0.05, 0.3], [0.9, -0.16, 0.25]]   # A (the goal's), B on the way
 pens: []
 sheep: [[2.1, 0.85], [2.3, 0.7]]
-dogs: [[0.2, -0.7]]
+dogs: [[1.44, 0.06]]             # between the flock and zone B (docs/arena.md)
 duration: 30.0
 p1: auto
 p2: auto
