@@ -13,6 +13,7 @@ import sys
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
+from std_srvs.srv import SetBool
 from rclpy.duration import Duration
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
@@ -52,6 +53,8 @@ class DogController(Node):
         self.failures = 0
         self.stale_ticks = 0
         self.last_result = None
+        self.enabled = p['start_enabled']
+        self.enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
         self.timer = self.create_timer(1.0 / spec.control_rate, self.tick)
         compiled = getattr(self.controller, 'compiled', None)
         self.get_logger().info(
@@ -77,6 +80,9 @@ class DogController(Node):
                                          "the dog robot's cap on |omega| [rad/s]", 1e-3, 100.0)
         d['pose_timeout'] = declare(self, 'pose_timeout', 0.5,
                                     'zero Twist when a pose is older [s]', 1e-3, 60.0)
+        d['start_enabled'] = declare(self, 'start_enabled', True,
+                                     'command the dogs from the start (false: zero Twists until '
+                                     '~/enable is called with true; recommended on hardware)')
         if d['pose_type'] not in ('PoseStamped', 'TransformStamped'):
             raise ValueError(f"parameter pose_type must be PoseStamped or TransformStamped, "
                              f"got {d['pose_type']!r}")
@@ -93,11 +99,31 @@ class DogController(Node):
         d['practical'] = self.spec.settings
         return d
 
+    def _on_enable(self, request, response):
+        """``~/enable`` (std_srvs/SetBool): false stops every dog each tick until true."""
+        changed = bool(request.data) != self.enabled
+        self.enabled = bool(request.data)
+        if not self.enabled:
+            self.publish_zero()                     # stop now, not at the next tick
+        response.success = True
+        response.message = 'enabled' if self.enabled else 'disabled: every dog stopped'
+        if changed:
+            self.get_logger().warning(f'dog_controller {response.message} (~/enable)')
+            self._diagnose(DiagnosticStatus.OK if self.enabled else DiagnosticStatus.WARN,
+                           response.message, {'enabled': self.enabled})
+        return response
+
     # -- control loop ------------------------------------------------------------------
     def tick(self) -> None:
         """One control period; always publishes one Twist per dog."""
         self.ticks += 1
         p = self.params
+        if not self.enabled:
+            self.publish_zero()
+            if self.ticks % max(1, int(self.spec.control_rate)) == 0:
+                self._diagnose(DiagnosticStatus.WARN, 'disabled: every dog stopped',
+                               {'enabled': False})
+            return
         stale = self.sheep.stale(p['pose_timeout']) + self.dogs.stale(p['pose_timeout'])
         if stale:
             self.stale_ticks += 1
@@ -137,7 +163,8 @@ class DogController(Node):
             self._diagnose(level, out.status, {
                 'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
                 'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
-                'qp_failures': self.failures, 'dropped_poses': self.sheep.dropped + self.dogs.dropped})
+                'qp_failures': self.failures, 'dropped_poses': self.sheep.dropped + self.dogs.dropped,
+                'enabled': self.enabled})
             self.marker_pub.publish(markers(self.zones, self.pens, sheep_xy, dog_xy,
                                             self.get_clock().now().to_msg()))
 
@@ -154,7 +181,8 @@ class DogController(Node):
             self.get_logger().warning(f'design check at the first full set of poses: {v}')
 
     def _diagnose(self, level: int, message: str, values: dict) -> None:
-        self.diag_pub.publish(diagnostic('herding_ros: dog_controller', level, message, values,
+        self.diag_pub.publish(diagnostic(f'herding_ros: {self.get_fully_qualified_name()}',
+                                         level, message, values,
                                          self.get_clock().now().to_msg()))
 
     def publish_zero(self) -> None:
