@@ -235,3 +235,31 @@ def test_start_disabled_sends_only_zero_until_enabled(ros):
     del cmds[:]
     ros.advance(0.4, every=feed(ros))
     assert any(c.linear.x != 0 or c.angular.z != 0 for c in cmds)
+
+
+def test_live_parameter_changes_apply_or_are_refused_never_ignored(ros):
+    from rclpy.parameter import Parameter                              # noqa: PLC0415
+    node = ros.add(DogController, **PARAMS)
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    [ok] = node.set_parameters([Parameter('max_linear_speed', value=0.05)])
+    assert ok.successful
+    ros.advance(0.6, every=feed(ros))
+    assert cmds and max(abs(c.linear.x) for c in cmds) <= 0.05 + 1e-9
+    for name, value in (('dog_max_speed', 0.1), ('zones', [1.0, 1.0, 0.2]),
+                        ('control_rate', 20.0), ('controller', 'practical')):
+        [res] = node.set_parameters([Parameter(name, value=value)])
+        assert not res.successful and name in res.reason
+    [bad] = node.set_parameters([Parameter('pose_timeout', value=-1.0)])
+    assert not bad.successful and 'pose_timeout' in bad.reason
+    assert node.params['pose_timeout'] == 0.5
+
+
+@pytest.mark.parametrize('cls_name', ['DogController', 'SheepSimulator', 'MockVicon'])
+def test_misspelled_parameters_are_refused_by_name(ros, cls_name):
+    from herding_ros.nodes.mock_vicon import MockVicon                # noqa: PLC0415
+    from herding_ros.nodes.sheep_simulator import SheepSimulator      # noqa: PLC0415
+    cls = {'DogController': DogController, 'SheepSimulator': SheepSimulator,
+           'MockVicon': MockVicon}[cls_name]
+    base = PARAMS if cls is DogController else {}
+    with pytest.raises(ValueError, match='max_linaer_speed'):
+        ros.add(cls, **base, max_linaer_speed=0.1)

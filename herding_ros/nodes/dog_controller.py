@@ -13,6 +13,7 @@ import sys
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
+from rcl_interfaces.msg import SetParametersResult
 from std_srvs.srv import SetBool
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -21,10 +22,16 @@ from visualization_msgs.msg import MarkerArray
 from herding_ros.control.registry import ControlSpec, build_controller, make_policy
 from herding_ros.core.design import check_design
 from herding_ros.core.unicycle import offset_point_command, offset_points
-from herding_ros.nodes.messages import declare, diagnostic, markers, topic_for, twist
+from herding_ros.nodes.messages import (check_range, declare, diagnostic, markers,
+                                        refuse_unknown, topic_for, twist)
 from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
+
+
+#: Parameters that may change while the node runs, with their admissible ranges.
+LIVE = {'max_linear_speed': (1e-3, 10.0), 'max_angular_speed': (1e-3, 100.0),
+        'pose_timeout': (1e-3, 60.0)}
 
 
 class DogController(Node):
@@ -53,6 +60,7 @@ class DogController(Node):
         self.failures = 0
         self.stale_ticks = 0
         self.last_result = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.enabled = p['start_enabled']
         self.enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
         self.timer = self.create_timer(1.0 / spec.control_rate, self.tick)
@@ -97,7 +105,33 @@ class DogController(Node):
         except ValueError as exc:
             raise ValueError(f'parameter {exc}') from None
         d['practical'] = self.spec.settings
+        refuse_unknown(self)
         return d
+
+    def _on_set_parameters(self, params):
+        """Live changes: the robot limits and the pose timeout apply at the next tick;
+        everything else shapes the compiled controller and is refused with the reason
+        (never accepted and ignored)."""
+        result = SetParametersResult(successful=True)
+        updates = {}
+        for param in params:
+            if param.name not in LIVE:
+                result.successful = False
+                result.reason = (f'{param.name} cannot change while running (it shapes the '
+                                 'controller); restart the node with the new value')
+                return result
+            lo, hi = LIVE[param.name]
+            try:
+                value = check_range(param.name, float(param.value), lo, hi)
+            except (TypeError, ValueError) as exc:
+                result.successful = False
+                result.reason = str(exc)
+                return result
+            updates[param.name] = value
+        self.params.update(updates)
+        for name, value in updates.items():
+            self.get_logger().info(f'{name} is now {value:g}')
+        return result
 
     def _on_enable(self, request, response):
         """``~/enable`` (std_srvs/SetBool): false stops every dog each tick until true."""

@@ -115,6 +115,20 @@ def declare(node: Node, name: str, default, description: str, lo: float | None =
     return check_range(name, value, lo, hi)
 
 
+def refuse_unknown(node: Node) -> None:
+    """A ValueError naming every parameter given to ``node`` that it does not declare.
+
+    ROS keeps overrides for undeclared names without a word, so ``max_linaer_speed``
+    in a params file would leave the robot at the default cap; call this after the
+    node has declared all of its parameters.
+    """
+    given = getattr(node, '_parameter_overrides', {}) or {}
+    unknown = sorted(k for k in given if not node.has_parameter(k))
+    if unknown:
+        raise ValueError(f'unknown parameter(s) {unknown} for {node.get_name()}; see '
+                         'docs/nodes.md for the ones it has')
+
+
 def _as_list(name: str, value, strings: bool) -> list:
     """An array parameter as a list of str or float ([] arrives as a byte array)."""
     if value is None:

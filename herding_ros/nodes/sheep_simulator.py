@@ -22,7 +22,8 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
 from herding_ros.core.model import SheepModel
-from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg, topic_for,
+from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg,
+                                        refuse_unknown, topic_for,
                                         twist)
 from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
@@ -66,6 +67,7 @@ class SheepSimulator(Node):
             raise ValueError(f"parameter mode must be virtual or robot, got {p['mode']!r}")
         if p['pose_type'] not in POSE_TYPES:
             raise ValueError(f"parameter pose_type must be one of {sorted(POSE_TYPES)}")
+        refuse_unknown(self)
         self.p = p
         self.model = SheepModel(p['k_s'], p['k_g'], p['k_d'], p['r_s'], tuple(p['goal']))
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], False)
