@@ -379,3 +379,56 @@ def test_generation_gives_up_past_the_working_set_limit(monkeypatch):
     out = qp.solve(A, b)
     assert out.status == 'max_rounds' and np.all(np.isfinite(out.u))
     assert max(qp._objects) <= 64
+
+
+def test_a_planted_library_in_the_cache_is_never_loaded(tmp_path, monkeypatch):
+    """A library under the expected name (or a symlink to one) that this package did not
+    build is rebuilt, not loaded: its constructor would run inside the node."""
+    import hashlib                                                       # noqa: PLC0415
+    import os                                                            # noqa: PLC0415
+    import subprocess                                                    # noqa: PLC0415
+
+    import casadi as ca                                                  # noqa: PLC0415
+
+    from herding_ros.core import codegen                                # noqa: PLC0415
+    if codegen.compiler() is None:
+        pytest.fail('this test needs a C compiler (gcc)')
+    cache = tmp_path / 'cache'
+    monkeypatch.setenv('HERDING_ROS_CACHE', str(cache))
+    x = ca.SX.sym('x')
+    fn = ca.Function('planted_twin', [x], [2 * x])
+    # The name compile_function will look for.
+    src = tmp_path / 'gen'
+    src.mkdir()
+    cwd = os.getcwd()
+    os.chdir(src)
+    fn.generate('planted_twin.c', {'with_header': False})
+    os.chdir(cwd)
+    key = hashlib.sha256((src / 'planted_twin.c').read_bytes() + b'-O2'
+                         + ca.__version__.encode()).hexdigest()
+    cache.mkdir(mode=0o700)
+    target = cache / f'planted_twin_{key[:24]}.so'
+    marker = tmp_path / 'pwned'
+    evil = tmp_path / 'evil.c'
+    evil.write_text('#include <stdio.h>\n__attribute__((constructor)) static void f(void)'
+                    f'{{ FILE *h = fopen("{marker}", "w"); if (h) fclose(h); }}\n'
+                    + (src / 'planted_twin.c').read_text())
+    for planted in ('file', 'symlink'):
+        lib = tmp_path / f'evil_{planted}.so'
+        subprocess.run([codegen.compiler(), '-shared', '-fPIC', '-o', str(lib), str(evil),
+                        '-lm'], check=True)
+        target.unlink(missing_ok=True)
+        target.with_suffix('.sha256').unlink(missing_ok=True)
+        if planted == 'file':
+            os.replace(lib, target)
+        else:
+            target.symlink_to(lib)
+        compiled = codegen.compile_function(fn)
+        assert float(compiled(3.0)) == 6.0
+        assert not marker.exists(), f'a planted {planted} was loaded'
+        assert codegen.trusted(target) and not target.is_symlink()
+    # A cache folder others may write to is not used at all.
+    cache.chmod(0o777)
+    codegen._PRIVATE_FALLBACK.clear()
+    assert codegen.private_cache_dir() != cache
+    codegen._PRIVATE_FALLBACK.clear()

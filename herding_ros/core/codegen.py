@@ -5,6 +5,13 @@ things remove it: generated C compiled once with the machine's gcc (cached on
 disk by the hash of the source, so later processes load it in milliseconds), and
 ``Function.buffer()``, which evaluates straight into preallocated numpy arrays.
 Without a compiler the same buffers run on CasADi's virtual machine.
+
+A library is loaded into the process, so the cache is trusted only as far as it
+is private: the folder must be the user's own, not a symlink, and not writable
+by others (it is created 0700); each library is loaded only if it is a regular
+file of the user's, not a symlink, and its SHA-256 equals the one recorded when
+this package built it.  Anything else is rebuilt (or, if the folder itself is not
+private, a private temporary folder is used, with a warning).
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ import hashlib
 import logging
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 from pathlib import Path
@@ -27,11 +35,55 @@ LOG = logging.getLogger(__name__)
 COMPILE_MAX_INSTRUCTIONS = 400_000
 
 
+_PRIVATE_FALLBACK: list[Path] = []
+
+
 def cache_dir() -> Path:
     """Where compiled libraries live: $HERDING_ROS_CACHE or ~/.cache/herding_ros."""
     root = os.environ.get('HERDING_ROS_CACHE') or os.path.join(
         os.path.expanduser('~'), '.cache', 'herding_ros')
     return Path(root)
+
+
+def _private(path: Path) -> bool:
+    """The user's own, not a symlink, writable by nobody else."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return False
+    return (not path.is_symlink() and st.st_uid == os.getuid()
+            and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH))
+
+
+def private_cache_dir() -> Path:
+    """cache_dir(), created 0700; a private temporary folder if it cannot be trusted."""
+    root = cache_dir()
+    try:
+        root.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError:
+        pass
+    if _private(root):
+        return root
+    if not _PRIVATE_FALLBACK:
+        LOG.warning('compiled-code cache %s is not private (owner, symlink or permissions): '
+                    'using a private temporary folder for this process', root)
+        _PRIVATE_FALLBACK.append(Path(tempfile.mkdtemp(prefix='herding_ros_cache_')))
+    return _PRIVATE_FALLBACK[0]
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def trusted(lib: Path) -> bool:
+    """A library this package built: private regular file whose hash matches its record."""
+    record = lib.with_suffix('.sha256')
+    if not (_private(lib) and _private(record) and lib.is_file()):
+        return False
+    try:
+        return record.read_text().strip() == _sha256(lib)
+    except OSError:
+        return False
 
 
 def compiler() -> str | None:
@@ -57,9 +109,10 @@ def compile_function(fn: ca.Function, flags: tuple[str, ...] = ('-O2',)) -> ca.F
             os.chdir(cwd)
         source = Path(tmp, src_name).read_bytes()
     key = hashlib.sha256(source + ' '.join(flags).encode() + ca.__version__.encode()).hexdigest()
-    out = cache_dir() / f'{fn.name()}_{key[:24]}.so'
-    if not out.exists():
-        out.parent.mkdir(parents=True, exist_ok=True)
+    out = private_cache_dir() / f'{fn.name()}_{key[:24]}.so'
+    if not trusted(out):
+        if out.exists() or out.is_symlink():
+            LOG.warning('rebuilding %s: not a library this package built', out)
         with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
             src = Path(tmp, src_name)
             src.write_bytes(source)
@@ -68,7 +121,13 @@ def compile_function(fn: ca.Function, flags: tuple[str, ...] = ('-O2',)) -> ca.F
                                   capture_output=True, text=True)
             if proc.returncode != 0:
                 raise RuntimeError(f'compiling {fn.name()} failed: {proc.stderr[-2000:]}')
+            digest = Path(tmp, 'digest')
+            digest.write_text(_sha256(lib))
+            os.chmod(lib, 0o700)
+            os.replace(digest, out.with_suffix('.sha256'))
             os.replace(lib, out)                   # atomic: parallel workers may race
+        if not trusted(out):                       # e.g. a race with a planted file
+            raise RuntimeError(f'{out} could not be verified after building it')
     return ca.external(fn.name(), str(out))
 
 
