@@ -263,3 +263,21 @@ def test_misspelled_parameters_are_refused_by_name(ros, cls_name):
     base = PARAMS if cls is DogController else {}
     with pytest.raises(ValueError, match='max_linaer_speed'):
         ros.add(cls, **base, max_linaer_speed=0.1)
+
+
+def test_implausible_poses_are_dropped_and_the_dogs_stop(ros):
+    """A sheep at 1e20 m, or a dog jumping 0.55 m every 10 ms (two publishers): dropped."""
+    node = ros.add(DogController, **PARAMS, pose_timeout=0.2)
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    ros.advance(0.3, every=feed(ros))
+    assert node.sheep.implausible == node.dogs.implausible == 0
+    ros.advance(0.5, every=feed(ros, sheep=((1e20, 0.05), (0.65, -0.1))))
+    assert node.sheep.implausible > 0
+    assert cmds[-1].linear.x == 0 and cmds[-1].angular.z == 0     # s1 went stale: stopped
+    flip = [0]
+
+    def two_publishers():
+        flip[0] ^= 1
+        feed(ros, dog=(1.2 if flip[0] else 1.75, 0.5, math.pi))()
+    ros.advance(0.5, every=two_publishers, step=0.01)
+    assert node.dogs.implausible > 10

@@ -49,9 +49,12 @@ class DogController(Node):
         self.policy = None             # made at the first full set of poses ('auto' gains)
         # Sheep robots are seen at the point they steer (their offset point): need headings.
         self.sheep_robots = spec.sheep_mode == 'robot'
+        bounds = None if spec.arena is None else (spec.arena[0] - 1.0, spec.arena[1] + 1.0,
+                                                  spec.arena[2] - 1.0, spec.arena[3] + 1.0)
         self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'],
-                                 self.sheep_robots)
-        self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True)
+                                 self.sheep_robots, p['max_pose_speed'], bounds)
+        self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True,
+                                p['max_pose_speed'], bounds)
         self.cmd_pubs = [self.create_publisher(Twist, topic_for(p['cmd_vel_topic'], n), 10)
                          for n in p['dog_names']]
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -88,6 +91,10 @@ class DogController(Node):
                                          "the dog robot's cap on |omega| [rad/s]", 1e-3, 100.0)
         d['pose_timeout'] = declare(self, 'pose_timeout', 0.5,
                                     'zero Twist when a pose is older [s]', 1e-3, 60.0)
+        d['max_pose_speed'] = declare(self, 'max_pose_speed', 5.0,
+                                      'a pose implying faster motion is dropped as implausible '
+                                      '[m/s] (so are poses more than 1 m off the arena)',
+                                      1e-3, 1e3)
         d['start_enabled'] = declare(self, 'start_enabled', True,
                                      'command the dogs from the start (false: zero Twists until '
                                      '~/enable is called with true; recommended on hardware)')
@@ -185,6 +192,11 @@ class DogController(Node):
         if not out.ok or not np.isfinite(u).all():
             self.failures += 1
             u = np.zeros_like(u)
+            self.get_logger().error(f'QP {out.status}: every dog stopped this tick',
+                                    throttle_duration_sec=2.0)
+        elif out.status in ('relaxed', 'collision_only'):
+            self.get_logger().warning(f'QP {out.status}: the hard rows could not all hold',
+                                      throttle_duration_sec=2.0)
         for k, pub in enumerate(self.cmd_pubs):
             v, w = offset_point_command(u[k], dog_poses[k, 2], self.spec.offset_distance,
                                         p['max_linear_speed'], p['max_angular_speed'])
@@ -198,6 +210,7 @@ class DogController(Node):
                 'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
                 'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
                 'qp_failures': self.failures, 'dropped_poses': self.sheep.dropped + self.dogs.dropped,
+                'implausible_poses': self.sheep.implausible + self.dogs.implausible,
                 'enabled': self.enabled})
             self.marker_pub.publish(markers(self.zones, self.pens, sheep_xy, dog_xy,
                                             self.get_clock().now().to_msg()))

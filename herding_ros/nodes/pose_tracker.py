@@ -7,6 +7,8 @@ arrival on this machine's ROS clock (robust to a mocap PC whose clock is skewed)
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -18,12 +20,15 @@ class PoseTracker:
     """Subscribes to ``topic_template`` for every name and keeps the newest valid pose."""
 
     def __init__(self, node: Node, names: list[str], topic_template: str, pose_type: str,
-                 need_heading: bool) -> None:
+                 need_heading: bool, max_speed: float | None = None, bounds=None) -> None:
         if pose_type not in POSE_TYPES:
             raise ValueError(f'pose_type must be one of {sorted(POSE_TYPES)}, got {pose_type!r}')
         self.node, self.names, self.need_heading = node, list(names), need_heading
         self.latest: dict[str, tuple[Pose2D, int]] = {}
         self.dropped = 0
+        self.implausible = 0
+        self.max_speed = max_speed          # faster apparent motion: a bad frame, dropped
+        self.bounds = bounds                # [xmin, xmax, ymin, ymax]; outside: dropped
         self.topics = {n: topic_for(topic_template, n) for n in self.names}
         self._subs = [node.create_subscription(POSE_TYPES[pose_type], self.topics[n],
                                                lambda msg, n=n: self._on_pose(n, msg),
@@ -38,7 +43,28 @@ class PoseTracker:
                 f'dropped a malformed or non-finite pose of {name} on {self.topics[name]}',
                 throttle_duration_sec=2.0)
             return
-        self.latest[name] = (pose, self.node.get_clock().now().nanoseconds)
+        now = self.node.get_clock().now().nanoseconds
+        reason = self._implausible(name, pose, now)
+        if reason:
+            self.implausible += 1
+            self.node.get_logger().warning(f'dropped an implausible pose of {name}: {reason}',
+                                           throttle_duration_sec=2.0)
+            return
+        self.latest[name] = (pose, now)
+
+    def _implausible(self, name: str, pose: Pose2D, now: int) -> str | None:
+        """Why a finite pose cannot be the robot's (outside the table, or a jump), or None."""
+        if self.bounds is not None:
+            xmin, xmax, ymin, ymax = self.bounds
+            if not (xmin <= pose.x <= xmax and ymin <= pose.y <= ymax):
+                return f'({pose.x:.3g}, {pose.y:.3g}) is off the arena'
+        if self.max_speed is not None and name in self.latest:
+            last, stamp = self.latest[name]
+            dt = max((now - stamp) * 1e-9, 1e-3)
+            speed = math.hypot(pose.x - last.x, pose.y - last.y) / dt
+            if speed > self.max_speed:
+                return f'it moved at {speed:.3g} m/s (limit {self.max_speed:g})'
+        return None
 
     def stale(self, timeout: float) -> list[str]:
         """Names whose pose is missing or older than ``timeout`` seconds."""
