@@ -35,7 +35,7 @@ import numpy as np
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import CoincidentAgentsError
 from herding_ros.core.unicycle import offset_points
-from herding_ros.sim.outcome import Trajectory, outcome_metrics
+from herding_ros.sim.outcome import Trajectory, finish
 
 
 def initial_headings(scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -254,11 +254,7 @@ def simulate_arena(scenario, policy):
         top_sheep = max(top_sheep, float(np.linalg.norm(sheep[:, :2] - sheep_rec[k],
                                                         axis=1).max()) / dt)
         sheep_rec[k + 1], dog_rec[k + 1] = sheep[:, :2], dogs[:, :2]
-    if done < ticks:
-        traj.times, traj.sheep, traj.dogs = times[:done + 1], sheep_rec[:done + 1], \
-            dog_rec[:done + 1]
-        traj.dog_velocity = vel[:done]
-    traj.metrics = outcome_metrics(scenario, traj, fails, slack)
+    finish(scenario, traj, done, fails, slack)
     traj.metrics.update(wall_contacts_dogs=contacts['dogs'],
                         wall_contacts_sheep=contacts['sheep'],
                         max_sheep_speed=top_sheep,

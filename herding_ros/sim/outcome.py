@@ -58,3 +58,18 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
         if speeds.size else 0.0,
         'error': traj.error,
     }
+
+
+def finish(scenario, traj: Trajectory, done: int, qp_failures: int,
+           max_slack: float) -> Trajectory:
+    """Cut the arrays after the last completed tick ``done`` and measure the run.
+
+    Both loops (the ideal one and the arena's) end this way, so a run stopped by
+    coincident agents reports the same way whichever loop ran it.
+    """
+    if done < len(traj.dog_velocity):
+        traj.times, traj.sheep, traj.dogs = (traj.times[:done + 1], traj.sheep[:done + 1],
+                                             traj.dogs[:done + 1])
+        traj.dog_velocity = traj.dog_velocity[:done]
+    traj.metrics = outcome_metrics(scenario, traj, qp_failures, max_slack)
+    return traj

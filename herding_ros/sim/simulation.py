@@ -16,7 +16,7 @@ from herding_ros.core.codegen import BufferedFunction, maybe_compile
 from herding_ros.core.model import CoincidentAgentsError, SheepModel
 from herding_ros.core.limits import cap_speed
 from herding_ros.sim.arena import simulate_arena
-from herding_ros.sim.outcome import Trajectory, boundary_margins, outcome_metrics
+from herding_ros.sim.outcome import Trajectory, boundary_margins, finish, outcome_metrics
 from herding_ros.sim.scenario import Scenario
 
 __all__ = ['SheepIntegrator', 'Trajectory', 'boundary_margins', 'outcome_metrics', 'sheep_rk4',
@@ -133,8 +133,4 @@ def simulate(scenario: Scenario, policy, integrator: SheepIntegrator | None = No
         traj.status.append(out.status)
         vel[k] = u
         sheep[k + 1], dogs[k + 1] = xs, xd
-    if done < ticks:
-        traj.times, traj.sheep, traj.dogs = traj.times[:done + 1], sheep[:done + 1], dogs[:done + 1]
-        traj.dog_velocity = vel[:done]
-    traj.metrics = outcome_metrics(scenario, traj, fails, slack)
-    return traj
+    return finish(scenario, traj, done, fails, slack)
