@@ -84,7 +84,8 @@ class ControlSpec:
     control_rate: float = _field(50.0, 'control rate (zero-order hold)', 'Hz', 0.1, 1000.0)
     p1: Any = _field('auto', "barrier pole p1, condition (8); 'auto': chosen from the first poses",
                      '1/s', 0.0, 1e3)
-    p2: Any = _field('auto', "barrier pole p2, condition (11); 'auto': chosen from the first poses",
+    p2: Any = _field('auto', "barrier pole p2, condition (11); 'auto': chosen from the first "
+                     'poses',
                      '1/s', 0.0, 1e3)
     gamma: float = _field(GAMMA, 'collision barrier gain gamma', '1/s', 1e-6, 1e3)
     collision: bool = _field(COLLISION, 'dog-sheep collision rows on')

@@ -209,7 +209,8 @@ class DogController(Node):
             self._diagnose(level, out.status, {
                 'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
                 'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
-                'qp_failures': self.failures, 'dropped_poses': self.sheep.dropped + self.dogs.dropped,
+                'qp_failures': self.failures,
+                'dropped_poses': self.sheep.dropped + self.dogs.dropped,
                 'implausible_poses': self.sheep.implausible + self.dogs.implausible,
                 'enabled': self.enabled})
             self.marker_pub.publish(markers(self.zones, self.pens, sheep_xy, dog_xy,
