@@ -278,3 +278,12 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
     whole = tmp_path / 'whole'
     assert main(args + ['--out', str(whole)]) == 0
     assert (out / 'results.csv').read_text() == (whole / 'results.csv').read_text()
+
+
+def test_a_study_leaves_the_callers_signal_handlers_as_they_were(tmp_path):
+    """An in-process study must not leave its Ctrl-C handlers behind: pool workers forked
+    later would inherit them and survive the pool's SIGTERM (a hang at terminate)."""
+    import signal                                                   # noqa: PLC0415
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    assert main(SMALL + ['--workers', '2', '--out', str(tmp_path)]) == 0
+    assert {s: signal.getsignal(s) for s in before} == before

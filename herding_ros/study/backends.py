@@ -54,8 +54,10 @@ class LocalBackend:
 
 
 def _worker_signals() -> None:
-    """Workers leave Ctrl-C to the main process, which saves the finished runs and stops them."""
+    """Workers leave Ctrl-C to the main process, which saves the finished runs and stops
+    them; SIGTERM (how the pool stops a worker) must kill, whatever handler was forked."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _bounded(pool, fn: Callable, jobs: Iterator, window: int) -> Iterator:

@@ -189,11 +189,13 @@ def _prepare_out(parser, out: Path, resume: bool) -> None:
                      'or choose another --out')
 
 
-def _stop_on_signals() -> None:
+def _stop_on_signals() -> dict:
     """Ctrl-C and SIGTERM interrupt the study (finished runs are on disk), even when the
-    parent started it with SIGINT ignored."""
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    parent started it with SIGINT ignored.  Returns the handlers to restore afterwards."""
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    for sig in saved:
+        signal.signal(sig, signal.default_int_handler)
+    return saved
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -230,8 +232,7 @@ def main(argv: list[str] | None = None) -> int:
                        args.scenario, args.seed)
     progress = None if args.no_progress else Progress(total, journal.done + len(journal.waiting))
     start = time.perf_counter()
-    if threading.current_thread() is threading.main_thread():
-        _stop_on_signals()
+    saved = _stop_on_signals() if threading.current_thread() is threading.main_thread() else {}
     try:
         run_study(tasks, total, config, journal, backend, progress, window=16 * args.workers)
     except KeyboardInterrupt:
@@ -240,6 +241,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f'\ninterrupted: {journal.done + len(journal.waiting)} of {total} runs saved in '
               f'{out}/; finish with: herding_montecarlo --resume {out}', file=sys.stderr)
         return 130
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
     journal.close(complete=True)
     backend.close()
     elapsed = time.perf_counter() - start
