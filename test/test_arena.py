@@ -150,3 +150,14 @@ def test_arena_family_study_runs_on_the_table(tmp_path):
     assert all(r['max_dog_speed'] <= 0.3 + 1e-6 for r in rows)
     text = (tmp_path / 'tables.md').read_text()
     assert 'arena' in text and 'head start' in text
+
+
+def test_robot_collisions_are_judged_on_bodies_not_on_the_controllers_radius():
+    """Robots collide when their centres come within R_S, whatever radius the controller uses."""
+    sc = _scenario(sheep=[[0.5, 0.6]], dogs=[[0.2, 0.6]], zones=[(2.0, -0.5, 0.2)],
+                   collision_radius=0.4, k_d=0.0, k_g=0.0, duration=1.0)
+    traj = simulate(sc, Constant([0.0, 0.0]))
+    d = traj.metrics['closest_dog_sheep']
+    assert 0.15 < d < 0.4 and not traj.metrics['collided']
+    traj = simulate(sc, Constant([0.4, 0.0]))                       # drives into the sheep
+    assert traj.metrics['closest_dog_sheep'] < 0.15 and traj.metrics['collided']
