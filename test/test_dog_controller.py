@@ -281,3 +281,13 @@ def test_implausible_poses_are_dropped_and_the_dogs_stop(ros):
         feed(ros, dog=(1.2 if flip[0] else 1.75, 0.5, math.pi))()
     ros.advance(0.5, every=two_publishers, step=0.01)
     assert node.dogs.implausible > 10
+
+
+@pytest.mark.parametrize('arena, walls', [([-2.0, 2.0, -2.0, 2.0], True), ([], False)])
+def test_arena_parameter_sets_or_removes_the_walls(ros, arena, walls):
+    node = ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.3,
+                   arena=arena)
+    assert (node.spec.arena == tuple(arena)) if arena else node.spec.arena is None
+    assert ('walls' in node.controller.rows.slices) == walls
+    with pytest.raises(ValueError, match='arena'):
+        ros.add(DogController, **PARAMS, arena=[1.0, 0.0, 0.0, 1.0])

@@ -55,6 +55,10 @@ def declare_field(node: Node, f: dataclasses.Field):
         return discs(f'parameter {f.name}', declare(node, f.name, flat, _description(f)))
     if f.name == 'goal':
         return tuple(declare(node, f.name, [float(v) for v in default], _description(f)))
+    if f.name == 'arena':                # [] = an unbounded plane
+        values = declare(node, f.name, [float(v) for v in default or ()],
+                         _description(f, ' ([] = none)'))
+        return tuple(values) if values else None
     if default == 'auto':
         return _declare_auto(node, f)
     if default is None:                 # optional number: 0 = off
@@ -105,8 +109,8 @@ def spec_parameters(spec: ControlSpec, names: Iterable[str] | None = None) -> di
         value = getattr(spec, f.name)
         if f.name in _DISCS:
             out[f.name] = [float(v) for disc in value for v in disc]
-        elif f.name == 'goal':
-            out[f.name] = [float(v) for v in value]
+        elif f.name in ('goal', 'arena'):
+            out[f.name] = [float(v) for v in value or ()]
         elif f.name == 'practical':
             out.update({f'practical.{k}': v for k, v in
                         dataclasses.asdict(PracticalSettings.from_dict(value)).items()})
