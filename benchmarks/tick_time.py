@@ -19,6 +19,7 @@ import time
 import numpy as np
 import proxsuite
 
+from herding_ros.control.registry import ControlSpec
 from herding_ros.study.families import random_scenario, run_seed
 from herding_ros.study.config import load_config
 from herding_ros.sim.simulation import SheepIntegrator, simulate
@@ -26,7 +27,7 @@ from herding_ros.sim.simulation import SheepIntegrator, simulate
 
 def states(n: int, m: int, ticks: int):
     cfg = load_config()
-    cfg['duration'] = ticks / cfg['control_rate']
+    cfg['duration'] = ticks / cfg.get('control_rate', ControlSpec().control_rate)
     extra = max(0.0, 0.12 * n ** 0.5 - cfg['flock_radius'])       # room for large flocks,
     cfg['flock_radius'] += extra                                     # kept outside the zone
     cfg['flock_distance'] = [d + extra for d in cfg['flock_distance']]

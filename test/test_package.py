@@ -84,3 +84,14 @@ def test_bad_scenarios_are_rejected(tmp_path, change, match):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises((ValueError, TypeError), match=match):
         load_scenario(path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('script, args', [('tick_time.py', ['--sizes', '2x2', '--ticks', '30']),
+                                          ('soft_rows_worst_case.py', ['--rows', '120'])])
+def test_benchmarks_run(script, args):
+    """The benchmark scripts still run against the current API (they print figures)."""
+    proc = subprocess.run([sys.executable, str(ROOT / 'benchmarks' / script), *args],
+                          capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert 'us' in proc.stdout or 'ms' in proc.stdout
