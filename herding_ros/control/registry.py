@@ -16,7 +16,6 @@ A kind with a QP builds its HerdingController once per problem size
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable
 
@@ -26,15 +25,13 @@ from herding_ros.control.paper import PaperPolicy, paper_controller, paper_geome
 from herding_ros.control.parked import ParkedPolicy
 from herding_ros.control.practical import (PracticalPolicy, PracticalSettings,
                                            practical_controller, practical_geometry)
-from herding_ros.core.barriers import ArenaWalls, check_bounds
+from herding_ros.core.barriers import TABLE, ArenaWalls, check_bounds
 from herding_ros.core.controller import COLLISION, GAMMA, HerdingController
 from herding_ros.core.design import choose_p1_p2
 from herding_ros.core.model import SheepModel
 from herding_ros.core.validation import check_nonnegative, check_points, check_positive
 
 _MODEL = SheepModel()
-#: The paper group's table (about 14 ft x 7 ft): [xmin, xmax, ymin, ymax] in m.
-TABLE = (-1.44, 2.43, -0.95, 1.08)
 SHEEP_MODES = ('virtual', 'robot')
 WALLS = ('auto', 'on', 'off')
 
@@ -279,7 +276,3 @@ def make_policy(spec: ControlSpec, sheep_xy, dog_xy,
         configure(controller, spec, sheep_xy, dog_xy)
     return k.policy(controller, spec)
 
-
-def finite_or_none(value: float) -> float | None:
-    """ROS writes 'off' as 0 (parameters cannot be None): 0 -> None, else the value."""
-    return None if value == 0 or not math.isfinite(value) else float(value)

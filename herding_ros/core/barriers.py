@@ -159,6 +159,10 @@ class DogDogSeparation(Barrier):
         return ca.vertcat(*rows) if rows else ca.SX(0, 1)
 
 
+#: The paper group's table (about 14 ft x 7 ft): [xmin, xmax, ymin, ymax] in m.
+TABLE = (-1.44, 2.43, -0.95, 1.08)
+
+
 @dataclass(frozen=True)
 class ArenaWalls(Barrier):
     """Every dog stays ``margin`` inside the table [xmin, xmax] x [ymin, ymax].
@@ -170,7 +174,7 @@ class ArenaWalls(Barrier):
     not only its offset point, off the wall (robot radius plus offset distance).
     """
 
-    bounds: tuple[float, float, float, float] = (-1.44, 2.43, -0.95, 1.08)
+    bounds: tuple[float, float, float, float] = TABLE
     margin: float = 0.15
     softenable = False
     name = 'walls'
