@@ -14,6 +14,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+        (f'share/{PACKAGE}/launch', glob('launch/*.launch.yaml')),
     ],
     package_data={PACKAGE: ['sim/default_arena.yaml']},
     install_requires=['setuptools', 'numpy', 'casadi>=3.6', 'proxsuite>=0.6', 'pyyaml',

@@ -44,11 +44,12 @@ class RosHarness:
             self._clock = self.node.create_publisher(Clock, '/clock', 10)
             self._tick()
 
-    def add(self, cls, **params):
+    def add(self, cls, namespace: str | None = None, **params):
         """Create a node of ``cls`` with parameter overrides, on the harness's clock."""
         if self.sim_time:
             params.setdefault('use_sim_time', True)
-        node = cls(context=self.context,
+        extra = {} if namespace is None else {'namespace': namespace}
+        node = cls(context=self.context, **extra,
                    parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
         self.executor.add_node(node)
         self.nodes.append(node)

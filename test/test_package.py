@@ -35,6 +35,8 @@ def test_colcon_build_installs_executables_and_config(tmp_path):
         assert path.exists() and os.access(path, os.X_OK), exe
     for cfg in ROOT.glob('config/*.yaml'):
         assert (prefix / 'share/herding_ros/config' / cfg.name).exists(), cfg.name
+    for launch in ROOT.glob('launch/*.launch.yaml'):
+        assert (prefix / 'share/herding_ros/launch' / launch.name).exists(), launch.name
     assert (prefix / 'share/herding_ros/package.xml').exists()
     # The installed entry points resolve to the installed modules (not to this checkout).
     site = next(prefix.glob('lib/python3*/site-packages'))
@@ -64,6 +66,8 @@ def test_every_config_scenario_loads_and_arena_is_the_embedded_default():
     names = []
     for path in sorted(ROOT.glob('config/*.yaml')):
         if path.name.startswith('montecarlo'):          # study geometry, not a scenario
+            continue
+        if '/**' in (yaml.safe_load(path.read_text()) or {}):   # a node's params file
             continue
         names.append(load_scenario(path).name)
     assert {'arena', 'fig4_1v1', 'fig5_1v2', 'fig6_1v2_two_zones', 'pen'} <= set(names)

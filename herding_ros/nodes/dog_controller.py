@@ -58,7 +58,7 @@ class DogController(Node):
         self.cmd_pubs = [self.create_publisher(Twist, topic_for(p['cmd_vel_topic'], n), 10)
                          for n in p['dog_names']]
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.marker_pub = self.create_publisher(MarkerArray, '/herding/markers', 10)
+        self.marker_pub = self.create_publisher(MarkerArray, 'herding/markers', 10)
         self.ticks = 0
         self.failures = 0
         self.stale_ticks = 0

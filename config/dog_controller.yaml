@@ -1,0 +1,22 @@
+# dog_controller parameters for the paper group's table (ros2 run/launch --params-file).
+# Every name is documented in docs/nodes.md and docs/vocabulary.md; a misspelled one stops
+# the node with a message naming it.
+/**:
+  ros__parameters:
+    sheep_names: [sheep1, sheep2, sheep3]
+    dog_names: [dog1, dog2]
+    pose_topic: /vicon/{name}/{name}      # relative (vicon/{name}/{name}) to follow a namespace
+    pose_type: PoseStamped
+    cmd_vel_topic: /{name}/cmd_vel
+    controller: practical
+    dog_max_speed: 0.3                    # m/s, the controller's cap on each dog
+    max_linear_speed: 0.3                 # m/s, the robot's cap on v
+    max_angular_speed: 4.0                # rad/s
+    control_rate: 20.0                    # Hz
+    zones: [0.5, 0.05, 0.3]               # flat [x, y, r, ...]
+    goal: [0.5, 0.05]
+    sheep_mode: robot                     # the sheep are Khepera robots too
+    arena: [-1.44, 2.43, -0.95, 1.08]
+    start_enabled: false                  # call ~/enable with true once everyone is ready
+    practical:
+      zone_margin: 0.05
