@@ -102,3 +102,28 @@ def test_herding_sim_rejects_bad_arguments(tmp_path):
     assert exc.value.code == 2
     with pytest.raises(SystemExit):
         herding_sim_main(['--realtime-factor', '-1'])
+
+
+def test_on_sim_time_without_a_clock_the_node_says_so_and_still_stops(monkeypatch):
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'herding_ros.nodes.dog_controller', '--ros-args',
+         '-p', 'sheep_names:=[s1]', '-p', 'dog_names:=[d1]', '-p', 'use_sim_time:=true'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    import threading                                   # noqa: PLC0415
+    guard = threading.Timer(120.0, proc.kill)          # bounds a hang, not a timing
+    guard.start()
+    try:
+        lines = []
+        for line in proc.stdout:                       # waits on the log, not on a clock
+            lines.append(line)
+            if 'no /clock' in line:
+                break
+        assert any('no /clock' in line for line in lines), ''.join(lines)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 0
+    finally:
+        guard.cancel()
+        if proc.poll() is None:
+            proc.kill()

@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 from typing import Callable
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -34,6 +35,23 @@ def install_stop_signals() -> None:
         signal.signal(sig, _interrupt)
 
 
+def spin_until_stopped(node: Node, warn_after: float = 2.0) -> None:
+    """Spin in short waits, so a stop signal ends the node promptly even when nothing is
+    scheduled (on simulated time with no /clock, timers never fire), and say once in the log
+    when the node runs on simulated time that is not coming."""
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    start, warned = time.monotonic(), False
+    sim_time = node.get_parameter('use_sim_time').value
+    while rclpy.ok(context=node.context):
+        executor.spin_once(timeout_sec=0.1)
+        if (sim_time and not warned and time.monotonic() - start > warn_after
+                and node.get_clock().now().nanoseconds == 0):
+            node.get_logger().warning('use_sim_time is true but no /clock message has arrived: '
+                                      'nothing runs until simulated time starts')
+            warned = True
+
+
 def run_node(factory: Callable[[], Node], name: str, args=None) -> int:
     """Build the node with ``factory`` and spin it until Ctrl-C, SIGTERM or shutdown."""
     install_stop_signals()
@@ -42,7 +60,7 @@ def run_node(factory: Callable[[], Node], name: str, args=None) -> int:
     code = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        spin_until_stopped(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:
