@@ -47,7 +47,18 @@ def test_commands_flow_and_respect_limits(ros):
     assert np.abs(v).max() > 0 or np.abs(w).max() > 0         # the sheep are heading in
     keys = {kv.key for d in diags for s in d.status for kv in s.values}
     assert {'qp_status', 'solve_time_us', 'min_barrier', 'max_slack'} <= keys
-    assert {m.ns for ma in marks for m in ma.markers} == {'zones', 'sheep', 'dogs'}
+    spaces = {m.ns for ma in marks for m in ma.markers}
+    assert {'zones', 'sheep', 'dogs', 'dog_headings', 'dog_names', 'dog_points',
+            'sheep_points', 'sheep_names'} <= spaces
+    labels = {m.text for ma in marks for m in ma.markers if m.ns.endswith('_names')}
+    assert labels == {'s1', 's2', 'd1'}
+
+
+def test_zones_are_drawn_before_any_pose(ros):
+    ros.add(DogController, **PARAMS)
+    marks = ros.collect(MarkerArray, '/herding/markers')
+    assert ros.advance(1.0, until=lambda: marks)                # no pose published at all
+    assert {m.ns for m in marks[0].markers} == {'zones'}
 
 
 def test_missing_and_stale_poses_give_zero_twist(ros):

@@ -172,6 +172,8 @@ class DogController(Node):
                                       throttle_duration_sec=2.0)
             self.publish_zero()
             self._diagnose(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
+            if self.ticks % max(1, int(self.spec.control_rate / 5)) == 1:
+                self._publish_markers()               # the zones, before any pose
             return
         sheep_poses = self.sheep.poses()
         sheep_xy = (offset_points(sheep_poses, self.spec.offset_distance) if self.sheep_robots
@@ -213,8 +215,21 @@ class DogController(Node):
                 'dropped_poses': self.sheep.dropped + self.dogs.dropped,
                 'implausible_poses': self.sheep.implausible + self.dogs.implausible,
                 'enabled': self.enabled})
-            self.marker_pub.publish(markers(self.zones, self.pens, sheep_xy, dog_xy,
-                                            self.get_clock().now().to_msg()))
+            self._publish_markers(sheep_poses, sheep_xy, dog_poses, dog_xy)
+
+    def _publish_markers(self, sheep_poses=None, sheep_xy=None, dog_poses=None,
+                         dog_xy=None) -> None:
+        """Zones and pens always (from the start, before any pose); robots when known."""
+        robots = []
+        if sheep_poses is not None:
+            p = self.params
+            for name, pose, pt in zip(p['sheep_names'], sheep_poses, sheep_xy):
+                robots.append((name, 'sheep', (pose[0], pose[1],
+                                               pose[2] if self.sheep_robots else None), pt))
+            for name, pose, pt in zip(p['dog_names'], dog_poses, dog_xy):
+                robots.append((name, 'dog', tuple(pose), pt))
+        self.marker_pub.publish(markers(self.zones, self.pens, self.get_clock().now().to_msg(),
+                                        robots=robots))
 
     def _start_policy(self, sheep_xy, dog_xy) -> None:
         """The policy, once every pose is known: 'auto' gains come from this state."""

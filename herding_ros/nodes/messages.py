@@ -193,8 +193,14 @@ def diagnostic(name: str, level, message: str, values: dict, stamp) -> Diagnosti
     return arr
 
 
-def markers(zones, pens, sheep, dogs, stamp, frame_id: str = 'world') -> MarkerArray:
-    """Zones (green discs), pens (green rings), sheep (red), dogs (blue) for RViz."""
+def markers(zones, pens, stamp, frame_id: str = 'world', robots=()) -> MarkerArray:
+    """RViz markers: zones (green discs) and pens (green rings), then each robot.
+
+    ``robots`` holds (name, kind, pose, point): kind 'sheep' or 'dog', pose (x, y, theta
+    or None) of the body's centre, point the (x, y) the controller uses (its offset
+    point).  Each robot is drawn as its body, a heading arrow, its name, and the
+    controlled point as a small separate sphere.
+    """
     out = MarkerArray()
     mid = 0
 
@@ -215,9 +221,25 @@ def markers(zones, pens, sheep, dogs, stamp, frame_id: str = 'world') -> MarkerA
             m.scale.x = m.scale.y = 2.0 * r
             m.scale.z = 0.01
             out.markers.append(m)
-    for ns, pts, rgba in (('sheep', sheep, (0.9, 0.1, 0.1, 1.0)), ('dogs', dogs, (0.1, 0.2, 0.9, 1.0))):
-        for x, y in pts:
-            m = base(ns, Marker.SPHERE, x, y, rgba)
-            m.scale.x = m.scale.y = m.scale.z = 0.1
-            out.markers.append(m)
+    colours = {'sheep': (0.9, 0.1, 0.1, 1.0), 'dog': (0.1, 0.2, 0.9, 1.0)}
+    for name, kind, (x, y, theta), point in robots:
+        rgba = colours[kind]
+        body = base('sheep' if kind == 'sheep' else 'dogs', Marker.CYLINDER, x, y, rgba)
+        body.scale.x = body.scale.y = 0.14
+        body.scale.z = 0.05
+        out.markers.append(body)
+        if theta is not None:
+            arrow = base(f'{kind}_headings', Marker.ARROW, x, y, rgba)
+            arrow.pose.orientation.z, arrow.pose.orientation.w = (math.sin(theta / 2),
+                                                                  math.cos(theta / 2))
+            arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.15, 0.02, 0.02
+            out.markers.append(arrow)
+        label = base(f'{kind}_names', Marker.TEXT_VIEW_FACING, x, y, (1.0, 1.0, 1.0, 1.0))
+        label.pose.position.z = 0.12
+        label.scale.z = 0.06
+        label.text = name
+        out.markers.append(label)
+        dot = base(f'{kind}_points', Marker.SPHERE, point[0], point[1], (1.0, 0.8, 0.0, 1.0))
+        dot.scale.x = dot.scale.y = dot.scale.z = 0.03
+        out.markers.append(dot)
     return out
