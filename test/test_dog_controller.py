@@ -302,3 +302,15 @@ def test_arena_parameter_sets_or_removes_the_walls(ros, arena, walls):
     assert ('walls' in node.controller.rows.slices) == walls
     with pytest.raises(ValueError, match='arena'):
         ros.add(DogController, **PARAMS, arena=[1.0, 0.0, 0.0, 1.0])
+
+
+def test_diagnostics_carry_the_state_an_operator_reads(ros):
+    node = ros.add(DogController, **PARAMS)
+    diags = ros.collect(DiagnosticArray, '/diagnostics')
+    ros.advance(2.5, every=feed(ros))
+    last = {kv.key: kv.value for kv in diags[-1].status[0].values}
+    assert {'enabled', 'loop_rate_hz', 'overruns', 'qp_status_counts', 'pose_age_s.s1',
+            'pose_age_s.d1', 'rejected_poses.s2'} <= set(last)
+    assert float(last['loop_rate_hz']) == pytest.approx(50.0, rel=0.1)   # simulated time
+    assert "'solved'" in last['qp_status_counts'] and float(last['pose_age_s.d1']) < 0.1
+    assert node.overruns == 0

@@ -9,6 +9,7 @@ shutdown (SIGINT) every dog gets a final zero Twist.
 from __future__ import annotations
 
 import sys
+from collections import Counter
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -61,6 +62,11 @@ class DogController(Node):
         self.marker_pub = self.create_publisher(MarkerArray, 'herding/markers', 10)
         self.ticks = 0
         self.failures = 0
+        self.status_counts: Counter = Counter()
+        self.overruns = 0
+        self._last_tick_ns: int | None = None
+        self._rate = 0.0
+        self._last_level: int | None = None
         self.stale_ticks = 0
         self.last_result = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -159,6 +165,7 @@ class DogController(Node):
         """One control period; always publishes one Twist per dog."""
         self.ticks += 1
         p = self.params
+        self._measure_loop()
         if not self.enabled:
             self.publish_zero()
             if self.ticks % max(1, int(self.spec.control_rate)) == 0:
@@ -168,6 +175,7 @@ class DogController(Node):
         stale = self.sheep.stale(p['pose_timeout']) + self.dogs.stale(p['pose_timeout'])
         if stale:
             self.stale_ticks += 1
+            self.status_counts['stale'] += 1
             self.get_logger().warning(f'stale or missing poses {stale}: dogs stopped',
                                       throttle_duration_sec=2.0)
             self.publish_zero()
@@ -190,6 +198,7 @@ class DogController(Node):
             self.publish_zero()
             self._diagnose(DiagnosticStatus.ERROR, str(exc), {})
             return
+        self.status_counts[out.status] += 1
         u = np.asarray(out.u, dtype=float)
         if not out.ok or not np.isfinite(u).all():
             self.failures += 1
@@ -204,10 +213,11 @@ class DogController(Node):
                                         p['max_linear_speed'], p['max_angular_speed'])
             pub.publish(twist(v, w))
         self.last_result = out
-        if self.ticks % max(1, int(self.spec.control_rate / 5)) == 0 or not out.ok:
-            level = (DiagnosticStatus.ERROR if not out.ok else
-                     DiagnosticStatus.WARN if out.status in ('relaxed', 'collision_only')
-                     else DiagnosticStatus.OK)
+        level = (DiagnosticStatus.ERROR if not out.ok else
+                 DiagnosticStatus.WARN if out.status in ('relaxed', 'collision_only')
+                 else DiagnosticStatus.OK)
+        if (self.ticks % max(1, int(self.spec.control_rate)) == 0 or not out.ok
+                or level != self._last_level):
             self._diagnose(level, out.status, {
                 'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
                 'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
@@ -243,7 +253,31 @@ class DogController(Node):
         for v in report.violations:
             self.get_logger().warning(f'design check at the first full set of poses: {v}')
 
+    def _measure_loop(self) -> None:
+        """Loop rate (smoothed) and overruns: a tick later than 1.5 periods after the last."""
+        now = self.get_clock().now().nanoseconds
+        if self._last_tick_ns is not None and now > self._last_tick_ns:
+            period = (now - self._last_tick_ns) * 1e-9
+            if period > 1.5 / self.spec.control_rate:
+                self.overruns += 1
+                self.get_logger().warning(f'control loop overrun: {period * 1e3:.1f} ms '
+                                          f'between ticks (period '
+                                          f'{1e3 / self.spec.control_rate:.1f} ms)',
+                                          throttle_duration_sec=5.0)
+            self._rate = 1.0 / period if not self._rate else 0.9 * self._rate + 0.1 / period
+        self._last_tick_ns = now
+
     def _diagnose(self, level: int, message: str, values: dict) -> None:
+        """One status of this node: the tick's values plus the node's state, every time."""
+        self._last_level = level
+        values = dict(values)
+        values.update(enabled=self.enabled, loop_rate_hz=f'{self._rate:.1f}',
+                      overruns=self.overruns,
+                      qp_status_counts=dict(self.status_counts))
+        for tracker in (self.sheep, self.dogs):
+            for name, age in tracker.ages().items():
+                values[f'pose_age_s.{name}'] = 'never' if age is None else f'{age:.3f}'
+                values[f'rejected_poses.{name}'] = tracker.rejected[name]
         self.diag_pub.publish(diagnostic(f'herding_ros: {self.get_fully_qualified_name()}',
                                          level, message, values,
                                          self.get_clock().now().to_msg()))

@@ -27,6 +27,7 @@ class PoseTracker:
         self.latest: dict[str, tuple[Pose2D, int]] = {}
         self.dropped = 0
         self.implausible = 0
+        self.rejected = {n: 0 for n in self.names}      # dropped + implausible, per robot
         self.max_speed = max_speed          # faster apparent motion: a bad frame, dropped
         self.bounds = bounds                # [xmin, xmax, ymin, ymax]; outside: dropped
         self.topics = {n: topic_for(topic_template, n) for n in self.names}
@@ -39,6 +40,7 @@ class PoseTracker:
         pose = pose_from_msg(msg)
         if pose is None or (self.need_heading and pose.theta is None):
             self.dropped += 1
+            self.rejected[name] += 1
             self.node.get_logger().warning(
                 f'dropped a malformed or non-finite pose of {name} on {self.topics[name]}',
                 throttle_duration_sec=2.0)
@@ -47,6 +49,7 @@ class PoseTracker:
         reason = self._implausible(name, pose, now)
         if reason:
             self.implausible += 1
+            self.rejected[name] += 1
             self.node.get_logger().warning(f'dropped an implausible pose of {name}: {reason}',
                                            throttle_duration_sec=2.0)
             return
@@ -65,6 +68,12 @@ class PoseTracker:
             if speed > self.max_speed:
                 return f'it moved at {speed:.3g} m/s (limit {self.max_speed:g})'
         return None
+
+    def ages(self) -> dict[str, float | None]:
+        """Seconds since each robot's newest valid pose arrived (None: never)."""
+        now = self.node.get_clock().now().nanoseconds
+        return {n: (now - self.latest[n][1]) * 1e-9 if n in self.latest else None
+                for n in self.names}
 
     def stale(self, timeout: float) -> list[str]:
         """Names whose pose is missing or older than ``timeout`` seconds."""
