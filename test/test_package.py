@@ -92,10 +92,12 @@ def test_bad_scenarios_are_rejected(tmp_path, change, match):
 
 @pytest.mark.slow
 @pytest.mark.parametrize('script, args', [('tick_time.py', ['--sizes', '2x2', '--ticks', '30']),
-                                          ('soft_rows_worst_case.py', ['--rows', '120'])])
+                                          ('soft_rows_worst_case.py', ['--rows', '120']),
+                                          ('node_scale.py', ['--sheep', '6', '--dogs', '3',
+                                                             '--seconds', '1'])])
 def test_benchmarks_run(script, args):
     """The benchmark scripts still run against the current API (they print figures)."""
     proc = subprocess.run([sys.executable, str(ROOT / 'benchmarks' / script), *args],
                           capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert 'us' in proc.stdout or 'ms' in proc.stdout
+    assert ' us' in proc.stdout or ' ms' in proc.stdout

@@ -1,0 +1,98 @@
+"""dog_controller at scale: 100 sheep x 20 dogs, poses at 100 Hz per robot, in one process.
+
+    .venv/bin/python benchmarks/node_scale.py [--sheep 100 --dogs 20 --seconds 10]
+
+Prints the inter-arrival time of dog1's commands (median / p99 / max, against the
+control period) and the process CPU per wall second, beside the same run at 4 x 4
+as the baseline in the same process.  Wall clock on purpose: this is the node as an
+operator runs it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from geometry_msgs.msg import PoseStamped, Twist  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+
+from herding_ros.nodes.dog_controller import DogController  # noqa: E402
+from herding_ros.nodes.messages import pose_msg  # noqa: E402
+
+
+def run(n: int, m: int, seconds: float, rate: float = 50.0) -> dict:
+    context = Context()
+    rclpy.init(context=context)
+    sheep = [f's{i}' for i in range(n)]
+    dogs = [f'd{k}' for k in range(m)]
+    rng = np.random.default_rng(0)
+    ang = rng.uniform(0, 2 * np.pi, n)
+    rad = rng.uniform(1.2, 2.0, n)
+    sheep_xy = np.c_[rad * np.cos(ang), rad * np.sin(ang)]
+    dog_ang = np.linspace(0, 2 * np.pi, m, endpoint=False)
+    dog_xy = np.c_[0.7 * np.cos(dog_ang), 0.7 * np.sin(dog_ang)]
+    params = [Parameter('sheep_names', value=sheep), Parameter('dog_names', value=dogs),
+              Parameter('zones', value=[0.0, 0.0, 0.3]), Parameter('arena', value=[]),
+              Parameter('control_rate', value=rate), Parameter('p1', value=3.0),
+              Parameter('p2', value=3.0), Parameter('pose_timeout', value=1.0)]
+    node = DogController(context=context, parameter_overrides=params)
+    feeder = rclpy.create_node('feeder', context=context)
+    pubs = {name: feeder.create_publisher(PoseStamped, f'/vicon/{name}/{name}',
+                                          qos_profile_sensor_data) for name in sheep + dogs}
+    stamps = []
+    feeder.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.perf_counter()),
+                               10)
+
+    def publish():
+        now = feeder.get_clock().now().to_msg()
+        for name, (x, y) in zip(sheep, sheep_xy):
+            pubs[name].publish(pose_msg('PoseStamped', x, y, 0.0, now, 'world'))
+        for name, (x, y) in zip(dogs, dog_xy):
+            pubs[name].publish(pose_msg('PoseStamped', x, y, math.pi, now, 'world'))
+    feeder.create_timer(0.01, publish)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(feeder)
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    while time.perf_counter() - wall0 < seconds:
+        executor.spin_once(timeout_sec=0.01)
+    cpu = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+    executor.shutdown()
+    node.destroy_node()
+    feeder.destroy_node()
+    rclpy.try_shutdown(context=context)
+    gaps = np.diff(stamps[len(stamps) // 5:]) * 1e3          # skip the start-up
+    return {'median_ms': float(np.median(gaps)), 'p99_ms': float(np.percentile(gaps, 99)),
+            'max_ms': float(gaps.max()), 'rate_hz': 1e3 / float(np.mean(gaps)),
+            'cpu': cpu, 'overruns': node.overruns, 'commands': len(stamps)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--sheep', type=int, default=100)
+    ap.add_argument('--dogs', type=int, default=20)
+    ap.add_argument('--seconds', type=float, default=10.0)
+    args = ap.parse_args()
+    for n, m in ((4, 4), (args.sheep, args.dogs)):
+        r = run(n, m, args.seconds)
+        print(f'{n:4d} sheep x {m:3d} dogs: commands every {r["median_ms"]:.1f} ms median, '
+              f'p99 {r["p99_ms"]:.1f} ms, max {r["max_ms"]:.1f} ms '
+              f'({r["rate_hz"]:.1f} Hz of 50), CPU {100 * r["cpu"]:.0f} % of a core, '
+              f'{r["overruns"]} overruns logged', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
