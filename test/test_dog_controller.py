@@ -314,3 +314,27 @@ def test_diagnostics_carry_the_state_an_operator_reads(ros):
     assert float(last['loop_rate_hz']) == pytest.approx(50.0, rel=0.1)   # simulated time
     assert "'solved'" in last['qp_status_counts'] and float(last['pose_age_s.d1']) < 0.1
     assert node.overruns == 0
+
+
+def test_topic_templates_that_would_merge_robots_or_are_illegal_are_refused(ros):
+    with pytest.raises(ValueError, match='cmd_vel_topic'):
+        ros.add(DogController, **{**PARAMS, 'dog_names': ['a', 'b'], 'cmd_vel_topic': '/cmd_vel'})
+    with pytest.raises(ValueError, match='pose_topic'):
+        ros.add(DogController, **PARAMS, pose_topic='/vicon/pose')
+    with pytest.raises(Exception, match='topic name'):
+        ros.add(DogController, **PARAMS, cmd_vel_topic='/bad name/{name}')
+
+
+@pytest.mark.parametrize('args', [['--params-file', '/nonexistent/params.yaml'],
+                                  ['-p', 'cmd_vel_topic:=/bad-name/{name}'],
+                                  ['-p', 'max_linaer_speed:=0.1']])
+def test_bad_files_and_names_exit_2_with_one_line(args, tmp_path):
+    import subprocess                                                 # noqa: PLC0415
+    import sys                                                        # noqa: PLC0415
+    from pathlib import Path                                          # noqa: PLC0415
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, '-m', 'herding_ros.nodes.dog_controller',
+                           '--ros-args', *args], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=120, env={**__import__('os').environ, 'PYTHONPATH': str(root)})
+    assert proc.returncode == 2, proc.stderr[-1500:]
+    assert 'Traceback' not in proc.stderr and 'dog_controller: invalid' in proc.stderr

@@ -23,8 +23,8 @@ from visualization_msgs.msg import MarkerArray
 from herding_ros.control.registry import ControlSpec, build_controller, make_policy
 from herding_ros.core.design import check_design
 from herding_ros.core.unicycle import offset_point_command, offset_points
-from herding_ros.nodes.messages import (check_range, declare, diagnostic, markers,
-                                        refuse_unknown, topic_for, twist)
+from herding_ros.nodes.messages import (check_range, check_templates, declare, diagnostic,
+                                        markers, refuse_unknown, topic_for, twist)
 from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
@@ -112,6 +112,7 @@ class DogController(Node):
                 raise ValueError(f'parameter {key} must be non-empty, unique names')
         if set(d['sheep_names']) & set(d['dog_names']):
             raise ValueError('a robot cannot be both a sheep and a dog')
+        check_templates(d, len(d['sheep_names']) + len(d['dog_names']), len(d['dog_names']))
         values = declare_spec(self)
         try:
             self.spec = ControlSpec(**values)

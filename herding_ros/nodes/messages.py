@@ -77,6 +77,15 @@ def twist(v: float = 0.0, w: float = 0.0) -> Twist:
     return msg
 
 
+def check_templates(params: dict, n_pose: int, n_cmd: int) -> None:
+    """Refuse templates without ``{name}`` when several robots would share one topic."""
+    for key, count in (('pose_topic', n_pose), ('cmd_vel_topic', n_cmd)):
+        template = params.get(key)
+        if template is not None and count > 1 and '{name}' not in template:
+            raise ValueError(f'parameter {key} {template!r} has no {{name}}: {count} robots '
+                             'would share one topic')
+
+
 def topic_for(template: str, name: str) -> str:
     """Expand '{name}' in a topic template, e.g. '/vicon/{name}/{name}'."""
     return template.replace('{name}', name)

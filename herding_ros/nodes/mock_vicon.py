@@ -20,7 +20,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
 from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg,
-                                        refuse_unknown, topic_for)
+                                        check_templates, refuse_unknown, topic_for)
 from herding_ros.nodes.runner import run_node
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.unicycle import diff_drive_limit, unicycle_step
@@ -69,6 +69,7 @@ class MockVicon(Node):
         if p['pose_type'] not in POSE_TYPES:
             raise ValueError(f"parameter pose_type must be one of {sorted(POSE_TYPES)}")
         refuse_unknown(self)
+        check_templates(p, len(p['robot_names']), len(p['robot_names']))
         self.p = p
         names = p['robot_names']
         self.poses = np.array(flat_points('initial_poses', p['initial_poses'], len(names), 3))

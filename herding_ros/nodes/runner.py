@@ -19,7 +19,7 @@ import time
 from typing import Callable
 
 import rclpy
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -52,10 +52,19 @@ def spin_until_stopped(node: Node, warn_after: float = 2.0) -> None:
             warned = True
 
 
+def _first_line(exc: BaseException) -> str:
+    text = ' '.join(str(exc).split('\n')[:2]).strip()
+    return text[:300]
+
+
 def run_node(factory: Callable[[], Node], name: str, args=None) -> int:
     """Build the node with ``factory`` and spin it until Ctrl-C, SIGTERM or shutdown."""
     install_stop_signals()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:          # a missing or unreadable params file, bad ROS args
+        print(f'{name}: invalid arguments: {_first_line(exc)}', file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:
@@ -63,8 +72,8 @@ def run_node(factory: Callable[[], Node], name: str, args=None) -> int:
         spin_until_stopped(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ValueError, ParameterException) as exc:
-        print(f'{name}: invalid configuration: {exc}', file=sys.stderr)
+    except (ValueError, ParameterException, NameValidationException) as exc:
+        print(f'{name}: invalid configuration: {_first_line(exc)}', file=sys.stderr)
         code = 2
     finally:
         if node is not None:

@@ -23,7 +23,7 @@ from rclpy.qos import qos_profile_sensor_data
 
 from herding_ros.core.model import SheepModel
 from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg,
-                                        refuse_unknown, topic_for,
+                                        check_templates, refuse_unknown, topic_for,
                                         twist)
 from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
@@ -68,6 +68,8 @@ class SheepSimulator(Node):
         if p['pose_type'] not in POSE_TYPES:
             raise ValueError(f"parameter pose_type must be one of {sorted(POSE_TYPES)}")
         refuse_unknown(self)
+        check_templates(p, len(p['sheep_names']) + len(p['dog_names']),
+                        len(p['sheep_names']) if p['mode'] == 'robot' else 0)
         self.p = p
         self.model = SheepModel(p['k_s'], p['k_g'], p['k_d'], p['r_s'], tuple(p['goal']))
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], False)
