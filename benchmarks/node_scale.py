@@ -3,9 +3,10 @@
     .venv/bin/python benchmarks/node_scale.py [--sheep 100 --dogs 20 --seconds 10]
 
 Prints the inter-arrival time of dog1's commands (median / p99 / max, against the
-control period) and the process CPU per wall second, beside the same run at 4 x 4
-as the baseline in the same process.  Wall clock on purpose: this is the node as an
-operator runs it.
+control period) and the node's CPU per wall second, beside the same run at 4 x 4
+as the baseline in the same process.  The poses come from a second process (as
+from a Vicon driver), on a ROS domain of its own.  Wall clock on purpose: this is
+the node as an operator runs it.
 """
 
 from __future__ import annotations
@@ -13,12 +14,14 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(150 + os.getpid() % 60))
 
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
@@ -32,9 +35,7 @@ from herding_ros.nodes.dog_controller import DogController  # noqa: E402
 from herding_ros.nodes.messages import pose_msg  # noqa: E402
 
 
-def run(n: int, m: int, seconds: float, rate: float = 50.0) -> dict:
-    context = Context()
-    rclpy.init(context=context)
+def layout(n: int, m: int):
     sheep = [f's{i}' for i in range(n)]
     dogs = [f'd{k}' for k in range(m)]
     rng = np.random.default_rng(0)
@@ -43,17 +44,17 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0) -> dict:
     sheep_xy = np.c_[rad * np.cos(ang), rad * np.sin(ang)]
     dog_ang = np.linspace(0, 2 * np.pi, m, endpoint=False)
     dog_xy = np.c_[0.7 * np.cos(dog_ang), 0.7 * np.sin(dog_ang)]
-    params = [Parameter('sheep_names', value=sheep), Parameter('dog_names', value=dogs),
-              Parameter('zones', value=[0.0, 0.0, 0.3]), Parameter('arena', value=[]),
-              Parameter('control_rate', value=rate), Parameter('p1', value=3.0),
-              Parameter('p2', value=3.0), Parameter('pose_timeout', value=1.0)]
-    node = DogController(context=context, parameter_overrides=params)
+    return sheep, dogs, sheep_xy, dog_xy
+
+
+def feed(n: int, m: int, seconds: float) -> None:
+    """The Vicon stand-in: every robot's pose at 100 Hz, for ``seconds``."""
+    sheep, dogs, sheep_xy, dog_xy = layout(n, m)
+    context = Context()
+    rclpy.init(context=context)
     feeder = rclpy.create_node('feeder', context=context)
     pubs = {name: feeder.create_publisher(PoseStamped, f'/vicon/{name}/{name}',
                                           qos_profile_sensor_data) for name in sheep + dogs}
-    stamps = []
-    feeder.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.perf_counter()),
-                               10)
 
     def publish():
         now = feeder.get_clock().now().to_msg()
@@ -63,16 +64,44 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0) -> dict:
             pubs[name].publish(pose_msg('PoseStamped', x, y, math.pi, now, 'world'))
     feeder.create_timer(0.01, publish)
     executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
     executor.add_node(feeder)
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        executor.spin_once(timeout_sec=0.01)
+    rclpy.try_shutdown(context=context)
+
+
+def run(n: int, m: int, seconds: float, rate: float = 50.0) -> dict:
+    sheep, dogs, _, _ = layout(n, m)
+    feeder_proc = subprocess.Popen([sys.executable, __file__, '--feed', str(n), str(m),
+                                    str(seconds + 5.0)])
+    context = Context()
+    rclpy.init(context=context)
+    params = [Parameter('sheep_names', value=sheep), Parameter('dog_names', value=dogs),
+              Parameter('zones', value=[0.0, 0.0, 0.3]), Parameter('arena', value=[]),
+              Parameter('control_rate', value=rate), Parameter('p1', value=3.0),
+              Parameter('p2', value=3.0), Parameter('pose_timeout', value=1.0)]
+    node = DogController(context=context, parameter_overrides=params)
+    stamps = []
+    node.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.perf_counter()),
+                             10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    give_up = time.perf_counter() + 60.0
+    while len(stamps) < 10:                             # until commands flow (an event)
+        executor.spin_once(timeout_sec=0.05)
+        if feeder_proc.poll() is not None or time.perf_counter() > give_up:
+            raise RuntimeError('no commands: the pose feeder did not reach the node')
+    del stamps[:]
     cpu0, wall0 = time.process_time(), time.perf_counter()
     while time.perf_counter() - wall0 < seconds:
         executor.spin_once(timeout_sec=0.01)
     cpu = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
     executor.shutdown()
     node.destroy_node()
-    feeder.destroy_node()
     rclpy.try_shutdown(context=context)
+    feeder_proc.kill()
+    feeder_proc.wait()
     gaps = np.diff(stamps[len(stamps) // 5:]) * 1e3          # skip the start-up
     return {'median_ms': float(np.median(gaps)), 'p99_ms': float(np.percentile(gaps, 99)),
             'max_ms': float(gaps.max()), 'rate_hz': 1e3 / float(np.mean(gaps)),
@@ -80,6 +109,9 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0) -> dict:
 
 
 def main() -> int:
+    if sys.argv[1:2] == ['--feed']:
+        feed(int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--sheep', type=int, default=100)
     ap.add_argument('--dogs', type=int, default=20)

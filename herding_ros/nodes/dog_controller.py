@@ -30,6 +30,8 @@ from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 
 
+#: Markers are for eyes: a few frames a second, whatever the control rate (Hz).
+MARKER_RATE = 5.0
 #: Parameters that may change while the node runs, with their admissible ranges.
 LIVE = {'max_linear_speed': (1e-3, 10.0), 'max_angular_speed': (1e-3, 100.0),
         'pose_timeout': (1e-3, 60.0)}
@@ -181,7 +183,7 @@ class DogController(Node):
                                       throttle_duration_sec=2.0)
             self.publish_zero()
             self._diagnose(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
-            if self.ticks % max(1, int(self.spec.control_rate / 5)) == 1:
+            if self.ticks % max(1, int(self.spec.control_rate / MARKER_RATE)) == 1:
                 self._publish_markers()               # the zones, before any pose
             return
         sheep_poses = self.sheep.poses()
@@ -226,6 +228,7 @@ class DogController(Node):
                 'dropped_poses': self.sheep.dropped + self.dogs.dropped,
                 'implausible_poses': self.sheep.implausible + self.dogs.implausible,
                 'enabled': self.enabled})
+        if self.ticks % max(1, int(self.spec.control_rate / MARKER_RATE)) == 0:
             self._publish_markers(sheep_poses, sheep_xy, dog_poses, dog_xy)
 
     def _publish_markers(self, sheep_poses=None, sheep_xy=None, dog_poses=None,
