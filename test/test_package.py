@@ -101,3 +101,12 @@ def test_benchmarks_run(script, args):
                           capture_output=True, text=True, timeout=600, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert ' us' in proc.stdout or ' ms' in proc.stdout
+
+
+@pytest.mark.slow
+def test_estimator_benchmark_and_accuracy_tool_run():
+    for script, args in (('benchmarks/estimator_update.py', ['--frames', '200']),
+                         ('tools/estimation_accuracy.py', ['--runs', '2', '--seconds', '1'])):
+        proc = subprocess.run([sys.executable, str(ROOT / script), *args], capture_output=True,
+                              text=True, timeout=600, cwd=ROOT)
+        assert proc.returncode == 0, proc.stderr[-2000:]

@@ -1,0 +1,199 @@
+"""Learn the sheep's dynamics from their observed motion: a recursive least-squares estimator.
+
+``sheepdynamics`` is linear in the parameter vector
+
+    theta = (k_S, k_S R_S^3, k_G, k_G x_G, k_G y_G, k_D)
+
+because f_i = k_S sum_j d_ij - (k_S R_S^3) sum_j d_ij / |d_ij|^3 - k_G x_i + k_G x_G
++ k_D sum_k e_ik / |e_ik|^3, with d_ij = x_j - x_i and e_ik = x_i - x_Dk.  So each
+sheep's velocity is y_i = Phi_i theta with a 2 x 6 regressor Phi_i built from the
+positions alone, and theta follows from least squares.
+
+Velocities come from the poses by a local quadratic fit (a Savitzky-Golay filter on
+irregular time stamps) over the last ``window`` samples, evaluated at the window's
+centre, where the regressor uses the fit's smoothed positions: with 2 mm noise at
+100 Hz and a 0.2 s window the velocity error is about 8 mm/s per axis.
+
+The normal equations are accumulated with a forgetting factor and a Gaussian prior
+(the nominal model, with ``prior_std`` relative spread), so a parameter the data do
+not determine (k_D while the dogs are far and still) stays at the prior, and the
+posterior covariance says how well each one is known.  ``excited`` reports, per
+parameter, whether the data have shrunk its prior variance tenfold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from herding_ros.core.model import SheepModel
+
+PARAMETERS = ('k_s', 'k_s_r_s3', 'k_g', 'k_g_goal_x', 'k_g_goal_y', 'k_d')
+
+
+def theta_of(model: SheepModel) -> np.ndarray:
+    """The linear parameter vector of a model."""
+    gx, gy = model.goal
+    return np.array([model.k_s, model.k_s * model.r_s ** 3, model.k_g, model.k_g * gx,
+                     model.k_g * gy, model.k_d])
+
+
+def model_of(theta: np.ndarray, fallback: SheepModel) -> SheepModel:
+    """A SheepModel from theta; ``fallback``'s value where theta cannot give one."""
+    k_s, ksr3, k_g, kgx, kgy, k_d = (float(v) for v in theta)
+    r_s = (ksr3 / k_s) ** (1.0 / 3.0) if k_s > 1e-9 and ksr3 > 0 else fallback.r_s
+    goal = (kgx / k_g, kgy / k_g) if k_g > 1e-9 else fallback.goal
+    return SheepModel(k_s=max(k_s, 0.0), k_g=max(k_g, 0.0), k_d=max(k_d, 0.0), r_s=r_s,
+                      goal=goal)
+
+
+def regressor(xs: np.ndarray, xd: np.ndarray) -> np.ndarray:
+    """(2n, 6) regressor: the stacked sheep velocities are regressor @ theta."""
+    n = len(xs)
+    d = xs[None, :, :] - xs[:, None, :]                    # d[i, j] = x_j - x_i
+    r2 = np.einsum('ijk,ijk->ij', d, d)
+    np.fill_diagonal(r2, np.inf)
+    inv_r3 = 1.0 / (r2 * np.sqrt(r2))
+    out = np.zeros((n, 2, 6))
+    out[:, :, 0] = d.sum(axis=1)
+    out[:, :, 1] = -np.einsum('ij,ijk->ik', inv_r3, d)
+    out[:, :, 2] = -xs
+    out[:, 0, 3] = 1.0
+    out[:, 1, 4] = 1.0
+    if len(xd):
+        e = xs[:, None, :] - xd[None, :, :]
+        e2 = np.einsum('ijk,ijk->ij', e, e)
+        inv_e3 = 1.0 / (e2 * np.sqrt(e2))
+        out[:, :, 5] = np.einsum('ij,ijk->ik', inv_e3, e)
+    return out.reshape(2 * n, 6)
+
+
+@dataclass
+class Excitation:
+    """Per parameter: the posterior variance as a fraction of the prior's, and whether the
+    data determine it (fraction below ``threshold``)."""
+
+    fraction: np.ndarray
+    threshold: float = 0.1
+
+    @property
+    def determined(self) -> dict[str, bool]:
+        return {name: bool(f < self.threshold) for name, f in zip(PARAMETERS, self.fraction)}
+
+
+class SheepModelEstimator:
+    """Recursive least squares for the sheep's gains, safety radius and goal (see module)."""
+
+    def __init__(self, n_sheep: int, n_dogs: int, prior: SheepModel | None = None,
+                 prior_std: float = 0.5, window: int = 21, forgetting: float = 1.0,
+                 noise_std: float = 0.01) -> None:
+        if int(n_sheep) != n_sheep or n_sheep < 1:
+            raise ValueError(f'n_sheep must be a positive integer, got {n_sheep!r}')
+        if int(n_dogs) != n_dogs or n_dogs < 0:
+            raise ValueError(f'n_dogs must be a non-negative integer, got {n_dogs!r}')
+        if int(window) != window or window < 5 or window % 2 == 0:
+            raise ValueError(f'window must be an odd integer >= 5, got {window!r}')
+        if not 0.0 < forgetting <= 1.0:
+            raise ValueError(f'forgetting must be in (0, 1], got {forgetting!r}')
+        if not (prior_std > 0 and noise_std > 0):
+            raise ValueError('prior_std and noise_std must be > 0')
+        self.n, self.m = int(n_sheep), int(n_dogs)
+        self.prior = prior if prior is not None else SheepModel()
+        self.window, self.forgetting, self.noise_std = int(window), float(forgetting), noise_std
+        theta0 = theta_of(self.prior)
+        # Prior spread relative to each value (goal terms relative to k_G times 1 m).
+        scale = np.maximum(np.abs(theta0), [1e-2, 1e-5, 1e-2, self.prior.k_g, self.prior.k_g,
+                                            1e-3])
+        self._prior_info = np.diag(1.0 / (prior_std * scale) ** 2) * noise_std ** 2
+        self._theta0 = theta0
+        self._info = np.zeros((6, 6))
+        self._rhs = np.zeros(6)
+        # Ring buffers of the last ``window`` frames (oldest at ``_head`` once full).
+        self._times = np.zeros(self.window)
+        self._pos = np.zeros((self.window, 2 * self.n))
+        self._dogs = np.zeros((self.window, 2 * self.m))
+        self._count = 0
+        self._head = 0
+        self._weights = None
+        self._last_s = None
+        self.samples = 0
+        self.rejected = 0
+        self._theta = theta0.copy()
+
+    # -- data ---------------------------------------------------------------------------
+    def update(self, t: float, sheep_xy, dog_xy) -> bool:
+        """Add one frame of poses taken at time ``t``; True when it was used.
+
+        Frames with non-finite values, repeated or earlier time stamps are refused
+        (counted in ``rejected``); a wrong shape raises ValueError.
+        """
+        xs = np.asarray(sheep_xy, dtype=float)
+        xd = np.asarray(dog_xy, dtype=float).reshape(-1, 2) if self.m else np.zeros((0, 2))
+        if xs.shape != (self.n, 2) or xd.shape != (self.m, 2):
+            raise ValueError(f'expected sheep_xy ({self.n}, 2) and dog_xy ({self.m}, 2), got '
+                             f'{xs.shape} and {xd.shape}')
+        if not (np.isfinite(t) and np.isfinite(xs).all() and np.isfinite(xd).all()):
+            self.rejected += 1
+            return False
+        if self._count and t <= self._last_t:
+            self.rejected += 1
+            return False
+        slot = self._head
+        self._times[slot], self._pos[slot], self._dogs[slot] = t, xs.ravel(), xd.ravel()
+        self._head = (slot + 1) % self.window
+        self._count = min(self._count + 1, self.window)
+        self._last_t = float(t)
+        if self._count == self.window:
+            self._accumulate()
+        return True
+
+    def _accumulate(self) -> None:
+        order = (np.arange(self.window) + self._head) % self.window   # oldest first
+        c = order[self.window // 2]
+        tau = self._times[order] - self._times[c]
+        span = max(tau[-1] - tau[0], 1e-9)
+        s = tau / span
+        if self._weights is None or np.abs(s - self._last_s).max() > 1e-4:
+            basis = np.stack((np.ones_like(s), s, s * s))              # (3, W)
+            # Weights of a least-squares quadratic: the fit's value and slope at the centre
+            # (reused while the stamps keep their spacing, as motion capture's do).
+            self._weights = np.linalg.solve(basis @ basis.T, basis)
+            self._last_s = s
+        w = self._weights
+        pos = self._pos[order]
+        centre = (w[0] @ pos).reshape(self.n, 2)
+        velocity = (w[1] @ pos) / span
+        phi = regressor(centre, self._dogs[c].reshape(self.m, 2))
+        if not np.isfinite(phi).all():                          # coincident agents
+            self.rejected += 1
+            return
+        lam = self.forgetting
+        self._info = lam * self._info + phi.T @ phi
+        self._rhs = lam * self._rhs + phi.T @ velocity
+        self.samples += 1
+        self._theta = None
+
+    # -- estimate -------------------------------------------------------------------------
+    @property
+    def theta(self) -> np.ndarray:
+        """The posterior mean of the parameter vector (the prior before any data)."""
+        if self._theta is None:
+            a = self._prior_info + self._info
+            self._theta = np.linalg.solve(a, self._prior_info @ self._theta0 + self._rhs)
+        return self._theta
+
+    @property
+    def model(self) -> SheepModel:
+        """The current estimate as a SheepModel (same attributes as the prior)."""
+        return model_of(self.theta, self.prior)
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Posterior covariance of theta (velocity noise ``noise_std`` per axis)."""
+        return self.noise_std ** 2 * np.linalg.inv(self._prior_info + self._info)
+
+    @property
+    def excitation(self) -> Excitation:
+        prior_var = self.noise_std ** 2 / np.diag(self._prior_info)
+        return Excitation(np.diag(self.covariance) / prior_var)
