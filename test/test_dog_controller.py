@@ -256,13 +256,24 @@ def test_live_parameter_changes_apply_or_are_refused_never_ignored(ros):
     assert ok.successful
     ros.advance(0.6, every=feed(ros))
     assert cmds and max(abs(c.linear.x) for c in cmds) <= 0.05 + 1e-9
-    for name, value in (('dog_max_speed', 0.1), ('zones', [1.0, 1.0, 0.2]),
-                        ('control_rate', 20.0), ('controller', 'practical')):
+    # Controller parameters: applied at the next tick on the same compiled controller.
+    compiled = node.controller
+    changes = [Parameter('zones', value=[0.1, 0.0, 0.25]), Parameter('p1', value=5.0),
+               Parameter('gamma', value=3.0), Parameter('k_g', value=0.9),
+               Parameter('control_rate', value=25.0)]
+    assert all(r.successful for r in node.set_parameters(changes))
+    ros.advance(0.2, every=feed(ros))
+    assert node.controller is compiled and node.controller.zones[0].radius == 0.25
+    assert node.controller.p1 == 5.0 and node.controller.gamma == 3.0
+    assert node.controller.model.k_g == 0.9
+    assert node.timer.timer_period_ns == 40_000_000
+    # Refused, with the reason, and nothing changes.
+    for name, value in (('dog_max_speed', 0.1), ('zones', [1.0, 1.0, 0.2, 2.0, 2.0, 0.2]),
+                        ('controller', 'practical'), ('sheep_names', ['x', 'y']),
+                        ('k_d', -1.0), ('pose_timeout', -1.0), ('p2', 'soon')):
         [res] = node.set_parameters([Parameter(name, value=value)])
-        assert not res.successful and name in res.reason
-    [bad] = node.set_parameters([Parameter('pose_timeout', value=-1.0)])
-    assert not bad.successful and 'pose_timeout' in bad.reason
-    assert node.params['pose_timeout'] == 0.5
+        assert not res.successful and name in res.reason, (name, res.reason)
+    assert node.params['pose_timeout'] == 0.5 and node.spec.k_d == 0.08
 
 
 @pytest.mark.parametrize('cls_name', ['DogController', 'SheepSimulator', 'MockVicon'])
@@ -338,3 +349,11 @@ def test_bad_files_and_names_exit_2_with_one_line(args, tmp_path):
                           timeout=120, env={**__import__('os').environ, 'PYTHONPATH': str(root)})
     assert proc.returncode == 2, proc.stderr[-1500:]
     assert 'Traceback' not in proc.stderr and 'dog_controller: invalid' in proc.stderr
+
+
+def test_arena_bounds_drop_poses_outside_them(ros):
+    node = ros.add(DogController, **PARAMS, arena_bounds=[-1.0, 1.0, -1.0, 1.0])
+    ros.advance(0.3, every=feed(ros, dog=(1.2, 0.5, math.pi)))          # the dog is outside
+    assert node.dogs.implausible > 0 and node.sheep.implausible == 0
+    with pytest.raises(ValueError, match='arena_bounds'):
+        ros.add(DogController, **PARAMS, arena_bounds=[1.0, 0.0, 0.0])

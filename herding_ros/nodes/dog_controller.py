@@ -8,6 +8,7 @@ shutdown (SIGINT) every dog gets a final zero Twist.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from collections import Counter
 
@@ -20,21 +21,37 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
-from herding_ros.control.registry import ControlSpec, build_controller, make_policy
+from herding_ros.control.registry import ControlSpec, build_controller, make_policy, spec_fields
+from herding_ros.core.barriers import check_bounds
 from herding_ros.core.design import check_design
 from herding_ros.core.unicycle import offset_point_command, offset_points
 from herding_ros.nodes.messages import (check_range, check_templates, declare, diagnostic,
                                         markers, refuse_unknown, topic_for, twist)
-from herding_ros.nodes.parameters import declare_spec
+from herding_ros.nodes.parameters import declare_spec, field_value
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 
 
 #: Markers are for eyes: a few frames a second, whatever the control rate (Hz).
 MARKER_RATE = 5.0
-#: Parameters that may change while the node runs, with their admissible ranges.
+#: Node parameters that may change while the node runs, with their admissible ranges.
 LIVE = {'max_linear_speed': (1e-3, 10.0), 'max_angular_speed': (1e-3, 100.0),
-        'pose_timeout': (1e-3, 60.0)}
+        'pose_timeout': (1e-3, 60.0), 'max_pose_speed': (1e-3, 1e3)}
+SPEC_NAMES = {f.name for f in spec_fields()}
+#: ControlSpec fields that shape the compiled controller: read-only while running.
+READ_ONLY_SPEC = ('controller', 'collision', 'collision_radius', 'dog_separation',
+                  'dog_max_speed', 'sheep_mode', 'arena', 'walls', 'wall_margin')
+#: PracticalSettings fields compiled into the QP.
+COMPILED_PRACTICAL = ('collision_form', 'slack_penalty')
+
+
+def plausible_bounds(arena_bounds, arena):
+    """Where a pose may be: ``arena_bounds``, else the arena widened by 1 m, else anywhere."""
+    if arena_bounds:
+        return check_bounds('parameter arena_bounds', arena_bounds)
+    if arena is None:
+        return None
+    return (arena[0] - 1.0, arena[1] + 1.0, arena[2] - 1.0, arena[3] + 1.0)
 
 
 class DogController(Node):
@@ -52,8 +69,7 @@ class DogController(Node):
         self.policy = None             # made at the first full set of poses ('auto' gains)
         # Sheep robots are seen at the point they steer (their offset point): need headings.
         self.sheep_robots = spec.sheep_mode == 'robot'
-        bounds = None if spec.arena is None else (spec.arena[0] - 1.0, spec.arena[1] + 1.0,
-                                                  spec.arena[2] - 1.0, spec.arena[3] + 1.0)
+        bounds = plausible_bounds(p['arena_bounds'], spec.arena)
         self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'],
                                  self.sheep_robots, p['max_pose_speed'], bounds)
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True,
@@ -99,6 +115,9 @@ class DogController(Node):
                                          "the dog robot's cap on |omega| [rad/s]", 1e-3, 100.0)
         d['pose_timeout'] = declare(self, 'pose_timeout', 0.5,
                                     'zero Twist when a pose is older [s]', 1e-3, 60.0)
+        d['arena_bounds'] = declare(self, 'arena_bounds', [],
+                                    'poses outside [xmin, xmax, ymin, ymax] are dropped as '
+                                    'implausible ([] = the arena widened by 1 m, if any)')
         d['max_pose_speed'] = declare(self, 'max_pose_speed', 5.0,
                                       'a pose implying faster motion is dropped as implausible '
                                       '[m/s] (so are poses more than 1 m off the arena)',
@@ -125,29 +144,73 @@ class DogController(Node):
         return d
 
     def _on_set_parameters(self, params):
-        """Live changes: the robot limits and the pose timeout apply at the next tick;
-        everything else shapes the compiled controller and is refused with the reason
-        (never accepted and ignored)."""
+        """Live changes take effect at the next tick, validated as at start-up, or are refused
+        with the reason (never accepted and ignored).
+
+        Robot limits and timeouts apply directly.  Controller parameters make a new
+        ControlSpec; gains, goal, zones and pens (same counts), p1/p2/gamma, the control
+        rate and the practical settings that are not compiled into the QP are applied by
+        reconfiguring the same compiled controller; what shapes it (kind, collision rows,
+        speed cap, walls, counts) and the node's names and topics are read-only.
+        """
         result = SetParametersResult(successful=True)
-        updates = {}
+        live, spec_changes = {}, {}
+        try:
+            for param in params:
+                name, value = param.name, param.value
+                if name in LIVE:
+                    lo, hi = LIVE[name]
+                    if isinstance(value, bool) or not isinstance(value, (int, float)):
+                        raise ValueError(f'parameter {name} must be a number, got {value!r}')
+                    live[name] = check_range(name, float(value), lo, hi)
+                elif name.startswith('practical.'):
+                    spec_changes.setdefault('practical', {})[name.split('.', 1)[1]] = value
+                elif name in SPEC_NAMES:
+                    spec_changes[name] = field_value(name, value)
+                else:
+                    raise ValueError(f'{name} is read-only while the node runs (names, topics '
+                                     'and counts are fixed); restart the node to change it')
+            spec = self._changed_spec(spec_changes) if spec_changes else None
+        except ValueError as exc:
+            result.successful = False
+            result.reason = str(exc)
+            return result
+        self.params.update(live)
+        if spec is not None:
+            rate_changed = spec.control_rate != self.spec.control_rate
+            self.spec, self.zones, self.pens = spec, spec.zones, spec.pens
+            self.policy = None                  # remade at the next tick, same controller
+            if rate_changed:
+                self.timer.cancel()
+                self.timer = self.create_timer(1.0 / spec.control_rate, self.tick)
         for param in params:
-            if param.name not in LIVE:
-                result.successful = False
-                result.reason = (f'{param.name} cannot change while running (it shapes the '
-                                 'controller); restart the node with the new value')
-                return result
-            lo, hi = LIVE[param.name]
-            try:
-                value = check_range(param.name, float(param.value), lo, hi)
-            except (TypeError, ValueError) as exc:
-                result.successful = False
-                result.reason = str(exc)
-                return result
-            updates[param.name] = value
-        self.params.update(updates)
-        for name, value in updates.items():
-            self.get_logger().info(f'{name} is now {value:g}')
+            self.get_logger().info(f'{param.name} is now {param.value!r}')
         return result
+
+    def _changed_spec(self, changes: dict) -> ControlSpec:
+        """The ControlSpec with ``changes``; ValueError when invalid or not changeable live."""
+        values = {f.name: getattr(self.spec, f.name) for f in spec_fields()}
+        practical = dict(dataclasses.asdict(self.spec.settings)) if self.spec.settings else \
+            dict(self.spec.practical)
+        practical.update(changes.pop('practical', {}))
+        values.update(changes, practical=practical)
+        try:
+            spec = ControlSpec(**values)
+        except ValueError as exc:
+            raise ValueError(f'parameter {exc}') from None
+        for name in READ_ONLY_SPEC:
+            if getattr(spec, name) != getattr(self.spec, name):
+                raise ValueError(f'{name} cannot change while running (it shapes the compiled '
+                                 'controller); restart the node with the new value')
+        for name in ('zones', 'pens'):
+            if len(getattr(spec, name)) != len(getattr(self.spec, name)):
+                raise ValueError(f'{name} must keep its count ({len(getattr(self.spec, name))}) '
+                                 'while running; restart the node to change it')
+        old, new = self.spec.settings, spec.settings
+        for name in COMPILED_PRACTICAL:
+            if old is not None and getattr(old, name) != getattr(new, name):
+                raise ValueError(f'practical.{name} is compiled into the QP; restart the node')
+        return spec
 
     def _on_enable(self, request, response):
         """``~/enable`` (std_srvs/SetBool): false stops every dog each tick until true."""

@@ -69,6 +69,37 @@ def declare_field(node: Node, f: dataclasses.Field):
     return declare(node, f.name, default, _description(f))
 
 
+def field_value(name: str, value):
+    """A ROS parameter value as the ControlSpec field ``name`` takes it (for live changes).
+
+    The same conversions as at start-up: flat discs, [] for no arena, 0 for "off",
+    'auto' gains; the ControlSpec built from the result validates the rest.
+    """
+    f = next((f for f in spec_fields() if f.name == name), None)
+    if f is None:
+        raise ValueError(f'{name} is not a controller parameter')
+    default = _default(f)
+    if name in _DISCS:
+        return discs(f'parameter {name}', [float(v) for v in value])
+    if name == 'goal':
+        return tuple(float(v) for v in value)
+    if name == 'arena':
+        return tuple(float(v) for v in value) if len(value) else None
+    if default == 'auto':
+        if value == 'auto':
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise ValueError(f"parameter {name} must be 'auto' or a number > 0, got {value!r}")
+        return float(value)
+    if default is None:
+        return None if value == 0 else float(value)
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f'parameter {name} must be a number, got {value!r}')
+        return float(value)
+    return value
+
+
 def declare_practical(node: Node) -> dict:
     """``practical.<field>`` for every PracticalSettings field (a ``practical:`` map in YAML).
 
