@@ -33,40 +33,37 @@ def _description(f: dataclasses.Field, extra: str = '') -> str:
 
 
 def _declare_auto(node: Node, f: dataclasses.Field):
-    """A gain that is a positive number or 'auto' (dynamic typing, checked here)."""
+    """A gain that is a number or 'auto' (dynamic typing; field_value checks the value)."""
     desc = ParameterDescriptor(description=_description(f), dynamic_typing=True)
     try:
-        value = node.declare_parameter(f.name, 'auto', desc).value
+        return node.declare_parameter(f.name, 'auto', desc).value
     except ParameterException as exc:
         raise ValueError(f'parameter {f.name}: {exc}') from None
-    if value == 'auto':
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise ValueError(f"parameter {f.name} must be 'auto' or a number > 0, got {value!r}")
-    return float(value)
 
 
 def declare_field(node: Node, f: dataclasses.Field):
-    """Declare the parameter of one ControlSpec field; its value as the field takes it."""
+    """Declare the parameter of one ControlSpec field; its value as the field takes it.
+
+    The ROS type of each field is chosen here; ``field_value`` converts the value, the
+    same way for start-up and for live changes.
+    """
     default = _default(f)
     lo, hi = f.metadata.get('range', (None, None))
     if f.name in _DISCS:
         flat = [float(v) for disc in default for v in disc]
-        return discs(f'parameter {f.name}', declare(node, f.name, flat, _description(f)))
-    if f.name == 'goal':
-        return tuple(declare(node, f.name, [float(v) for v in default], _description(f)))
-    if f.name == 'arena':                # [] = an unbounded plane
-        values = declare(node, f.name, [float(v) for v in default or ()],
-                         _description(f, ' ([] = none)'))
-        return tuple(values) if values else None
-    if default == 'auto':
-        return _declare_auto(node, f)
-    if default is None:                 # optional number: 0 = off
-        value = declare(node, f.name, 0.0, _description(f, ' (0 = off)'), 0.0, hi)
-        return None if value == 0.0 else value
-    if isinstance(default, float):
-        return declare(node, f.name, default, _description(f), lo, hi)
-    return declare(node, f.name, default, _description(f))
+        raw = declare(node, f.name, flat, _description(f))
+    elif f.name in ('goal', 'arena'):
+        extra = ' ([] = none)' if f.name == 'arena' else ''
+        raw = declare(node, f.name, [float(v) for v in default or ()], _description(f, extra))
+    elif default == 'auto':
+        raw = _declare_auto(node, f)
+    elif default is None:                 # optional number: 0 = off
+        raw = declare(node, f.name, 0.0, _description(f, ' (0 = off)'), 0.0, hi)
+    elif isinstance(default, float):
+        raw = declare(node, f.name, default, _description(f), lo, hi)
+    else:
+        raw = declare(node, f.name, default, _description(f))
+    return field_value(f.name, raw)
 
 
 def field_value(name: str, value):
