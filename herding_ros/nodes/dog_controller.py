@@ -25,8 +25,8 @@ from herding_ros.control.registry import ControlSpec, build_controller, make_pol
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.design import check_design
 from herding_ros.core.unicycle import offset_point_command, offset_points
-from herding_ros.nodes.messages import (check_range, check_templates, declare, diagnostic,
-                                        markers, refuse_unknown, topic_for, twist)
+from herding_ros.nodes.messages import (LogThrottle, MarkerBoard, check_range, check_templates,
+                                        declare, diagnostic, refuse_unknown, topic_for, twist)
 from herding_ros.nodes.parameters import declare_spec, field_value
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
@@ -59,6 +59,7 @@ class DogController(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('dog_controller', **kwargs)
+        self.log = LogThrottle(self)
         p = self._declare_parameters()
         self.params = p
         spec = self.spec
@@ -78,6 +79,8 @@ class DogController(Node):
                          for n in p['dog_names']]
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.marker_pub = self.create_publisher(MarkerArray, 'herding/markers', 10)
+        self.board = MarkerBoard(self.zones, self.pens, {'sheep': p['sheep_names'],
+                                                         'dog': p['dog_names']})
         self.ticks = 0
         self.failures = 0
         self.status_counts: Counter = Counter()
@@ -179,6 +182,8 @@ class DogController(Node):
         if spec is not None:
             rate_changed = spec.control_rate != self.spec.control_rate
             self.spec, self.zones, self.pens = spec, spec.zones, spec.pens
+            self.board = MarkerBoard(self.zones, self.pens, {'sheep': self.params['sheep_names'],
+                                                             'dog': self.params['dog_names']})
             self.policy = None                  # remade at the next tick, same controller
             if rate_changed:
                 self.timer.cancel()
@@ -242,8 +247,7 @@ class DogController(Node):
         if stale:
             self.stale_ticks += 1
             self.status_counts['stale'] += 1
-            self.get_logger().warning(f'stale or missing poses {stale}: dogs stopped',
-                                      throttle_duration_sec=2.0)
+            self.log('warning', f'stale or missing poses {stale}: dogs stopped', 'stale')
             self.publish_zero()
             self._diagnose(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
             if self.ticks % max(1, int(self.spec.control_rate / MARKER_RATE)) == 1:
@@ -260,7 +264,7 @@ class DogController(Node):
             out = self.policy(sheep_xy, dog_xy)
         except ValueError as exc:               # includes coincident agents
             self.failures += 1
-            self.get_logger().error(f'no command this tick: {exc}', throttle_duration_sec=2.0)
+            self.log('error', f'no command this tick: {exc}', 'no_command')
             self.publish_zero()
             self._diagnose(DiagnosticStatus.ERROR, str(exc), {})
             return
@@ -269,11 +273,10 @@ class DogController(Node):
         if not out.ok or not np.isfinite(u).all():
             self.failures += 1
             u = np.zeros_like(u)
-            self.get_logger().error(f'QP {out.status}: every dog stopped this tick',
-                                    throttle_duration_sec=2.0)
+            self.log('error', f'QP {out.status}: every dog stopped this tick', 'qp_failed')
         elif out.status in ('relaxed', 'collision_only'):
-            self.get_logger().warning(f'QP {out.status}: the hard rows could not all hold',
-                                      throttle_duration_sec=2.0)
+            self.log('warning', f'QP {out.status}: the hard rows could not all hold',
+                     'qp_relaxed')
         for k, pub in enumerate(self.cmd_pubs):
             v, w = offset_point_command(u[k], dog_poses[k, 2], self.spec.offset_distance,
                                         p['max_linear_speed'], p['max_angular_speed'])
@@ -297,16 +300,13 @@ class DogController(Node):
     def _publish_markers(self, sheep_poses=None, sheep_xy=None, dog_poses=None,
                          dog_xy=None) -> None:
         """Zones and pens always (from the start, before any pose); robots when known."""
-        robots = []
+        poses = None
         if sheep_poses is not None:
-            p = self.params
-            for name, pose, pt in zip(p['sheep_names'], sheep_poses, sheep_xy):
-                robots.append((name, 'sheep', (pose[0], pose[1],
-                                               pose[2] if self.sheep_robots else None), pt))
-            for name, pose, pt in zip(p['dog_names'], dog_poses, dog_xy):
-                robots.append((name, 'dog', tuple(pose), pt))
-        self.marker_pub.publish(markers(self.zones, self.pens, self.get_clock().now().to_msg(),
-                                        robots=robots))
+            sheep = np.array(sheep_poses, dtype=float)
+            if not self.sheep_robots:
+                sheep[:, 2] = np.nan                    # virtual sheep have no heading
+            poses = {'sheep': (sheep, sheep_xy), 'dog': (dog_poses, dog_xy)}
+        self.marker_pub.publish(self.board.frame(self.get_clock().now().to_msg(), poses))
 
     def _start_policy(self, sheep_xy, dog_xy) -> None:
         """The policy, once every pose is known: 'auto' gains come from this state."""
@@ -327,10 +327,9 @@ class DogController(Node):
             period = (now - self._last_tick_ns) * 1e-9
             if period > 1.5 / self.spec.control_rate:
                 self.overruns += 1
-                self.get_logger().warning(f'control loop overrun: {period * 1e3:.1f} ms '
-                                          f'between ticks (period '
-                                          f'{1e3 / self.spec.control_rate:.1f} ms)',
-                                          throttle_duration_sec=5.0)
+                self.log('warning', f'control loop overrun: {period * 1e3:.1f} ms between '
+                         f'ticks (period {1e3 / self.spec.control_rate:.1f} ms)', 'overrun',
+                         period=5.0)
             self._rate = 1.0 / period if not self._rate else 0.9 * self._rate + 0.1 / period
         self._last_tick_ns = now
 

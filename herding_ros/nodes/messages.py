@@ -8,10 +8,11 @@ declaration with descriptors, RViz markers and diagnostics.  No science.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, TransformStamped, Twist
+from geometry_msgs.msg import Point, PoseStamped, TransformStamped, Twist
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
@@ -124,6 +125,35 @@ def declare(node: Node, name: str, default, description: str, lo: float | None =
     return check_range(name, value, lo, hi)
 
 
+class LogThrottle:
+    """Throttled logging that is cheap when it stays silent.
+
+    rclpy works out the caller's source line (about a millisecond) before its own
+    throttle drops a message, so a warning throttled inside a 50 Hz loop still costs a
+    millisecond per tick; here a message is dropped before rclpy sees it.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self._last: dict[str, float] = {}
+
+    def __call__(self, level: str, text: str, key: str | None = None,
+                 period: float = 2.0) -> None:
+        key = key or text
+        now = time.monotonic()
+        if now - self._last.get(key, -math.inf) < period:
+            return
+        self._last[key] = now
+        logger = self.node.get_logger()
+        # One call site per severity: rclpy refuses a site whose severity changes.
+        if level == 'error':
+            logger.error(text)
+        elif level == 'warning':
+            logger.warning(text)
+        else:
+            logger.info(text)
+
+
 def refuse_unknown(node: Node) -> None:
     """A ValueError naming every parameter given to ``node`` that it does not declare.
 
@@ -202,53 +232,79 @@ def diagnostic(name: str, level, message: str, values: dict, stamp) -> Diagnosti
     return arr
 
 
-def markers(zones, pens, stamp, frame_id: str = 'world', robots=()) -> MarkerArray:
-    """RViz markers: zones (green discs) and pens (green rings), then each robot.
+def _marker(ns: str, mid: int, kind: int, rgba, frame_id: str) -> Marker:
+    m = Marker()
+    m.header.frame_id = frame_id
+    m.ns, m.id, m.type, m.action = ns, mid, kind, Marker.ADD
+    m.pose.orientation.w = 1.0
+    m.color.r, m.color.g, m.color.b, m.color.a = rgba
+    return m
 
-    ``robots`` holds (name, kind, pose, point): kind 'sheep' or 'dog', pose (x, y, theta
-    or None) of the body's centre, point the (x, y) the controller uses (its offset
-    point).  Each robot is drawn as its body, a heading arrow, its name, and the
-    controlled point as a small separate sphere.
+
+class MarkerBoard:
+    """RViz markers built once and moved every frame (a Marker is costly to construct).
+
+    Zones (green discs) and pens (green rings) always; per kind of robot one list of
+    bodies at their centres, one of heading arrows (line segments), one of the
+    controlled offset points, and a name label per robot.
     """
-    out = MarkerArray()
-    mid = 0
 
-    def base(ns, kind, x, y, rgba):
-        nonlocal mid
-        m = Marker()
-        m.header.stamp, m.header.frame_id = stamp, frame_id
-        m.ns, m.id, m.type, m.action = ns, mid, kind, Marker.ADD
-        mid += 1
-        m.pose.position.x, m.pose.position.y = float(x), float(y)
-        m.pose.orientation.w = 1.0
-        m.color.r, m.color.g, m.color.b, m.color.a = rgba
-        return m
+    COLOURS = {'sheep': (0.9, 0.1, 0.1, 1.0), 'dog': (0.1, 0.2, 0.9, 1.0)}
 
-    for ns, discs, alpha in (('zones', zones, 0.4), ('pens', pens, 0.15)):
-        for x, y, r in discs:
-            m = base(ns, Marker.CYLINDER, x, y, (0.1, 0.7, 0.2, alpha))
-            m.scale.x = m.scale.y = 2.0 * r
-            m.scale.z = 0.01
-            out.markers.append(m)
-    colours = {'sheep': (0.9, 0.1, 0.1, 1.0), 'dog': (0.1, 0.2, 0.9, 1.0)}
-    for name, kind, (x, y, theta), point in robots:
-        rgba = colours[kind]
-        body = base('sheep' if kind == 'sheep' else 'dogs', Marker.CYLINDER, x, y, rgba)
-        body.scale.x = body.scale.y = 0.14
-        body.scale.z = 0.05
-        out.markers.append(body)
-        if theta is not None:
-            arrow = base(f'{kind}_headings', Marker.ARROW, x, y, rgba)
-            arrow.pose.orientation.z, arrow.pose.orientation.w = (math.sin(theta / 2),
-                                                                  math.cos(theta / 2))
-            arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.15, 0.02, 0.02
-            out.markers.append(arrow)
-        label = base(f'{kind}_names', Marker.TEXT_VIEW_FACING, x, y, (1.0, 1.0, 1.0, 1.0))
-        label.pose.position.z = 0.12
-        label.scale.z = 0.06
-        label.text = name
-        out.markers.append(label)
-        dot = base(f'{kind}_points', Marker.SPHERE, point[0], point[1], (1.0, 0.8, 0.0, 1.0))
-        dot.scale.x = dot.scale.y = dot.scale.z = 0.03
-        out.markers.append(dot)
-    return out
+    def __init__(self, zones, pens, names: dict[str, list[str]], frame_id: str = 'world') -> None:
+        self.static, mid = [], 0
+        for ns, discs, alpha in (('zones', zones, 0.4), ('pens', pens, 0.15)):
+            for x, y, r in discs:
+                m = _marker(ns, mid, Marker.CYLINDER, (0.1, 0.7, 0.2, alpha), frame_id)
+                m.pose.position.x, m.pose.position.y = float(x), float(y)
+                m.scale.x = m.scale.y = 2.0 * r
+                m.scale.z = 0.01
+                self.static.append(m)
+                mid += 1
+        self.robots = {}
+        for kind, robot_names in names.items():
+            rgba = self.COLOURS[kind]
+            body = _marker('sheep' if kind == 'sheep' else 'dogs', mid, Marker.SPHERE_LIST, rgba,
+                           frame_id)
+            body.scale.x = body.scale.y = 0.14
+            body.scale.z = 0.05
+            heading = _marker(f'{kind}_headings', mid + 1, Marker.LINE_LIST, rgba, frame_id)
+            heading.scale.x = 0.02
+            point = _marker(f'{kind}_points', mid + 2, Marker.SPHERE_LIST, (1.0, 0.8, 0.0, 1.0),
+                            frame_id)
+            point.scale.x = point.scale.y = point.scale.z = 0.03
+            labels = []
+            for k, name in enumerate(robot_names):
+                label = _marker(f'{kind}_names', mid + 3 + k, Marker.TEXT_VIEW_FACING,
+                                (1.0, 1.0, 1.0, 1.0), frame_id)
+                label.scale.z = 0.06
+                label.text = name
+                labels.append(label)
+            mid += 3 + len(robot_names)
+            self.robots[kind] = (body, heading, point, labels)
+
+    def frame(self, stamp, poses: dict | None = None) -> MarkerArray:
+        """The markers at ``stamp``; ``poses[kind] = (centres (k, 3) with theta or NaN,
+        points (k, 2))``, or None before any pose (then only zones and pens)."""
+        out = MarkerArray()
+        for m in self.static:
+            m.header.stamp = stamp
+        out.markers = list(self.static)
+        for kind, (centres, points) in (poses or {}).items():
+            body, heading, point, labels = self.robots[kind]
+            body.points = [Point(x=float(x), y=float(y)) for x, y, _ in centres]
+            point.points = [Point(x=float(x), y=float(y)) for x, y in points]
+            segments = []
+            for x, y, th in centres:
+                if math.isfinite(th):
+                    segments += [Point(x=float(x), y=float(y)),
+                                 Point(x=float(x + 0.15 * math.cos(th)),
+                                       y=float(y + 0.15 * math.sin(th)))]
+            heading.points = segments
+            for label, (x, y, _) in zip(labels, centres):
+                label.pose.position.x, label.pose.position.y = float(x), float(y)
+                label.pose.position.z = 0.12
+            for m in (body, point, *labels) + ((heading,) if segments else ()):
+                m.header.stamp = stamp
+                out.markers.append(m)
+        return out

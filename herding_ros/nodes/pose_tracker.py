@@ -13,7 +13,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from herding_ros.nodes.messages import POSE_TYPES, Pose2D, pose_from_msg, topic_for
+from herding_ros.nodes.messages import LogThrottle, POSE_TYPES, Pose2D, pose_from_msg, topic_for
 
 
 class PoseTracker:
@@ -24,6 +24,7 @@ class PoseTracker:
         if pose_type not in POSE_TYPES:
             raise ValueError(f'pose_type must be one of {sorted(POSE_TYPES)}, got {pose_type!r}')
         self.node, self.names, self.need_heading = node, list(names), need_heading
+        self.log = LogThrottle(node)
         self.latest: dict[str, tuple[Pose2D, int]] = {}
         self.dropped = 0
         self.implausible = 0
@@ -41,17 +42,17 @@ class PoseTracker:
         if pose is None or (self.need_heading and pose.theta is None):
             self.dropped += 1
             self.rejected[name] += 1
-            self.node.get_logger().warning(
-                f'dropped a malformed or non-finite pose of {name} on {self.topics[name]}',
-                throttle_duration_sec=2.0)
+            self.log('warning',
+                     f'dropped a malformed or non-finite pose of {name} on {self.topics[name]}',
+                     f'bad_{name}')
             return
         now = self.node.get_clock().now().nanoseconds
         reason = self._implausible(name, pose, now)
         if reason:
             self.implausible += 1
             self.rejected[name] += 1
-            self.node.get_logger().warning(f'dropped an implausible pose of {name}: {reason}',
-                                           throttle_duration_sec=2.0)
+            self.log('warning', f'dropped an implausible pose of {name}: {reason}',
+                     f'implausible_{name}')
             return
         self.latest[name] = (pose, now)
 
