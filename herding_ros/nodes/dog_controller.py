@@ -285,8 +285,7 @@ class DogController(Node):
         level = (DiagnosticStatus.ERROR if not out.ok else
                  DiagnosticStatus.WARN if out.status in ('relaxed', 'collision_only')
                  else DiagnosticStatus.OK)
-        if (self.ticks % max(1, int(self.spec.control_rate)) == 0 or not out.ok
-                or level != self._last_level):
+        if self.ticks % max(1, int(self.spec.control_rate)) == 0 or level != self._last_level:
             self._diagnose(level, out.status, {
                 'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
                 'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
