@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from rclpy.time import Time
 from geometry_msgs.msg import PoseStamped, TransformStamped, Twist
 
 from herding_ros.nodes.messages import pose_from_msg, twist
@@ -107,3 +108,23 @@ def test_robot_mode_drives_sheep_robots_and_stops_on_stale_poses(ros):
 def test_invalid_parameters(ros, cls, params, match):
     with pytest.raises(ValueError, match=match):
         ros.add(cls, **params)
+
+
+@pytest.mark.parametrize('pose_type', ['PoseStamped', 'TransformStamped'])
+def test_poses_read_from_serialized_bytes_equal_the_message(pose_type):
+    """pose_from_cdr (the trackers' fast path) agrees with pose_from_msg on any frame names."""
+    from rclpy.serialization import serialize_message                       # noqa: PLC0415
+
+    from herding_ros.nodes.messages import pose_from_cdr, pose_msg          # noqa: PLC0415
+    rng = np.random.default_rng(0)
+    for k in range(200):
+        frame = 'w' * int(rng.integers(0, 12))
+        child = 'r' * int(rng.integers(0, 12))
+        x, y, th = rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-3, 3)
+        msg = pose_msg(pose_type, x, y, th, Time(seconds=k).to_msg(), frame, child)
+        got = pose_from_cdr(serialize_message(msg), pose_type == 'TransformStamped')
+        want = pose_from_msg(msg)
+        assert (got.x, got.y) == (want.x, want.y) and got.theta == pytest.approx(want.theta)
+    bad = pose_msg(pose_type, float('nan'), 0.0, 0.0, Time().to_msg(), 'world', 'r')
+    assert pose_from_cdr(serialize_message(bad), pose_type == 'TransformStamped') is None
+    assert pose_from_cdr(b'\x00\x01', False) is None                        # truncated

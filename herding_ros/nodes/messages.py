@@ -8,6 +8,7 @@ declaration with descriptors, RViz markers and diagnostics.  No science.
 from __future__ import annotations
 
 import math
+import struct
 import time
 from dataclasses import dataclass
 
@@ -51,6 +52,34 @@ def pose_from_msg(msg) -> Pose2D | None:
     if not (math.isfinite(x) and math.isfinite(y)):
         return None
     return Pose2D(x, y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+
+
+def _cdr_string_end(data: bytes, offset: int, order: str) -> int:
+    """Payload offset just past a CDR string whose length field is at (4-aligned) ``offset``."""
+    offset = (offset + 3) & ~3
+    (length,) = struct.unpack_from(order + 'I', data, 4 + offset)
+    return offset + 4 + length
+
+
+def pose_from_cdr(data: bytes, transform: bool = False) -> Pose2D | None:
+    """Pose2D straight from a serialized PoseStamped (or TransformStamped) message.
+
+    At 100 robots x 100 Hz, building the Python message objects is most of a pose's
+    cost; the layout is fixed (header stamp, frame_id, [child_frame_id], then seven
+    8-aligned doubles), so the numbers are read in place.  None when unusable.
+    """
+    try:
+        order = '<' if data[1] == 1 else '>'          # CDR encapsulation: 1 little endian
+        end = _cdr_string_end(data, 8, order)          # header: stamp (8 bytes), frame_id
+        if transform:
+            end = _cdr_string_end(data, end, order)    # child_frame_id
+        start = 4 + ((end + 7) & ~7)
+        x, y, _, qx, qy, qz, qw = struct.unpack_from(order + '7d', data, start)
+    except (IndexError, struct.error, TypeError):
+        return None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return None
+    return Pose2D(x, y, yaw_from_quaternion(qx, qy, qz, qw))
 
 
 def pose_msg(pose_type: str, x: float, y: float, theta: float, stamp, frame_id: str,

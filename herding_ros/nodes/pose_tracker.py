@@ -13,7 +13,8 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from herding_ros.nodes.messages import LogThrottle, POSE_TYPES, Pose2D, pose_from_msg, topic_for
+from herding_ros.nodes.messages import (POSE_TYPES, LogThrottle, Pose2D, pose_from_cdr,
+                                        topic_for)
 
 
 class PoseTracker:
@@ -32,13 +33,14 @@ class PoseTracker:
         self.max_speed = max_speed          # faster apparent motion: a bad frame, dropped
         self.bounds = bounds                # [xmin, xmax, ymin, ymax]; outside: dropped
         self.topics = {n: topic_for(topic_template, n) for n in self.names}
-        self._subs = [node.create_subscription(POSE_TYPES[pose_type], self.topics[n],
-                                               lambda msg, n=n: self._on_pose(n, msg),
-                                               qos_profile_sensor_data)
-                      for n in self.names]
+        transform = pose_type == 'TransformStamped'
+        # Raw subscriptions: the pose is read from the serialized bytes (pose_from_cdr).
+        self._subs = [node.create_subscription(
+            POSE_TYPES[pose_type], self.topics[n],
+            lambda data, n=n: self._on_pose(n, pose_from_cdr(data, transform)),
+            qos_profile_sensor_data, raw=True) for n in self.names]
 
-    def _on_pose(self, name: str, msg) -> None:
-        pose = pose_from_msg(msg)
+    def _on_pose(self, name: str, pose: Pose2D | None) -> None:
         if pose is None or (self.need_heading and pose.theta is None):
             self.dropped += 1
             self.rejected[name] += 1
