@@ -77,41 +77,35 @@ def unicycle_step(pose: np.ndarray, v: float, w: float, dt: float) -> np.ndarray
                      math.atan2(math.sin(th2), math.cos(th2))])
 
 
-def wheel_speeds(v: float, w: float, wheel_base: float) -> tuple[float, float]:
-    """(left, right) wheel speeds of a differential-drive robot moving at (v, omega)."""
+def wheel_speeds(v, w, wheel_base: float):
+    """(left, right) wheel speeds of a differential-drive robot moving at (v, omega).
+
+    Numbers or arrays (one robot per entry), like the two functions below.
+    """
     half = 0.5 * wheel_base * w
     return v - half, v + half
 
 
-def from_wheels(left: float, right: float, wheel_base: float) -> tuple[float, float]:
-    """(v, omega) of wheel speeds (left, right): the inverse of ``wheel_speeds``."""
-    return 0.5 * (left + right), (right - left) / wheel_base
-
-
-def diff_drive_limit(v: float, w: float, wheel_base: float,
-                     wheel_max_speed: float) -> tuple[float, float]:
+def diff_drive_limit(v, w, wheel_base: float, wheel_max_speed: float):
     """(v, omega) scaled by one factor so that neither wheel exceeds ``wheel_max_speed``.
 
     |v| + |omega| b / 2 is the faster wheel's speed, so v and omega saturate
     together; one common factor keeps the offset point's direction of motion.
     """
-    fastest = abs(v) + 0.5 * wheel_base * abs(w)
-    if fastest <= wheel_max_speed:
-        return v, w
-    scale = wheel_max_speed / fastest
+    fastest = np.abs(v) + 0.5 * wheel_base * np.abs(w)
+    scale = np.minimum(1.0, wheel_max_speed / np.maximum(fastest, 1e-12))
     return v * scale, w * scale
 
 
-def accelerate_wheels(current: tuple[float, float], target: tuple[float, float],
-                      max_change: float) -> tuple[float, float]:
+def accelerate_wheels(current, target, max_change: float):
     """Each wheel speed moved towards its target by at most ``max_change`` (a_max * dt).
 
+    ``current`` and ``target`` are (left, right) pairs, or (k, 2) arrays for k robots.
     Both wheels are slowed by the same fraction of their change, so a robot that
     cannot follow its command at once still turns the way it was told.
     """
-    dl, dr = target[0] - current[0], target[1] - current[1]
-    biggest = max(abs(dl), abs(dr))
-    if biggest <= max_change:
-        return target
-    k = max_change / biggest
-    return current[0] + k * dl, current[1] + k * dr
+    current, target = np.asarray(current, dtype=float), np.asarray(target, dtype=float)
+    delta = target - current
+    biggest = np.abs(delta).max(axis=-1, keepdims=True)
+    out = current + np.minimum(1.0, max_change / np.maximum(biggest, 1e-12)) * delta
+    return tuple(out) if out.ndim == 1 else out

@@ -34,7 +34,8 @@ import numpy as np
 
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import CoincidentAgentsError
-from herding_ros.core.unicycle import offset_points
+from herding_ros.core.unicycle import (accelerate_wheels, diff_drive_limit, offset_points,
+                                       wheel_speeds)
 from herding_ros.sim.outcome import Trajectory, finish
 
 
@@ -119,21 +120,14 @@ def wheel_commands(u: np.ndarray, theta: np.ndarray, d: float, wheel_base: float
     c, s = np.cos(theta), np.sin(theta)
     v = c * u[:, 0] + s * u[:, 1]
     w = (-s * u[:, 0] + c * u[:, 1]) / d
-    fastest = np.abs(v) + 0.5 * wheel_base * np.abs(w)
-    scale = np.minimum(1.0, wheel_max / np.maximum(fastest, 1e-12))
-    v, w = v * scale, w * scale
-    half = 0.5 * wheel_base * w
-    return np.c_[v - half, v + half]
+    return np.c_[wheel_speeds(*diff_drive_limit(v, w, wheel_base, wheel_max), wheel_base)]
 
 
 def _follow(wheels: np.ndarray, target: np.ndarray, max_change: float | None) -> np.ndarray:
     """Wheel speeds moved towards their targets within the acceleration limit."""
     if max_change is None:
         return target.copy()
-    delta = target - wheels
-    biggest = np.abs(delta).max(axis=1, keepdims=True)
-    k = np.minimum(1.0, max_change / np.maximum(biggest, 1e-12))
-    return wheels + k * delta
+    return accelerate_wheels(wheels, target, max_change)
 
 
 def _drive(poses: np.ndarray, wheels: np.ndarray, wheel_base: float, h: float) -> None:
