@@ -254,6 +254,8 @@ def test_live_parameter_changes_apply_or_are_refused_never_ignored(ros):
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     [ok] = node.set_parameters([Parameter('max_linear_speed', value=0.05)])
     assert ok.successful
+    [ok] = node.set_parameters([Parameter('max_pose_speed', value=2.5)])
+    assert ok.successful and node.sheep.max_speed == node.dogs.max_speed == 2.5
     ros.advance(0.6, every=feed(ros))
     assert cmds and max(abs(c.linear.x) for c in cmds) <= 0.05 + 1e-9
     # Controller parameters: applied at the next tick on the same compiled controller.

@@ -79,8 +79,7 @@ class DogController(Node):
                          for n in p['dog_names']]
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.marker_pub = self.create_publisher(MarkerArray, 'herding/markers', 10)
-        self.board = MarkerBoard(self.zones, self.pens, {'sheep': p['sheep_names'],
-                                                         'dog': p['dog_names']})
+        self.board = self._board()
         self.ticks = 0
         self.failures = 0
         self.status_counts: Counter = Counter()
@@ -142,7 +141,6 @@ class DogController(Node):
             self.spec = ControlSpec(**values)
         except ValueError as exc:
             raise ValueError(f'parameter {exc}') from None
-        d['practical'] = self.spec.settings
         refuse_unknown(self)
         return d
 
@@ -179,11 +177,12 @@ class DogController(Node):
             result.reason = str(exc)
             return result
         self.params.update(live)
+        if 'max_pose_speed' in live:
+            self.sheep.max_speed = self.dogs.max_speed = live['max_pose_speed']
         if spec is not None:
             rate_changed = spec.control_rate != self.spec.control_rate
             self.spec, self.zones, self.pens = spec, spec.zones, spec.pens
-            self.board = MarkerBoard(self.zones, self.pens, {'sheep': self.params['sheep_names'],
-                                                             'dog': self.params['dog_names']})
+            self.board = self._board()
             self.policy = None                  # remade at the next tick, same controller
             if rate_changed:
                 self.timer.cancel()
@@ -249,7 +248,7 @@ class DogController(Node):
             self.status_counts['stale'] += 1
             self.log('warning', f'stale or missing poses {stale}: dogs stopped', 'stale')
             self.publish_zero()
-            self._diagnose(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
+            self._diagnose_due(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
             if self.ticks % max(1, int(self.spec.control_rate / MARKER_RATE)) == 1:
                 self._publish_markers()               # the zones, before any pose
             return
@@ -266,7 +265,7 @@ class DogController(Node):
             self.failures += 1
             self.log('error', f'no command this tick: {exc}', 'no_command')
             self.publish_zero()
-            self._diagnose(DiagnosticStatus.ERROR, str(exc), {})
+            self._diagnose_due(DiagnosticStatus.ERROR, str(exc), {})
             return
         self.status_counts[out.status] += 1
         u = np.asarray(out.u, dtype=float)
@@ -285,16 +284,18 @@ class DogController(Node):
         level = (DiagnosticStatus.ERROR if not out.ok else
                  DiagnosticStatus.WARN if out.status in ('relaxed', 'collision_only')
                  else DiagnosticStatus.OK)
-        if self.ticks % max(1, int(self.spec.control_rate)) == 0 or level != self._last_level:
-            self._diagnose(level, out.status, {
-                'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
-                'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
-                'qp_failures': self.failures,
-                'dropped_poses': self.sheep.dropped + self.dogs.dropped,
-                'implausible_poses': self.sheep.implausible + self.dogs.implausible,
-                'enabled': self.enabled})
+        self._diagnose_due(level, out.status, lambda: {
+            'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
+            'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
+            'qp_failures': self.failures,
+            'dropped_poses': self.sheep.dropped + self.dogs.dropped,
+            'implausible_poses': self.sheep.implausible + self.dogs.implausible})
         if self.ticks % max(1, int(self.spec.control_rate / MARKER_RATE)) == 0:
             self._publish_markers(sheep_poses, sheep_xy, dog_poses, dog_xy)
+
+    def _board(self) -> MarkerBoard:
+        return MarkerBoard(self.zones, self.pens, {'sheep': self.params['sheep_names'],
+                                                   'dog': self.params['dog_names']})
 
     def _publish_markers(self, sheep_poses=None, sheep_xy=None, dog_poses=None,
                          dog_xy=None) -> None:
@@ -331,6 +332,12 @@ class DogController(Node):
                          period=5.0)
             self._rate = 1.0 / period if not self._rate else 0.9 * self._rate + 0.1 / period
         self._last_tick_ns = now
+
+    def _diagnose_due(self, level: int, message: str, values) -> None:
+        """_diagnose at 1 Hz and whenever the level changes (``values``: a dict or a
+        callable making one, so a tick that publishes nothing builds nothing)."""
+        if self.ticks % max(1, int(self.spec.control_rate)) == 0 or level != self._last_level:
+            self._diagnose(level, message, values() if callable(values) else values)
 
     def _diagnose(self, level: int, message: str, values: dict) -> None:
         """One status of this node: the tick's values plus the node's state, every time."""
