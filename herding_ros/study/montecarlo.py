@@ -71,16 +71,14 @@ def _worker(job):
     return index, run_task(task, config)
 
 
-def run_study(tasks, total: int, config: dict, journal: Journal, backend,
+def run_study(tasks, config: dict, journal: Journal, backend,
               progress: Progress | None = None, window: int = 64) -> None:
     """Run every task the journal has not recorded yet, recording each as it finishes."""
     jobs = ((i, t, config) for i, t in enumerate(tasks) if not journal.finished(i))
-    done = journal.done + len(journal.waiting)
     for index, row in backend.map_unordered(_worker, jobs, window):
         journal.add(index, row)
-        done += 1
         if progress is not None:
-            progress(done)
+            progress(journal.recorded)
 
 
 def write_outputs(out: Path, summary, sheep, dogs, family, command, meta) -> None:
@@ -230,15 +228,15 @@ def main(argv: list[str] | None = None) -> int:
     total = len(args.controller) * len(collisions) * len(args.sheep) * len(args.dogs) * args.runs
     tasks = iter_tasks(args.sheep, args.dogs, args.runs, collisions, args.controller,
                        args.scenario, args.seed)
-    progress = None if args.no_progress else Progress(total, journal.done + len(journal.waiting))
+    progress = None if args.no_progress else Progress(total, journal.recorded)
     start = time.perf_counter()
     saved = _stop_on_signals() if threading.current_thread() is threading.main_thread() else {}
     try:
-        run_study(tasks, total, config, journal, backend, progress, window=16 * args.workers)
+        run_study(tasks, config, journal, backend, progress, window=16 * args.workers)
     except KeyboardInterrupt:
         journal.close(complete=False)
         backend.close()
-        print(f'\ninterrupted: {journal.done + len(journal.waiting)} of {total} runs saved in '
+        print(f'\ninterrupted: {journal.recorded} of {total} runs saved in '
               f'{out}/; finish with: herding_montecarlo --resume {out}', file=sys.stderr)
         return 130
     finally:

@@ -94,6 +94,11 @@ class Journal:
                 if row['index'] >= self.done:
                     self.waiting[row.pop('index')] = row
 
+    @property
+    def recorded(self) -> int:
+        """Runs on disk: the results.csv prefix plus the rows waiting in pending.csv."""
+        return self.done + len(self.waiting)
+
     def finished(self, index: int) -> bool:
         return index < self.done or index in self.waiting
 
