@@ -30,6 +30,7 @@ setup(
             f'dog_controller = {PACKAGE}.nodes.dog_controller:main',
             f'sheep_simulator = {PACKAGE}.nodes.sheep_simulator:main',
             f'mock_vicon = {PACKAGE}.nodes.mock_vicon:main',
+            f'sheep_estimator = {PACKAGE}.nodes.sheep_estimator:main',
             f'herding_sim = {PACKAGE}.nodes.herding_sim:main',
             f'herding_montecarlo = {PACKAGE}.study.montecarlo:main',
             f'herding_oracle = {PACKAGE}.study.oracle:main',

@@ -12,8 +12,8 @@ import yaml
 from herding_ros.sim.scenario import default_arena, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-EXECUTABLES = ['dog_controller', 'sheep_simulator', 'mock_vicon', 'herding_sim',
-               'herding_montecarlo', 'herding_oracle']
+EXECUTABLES = ['dog_controller', 'sheep_simulator', 'mock_vicon', 'sheep_estimator',
+               'herding_sim', 'herding_montecarlo', 'herding_oracle']
 
 
 @pytest.mark.slow

@@ -47,6 +47,8 @@ ROBOT = """
 | `sim_rate` | sheep_simulator | integration and publish rate of virtual sheep | Hz |
 | `mocap_rate` | mock_vicon | motion-capture frame rate | Hz |
 | `dog_offset_distance` | sheep_simulator | the dogs' offset point, where the sheep see them | m |
+| `estimate_model` | dog_controller | the ROS name of `adaptive`: learn the sheep model from the live poses, control with it, report it in /diagnostics | |
+| `estimate_rate`, `report_period` | sheep_estimator | frames per second given to the estimator; seconds between logged estimates | Hz, s |
 
 ## Renamed in this version
 

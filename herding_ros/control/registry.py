@@ -21,6 +21,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from herding_ros.control.adaptive import AdaptivePolicy
 from herding_ros.control.paper import PaperPolicy, paper_controller, paper_geometry
 from herding_ros.control.parked import ParkedPolicy
 from herding_ros.control.practical import (PracticalPolicy, PracticalSettings,
@@ -108,6 +109,10 @@ class ControlSpec:
                                 'walls (robot radius plus offset distance)', 'm', 0.0, 1.0)
     practical: dict = _field(None, 'practical controller settings (PracticalSettings fields)',
                              factory=dict)
+    adaptive: bool = _field(False, 'learn the sheep model online from the observed poses and '
+                            'control with the estimate (practical; docs/estimation.md)')
+    adaptive_margin: float = _field(1.0, 'adaptive: zones widen by 2 x the predicted sheep '
+                                    "velocity's std times this", 's', 0.0, 100.0)
 
     def __post_init__(self) -> None:
         for name in ('k_s', 'k_g', 'k_d'):
@@ -138,6 +143,10 @@ class ControlSpec:
         if not isinstance(self.collision, (bool, np.bool_)):
             raise ValueError(f'collision must be true or false, got {self.collision!r}')
         self.collision = bool(self.collision)
+        if not isinstance(self.adaptive, (bool, np.bool_)):
+            raise ValueError(f'adaptive must be true or false, got {self.adaptive!r}')
+        self.adaptive = bool(self.adaptive)
+        self.adaptive_margin = check_nonnegative('adaptive_margin', self.adaptive_margin)
         if not isinstance(self.practical, dict):
             raise ValueError(f'practical must be a mapping of settings, got {self.practical!r}')
         kind(self.controller).check(self)
@@ -182,6 +191,7 @@ class ControllerKind:
     settings_type: type | None = None
     needs_speed_limit: bool = False
     walls_default: bool = False
+    can_adapt: bool = False
 
     def settings_from(self, spec: ControlSpec):
         if self.settings_type is None:
@@ -196,6 +206,10 @@ class ControllerKind:
             # The practical settings are validated even when another kind runs: a study
             # compares kinds under one config, and a typo must not wait for that kind.
             PracticalSettings.from_dict(spec.practical)
+        if spec.adaptive and not self.can_adapt:
+            adaptable = [k.name for k in KINDS.values() if k.can_adapt]
+            raise ValueError(f'adaptive: controller {self.name!r} cannot adapt (only '
+                             f'{", ".join(adaptable)})')
         if self.needs_speed_limit and spec.dog_max_speed is None:
             raise ValueError(f'controller {self.name!r} needs dog_max_speed (a number in m/s)')
 
@@ -211,7 +225,8 @@ KINDS: dict[str, ControllerKind] = {
         policy=lambda ctrl, spec: PracticalPolicy(ctrl, spec.zones, spec.pens,
                                                   spec.dog_max_speed, spec.settings),
         build=practical_controller, geometry=practical_geometry,
-        settings_type=PracticalSettings, needs_speed_limit=True, walls_default=True),
+        settings_type=PracticalSettings, needs_speed_limit=True, walls_default=True,
+        can_adapt=True),
     'parked': ControllerKind(
         'parked', 'baseline: dogs drive to the zone nearest the flock and stay (no QP)',
         policy=lambda ctrl, spec: ParkedPolicy(spec.zones, spec.goal, spec.dog_max_speed,
@@ -274,5 +289,9 @@ def make_policy(spec: ControlSpec, sheep_xy, dog_xy,
         if controller is None:
             controller = build_controller(spec, len(sheep_xy), len(dog_xy))
         configure(controller, spec, sheep_xy, dog_xy)
-    return k.policy(controller, spec)
+    policy = k.policy(controller, spec)
+    if spec.adaptive:
+        policy = AdaptivePolicy(policy, controller, spec.model, len(sheep_xy), len(dog_xy),
+                                spec.control_rate, spec.adaptive_margin)
+    return policy
 

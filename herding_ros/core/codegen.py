@@ -16,6 +16,7 @@ private, a private temporary folder is used, with a warning).
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import logging
 import os
@@ -110,25 +111,34 @@ def compile_function(fn: ca.Function, flags: tuple[str, ...] = ('-O2',)) -> ca.F
         source = Path(tmp, src_name).read_bytes()
     key = hashlib.sha256(source + ' '.join(flags).encode() + ca.__version__.encode()).hexdigest()
     out = private_cache_dir() / f'{fn.name()}_{key[:24]}.so'
-    if not trusted(out):
-        if out.exists() or out.is_symlink():
-            LOG.warning('rebuilding %s: not a library this package built', out)
-        with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
-            src = Path(tmp, src_name)
-            src.write_bytes(source)
-            lib = Path(tmp, out.name)
-            proc = subprocess.run([cc, *flags, '-shared', '-fPIC', '-o', str(lib), str(src), '-lm'],
-                                  capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(f'compiling {fn.name()} failed: {proc.stderr[-2000:]}')
-            digest = Path(tmp, 'digest')
-            digest.write_text(_sha256(lib))
-            os.chmod(lib, 0o700)
-            os.replace(digest, out.with_suffix('.sha256'))
-            os.replace(lib, out)                   # atomic: parallel workers may race
-        if not trusted(out):                       # e.g. a race with a planted file
-            raise RuntimeError(f'{out} could not be verified after building it')
+    # One builder at a time per library: parallel study workers wait for the first build
+    # instead of racing it (and mistaking each other's half-swapped files for planted ones).
+    with open(out.with_suffix('.lock'), 'a') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not trusted(out):
+            _build(cc, flags, source, src_name, out)
     return ca.external(fn.name(), str(out))
+
+
+def _build(cc: str, flags: tuple[str, ...], source: bytes, src_name: str, out: Path) -> None:
+    """Compile ``source`` into ``out`` with its hash record, replacing what was there."""
+    if out.exists() or out.is_symlink():
+        LOG.warning('rebuilding %s: not a library this package built', out)
+    with tempfile.TemporaryDirectory(dir=out.parent) as tmp:
+        src = Path(tmp, src_name)
+        src.write_bytes(source)
+        lib = Path(tmp, out.name)
+        proc = subprocess.run([cc, *flags, '-shared', '-fPIC', '-o', str(lib), str(src), '-lm'],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f'compiling {out.stem} failed: {proc.stderr[-2000:]}')
+        digest = Path(tmp, 'digest')
+        digest.write_text(_sha256(lib))
+        os.chmod(lib, 0o700)
+        os.replace(digest, out.with_suffix('.sha256'))
+        os.replace(lib, out)
+    if not trusted(out):                       # e.g. a race with a planted file
+        raise RuntimeError(f'{out} could not be verified after building it')
 
 
 def maybe_compile(fn: ca.Function, mode: str | bool = 'auto') -> tuple[ca.Function, bool]:

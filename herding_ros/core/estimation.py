@@ -197,3 +197,15 @@ class SheepModelEstimator:
     def excitation(self) -> Excitation:
         prior_var = self.noise_std ** 2 / np.diag(self._prior_info)
         return Excitation(np.diag(self.covariance) / prior_var)
+
+    def report(self) -> dict:
+        """The estimate for people (diagnostics, logs): model, each parameter's std and
+        whether the data determine it, frames used and refused."""
+        model, std = self.model, np.sqrt(np.diag(self.covariance))
+        out = {'k_s': model.k_s, 'k_g': model.k_g, 'k_d': model.k_d, 'r_s': model.r_s,
+               'goal_x': model.goal[0], 'goal_y': model.goal[1]}
+        for name, s, known in zip(PARAMETERS, std, self.excitation.determined.values()):
+            out[f'std.{name}'] = float(s)
+            out[f'determined.{name}'] = known
+        out.update(samples=self.samples, rejected=self.rejected)
+        return out

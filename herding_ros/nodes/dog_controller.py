@@ -27,7 +27,7 @@ from herding_ros.core.design import check_design
 from herding_ros.core.unicycle import offset_point_command, offset_points
 from herding_ros.nodes.messages import (LogThrottle, MarkerBoard, check_range, check_templates,
                                         declare, diagnostic, refuse_unknown, topic_for, twist)
-from herding_ros.nodes.parameters import declare_spec, field_value
+from herding_ros.nodes.parameters import PARAMETER_NAMES, declare_spec, field_value
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 
@@ -37,7 +37,9 @@ MARKER_RATE = 5.0
 #: Node parameters that may change while the node runs, with their admissible ranges.
 LIVE = {'max_linear_speed': (1e-3, 10.0), 'max_angular_speed': (1e-3, 100.0),
         'pose_timeout': (1e-3, 60.0), 'max_pose_speed': (1e-3, 1e3)}
-SPEC_NAMES = {f.name for f in spec_fields()}
+#: ControlSpec fields that may change live under their own name (``adaptive`` is the
+#: read-only ``estimate_model``: nodes/parameters.py).
+SPEC_NAMES = {f.name for f in spec_fields()} - set(PARAMETER_NAMES)
 #: ControlSpec fields that shape the compiled controller: read-only while running.
 READ_ONLY_SPEC = ('controller', 'collision', 'collision_radius', 'dog_separation',
                   'dog_max_speed', 'sheep_mode', 'arena', 'walls', 'wall_margin')
@@ -89,6 +91,7 @@ class DogController(Node):
         self._last_level: int | None = None
         self.stale_ticks = 0
         self.last_result = None
+        self._estimator = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.enabled = p['start_enabled']
         self.enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
@@ -183,6 +186,7 @@ class DogController(Node):
             rate_changed = spec.control_rate != self.spec.control_rate
             self.spec, self.zones, self.pens = spec, spec.zones, spec.pens
             self.board = self._board()
+            self._estimator = getattr(self.policy, 'estimator', None)  # what was learnt
             self.policy = None                  # remade at the next tick, same controller
             if rate_changed:
                 self.timer.cancel()
@@ -260,6 +264,8 @@ class DogController(Node):
         try:
             if self.policy is None:
                 self._start_policy(sheep_xy, dog_xy)
+            if self.spec.adaptive:
+                self.policy.observe(self.get_clock().now().nanoseconds * 1e-9, sheep_xy, dog_xy)
             out = self.policy(sheep_xy, dog_xy)
         except ValueError as exc:               # includes coincident agents
             self.failures += 1
@@ -289,9 +295,20 @@ class DogController(Node):
             'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
             'qp_failures': self.failures,
             'dropped_poses': self.sheep.dropped + self.dogs.dropped,
-            'implausible_poses': self.sheep.implausible + self.dogs.implausible})
+            'implausible_poses': self.sheep.implausible + self.dogs.implausible,
+            **self._estimate_values()})
         if self.ticks % max(1, int(self.spec.control_rate / MARKER_RATE)) == 0:
             self._publish_markers(sheep_poses, sheep_xy, dog_poses, dog_xy)
+
+    def _estimate_values(self) -> dict:
+        """The sheep-model estimate, its uncertainty and margin (estimate_model only)."""
+        estimator = getattr(self.policy, 'estimator', None)
+        if estimator is None:
+            return {}
+        values = {f'estimate.{k}': (f'{v:.6g}' if isinstance(v, float) else v)
+                  for k, v in estimator.report().items()}
+        values['estimate.margin_m'] = f'{self.policy.margin:.4f}'
+        return values
 
     def _board(self) -> MarkerBoard:
         return MarkerBoard(self.zones, self.pens, {'sheep': self.params['sheep_names'],
@@ -311,6 +328,9 @@ class DogController(Node):
     def _start_policy(self, sheep_xy, dog_xy) -> None:
         """The policy, once every pose is known: 'auto' gains come from this state."""
         self.policy = make_policy(self.spec, sheep_xy, dog_xy, self.controller)
+        old = self._estimator
+        if self.spec.adaptive and old is not None and old.prior == self.spec.model:
+            self.policy.estimator = old         # a live change keeps what was learnt
         if self.controller is None:
             return
         if 'auto' in (self.spec.p1, self.spec.p2):

@@ -21,6 +21,15 @@ from herding_ros.control.registry import ControlSpec, discs, spec_fields
 from herding_ros.nodes.messages import declare
 
 _DISCS = ('zones', 'pens')
+#: The node parameter of a ControlSpec field whose name says more on a live robot: the
+#: adaptive controller is switched on by ``estimate_model`` (the estimator runs on the
+#: live poses, the controller uses its estimate, /diagnostics reports it).
+PARAMETER_NAMES = {'adaptive': 'estimate_model'}
+
+
+def parameter_name(field_name: str) -> str:
+    """The ROS parameter of a ControlSpec field (its own name but for PARAMETER_NAMES)."""
+    return PARAMETER_NAMES.get(field_name, field_name)
 
 
 def _default(f: dataclasses.Field):
@@ -49,7 +58,9 @@ def declare_field(node: Node, f: dataclasses.Field):
     """
     default = _default(f)
     lo, hi = f.metadata.get('range', (None, None))
-    if f.name in _DISCS:
+    if f.name in PARAMETER_NAMES:
+        raw = declare(node, parameter_name(f.name), default, _description(f))
+    elif f.name in _DISCS:
         flat = [float(v) for disc in default for v in disc]
         raw = declare(node, f.name, flat, _description(f))
     elif f.name in ('goal', 'arena'):
@@ -147,5 +158,5 @@ def spec_parameters(spec: ControlSpec, names: Iterable[str] | None = None) -> di
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             out[f.name] = float(value)
         else:
-            out[f.name] = value
+            out[parameter_name(f.name)] = value
     return out

@@ -31,6 +31,10 @@ ARENA_GEOMETRY = {
     'min_dog_sheep_distance': 'nonnegative', 'min_dog_zone_clearance': 'nonnegative',
     'speed_ratio': 'positive',
 }
+#: Study keys every family has, with their defaults (here and nowhere else).
+COMMON_KEYS = {'model_error': 0.0}
+#: Largest model error F: R_S is drawn within +-F/2 of its value, so F < 2 keeps it > 0.
+MAX_MODEL_ERROR = 1.5
 #: Installed defaults and geometry rules per family.
 FAMILY_CONFIG = {'adversarial': ('montecarlo.yaml', PAPER_GEOMETRY),
                  'transit': ('montecarlo.yaml', PAPER_GEOMETRY),
@@ -71,8 +75,9 @@ def load_config(paths=None, sets=(), family: str = 'adversarial') -> dict:
     if family not in FAMILY_CONFIG:
         raise ValueError(f'unknown scenario family {family!r}; known: {sorted(FAMILY_CONFIG)}')
     base, geometry = FAMILY_CONFIG[family]
+    geometry = {**geometry, 'model_error': 'model_error'}
     with open(config_dir() / base) as fh:
-        config = yaml.safe_load(fh) or {}
+        config = {**COMMON_KEYS, **(yaml.safe_load(fh) or {})}
     paths = [] if paths is None else [paths] if isinstance(paths, (str, Path)) else list(paths)
     for one in paths:
         with open(one) as fh:
@@ -122,6 +127,10 @@ def check_config(config: dict, geometry: dict = PAPER_GEOMETRY) -> None:
                     or not 1 <= value[0] <= value[1]):
                 raise ValueError(f'study key {key} must be integers [low, high], '
                                  f'1 <= low <= high, got {value!r}')
+        elif rule == 'model_error':
+            if not 0 <= _number(key, value) <= MAX_MODEL_ERROR:
+                raise ValueError(f'study key {key} must be in [0, {MAX_MODEL_ERROR}], '
+                                 f'got {value!r}')
         elif rule in ('positive', 'nonnegative'):
             v = _number(key, value)
             if v < 0 or (rule == 'positive' and v == 0):

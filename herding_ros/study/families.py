@@ -19,12 +19,33 @@ from herding_ros.sim.scenario import Scenario
 from herding_ros.study.config import scenario_keys
 
 FAMILIES = ('adversarial', 'transit', 'two-zones', 'arena')
+#: What the controller knows of the sheep (results.csv column ``model``).
+MODELS = ('known', 'nominal', 'adaptive')
 _MAX_TRIES = 10_000
 
 
 def run_seed(base_seed: int, n_sheep: int, n_dogs: int, run: int) -> int:
     """The seed of run ``run`` of cell (n, m): derived from the study seed, stable forever."""
     return int(np.random.SeedSequence([base_seed, n_sheep, n_dogs, run]).generate_state(1)[0])
+
+
+def true_model(nominal: Scenario, error: float, seed: int) -> Scenario:
+    """``nominal`` with its sheep parameters drawn around the nominal ones (model error F).
+
+    k_S, k_G, k_D log-uniform within a factor 1 + F, R_S uniform within +-F/2 of its
+    value, the goal moved by up to F x R_p (the first zone's radius) in a uniform
+    direction.  The stream is the run's seed extended by a constant, so the draw does
+    not disturb the layout and is the same for every model variant of a run.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x6D6F64656C]))
+    spread = np.log1p(error)
+    k_s, k_g, k_d = (v * float(np.exp(rng.uniform(-spread, spread)))
+                     for v in (nominal.k_s, nominal.k_g, nominal.k_d))
+    r_s = nominal.r_s * (1.0 + rng.uniform(-0.5 * error, 0.5 * error))
+    radius = nominal.zones[0][2] if nominal.zones else 0.3
+    rho, ang = error * radius * rng.uniform(), rng.uniform(0.0, 2.0 * np.pi)
+    goal = (nominal.goal[0] + rho * np.cos(ang), nominal.goal[1] + rho * np.sin(ang))
+    return nominal.with_(k_s=k_s, k_g=k_g, k_d=k_d, r_s=max(r_s, 1e-3), goal=goal)
 
 
 def _place(rng, count, sample, ok) -> np.ndarray:

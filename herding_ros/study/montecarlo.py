@@ -25,11 +25,11 @@ import yaml
 
 from herding_ros.control.registry import CONTROLLERS
 from herding_ros.study.backends import BACKENDS, BackendError, make_backend
-from herding_ros.study.config import load_config
-from herding_ros.study.families import FAMILIES
-from herding_ros.study.results import Journal, iter_rows, summarise
-from herding_ros.study.tables import tables_markdown
-from herding_ros.study.tasks import Task, iter_tasks, outcome_row, run_task, scenario_for, \
+from herding_ros.study.config import MAX_MODEL_ERROR, load_config
+from herding_ros.study.families import FAMILIES, MODELS
+from herding_ros.study.results import Journal, iter_rows, summarise, variant
+from herding_ros.study.tables import tables_markdown, variants
+from herding_ros.study.tasks import Task, believed_and_true, iter_tasks, outcome_row, run_task, \
     simulate_task
 
 #: Refused above these, by name: a typo must not start a study that cannot end.
@@ -88,11 +88,11 @@ def write_outputs(out: Path, summary, sheep, dogs, family, command, meta) -> Non
     (out / 'tables.md').write_text(tables_markdown(summary, sheep, dogs, family, command) + '\n')
     from herding_ros.sim.plotting import plot_heatmaps  # noqa: PLC0415 - matplotlib is slow
     panels = []
-    for ctrl in sorted({c['controller'] for c in summary['cells']}):
+    for ctrl in variants(summary):
         for col in sorted({c['collision'] for c in summary['cells']}):
             grid = np.full((len(sheep), len(dogs)), np.nan)
             for c in summary['cells']:
-                if c['controller'] == ctrl and c['collision'] == col:
+                if variant(c) == ctrl and c['collision'] == col:
                     grid[sheep.index(c['n_sheep']), dogs.index(c['n_dogs'])] = c['success_rate']
             panels.append((f"{family}, {ctrl}, collision {'on' if col else 'off'}", grid))
     plot_heatmaps(panels, sheep, dogs, out / 'success_heatmap.png')
@@ -132,6 +132,25 @@ def _controllers(text: str) -> list[str]:
     return values
 
 
+def _models(text: str) -> list[str]:
+    values = [v.strip() for v in text.split(',') if v.strip()]
+    bad = [v for v in values if v not in MODELS]
+    if not values or bad:
+        raise argparse.ArgumentTypeError(f'unknown model {bad or text!r}; choose from '
+                                         f'{", ".join(MODELS)} (comma-separated)')
+    return values
+
+
+def _model_error(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
+    if not 0.0 <= value <= MAX_MODEL_ERROR:
+        raise argparse.ArgumentTypeError(f'must be in [0, {MAX_MODEL_ERROR}], got {text!r}')
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='herding_montecarlo', description=__doc__.split('\n')[0])
     p.add_argument('--sheep', type=_int_list, default=[2, 4, 6, 8, 10])
@@ -141,6 +160,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--controller', type=_controllers, default=['paper'],
                    help=f'{", ".join(CONTROLLERS)}; comma-separated to compare')
     p.add_argument('--scenario', choices=FAMILIES, default='adversarial')
+    p.add_argument('--model-error', type=_model_error, default=None, metavar='F',
+                   help="true sheep parameters drawn around the nominal ones (study key "
+                        "model_error): gains within a factor 1 + F, R_S within +-F/2, goal "
+                        "within F x R_p")
+    p.add_argument('--model', type=_models, default=None,
+                   help='what the controller knows of the sheep: known, nominal, adaptive '
+                        '(comma-separated; default: all three with --model-error, else known)')
     p.add_argument('--config', action='append', default=None,
                    help='YAML overriding config/montecarlo.yaml (repeat: merged in order)')
     p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
@@ -165,12 +191,14 @@ def build_parser() -> argparse.ArgumentParser:
 def check_runnable(parser, args, config: dict, collisions) -> None:
     """Build every controller's scenario at the largest cell once: bad values exit 2 now."""
     for ctrl in args.controller:
-        for col in collisions:
-            task = Task(args.scenario, ctrl, max(args.sheep), max(args.dogs), col, 0, args.seed)
-            try:
-                scenario_for(task, config)
-            except ValueError as exc:
-                parser.error(f'--controller {ctrl}: {exc}')
+        for model in args.model:
+            for col in collisions:
+                task = Task(args.scenario, ctrl, max(args.sheep), max(args.dogs), col, 0,
+                            args.seed, model)
+                try:
+                    believed_and_true(task, config)
+                except ValueError as exc:
+                    parser.error(f'--controller {ctrl} --model {model}: {exc}')
 
 
 def _prepare_out(parser, out: Path, resume: bool) -> None:
@@ -202,10 +230,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.resume:
         argv, args = _resumed_args(parser, Path(args.resume))
+    sets = list(args.set)
+    if args.model_error is not None:
+        sets.append(f'model_error={args.model_error!r}')
     try:
-        config = load_config(args.config, args.set, args.scenario)
+        config = load_config(args.config, sets, args.scenario)
     except (OSError, ValueError, yaml.YAMLError) as exc:
         parser.error(f'--config/--set: {exc}')
+    if args.model is None:
+        args.model = list(MODELS) if config['model_error'] > 0 else ['known']
     collisions = {'on': [True], 'off': [False], 'both': [False, True]}[args.collision]
     out = Path(args.out)
     if args.replay:
@@ -225,9 +258,10 @@ def main(argv: list[str] | None = None) -> int:
         journal = Journal(out, resume=bool(args.resume))
     except ValueError as exc:
         parser.error(f'--resume: {exc}')
-    total = len(args.controller) * len(collisions) * len(args.sheep) * len(args.dogs) * args.runs
+    total = (len(args.controller) * len(args.model) * len(collisions) * len(args.sheep)
+             * len(args.dogs) * args.runs)
     tasks = iter_tasks(args.sheep, args.dogs, args.runs, collisions, args.controller,
-                       args.scenario, args.seed)
+                       args.scenario, args.seed, args.model)
     progress = None if args.no_progress else Progress(total, journal.recorded)
     start = time.perf_counter()
     saved = _stop_on_signals() if threading.current_thread() is threading.main_thread() else {}
@@ -297,17 +331,20 @@ def replay(parser, args, config, collisions, out: Path) -> int:
         parser.error(f'--replay N_SHEEP and N_DOGS must be 1..{MAX_AGENTS}, got {n} {m}')
     out.mkdir(parents=True, exist_ok=True)
     for ctrl in args.controller:
-        for col in collisions:
-            task = Task(args.scenario, ctrl, n, m, col, -1, seed)
-            try:
-                scenario, traj, policy = simulate_task(task, config)
-            except ValueError as exc:
-                parser.error(f'--replay {n} {m} {seed}: {exc}')
-            row = outcome_row(task, traj, policy)
-            name = f"replay_{args.scenario}_{ctrl}_{'col' if col else 'nocol'}_{n}v{m}_{seed}.png"
-            path = plot_trajectory(scenario, traj, out / name)
-            print(json.dumps(row))
-            print(f'trajectory: {path}')
+        for model in args.model:
+            for col in collisions:
+                task = Task(args.scenario, ctrl, n, m, col, -1, seed, model)
+                try:
+                    scenario, traj, policy = simulate_task(task, config)
+                except ValueError as exc:
+                    parser.error(f'--replay {n} {m} {seed}: {exc}')
+                row = outcome_row(task, traj, policy)
+                variant = ctrl if model == 'known' else f'{ctrl}-{model}'
+                name = (f"replay_{args.scenario}_{variant}_{'col' if col else 'nocol'}_"
+                        f"{n}v{m}_{seed}.png")
+                path = plot_trajectory(scenario, traj, out / name)
+                print(json.dumps(row))
+                print(f'trajectory: {path}')
     return 0
 
 

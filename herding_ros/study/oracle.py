@@ -362,6 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, KeyError, ValueError) as exc:
         p.error(f'--study: {exc}')
     rows = [r for r in rows if r['controller'] == 'practical' and r['collision']
+            and (r.get('model') or 'known') == 'known'
             and (args.sheep is None or r['n_sheep'] in args.sheep)
             and (args.dogs is None or r['n_dogs'] in args.dogs)
             and (args.runs is None or r['run'] < args.runs)]

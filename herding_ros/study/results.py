@@ -15,7 +15,7 @@ import os
 from pathlib import Path
 from typing import Iterable, Iterator
 
-COLUMNS = ['scenario', 'controller', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed', 'success',
+COLUMNS = ['scenario', 'controller', 'model', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed', 'success',
            'collided', 'breach_time', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
            'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'head_start', 'error']
 #: Breaches shallower than this (1 mm) are counted separately as grazes in summary.json:
@@ -32,7 +32,7 @@ PAPER_TABLES = {
 }
 _INT = ('n_sheep', 'n_dogs', 'run', 'seed', 'qp_failures', 'index')
 _BOOL = ('success', 'collided', 'collision')
-_TEXT = ('scenario', 'controller', 'error')
+_TEXT = ('scenario', 'controller', 'model', 'error')
 
 
 def _value(key: str, text: str):
@@ -133,11 +133,18 @@ def paper_value(collision: bool, n_sheep: int, n_dogs: int) -> int | None:
     return row[PAPER_GRID.index(n_dogs)]
 
 
+def variant(cell: dict) -> str:
+    """A cell's column name in the tables: the controller, with its model unless 'known'."""
+    model = cell.get('model') or 'known'
+    return cell['controller'] if model == 'known' else f"{cell['controller']}-{model}"
+
+
 def summarise(rows: Iterable[dict]) -> dict:
-    """Success and collision rates per (controller, collision, n, m) cell, streaming."""
+    """Success and collision rates per (controller, model, collision, n, m) cell, streaming."""
     cells: dict = {}
     for r in rows:
-        key = (r['controller'], bool(r['collision']), int(r['n_sheep']), int(r['n_dogs']))
+        key = (r['controller'], r.get('model') or 'known', bool(r['collision']),
+               int(r['n_sheep']), int(r['n_dogs']))
         c = cells.setdefault(key, {'runs': 0, 'success': 0, 'collided': 0, 'qp_failure_runs': 0,
                                    'distance_sum': 0.0, 'distance_runs': 0, 'graze': 0,
                                    'ahead': 0, 'ahead_success': 0, 'behind': 0,
@@ -157,8 +164,8 @@ def summarise(rows: Iterable[dict]) -> dict:
             c['distance_sum'] += float(r['dog_distance'])
             c['distance_runs'] += 1
     out = []
-    for (ctrl, col, n, m), c in sorted(cells.items()):
-        out.append({'controller': ctrl, 'collision': col, 'n_sheep': n, 'n_dogs': m,
+    for (ctrl, model, col, n, m), c in sorted(cells.items()):
+        out.append({'controller': ctrl, 'model': model, 'collision': col, 'n_sheep': n, 'n_dogs': m,
                     'runs': c['runs'], 'success_rate': 100.0 * c['success'] / c['runs'],
                     'collision_rate': 100.0 * c['collided'] / c['runs'],
                     'qp_failure_runs': c['qp_failure_runs'],

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from herding_ros.control.registry import CONTROLLERS
-from herding_ros.study.results import GRAZE, paper_value
+from herding_ros.study.families import MODELS
+from herding_ros.study.results import GRAZE, paper_value, variant
 
 
 def _comparison_lines(cells: dict, controllers: list[str], col: bool) -> list[str]:
@@ -65,6 +66,13 @@ def _head_start_lines(cells: dict, controllers: list[str], col: bool, sheep, dog
     return lines + grid(sheep, dogs, entry) + ['']
 
 
+def variants(summary: dict) -> list[str]:
+    """The table columns (``results.variant``) in registry order, then model order."""
+    order = {variant(c): (CONTROLLERS.index(c['controller']),
+                          MODELS.index(c.get('model') or 'known')) for c in summary['cells']}
+    return sorted(order, key=order.get)
+
+
 def grid(sheep, dogs, entry) -> list[str]:
     """A markdown table in the paper's layout: sheep down, dogs across, ``entry(n, m)`` text."""
     lines = ['| N_S \\ N_D | ' + ' | '.join(str(m) for m in dogs) + ' |',
@@ -79,9 +87,9 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
 
     Each entry reads ``ours`` per controller, then ``(paper)`` where the paper has a value.
     """
-    cells = {(c['controller'], c['collision'], c['n_sheep'], c['n_dogs']): c
+    cells = {(variant(c), c['collision'], c['n_sheep'], c['n_dogs']): c
              for c in summary['cells']}
-    controllers = sorted({c[0] for c in cells}, key=lambda c: CONTROLLERS.index(c))
+    controllers = variants(summary)
     lines = [f'Scenario family: `{family}`.  Command: `{command}`', '']
     for col in sorted({c[1] for c in cells}):
         label = 'Table II (with collision avoidance)' if col else 'Table I (no collision avoidance)'
@@ -97,7 +105,7 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
         lines.extend(grid(sheep, dogs, entry))
         lines.append('')
         for ctrl in controllers:
-            sel = [c for c in summary['cells'] if c['collision'] == col and c['controller'] == ctrl]
+            sel = [c for c in summary['cells'] if c['collision'] == col and variant(c) == ctrl]
             failed = sum(c['runs'] * (100 - c['success_rate']) / 100 for c in sel)
             grazed = sum(c['runs'] * c.get('graze_rate', 0) / 100 for c in sel)
             if failed:
@@ -109,7 +117,7 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
         collided = [c for c in summary['cells'] if c['collision'] == col and c['collision_rate'] > 0]
         if collided:
             lines.append('Cells with dog-sheep collisions (% of runs): ' + ', '.join(
-                f"{c['controller']} {c['n_sheep']}v{c['n_dogs']}: {c['collision_rate']:.0f}"
+                f"{variant(c)} {c['n_sheep']}v{c['n_dogs']}: {c['collision_rate']:.0f}"
                 for c in collided))
             lines.append('')
     return '\n'.join(lines)

@@ -10,9 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterator
 
+from herding_ros.control.registry import make_policy
 from herding_ros.sim.head_start import head_start
 from herding_ros.sim.simulation import SheepIntegrator, simulate
-from herding_ros.study.families import random_scenario, run_seed
+from herding_ros.study.families import MODELS, random_scenario, run_seed, true_model
 from herding_ros.study.results import COLUMNS
 
 
@@ -27,19 +28,21 @@ class Task:
     collision: bool
     run: int
     seed: int
+    model: str = 'known'
 
 
-def iter_tasks(sheep, dogs, runs, collisions, controllers, family, seed) -> Iterator[Task]:
-    """All tasks in output order (controller, collision, sheep, dogs, run), one at a time.
-
-    A generator, so a study of any size never holds its task list in memory.
+def iter_tasks(sheep, dogs, runs, collisions, controllers, family, seed,
+               models=('known',)) -> Iterator[Task]:
+    """All tasks in output order (controller, model, collision, sheep, dogs, run), one at a
+    time.  A generator, so a study of any size never holds its task list in memory.
     """
     for c in controllers:
-        for col in collisions:
-            for n in sheep:
-                for m in dogs:
-                    for r in range(runs):
-                        yield Task(family, c, n, m, col, r, run_seed(seed, n, m, r))
+        for model in models:
+            for col in collisions:
+                for n in sheep:
+                    for m in dogs:
+                        for r in range(runs):
+                            yield Task(family, c, n, m, col, r, run_seed(seed, n, m, r), model)
 
 
 class CompiledCache:
@@ -69,15 +72,37 @@ COMPILED = CompiledCache()
 
 
 def scenario_for(task: Task, config: dict):
-    """The Scenario a task runs (rebuilt from its seed)."""
-    return random_scenario(task.scenario, task.n_sheep, task.n_dogs, task.seed, config,
-                           controller=task.controller, collision=task.collision)
+    """The Scenario a task runs (rebuilt from its seed): the true flock.
+
+    With ``model_error`` F > 0 the true sheep parameters are drawn around the
+    config's nominal ones (``true_model``) from the run's seed alone, so every
+    model variant of a run meets the same flock.
+    """
+    return believed_and_true(task, config)[1]
+
+
+def believed_and_true(task: Task, config: dict):
+    """(the spec the controller is built from, the Scenario simulated) of a task.
+
+    ``known``: the controller is told the true model; ``nominal``: it keeps the
+    nominal one; ``adaptive``: it starts from the nominal one and learns
+    (``adaptive: true``).  Without model error all three start from the truth.
+    """
+    if task.model not in MODELS:
+        raise ValueError(f'model must be one of {", ".join(MODELS)}, got {task.model!r}')
+    nominal = random_scenario(task.scenario, task.n_sheep, task.n_dogs, task.seed, config,
+                              controller=task.controller, collision=task.collision)
+    error = float(config.get('model_error', 0.0))
+    truth = true_model(nominal, error, task.seed) if error > 0 else nominal
+    if task.model == 'known':
+        return truth.with_(adaptive=False), truth
+    return nominal.with_(adaptive=task.model == 'adaptive'), truth
 
 
 def simulate_task(task: Task, config: dict):
     """(scenario, trajectory, policy) of one task, reusing compiled objects per size."""
-    scenario = scenario_for(task, config)
-    policy = scenario.policy(COMPILED.controller(scenario))
+    belief, scenario = believed_and_true(task, config)
+    policy = make_policy(belief, belief.sheep, belief.dogs, COMPILED.controller(belief))
     return scenario, simulate(scenario, policy, COMPILED.integrator(scenario)), policy
 
 

@@ -1,0 +1,98 @@
+"""Adaptive control: a controller that learns the sheep model while it defends.
+
+Every tick the policy feeds the observed poses to a ``SheepModelEstimator`` (prior:
+the spec's nominal model), gives the controller the current estimate, and widens
+every zone (narrows every pen) by a margin that grows with the estimate's
+uncertainty, so that safety does not rest on a gain the data have not pinned down:
+
+    margin = 2 sigma_v x adaptive_margin       (capped at half the zone radius)
+
+where sigma_v is the largest standard deviation, over sheep and axes, of the
+model's predicted sheep velocity at this state (phi_i Sigma phi_i^T with the
+estimator's posterior covariance Sigma), and ``adaptive_margin`` the time in
+seconds over which that velocity error is allowed to accumulate into position.
+Before any data the prior's spread gives a wide margin; as the flock moves (and
+the dogs' own motion, which the controller drives, excites k_D) it shrinks.
+
+The estimate the controller is given is kept within a factor ``TRUST`` of the
+prior for each gain: a transient of a noisy start must not switch a barrier off
+(k_D -> 0 would leave the dogs without influence in the model).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from herding_ros.core.barriers import Pen, ProtectedZone
+from herding_ros.core.controller import ControlResult, HerdingController
+from herding_ros.core.estimation import SheepModelEstimator, regressor
+from herding_ros.core.model import SheepModel
+
+#: Each gain the controller uses stays within this factor of the prior's.
+TRUST = 4.0
+#: The uncertainty margin never exceeds this fraction of a zone's (pen's) radius.
+MAX_MARGIN_FRACTION = 0.5
+
+
+def trusted(estimate: SheepModel, prior: SheepModel) -> SheepModel:
+    """``estimate`` with each gain clipped to [prior / TRUST, prior x TRUST]."""
+    def clip(value: float, ref: float) -> float:
+        return float(np.clip(value, ref / TRUST, ref * TRUST)) if ref > 0 else float(value)
+    return SheepModel(k_s=clip(estimate.k_s, prior.k_s), k_g=clip(estimate.k_g, prior.k_g),
+                      k_d=clip(estimate.k_d, prior.k_d), r_s=clip(estimate.r_s, prior.r_s),
+                      goal=estimate.goal)
+
+
+def velocity_std(estimator: SheepModelEstimator, sheep_xy: np.ndarray,
+                 dog_xy: np.ndarray) -> float:
+    """Largest std of the predicted sheep velocity (per axis) at this state [m/s]."""
+    phi = regressor(np.asarray(sheep_xy, float), np.asarray(dog_xy, float).reshape(-1, 2))
+    if not np.isfinite(phi).all():
+        return 0.0
+    var = np.einsum('ij,jk,ik->i', phi, estimator.covariance, phi)
+    return float(np.sqrt(max(var.max(), 0.0)))
+
+
+class AdaptivePolicy:
+    """Wraps a kind's per-tick policy: estimate, hand the estimate over, widen margins.
+
+    ``zones`` and ``pens`` are the controller's own barrier discs (already with the
+    kind's fixed margin); the uncertainty margin is added on top of them each tick.
+    Poses reach the estimator either here, time-stamped by the tick count, or from
+    outside through ``observe`` (a node feeding it at motion-capture rate): once
+    ``observe`` has been called the policy stops feeding it itself.
+    """
+
+    def __init__(self, inner, controller: HerdingController, prior: SheepModel,
+                 n_sheep: int, n_dogs: int, control_rate: float, adaptive_margin: float,
+                 estimator: SheepModelEstimator | None = None) -> None:
+        self.inner, self.controller, self.prior = inner, controller, prior
+        self.estimator = estimator or SheepModelEstimator(n_sheep, n_dogs, prior=prior)
+        self.dt = 1.0 / float(control_rate)
+        self.adaptive_margin = float(adaptive_margin)
+        self._zones = list(controller.zones)
+        self._pens = list(controller.pens)
+        self._ticks = 0
+        self._external = False
+        self.margin = 0.0
+
+    def observe(self, t: float, sheep_xy, dog_xy) -> bool:
+        """Feed one frame of poses (time ``t`` in s) from outside the control loop."""
+        self._external = True
+        return self.estimator.update(t, sheep_xy, dog_xy)
+
+    def _inflate(self, margin: float) -> None:
+        frac = MAX_MARGIN_FRACTION
+        zones = [ProtectedZone(z.center, z.radius + min(margin, frac * z.radius))
+                 for z in self._zones]
+        pens = [Pen(p.center, p.radius - min(margin, frac * p.radius)) for p in self._pens]
+        self.controller.set_zones(zones, pens)
+
+    def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
+        if not self._external:
+            self.estimator.update(self._ticks * self.dt, sheep_xy, dog_xy)
+        self._ticks += 1
+        self.controller.set_model(trusted(self.estimator.model, self.prior))
+        self.margin = 2.0 * velocity_std(self.estimator, sheep_xy, dog_xy) * self.adaptive_margin
+        self._inflate(self.margin)
+        return self.inner(sheep_xy, dog_xy)
