@@ -24,6 +24,7 @@ import numpy as np
 from herding_ros.control.adaptive import AdaptivePolicy
 from herding_ros.control.paper import PaperPolicy, paper_controller, paper_geometry
 from herding_ros.control.parked import ParkedPolicy
+from herding_ros.control.predictive import PredictivePolicy, PredictiveSettings
 from herding_ros.control.practical import (PracticalPolicy, PracticalSettings,
                                            practical_controller, practical_geometry)
 from herding_ros.core.barriers import TABLE, ArenaWalls, check_bounds
@@ -109,6 +110,8 @@ class ControlSpec:
                                 'walls (robot radius plus offset distance)', 'm', 0.0, 1.0)
     practical: dict = _field(None, 'practical controller settings (PracticalSettings fields)',
                              factory=dict)
+    predictive: dict = _field(None, 'predictive controller settings (PredictiveSettings fields)',
+                              factory=dict)
     adaptive: bool = _field(False, 'learn the sheep model online from the observed poses and '
                             'control with the estimate (practical; docs/estimation.md)')
     adaptive_margin: float = _field(1.0, 'adaptive: zones widen by 2 x the predicted sheep '
@@ -149,6 +152,8 @@ class ControlSpec:
         self.adaptive_margin = check_nonnegative('adaptive_margin', self.adaptive_margin)
         if not isinstance(self.practical, dict):
             raise ValueError(f'practical must be a mapping of settings, got {self.practical!r}')
+        if not isinstance(self.predictive, dict):
+            raise ValueError(f'predictive must be a mapping of settings, got {self.predictive!r}')
         kind(self.controller).check(self)
 
     @property
@@ -206,6 +211,7 @@ class ControllerKind:
             # The practical settings are validated even when another kind runs: a study
             # compares kinds under one config, and a typo must not wait for that kind.
             PracticalSettings.from_dict(spec.practical)
+        PredictiveSettings.from_dict(spec.predictive)     # the same, for every kind
         if spec.adaptive and not self.can_adapt:
             adaptable = [k.name for k in KINDS.values() if k.can_adapt]
             raise ValueError(f'adaptive: controller {self.name!r} cannot adapt (only '
@@ -224,6 +230,15 @@ KINDS: dict[str, ControllerKind] = {
         'herding rows, hard collision rows (docs/practical.md)',
         policy=lambda ctrl, spec: PracticalPolicy(ctrl, spec.zones, spec.pens,
                                                   spec.dog_max_speed, spec.settings),
+        build=practical_controller, geometry=practical_geometry,
+        settings_type=PracticalSettings, needs_speed_limit=True, walls_default=True,
+        can_adapt=True),
+    'predictive': ControllerKind(
+        'predictive', 'practical CBF-QP fed by a receding-horizon plan of the dogs, one QP per '
+        'tick (docs/predictive.md)',
+        policy=lambda ctrl, spec: PredictivePolicy(
+            ctrl, spec.zones, spec.pens, spec.dog_max_speed, spec.control_rate,
+            PredictiveSettings.from_dict(spec.predictive), spec.settings, spec.sheep_max_speed),
         build=practical_controller, geometry=practical_geometry,
         settings_type=PracticalSettings, needs_speed_limit=True, walls_default=True,
         can_adapt=True),

@@ -67,7 +67,8 @@ class ControlResult:
     speed rows (see ``_relaxed``).
 
     It is the one per-tick result of every controller kind: a policy without a QP
-    (parked, an open-loop plan) returns it with only ``u`` and ``status`` set.
+    (parked, an open-loop plan) returns it with only ``u`` and ``status`` set; the
+    predictive controller adds ``plan_status``.
     """
 
     u: np.ndarray
@@ -81,6 +82,9 @@ class ControlResult:
     solver_called: bool = False
     iterations: int = 0
     fallback: bool = False
+    #: A planning controller's word on this tick's plan ('planned', 'plan_timeout':
+    #: the budget ran out and the previous plan's next step was used, 'plan_failed').
+    plan_status: str = ''
     extras: dict = field(default_factory=dict)
 
 
@@ -340,10 +344,18 @@ class HerdingController:
             return clear, 'collision_only'
         return failed, failed.status
 
-    def solve(self, sheep_xy, dog_xy, u_nominal=None) -> ControlResult:
-        """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``."""
+    def solve(self, sheep_xy, dog_xy, u_nominal=None, herding: bool = True) -> ControlResult:
+        """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``.
+
+        ``herding=False`` leaves the soft (herding) rows out and keeps the hard ones
+        (collision, walls, speed): for a caller whose nominal already plans the herding
+        when the barrier rows cannot all hold (the predictive controller).
+        """
         t0 = time.perf_counter()
         A, b, h = self._evaluate(sheep_xy, dog_xy)
+        if not herding:
+            b = b.copy()
+            b[:self.n_rows][self.soft] = INF
         u_nom = None
         if u_nominal is not None:
             u_nom = np.asarray(u_nominal, dtype=float).reshape(-1)

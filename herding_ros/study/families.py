@@ -35,7 +35,10 @@ def true_model(nominal: Scenario, error: float, seed: int) -> Scenario:
     k_S, k_G, k_D log-uniform within a factor 1 + F, R_S uniform within +-F/2 of its
     value, the goal moved by up to F x R_p (the first zone's radius) in a uniform
     direction.  The stream is the run's seed extended by a constant, so the draw does
-    not disturb the layout and is the same for every model variant of a run.
+    not disturb the layout and is the same for every model variant of a run.  The
+    dog-sheep collision radius stays the nominal one (``collision_radius``, else the
+    nominal R_S): it is the robots' physical clearance, the same for every variant,
+    not a behaviour of the flock the controller would have to learn.
     """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x6D6F64656C]))
     spread = np.log1p(error)
@@ -45,7 +48,9 @@ def true_model(nominal: Scenario, error: float, seed: int) -> Scenario:
     radius = nominal.zones[0][2] if nominal.zones else 0.3
     rho, ang = error * radius * rng.uniform(), rng.uniform(0.0, 2.0 * np.pi)
     goal = (nominal.goal[0] + rho * np.cos(ang), nominal.goal[1] + rho * np.sin(ang))
-    return nominal.with_(k_s=k_s, k_g=k_g, k_d=k_d, r_s=max(r_s, 1e-3), goal=goal)
+    clearance = nominal.collision_radius or nominal.r_s
+    return nominal.with_(k_s=k_s, k_g=k_g, k_d=k_d, r_s=max(r_s, 1e-3), goal=goal,
+                         collision_radius=clearance)
 
 
 def _place(rng, count, sample, ok) -> np.ndarray:

@@ -96,7 +96,8 @@ def believed_and_true(task: Task, config: dict):
     truth = true_model(nominal, error, task.seed) if error > 0 else nominal
     if task.model == 'known':
         return truth.with_(adaptive=False), truth
-    return nominal.with_(adaptive=task.model == 'adaptive'), truth
+    return nominal.with_(adaptive=task.model == 'adaptive',
+                         collision_radius=truth.collision_radius), truth
 
 
 def simulate_task(task: Task, config: dict):

@@ -1,0 +1,84 @@
+"""The predictive controller: a receding-horizon plan as the CBF-QP's nominal velocity.
+
+Every tick the planner (core/planner.py) improves the dogs' velocity plan over the
+next ``blocks x block_time`` seconds with the sheep model rolled forward, starting
+from the previous plan shifted by one tick and pulled towards the practical
+controller's pre-positioning.  The plan's first velocity is then ``u_nom`` of the
+practical controller's CBF-QP (same HerdingController, same rows: speed octagon,
+soft herding rows, hard collision rows, walls), so whenever the paper's rows are
+feasible the command satisfies them: the barrier keeps the last word.
+
+When the herding rows cannot all hold (their slack is needed), the barrier's one-tick
+answer is what loses races under speed limits; then the plan leads, filtered only by
+the hard rows (collision, walls, speed), and the status says ``plan_led``.
+
+A tick whose planning fails or runs out of its ``budget`` uses the previous plan's
+next step (never nothing) and says so in ``ControlResult.plan_status``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from herding_ros.control.practical import PracticalPolicy, PracticalSettings
+from herding_ros.core.controller import OCTAGON_APOTHEM, ControlResult, HerdingController
+from herding_ros.core.limits import cap_speed
+from herding_ros.core.planner import PlannerSettings, RecedingHorizonPlanner
+
+PredictiveSettings = PlannerSettings
+#: Herding-row slack above this (m/s) means the barrier rows cannot all hold this tick.
+SLACK_TOLERANCE = 1e-6
+#: Status of a tick where the herding rows could not all hold and the plan led, filtered
+#: by the hard rows only.
+PLAN_LED = 'plan_led'
+
+
+def collision_radius(controller: HerdingController) -> float:
+    """The dog-sheep distance the controller's collision rows keep (R_S without them)."""
+    barrier = controller.collision_barrier
+    return controller.model.r_s if barrier is None else barrier.radius
+
+
+class PredictivePolicy:
+    """Plan, then filter the plan's first step through the practical CBF-QP."""
+
+    def __init__(self, controller: HerdingController, zones, pens, dog_max_speed: float,
+                 control_rate: float, settings: PredictiveSettings | None = None,
+                 practical: PracticalSettings | None = None, sheep_max_speed: float | None = None,
+                 planner: RecedingHorizonPlanner | None = None) -> None:
+        self.controller = controller
+        self.practical = PracticalPolicy(controller, zones, pens, dog_max_speed, practical)
+        self.dt = 1.0 / float(control_rate)
+        self.dog_max_speed = float(dog_max_speed)
+        if planner is None:
+            # Planned speeds the CBF-QP's speed octagon admits in every direction.
+            planner = RecedingHorizonPlanner(controller.n_sheep, controller.n_dogs,
+                                             OCTAGON_APOTHEM * dog_max_speed, settings,
+                                             collision_radius(controller))
+        self.planner = planner
+        planner.set_geometry(list(zones), list(pens))
+        planner.sheep_max_speed = np.inf if sheep_max_speed is None else float(sheep_max_speed)
+        planner.reset()
+        self.last_plan = None
+
+    def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
+        start = time.perf_counter()
+        sheep, dogs = np.asarray(sheep_xy, dtype=float), np.asarray(dog_xy, dtype=float)
+        self.planner.set_model(self.controller.model)     # the adaptive estimate, if any
+        self.planner.set_gamma(self.controller.gamma)
+        u_ref = self.practical.nominal(sheep, dogs)
+        plan = self.planner.plan(sheep, dogs, u_ref, self.dt, start)
+        self.last_plan = plan
+        u_nom = cap_speed(plan.u[0], OCTAGON_APOTHEM * self.dog_max_speed)
+        out = self.controller.solve(sheep, dogs, u_nominal=u_nom)
+        if out.max_slack > SLACK_TOLERANCE or out.status in ('relaxed', 'collision_only'):
+            # The barrier rows cannot all hold: their slack-minimising answer chases the
+            # rows one tick at a time, which is what loses races.  The plan leads instead,
+            # filtered by the hard rows (collision, walls, speed) only.
+            led = self.controller.solve(sheep, dogs, u_nominal=u_nom, herding=False)
+            if led.ok:
+                out = replace(led, status=PLAN_LED, max_slack=out.max_slack)
+        return replace(out, solve_time=time.perf_counter() - start, plan_status=plan.status)

@@ -1,0 +1,368 @@
+"""A receding-horizon planner for the dogs: the oracle's program, one QP per control tick.
+
+The CBF-QP looks one tick ahead; under speed limits that is too short to win a
+race to the flock.  This planner optimises the dogs' velocities over a horizon of
+``blocks`` piecewise-constant blocks (each ``samples_per_block`` RK4 steps of the
+sheep model, the dogs at their block's velocity), for the program
+
+    max  t - (rho / 2) |U - U_ref|^2
+    s.t. margin of every sampled sheep to every zone (pen)  >= t,   t <= target
+         |sheep - dog| >= collision radius + clearance   (soft, price ``collision_price``)
+         |u_jb| <= dog_max_speed
+
+with U_ref the practical controller's pre-positioning velocity, so a flock no
+dog can reach in time leaves the dogs doing what the practical controller does.
+It is solved by *real-time iteration*: every tick the previous plan, shifted by
+one tick, is the linearisation point; the sheep rollout and its sensitivities to
+every block's velocity come from one compiled RK4 step (value and Jacobians,
+generated C) chained in numpy; the lowest margins and closest dog-sheep pairs
+become the linearised rows of one small dense QP (ProxSuite) with a trust region.
+``iterations`` repeats that step while the tick's ``budget`` lasts.  A tick whose
+QP fails or whose budget is gone before it keeps the shifted previous plan.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import proxsuite
+
+from herding_ros.core.codegen import BufferedFunction, maybe_compile
+from herding_ros.core.model import SheepModel
+
+INF = 1e20
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Horizon, weights and budget of the receding-horizon planner (docs/predictive.md)."""
+
+    blocks: int = 10              # piecewise-constant velocity blocks over the horizon
+    block_time: float = 0.1       # length of one block [s]  (horizon = blocks x block_time)
+    samples_per_block: int = 2    # RK4 steps of the sheep model per block (margins sampled)
+    target: float = 0.05          # margin the plan aims for; beyond it nothing is gained [m]
+    rho: float = 0.05             # price of leaving the practical pre-positioning [1/(m/s)^2]
+    trust: float = 0.5            # trust region per iteration, fraction of dog_max_speed
+    clearance: float = 0.005      # planned dog-sheep distance above the collision radius [m]
+    collision_price: float = 100.0   # price of a metre of planned collision (soft rows)
+    margin_rows: int = 24         # lowest sampled margins linearised per iteration
+    collision_rows: int = 16      # closest dog-sheep pairs linearised per iteration
+    iterations: int = 1           # QP iterations per tick at most (real-time iteration: 1)
+    budget: float = 0.012         # planning time per tick [s]; past it the tick keeps the
+    #                               shifted previous plan
+
+    @classmethod
+    def from_dict(cls, values: dict | None) -> 'PlannerSettings':
+        values = dict(values or {})
+        unknown = sorted(set(values) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f'unknown predictive settings {unknown}; known: '
+                             f'{sorted(cls.__dataclass_fields__)}')
+        return cls(**values)
+
+    def __post_init__(self) -> None:
+        for name in ('blocks', 'samples_per_block', 'margin_rows', 'iterations'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or int(value) != value or value < 1:
+                raise ValueError(f'predictive {name} must be a positive integer, got {value!r}')
+        if isinstance(self.collision_rows, bool) or int(self.collision_rows) != \
+                self.collision_rows or self.collision_rows < 0:
+            raise ValueError(f'predictive collision_rows must be an integer >= 0, '
+                             f'got {self.collision_rows!r}')
+        for name in ('block_time', 'rho', 'trust', 'collision_price', 'budget'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not np.isfinite(value) or value <= 0:
+                raise ValueError(f'predictive {name} must be a number > 0, got {value!r}')
+        for name in ('target', 'clearance'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not np.isfinite(value) or value < 0:
+                raise ValueError(f'predictive {name} must be a number >= 0, got {value!r}')
+
+    @property
+    def horizon(self) -> float:
+        return self.blocks * self.block_time
+
+
+@dataclass
+class Plan:
+    """One tick's plan: velocities per block, how it was obtained, what it predicts."""
+
+    u: np.ndarray                 # (blocks, m, 2) dog velocities
+    status: str                   # 'planned', 'plan_timeout', 'plan_failed'
+    iterations: int
+    predicted_margin: float       # lowest sampled margin of the plan's rollout [m]
+    plan_time: float              # seconds spent
+
+
+def sheep_step_jacobians(n_sheep: int, n_dogs: int) -> ca.Function:
+    """(x, d, u, gains, h, vmax) -> (x+, dx+/dx, dx+/dd, dx+/du): one RK4 step, dense.
+
+    ``vmax`` saturates each sheep's velocity (inf: the paper's unbounded sheep), so
+    the plan predicts speed-capped sheep robots as they move.
+    """
+    x, d = ca.SX.sym('x', 2 * n_sheep), ca.SX.sym('d', 2 * n_dogs)
+    u, p, h, vmax = ca.SX.sym('u', 2 * n_dogs), ca.SX.sym('p', 6), ca.SX.sym('h'), ca.SX.sym('v')
+    gains = [p[i] for i in range(6)]
+
+    def f(xx, dd):
+        fx = SheepModel().symbolic_velocity(ca.reshape(xx, 2, n_sheep).T,
+                                            ca.reshape(dd, 2, n_dogs).T, gains)
+        speed = ca.sqrt(ca.sum2(fx ** 2) + 1e-12)
+        fx = fx * ca.repmat(vmax / ca.fmax(vmax, speed), 1, 2)
+        return ca.vec(fx.T)
+
+    k1 = f(x, d)
+    k2 = f(x + 0.5 * h * k1, d + 0.5 * h * u)
+    k3 = f(x + 0.5 * h * k2, d + 0.5 * h * u)
+    k4 = f(x + h * k3, d + h * u)
+    nxt = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    jac = [ca.densify(ca.jacobian(nxt, v)) for v in (x, d, u)]
+    return ca.Function('planner_step', [x, d, u, p, h, vmax], [nxt, *jac])
+
+
+class RecedingHorizonPlanner:
+    """Plans every tick from the shifted previous plan (see module docstring)."""
+
+    def __init__(self, n_sheep: int, n_dogs: int, dog_max_speed: float,
+                 settings: PlannerSettings | None = None, collision_radius: float = 0.15,
+                 compile: str | bool = 'auto') -> None:
+        self.settings = s = settings or PlannerSettings()
+        self.n, self.m = int(n_sheep), int(n_dogs)
+        self.vmax = float(dog_max_speed)      # the plan's speed cap (see PredictivePolicy)
+        self.collision_radius = float(collision_radius)
+        self.gamma = 5.0                      # the collision barrier's gain (set_gamma)
+        fn, self.compiled = maybe_compile(sheep_step_jacobians(self.n, self.m), compile)
+        self._step = BufferedFunction(fn)
+        self.h = s.block_time / s.samples_per_block
+        self.samples = s.blocks * s.samples_per_block
+        self.P = 2 * self.m * s.blocks                        # plan variables
+        # Dog positions are linear in the plan: d_k = d_0 + Dd[k] @ U (U block-major).
+        self._block_of = np.repeat(np.arange(s.blocks), s.samples_per_block)
+        self._Dd = np.zeros((self.samples + 1, 2 * self.m, self.P))
+        for k in range(1, self.samples + 1):
+            self._Dd[k] = self._Dd[k - 1]
+            b = self._block_of[k - 1]
+            self._Dd[k][:, b * 2 * self.m:(b + 1) * 2 * self.m] += self.h * np.eye(2 * self.m)
+        self.n_rows = s.margin_rows + s.collision_rows + self.m * s.blocks
+        self._qp = proxsuite.proxqp.dense.QP(self.P + 2, 0, self.n_rows, True)
+        self._qp.settings.eps_abs = 1e-6
+        self._qp.settings.max_iter = 200
+        self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+        self._qp.settings.verbose = False
+        self._qp_ready = False
+        self.previous: np.ndarray | None = None
+        self.zones = np.zeros((0, 3))
+        self.pens = np.zeros((0, 3))
+        self.set_model(SheepModel())
+        self.sheep_max_speed = np.inf
+
+    # -- configuration ------------------------------------------------------------------
+    def set_model(self, model: SheepModel) -> None:
+        self._step.inputs[3][:] = model.gain_vector()
+
+    def set_gamma(self, gamma: float) -> None:
+        """The CBF-QP's collision gain, so the plan's approaches pass its filter."""
+        self.gamma = float(gamma)
+
+    def set_geometry(self, zones, pens) -> None:
+        """Keep-out discs and keep-in discs as (x, y, r) rows."""
+        self.zones = np.asarray(zones, dtype=float).reshape(-1, 3)
+        self.pens = np.asarray(pens, dtype=float).reshape(-1, 3)
+
+    def reset(self) -> None:
+        """Forget the previous plan (a new run)."""
+        self.previous = None
+
+    # -- rollout ---------------------------------------------------------------------------
+    def rollout(self, sheep: np.ndarray, dogs: np.ndarray, U: np.ndarray,
+                sensitivities: bool = True):
+        """Sheep (samples + 1, n, 2), dogs (samples + 1, m, 2), and dx_k/dU
+        (samples + 1, 2n, P) under the plan U (blocks, m, 2)."""
+        K, n2 = self.samples, 2 * self.n
+        buf = self._step
+        buf.inputs[4][0] = self.h
+        buf.inputs[5][0] = self.sheep_max_speed if np.isfinite(self.sheep_max_speed) else 1e9
+        xs = np.empty((K + 1, n2))
+        xs[0] = sheep.ravel()
+        flat_u = U.reshape(self.settings.blocks, -1)
+        ds = dogs.ravel()[None, :] + self._Dd @ U.reshape(-1)
+        S = np.zeros((K + 1, n2, self.P)) if sensitivities else None
+        for k in range(K):
+            b = self._block_of[k]
+            buf.inputs[0][:] = xs[k]
+            buf.inputs[1][:] = ds[k]
+            buf.inputs[2][:] = flat_u[b]
+            nxt, fx, fd, fu = buf()
+            xs[k + 1] = nxt
+            if sensitivities:
+                fx = fx.reshape(n2, n2, order='F')
+                fd = fd.reshape(n2, -1, order='F')
+                fu = fu.reshape(n2, -1, order='F')
+                S[k + 1] = fx @ S[k] + fd @ self._Dd[k]
+                S[k + 1][:, b * 2 * self.m:(b + 1) * 2 * self.m] += fu
+        return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), S
+
+    def margins(self, xs: np.ndarray) -> np.ndarray:
+        """(samples + 1, n, zones + pens) margins of every sheep to every boundary."""
+        cols = []
+        for cx, cy, r in self.zones:
+            cols.append(np.hypot(xs[..., 0] - cx, xs[..., 1] - cy) - r)
+        for cx, cy, r in self.pens:
+            cols.append(r - np.hypot(xs[..., 0] - cx, xs[..., 1] - cy))
+        return np.stack(cols, axis=-1) if cols else np.zeros(xs.shape[:-1] + (0,))
+
+    # -- planning --------------------------------------------------------------------------
+    def warm_start(self, dogs: np.ndarray, u_ref: np.ndarray, dt: float) -> np.ndarray:
+        """The previous plan shifted by one tick ``dt`` (blended between blocks), or U_ref."""
+        if self.previous is None:
+            return np.repeat(u_ref[None], self.settings.blocks, axis=0)
+        a = min(1.0, dt / self.settings.block_time)
+        prev = self.previous
+        nxt = np.concatenate([prev[1:], prev[-1:]], axis=0)
+        return (1.0 - a) * prev + a * nxt
+
+    def plan(self, sheep: np.ndarray, dogs: np.ndarray, u_ref: np.ndarray, dt: float,
+             start: float | None = None) -> Plan:
+        """One tick: up to ``iterations`` linearise-and-QP steps within ``budget`` seconds."""
+        s = self.settings
+        start = time.perf_counter() if start is None else start
+        U = self.warm_start(dogs, u_ref, dt)
+        U_ref = np.repeat(u_ref[None], s.blocks, axis=0)
+        status, done = 'plan_timeout', 0
+        margin = np.nan
+        merit = self._merit(sheep, dogs, U, U_ref)
+        for _ in range(s.iterations):
+            if time.perf_counter() - start > s.budget:
+                break
+            xs, ds, S = self.rollout(sheep, dogs, U)
+            step = self._qp_step(xs, ds, S, U, U_ref)
+            if step is None:
+                status = 'plan_failed' if done == 0 else status
+                break
+            # Backtracking on the program's own merit: a step the linearisation oversold
+            # is shortened, so the plan never gets worse from one iteration to the next.
+            for scale in (1.0, 0.5, 0.25):
+                trial = U + scale * step
+                value = self._merit(sheep, dogs, trial, U_ref)
+                if value >= merit:
+                    U, merit = trial, value
+                    break
+            done += 1
+            status = 'planned'
+        xs, _, _ = self.rollout(sheep, dogs, U, sensitivities=False)
+        mg = self.margins(xs)
+        margin = float(mg[1:].min()) if mg.size else np.nan
+        self.previous = U
+        return Plan(U, status, done, margin, time.perf_counter() - start)
+
+    def _collision_barrier(self, xs, ds, S=None):
+        """h = |sheep - dog| - (R + clearance) per sample, and a function giving the
+        gradient rows d h[k, i, j] / dU (needs the sensitivities S)."""
+        diff = xs[:, :, None, :] - ds[:, None, :, :]                 # (K + 1, n, m, 2)
+        dist = np.linalg.norm(diff, axis=-1)
+        h = dist - (self.collision_radius + self.settings.clearance)
+
+        def grad_of(k, i, j):
+            unit = diff[k, i, j] / np.maximum(dist[k, i, j], 1e-9)[:, None]
+            r = np.arange(len(k))
+            Sx = S[k].reshape(len(k), self.n, 2, self.P)[r, i]
+            Dj = self._Dd[k].reshape(len(k), self.m, 2, self.P)[r, j]
+            return np.einsum('rc,rcp->rp', unit, Sx - Dj)
+        return h, grad_of
+
+    def _merit(self, sheep, dogs, U, U_ref) -> float:
+        """The program's objective at U with the soft rows priced in (higher is better)."""
+        s = self.settings
+        xs, ds, _ = self.rollout(sheep, dogs, U, sensitivities=False)
+        mg = self.margins(xs)[1:]
+        value = min(float(mg.min()), s.target) if mg.size else 0.0
+        if s.collision_rows:
+            h, _ = self._collision_barrier(xs, ds)
+            resid = h[1:] - max(0.0, 1.0 - self.gamma * self.h) * h[:-1]
+            value -= s.collision_price * max(0.0, -float(resid.min()))
+        return value - 0.5 * s.rho * float(np.sum((U - U_ref) ** 2))
+
+    def _qp_step(self, xs, ds, S, U, U_ref) -> np.ndarray | None:
+        """The linearised program around U: a plan step (blocks, m, 2), or None."""
+        s, P = self.settings, self.P
+        rows, lo, hi = [], [], []
+        # Margin rows: m_r + g_r . dU >= t  ->  -g_r . dU + t <= m_r.
+        mg = self.margins(xs)[1:]                                  # samples 1..K
+        if mg.size:
+            flat = mg.reshape(-1)
+            pick = np.argsort(flat)[:s.margin_rows]
+            k, i, z = np.unravel_index(pick, mg.shape)
+            centres = np.concatenate([self.zones, self.pens])[:, :2]
+            sign = np.where(z < len(self.zones), 1.0, -1.0)
+            rel = xs[k + 1, i] - centres[z]
+            unit = rel / np.maximum(np.linalg.norm(rel, axis=1), 1e-9)[:, None]
+            Sx = S[k + 1].reshape(len(pick), self.n, 2, P)[np.arange(len(pick)), i]
+            grad = sign[:, None] * np.einsum('rc,rcp->rp', unit, Sx)
+            rows.append(np.c_[-grad, np.ones(len(pick)), np.zeros(len(pick))])
+            lo.append(np.full(len(pick), -INF))
+            hi.append(flat[pick])
+        # Collision rows, in the discrete form of the CBF-QP's own collision barrier
+        # h = |sheep - dog| - R:  h_{k+1} >= (1 - gamma h) h_k  (soft, slack sigma), so the
+        # plan asks for no approach the barrier filter would refuse.
+        if s.collision_rows:
+            h, grad_of = self._collision_barrier(xs, ds, S)
+            decay = max(0.0, 1.0 - self.gamma * self.h)
+            resid = h[1:] - decay * h[:-1]                          # (K, n, m)
+            flat = resid.reshape(-1)
+            pick = np.argsort(flat)[:s.collision_rows]
+            pick = pick[h[1:].reshape(-1)[pick] < 0.3]
+            if len(pick):
+                k, i, j = np.unravel_index(pick, resid.shape)
+                grad = grad_of(k + 1, i, j) - decay * grad_of(k, i, j)
+                rows.append(np.c_[-grad, np.zeros(len(pick)), -np.ones(len(pick))])
+                lo.append(np.full(len(pick), -INF))
+                hi.append(flat[pick])
+        # Speed rows: along each block velocity's direction, |u| <= vmax (the box does the rest).
+        flat_u = U.reshape(-1, 2)
+        norm = np.linalg.norm(flat_u, axis=1)
+        direction = np.where(norm[:, None] > 1e-6, flat_u / np.maximum(norm, 1e-9)[:, None],
+                             np.array([1.0, 0.0]))
+        speed = np.zeros((len(flat_u), P + 2))
+        idx = np.arange(len(flat_u))
+        speed[idx, 2 * idx] = direction[:, 0]
+        speed[idx, 2 * idx + 1] = direction[:, 1]
+        rows.append(speed)
+        lo.append(np.full(len(flat_u), -INF))
+        hi.append(self.vmax - np.einsum('ij,ij->i', direction, flat_u))
+        C = np.concatenate(rows)
+        l, u = np.concatenate(lo), np.concatenate(hi)
+        pad = self.n_rows - len(C)
+        C = np.r_[C, np.zeros((pad, P + 2))]
+        l, u = np.r_[l, np.full(pad, -INF)], np.r_[u, np.full(pad, INF)]
+        H = np.zeros((P + 2, P + 2))
+        H[np.arange(P), np.arange(P)] = s.rho
+        H[P, P] = H[P + 1, P + 1] = 1e-6
+        g = np.zeros(P + 2)
+        g[:P] = s.rho * (U - U_ref).reshape(-1)
+        g[P] = -1.0
+        g[P + 1] = s.collision_price
+        trust = s.trust * self.vmax
+        flat = U.reshape(-1)
+        box_lo = np.r_[np.maximum(-self.vmax - flat, -trust), -INF, 0.0]
+        box_hi = np.r_[np.minimum(self.vmax - flat, trust), s.target, INF]
+        box_lo = np.minimum(box_lo, box_hi)
+        if not (np.isfinite(C).all() and np.isfinite(u).all()):
+            return None
+        qp = self._qp
+        if not self._qp_ready:
+            qp.init(H, g, None, None, C, l, u, box_lo, box_hi)
+            self._qp_ready = True
+        else:
+            qp.update(H, g, None, None, C, l, u, box_lo, box_hi)
+        qp.solve()
+        if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            return None
+        x = qp.results.x[:P]
+        if not np.isfinite(x).all():
+            return None
+        return x.reshape(U.shape)
