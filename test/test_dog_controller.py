@@ -191,6 +191,7 @@ def test_herding_sim_gives_the_node_the_scenario_under_the_same_names(ros):
     """Every ControlSpec field of a scenario reaches dog_controller unchanged."""
     import dataclasses                                               # noqa: PLC0415
 
+    from herding_ros.control.predictive import PredictiveSettings   # noqa: PLC0415
     from herding_ros.control.registry import spec_fields            # noqa: PLC0415
     from herding_ros.nodes.herding_sim import node_parameters        # noqa: PLC0415
     from herding_ros.sim.scenario import default_arena               # noqa: PLC0415
@@ -203,6 +204,8 @@ def test_herding_sim_gives_the_node_the_scenario_under_the_same_names(ros):
         mine, theirs = getattr(node.spec, f.name), getattr(scenario, f.name)
         if f.name == 'practical':
             assert node.spec.settings == scenario.settings
+        elif f.name == 'predictive':
+            assert PredictiveSettings.from_dict(mine) == PredictiveSettings.from_dict(theirs)
         else:
             assert mine == theirs, f.name
     assert dataclasses.asdict(node.spec.settings)['core_zone'] == 'nearest'

@@ -16,6 +16,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from herding_ros.control.practical import PracticalSettings  # noqa: E402
+from herding_ros.control.predictive import PredictiveSettings  # noqa: E402
 from herding_ros.control.registry import KINDS, spec_fields  # noqa: E402
 from herding_ros.sim.scenario import Scenario  # noqa: E402
 
@@ -85,6 +86,12 @@ def _comments(cls) -> dict[str, str]:
     return out
 
 
+def _settings_table(cls) -> str:
+    docs = _comments(cls)
+    return ''.join(f'| `{f.name}` | {docs.get(f.name, "")} | {_cell(f.default)} |\n'
+                   for f in dataclasses.fields(cls))
+
+
 def main() -> None:
     rows = []
     for f in dataclasses.fields(Scenario):
@@ -98,9 +105,10 @@ def main() -> None:
         f'`{k.name}`: {k.doc}' for k in KINDS.values()) + '.\n'
     text += ('\n## Practical controller (`PracticalSettings`; YAML `practical: {...}`, '
              'ROS `practical.<name>`)\n\n| name | meaning | default |\n|---|---|---|\n')
-    docs = _comments(PracticalSettings)
-    for f in dataclasses.fields(PracticalSettings):
-        text += f'| `{f.name}` | {docs.get(f.name, "")} | {_cell(f.default)} |\n'
+    text += _settings_table(PracticalSettings)
+    text += ('\n## Predictive controller (`PredictiveSettings`; YAML `predictive: {...}`, '
+             'ROS `predictive.<name>`)\n\n| name | meaning | default |\n|---|---|---|\n')
+    text += _settings_table(PredictiveSettings)
     text += ROBOT
     sys.stdout.write(text)
 

@@ -6,11 +6,15 @@ every zone (narrows every pen) by a margin that grows with the estimate's
 uncertainty, so that safety does not rest on a gain the data have not pinned down:
 
     margin = 2 sigma_v x adaptive_margin       (capped at half the zone radius)
+    collision radius + 2 sigma_v / gamma        (capped at twice the radius)
 
 where sigma_v is the largest standard deviation, over sheep and axes, of the
 model's predicted sheep velocity at this state (phi_i Sigma phi_i^T with the
 estimator's posterior covariance Sigma), and ``adaptive_margin`` the time in
 seconds over which that velocity error is allowed to accumulate into position.
+The collision rows hold |d/dt h| against the model's sheep velocity; a velocity
+error e shifts that by at most |e|, which the row absorbs when h carries e / gamma
+more distance, hence the collision radius's own margin.
 Before any data the prior's spread gives a wide margin; as the flock moves (and
 the dogs' own motion, which the controller drives, excites k_D) it shrinks.
 
@@ -72,6 +76,8 @@ class AdaptivePolicy:
         self.adaptive_margin = float(adaptive_margin)
         self._zones = list(controller.zones)
         self._pens = list(controller.pens)
+        barrier = controller.collision_barrier
+        self._collision_radius = None if barrier is None else barrier.radius
         self._ticks = 0
         self._external = False
         self.margin = 0.0
@@ -93,6 +99,10 @@ class AdaptivePolicy:
             self.estimator.update(self._ticks * self.dt, sheep_xy, dog_xy)
         self._ticks += 1
         self.controller.set_model(trusted(self.estimator.model, self.prior))
-        self.margin = 2.0 * velocity_std(self.estimator, sheep_xy, dog_xy) * self.adaptive_margin
+        sigma = velocity_std(self.estimator, sheep_xy, dog_xy)
+        self.margin = 2.0 * sigma * self.adaptive_margin
         self._inflate(self.margin)
+        if self._collision_radius is not None:
+            extra = min(2.0 * sigma / self.controller.gamma, self._collision_radius)
+            self.controller.set_collision_radius(self._collision_radius + extra)
         return self.inner(sheep_xy, dog_xy)

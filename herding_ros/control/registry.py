@@ -277,13 +277,15 @@ def build_controller(spec: ControlSpec, n_sheep: int, n_dogs: int,
 
 
 def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy) -> None:
-    """Apply the spec's model, zones and p1, p2 ('auto': chosen at this state).
+    """Apply the spec's model, zones, collision radius and p1, p2 ('auto': chosen here).
 
     A controller is reused for every run of a size, so everything a run may change
     (goal, gains, zone and pen positions) is set here, before p1 and p2 are chosen.
     """
     controller.set_model(spec.model)
     controller.set_zones(*kind(spec.controller).geometry(spec.zones, spec.pens, spec.settings))
+    if controller.collision_barrier is not None:      # an adaptive run may have widened it
+        controller.set_collision_radius(spec.collision_radius or spec.r_s)
     p1, p2 = spec.p1, spec.p2
     if 'auto' in (p1, p2):
         a1, a2 = choose_p1_p2(controller, sheep_xy, dog_xy)

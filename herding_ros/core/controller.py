@@ -264,6 +264,14 @@ class HerdingController:
             for i, z in enumerate(new):
                 self._p[self._param_slices[f'{prefix}{i}']] = z.parameters()
 
+    def set_collision_radius(self, radius: float) -> None:
+        """Change the dog-sheep collision radius (collision rows on) without rebuilding."""
+        if self.collision_barrier is None:
+            raise ValueError('this controller has no collision rows')
+        self.collision_barrier = DogSheepCollision(check_positive('collision radius', radius),
+                                                   self.collision_barrier.form)
+        self._p[self._param_slices['collision']] = self.collision_barrier.parameters()
+
     def reset(self) -> None:
         """Forget warm-start state, e.g. between Monte Carlo runs."""
         self._qp.reset()

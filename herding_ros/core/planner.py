@@ -8,7 +8,7 @@ sheep model, the dogs at their block's velocity), for the program
     max  t - (rho / 2) |U - U_ref|^2
     s.t. margin of every sampled sheep to every zone (pen)  >= t,   t <= target
          |sheep - dog| >= collision radius + clearance   (soft, price ``collision_price``)
-         |u_jb| <= dog_max_speed
+         |u_jb| <= dog_max_speed    (a box in the QP, the disc by projection)
 
 with U_ref the practical controller's pre-positioning velocity, so a flock no
 dog can reach in time leaves the dogs doing what the practical controller does.
@@ -23,6 +23,7 @@ QP fails or whose budget is gone before it keeps the shifted previous plan.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 
@@ -31,9 +32,14 @@ import numpy as np
 import proxsuite
 
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
+from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import SheepModel
 
 INF = 1e20
+#: ProxSuite iterations per plan step (a bounded time per tick).
+MAX_QP_ITERATIONS = 60
+#: Bound on the margin level t and the collision slack [m]: far beyond any arena.
+BIG = 100.0
 
 
 @dataclass(frozen=True)
@@ -99,10 +105,10 @@ class Plan:
     plan_time: float              # seconds spent
 
 
-def sheep_step_jacobians(n_sheep: int, n_dogs: int) -> ca.Function:
-    """(x, d, u, gains, h, vmax) -> (x+, dx+/dx, dx+/dd, dx+/du): one RK4 step, dense.
+def planner_step(n_sheep: int, n_dogs: int) -> ca.Function:
+    """(x, d, u, gains, h, vmax) -> x+: one RK4 step of speed-capped sheep, dogs at u.
 
-    ``vmax`` saturates each sheep's velocity (inf: the paper's unbounded sheep), so
+    ``vmax`` saturates each sheep's velocity (1e9: the paper's unbounded sheep), so
     the plan predicts speed-capped sheep robots as they move.
     """
     x, d = ca.SX.sym('x', 2 * n_sheep), ca.SX.sym('d', 2 * n_dogs)
@@ -120,9 +126,29 @@ def sheep_step_jacobians(n_sheep: int, n_dogs: int) -> ca.Function:
     k2 = f(x + 0.5 * h * k1, d + 0.5 * h * u)
     k3 = f(x + 0.5 * h * k2, d + 0.5 * h * u)
     k4 = f(x + h * k3, d + h * u)
-    nxt = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    jac = [ca.densify(ca.jacobian(nxt, v)) for v in (x, d, u)]
-    return ca.Function('planner_step', [x, d, u, p, h, vmax], [nxt, *jac])
+    return ca.Function('planner_step', [x, d, u, p, h, vmax],
+                       [x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+
+@functools.lru_cache(maxsize=None)
+def compiled_steps(n_sheep: int, n_dogs: int, compile: str | bool = 'auto'):
+    """(step, step with Jacobian, compiled?) for a size, built once per process.
+
+    Generating the Jacobian's C takes seconds at 10 x 10 (and compiling it minutes,
+    once, into the codegen cache), so every planner of a size shares them.
+    """
+    step = planner_step(n_sheep, n_dogs)
+    fn, compiled = maybe_compile(step, compile)
+    jac, _ = maybe_compile(planner_step_jacobian(step), compile)
+    return fn, jac, compiled
+
+
+def planner_step_jacobian(step: ca.Function) -> ca.Function:
+    """``step`` and its dense Jacobian with respect to (x, d, u), for the sensitivities."""
+    args = [step.sx_in(i) for i in range(step.n_in())]
+    nxt = step(*args)
+    jac = ca.densify(ca.jacobian(nxt, ca.vertcat(*args[:3])))
+    return ca.Function('planner_step_jacobian', args, [nxt, jac])
 
 
 class RecedingHorizonPlanner:
@@ -136,8 +162,8 @@ class RecedingHorizonPlanner:
         self.vmax = float(dog_max_speed)      # the plan's speed cap (see PredictivePolicy)
         self.collision_radius = float(collision_radius)
         self.gamma = 5.0                      # the collision barrier's gain (set_gamma)
-        fn, self.compiled = maybe_compile(sheep_step_jacobians(self.n, self.m), compile)
-        self._step = BufferedFunction(fn)
+        fn, jac, self.compiled = compiled_steps(self.n, self.m, compile)
+        self._step, self._jac = BufferedFunction(fn), BufferedFunction(jac)
         self.h = s.block_time / s.samples_per_block
         self.samples = s.blocks * s.samples_per_block
         self.P = 2 * self.m * s.blocks                        # plan variables
@@ -148,10 +174,10 @@ class RecedingHorizonPlanner:
             self._Dd[k] = self._Dd[k - 1]
             b = self._block_of[k - 1]
             self._Dd[k][:, b * 2 * self.m:(b + 1) * 2 * self.m] += self.h * np.eye(2 * self.m)
-        self.n_rows = s.margin_rows + s.collision_rows + self.m * s.blocks
+        self.n_rows = s.margin_rows + s.collision_rows
         self._qp = proxsuite.proxqp.dense.QP(self.P + 2, 0, self.n_rows, True)
-        self._qp.settings.eps_abs = 1e-6
-        self._qp.settings.max_iter = 200
+        self._qp.settings.eps_abs = 1e-5
+        self._qp.settings.max_iter = MAX_QP_ITERATIONS
         self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
         self._qp.settings.verbose = False
         self._qp_ready = False
@@ -163,6 +189,7 @@ class RecedingHorizonPlanner:
 
     # -- configuration ------------------------------------------------------------------
     def set_model(self, model: SheepModel) -> None:
+        self.model = model
         self._step.inputs[3][:] = model.gain_vector()
 
     def set_gamma(self, gamma: float) -> None:
@@ -182,7 +209,11 @@ class RecedingHorizonPlanner:
     def rollout(self, sheep: np.ndarray, dogs: np.ndarray, U: np.ndarray,
                 sensitivities: bool = True):
         """Sheep (samples + 1, n, 2), dogs (samples + 1, m, 2), and dx_k/dU
-        (samples + 1, 2n, P) under the plan U (blocks, m, 2)."""
+        (samples + 1, 2n, P) under the plan U (blocks, m, 2).
+
+        The states come from the compiled RK4 step, the sensitivities from the same
+        step's exact Jacobian (``planner_step_jacobian``, generated C).
+        """
         K, n2 = self.samples, 2 * self.n
         buf = self._step
         buf.inputs[4][0] = self.h
@@ -191,21 +222,36 @@ class RecedingHorizonPlanner:
         xs[0] = sheep.ravel()
         flat_u = U.reshape(self.settings.blocks, -1)
         ds = dogs.ravel()[None, :] + self._Dd @ U.reshape(-1)
-        S = np.zeros((K + 1, n2, self.P)) if sensitivities else None
+        for k in range(K):
+            buf.inputs[0][:] = xs[k]
+            buf.inputs[1][:] = ds[k]
+            buf.inputs[2][:] = flat_u[self._block_of[k]]
+            xs[k + 1] = buf()[0]
+        S = self._sensitivities(xs, ds, U) if sensitivities else None
+        return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), S
+
+    def _sensitivities(self, xs: np.ndarray, ds: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """dx_k/dU along a rollout: each RK4 step's exact Jacobian (generated C), chained.
+
+        Only the chaining is numpy: S_{k+1} = F_x S_k + F_d dd_k/dU + F_u E_b.
+        """
+        K, n2, w = self.samples, 2 * self.n, 2 * self.m
+        buf = self._jac
+        buf.inputs[3][:] = self._step.inputs[3]
+        buf.inputs[4][0] = self._step.inputs[4][0]
+        buf.inputs[5][0] = self._step.inputs[5][0]
+        S = np.zeros((K + 1, n2, self.P))
+        flat_u = U.reshape(self.settings.blocks, -1)
         for k in range(K):
             b = self._block_of[k]
             buf.inputs[0][:] = xs[k]
             buf.inputs[1][:] = ds[k]
             buf.inputs[2][:] = flat_u[b]
-            nxt, fx, fd, fu = buf()
-            xs[k + 1] = nxt
-            if sensitivities:
-                fx = fx.reshape(n2, n2, order='F')
-                fd = fd.reshape(n2, -1, order='F')
-                fu = fu.reshape(n2, -1, order='F')
-                S[k + 1] = fx @ S[k] + fd @ self._Dd[k]
-                S[k + 1][:, b * 2 * self.m:(b + 1) * 2 * self.m] += fu
-        return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), S
+            jac = buf()[1].reshape(n2, n2 + 2 * w, order='F')
+            fx, fd, fu = jac[:, :n2], jac[:, n2:n2 + w], jac[:, n2 + w:]
+            S[k + 1] = fx @ S[k] + fd @ self._Dd[k]
+            S[k + 1][:, b * w:(b + 1) * w] += fu
+        return S
 
     def margins(self, xs: np.ndarray) -> np.ndarray:
         """(samples + 1, n, zones + pens) margins of every sheep to every boundary."""
@@ -247,7 +293,9 @@ class RecedingHorizonPlanner:
             # Backtracking on the program's own merit: a step the linearisation oversold
             # is shortened, so the plan never gets worse from one iteration to the next.
             for scale in (1.0, 0.5, 0.25):
-                trial = U + scale * step
+                # The QP's box lets a block reach sqrt(2) x the cap on a diagonal: the
+                # trial is projected onto the speed disc before it is judged.
+                trial = cap_speed((U + scale * step).reshape(-1, 2), self.vmax).reshape(U.shape)
                 value = self._merit(sheep, dogs, trial, U_ref)
                 if value >= merit:
                     U, merit = trial, value
@@ -322,34 +370,26 @@ class RecedingHorizonPlanner:
                 rows.append(np.c_[-grad, np.zeros(len(pick)), -np.ones(len(pick))])
                 lo.append(np.full(len(pick), -INF))
                 hi.append(flat[pick])
-        # Speed rows: along each block velocity's direction, |u| <= vmax (the box does the rest).
-        flat_u = U.reshape(-1, 2)
-        norm = np.linalg.norm(flat_u, axis=1)
-        direction = np.where(norm[:, None] > 1e-6, flat_u / np.maximum(norm, 1e-9)[:, None],
-                             np.array([1.0, 0.0]))
-        speed = np.zeros((len(flat_u), P + 2))
-        idx = np.arange(len(flat_u))
-        speed[idx, 2 * idx] = direction[:, 0]
-        speed[idx, 2 * idx + 1] = direction[:, 1]
-        rows.append(speed)
-        lo.append(np.full(len(flat_u), -INF))
-        hi.append(self.vmax - np.einsum('ij,ij->i', direction, flat_u))
         C = np.concatenate(rows)
         l, u = np.concatenate(lo), np.concatenate(hi)
+        # Unit rows: the same feasible set, tolerances in metres, steady iteration counts.
+        norm = np.maximum(np.linalg.norm(C, axis=1), 1e-9)
+        C, u = C / norm[:, None], u / norm
         pad = self.n_rows - len(C)
         C = np.r_[C, np.zeros((pad, P + 2))]
         l, u = np.r_[l, np.full(pad, -INF)], np.r_[u, np.full(pad, INF)]
         H = np.zeros((P + 2, P + 2))
         H[np.arange(P), np.arange(P)] = s.rho
-        H[P, P] = H[P + 1, P + 1] = 1e-6
+        H[P, P] = H[P + 1, P + 1] = 1e-3     # a little curvature keeps ProxSuite's ALM brisk
         g = np.zeros(P + 2)
         g[:P] = s.rho * (U - U_ref).reshape(-1)
         g[P] = -1.0
         g[P + 1] = s.collision_price
         trust = s.trust * self.vmax
         flat = U.reshape(-1)
-        box_lo = np.r_[np.maximum(-self.vmax - flat, -trust), -INF, 0.0]
-        box_hi = np.r_[np.minimum(self.vmax - flat, trust), s.target, INF]
+        # Finite bounds on t and sigma (ProxSuite's infeasibility test misfires on 1e20).
+        box_lo = np.r_[np.maximum(-self.vmax - flat, -trust), -BIG, 0.0]
+        box_hi = np.r_[np.minimum(self.vmax - flat, trust), s.target, BIG]
         box_lo = np.minimum(box_lo, box_hi)
         if not (np.isfinite(C).all() and np.isfinite(u).all()):
             return None
@@ -360,8 +400,9 @@ class RecedingHorizonPlanner:
         else:
             qp.update(H, g, None, None, C, l, u, box_lo, box_hi)
         qp.solve()
-        if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
-            return None
+        # Any finite answer is only a proposal: plan() accepts it only if the exact rollout
+        # says the merit did not fall, so an inexact QP (iteration cap, a spurious
+        # infeasibility verdict) costs quality, never safety or a worse plan.
         x = qp.results.x[:P]
         if not np.isfinite(x).all():
             return None

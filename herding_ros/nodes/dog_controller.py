@@ -27,7 +27,7 @@ from herding_ros.core.design import check_design
 from herding_ros.core.unicycle import offset_point_command, offset_points
 from herding_ros.nodes.messages import (LogThrottle, MarkerBoard, check_range, check_templates,
                                         declare, diagnostic, refuse_unknown, topic_for, twist)
-from herding_ros.nodes.parameters import PARAMETER_NAMES, declare_spec, field_value
+from herding_ros.nodes.parameters import NESTED, PARAMETER_NAMES, declare_spec, field_value
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 
@@ -167,8 +167,9 @@ class DogController(Node):
                     if isinstance(value, bool) or not isinstance(value, (int, float)):
                         raise ValueError(f'parameter {name} must be a number, got {value!r}')
                     live[name] = check_range(name, float(value), lo, hi)
-                elif name.startswith('practical.'):
-                    spec_changes.setdefault('practical', {})[name.split('.', 1)[1]] = value
+                elif name.split('.', 1)[0] in NESTED and '.' in name:
+                    group, key = name.split('.', 1)
+                    spec_changes.setdefault(group, {})[key] = value
                 elif name in SPEC_NAMES:
                     spec_changes[name] = field_value(name, value)
                 else:
@@ -201,7 +202,8 @@ class DogController(Node):
         practical = dict(dataclasses.asdict(self.spec.settings)) if self.spec.settings else \
             dict(self.spec.practical)
         practical.update(changes.pop('practical', {}))
-        values.update(changes, practical=practical)
+        predictive = {**self.spec.predictive, **changes.pop('predictive', {})}
+        values.update(changes, practical=practical, predictive=predictive)
         try:
             spec = ControlSpec(**values)
         except ValueError as exc:

@@ -17,6 +17,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
 from herding_ros.control.practical import PracticalSettings
+from herding_ros.control.predictive import PredictiveSettings
 from herding_ros.control.registry import ControlSpec, discs, spec_fields
 from herding_ros.nodes.messages import declare
 
@@ -108,21 +109,26 @@ def field_value(name: str, value):
     return value
 
 
-def declare_practical(node: Node) -> dict:
-    """``practical.<field>`` for every PracticalSettings field (a ``practical:`` map in YAML).
+#: ControlSpec fields that are mappings of a settings dataclass: ROS ``<field>.<name>``.
+NESTED = {'practical': PracticalSettings, 'predictive': PredictiveSettings}
 
-    The same names and defaults as the study's ``practical:`` config, so a setting
-    measured in the Monte Carlo study is set on the robots under the same name.
+
+def declare_nested(node: Node, field_name: str) -> dict:
+    """``<field>.<name>`` for every field of its settings class (a mapping in YAML).
+
+    The same names and defaults as the study's ``practical:`` / ``predictive:`` config,
+    so a setting measured in the Monte Carlo study is set on the robots by that name.
     """
+    cls = NESTED[field_name]
     values = {}
-    for f in dataclasses.fields(PracticalSettings):
-        values[f.name] = declare(node, f'practical.{f.name}', f.default,
-                                 f'practical controller: PracticalSettings.{f.name} '
-                                 '(docs/practical.md)')
+    for f in dataclasses.fields(cls):
+        values[f.name] = declare(node, f'{field_name}.{f.name}', f.default,
+                                 f'{field_name} controller: {cls.__name__}.{f.name} '
+                                 f'(docs/{field_name}.md)')
     try:
-        PracticalSettings(**values)
+        cls(**values)
     except ValueError as exc:
-        raise ValueError(f'parameter practical.*: {exc}') from None
+        raise ValueError(f'parameter {field_name}.*: {exc}') from None
     return values
 
 
@@ -133,7 +139,7 @@ def declare_spec(node: Node, names: Iterable[str] | None = None) -> dict:
     for f in spec_fields():
         if wanted is not None and f.name not in wanted:
             continue
-        values[f.name] = declare_practical(node) if f.name == 'practical' \
+        values[f.name] = declare_nested(node, f.name) if f.name in NESTED \
             else declare_field(node, f)
     return values
 
@@ -150,9 +156,9 @@ def spec_parameters(spec: ControlSpec, names: Iterable[str] | None = None) -> di
             out[f.name] = [float(v) for disc in value for v in disc]
         elif f.name in ('goal', 'arena'):
             out[f.name] = [float(v) for v in value or ()]
-        elif f.name == 'practical':
-            out.update({f'practical.{k}': v for k, v in
-                        dataclasses.asdict(PracticalSettings.from_dict(value)).items()})
+        elif f.name in NESTED:
+            out.update({f'{f.name}.{k}': v for k, v in
+                        dataclasses.asdict(NESTED[f.name].from_dict(value)).items()})
         elif value is None:
             out[f.name] = 0.0
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
