@@ -1,6 +1,7 @@
 """dog_controller at scale: 100 sheep x 20 dogs, poses at 100 Hz per robot, in one process.
 
     .venv/bin/python benchmarks/node_scale.py [--sheep 100 --dogs 20 --seconds 10]
+    .venv/bin/python benchmarks/node_scale.py --controller predictive --sheep 4 --dogs 4
 
 Prints the inter-arrival time of dog1's commands (median / p99 / max, against the
 control period) and the node's CPU per wall second, beside the same run at 4 x 4
@@ -71,7 +72,7 @@ def feed(n: int, m: int, seconds: float) -> None:
     rclpy.try_shutdown(context=context)
 
 
-def run(n: int, m: int, seconds: float, rate: float = 50.0) -> dict:
+def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'paper') -> dict:
     sheep, dogs, _, _ = layout(n, m)
     feeder_proc = subprocess.Popen([sys.executable, __file__, '--feed', str(n), str(m),
                                     str(seconds + 5.0)])
@@ -80,7 +81,10 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0) -> dict:
     params = [Parameter('sheep_names', value=sheep), Parameter('dog_names', value=dogs),
               Parameter('zones', value=[0.0, 0.0, 0.3]), Parameter('arena', value=[]),
               Parameter('control_rate', value=rate), Parameter('p1', value=3.0),
-              Parameter('p2', value=3.0), Parameter('pose_timeout', value=1.0)]
+              Parameter('p2', value=3.0), Parameter('pose_timeout', value=1.0),
+              Parameter('controller', value=controller)]
+    if controller != 'paper':
+        params.append(Parameter('dog_max_speed', value=0.5))
     node = DogController(context=context, parameter_overrides=params)
     stamps = []
     node.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.perf_counter()),
@@ -116,10 +120,11 @@ def main() -> int:
     ap.add_argument('--sheep', type=int, default=100)
     ap.add_argument('--dogs', type=int, default=20)
     ap.add_argument('--seconds', type=float, default=10.0)
+    ap.add_argument('--controller', default='paper', help='controller kind (baseline: paper)')
     args = ap.parse_args()
-    for n, m in ((4, 4), (args.sheep, args.dogs)):
-        r = run(n, m, args.seconds)
-        print(f'{n:4d} sheep x {m:3d} dogs: commands every {r["median_ms"]:.1f} ms median, '
+    for n, m, kind in ((4, 4, 'paper'), (args.sheep, args.dogs, args.controller)):
+        r = run(n, m, args.seconds, controller=kind)
+        print(f'{kind:10s} {n:4d} sheep x {m:3d} dogs: commands every {r["median_ms"]:.1f} ms median, '
               f'p99 {r["p99_ms"]:.1f} ms, max {r["max_ms"]:.1f} ms '
               f'({r["rate_hz"]:.1f} Hz of 50), CPU {100 * r["cpu"]:.0f} % of a core, '
               f'{r["overruns"]} overruns logged', flush=True)

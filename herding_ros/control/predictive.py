@@ -8,9 +8,9 @@ practical controller's CBF-QP (same HerdingController, same rows: speed octagon,
 soft herding rows, hard collision rows, walls), so whenever the paper's rows are
 feasible the command satisfies them: the barrier keeps the last word.
 
-When the herding rows cannot all hold (their slack is needed), the barrier's one-tick
-answer is what loses races under speed limits; then the plan leads, filtered only by
-the hard rows (collision, walls, speed), and the status says ``plan_led``.
+When the herding rows cannot all hold, the QP's soft rows decide as they do for the
+practical controller: letting the plan lead then instead (filtered by the hard rows
+only) was measured and lost runs the practical controller wins (docs/predictive.md).
 
 A tick whose planning fails or runs out of its ``budget`` uses the previous plan's
 next step (never nothing) and says so in ``ControlResult.plan_status``.
@@ -29,11 +29,6 @@ from herding_ros.core.limits import cap_speed
 from herding_ros.core.planner import PlannerSettings, RecedingHorizonPlanner
 
 PredictiveSettings = PlannerSettings
-#: Herding-row slack above this (m/s) means the barrier rows cannot all hold this tick.
-SLACK_TOLERANCE = 1e-6
-#: Status of a tick where the herding rows could not all hold and the plan led, filtered
-#: by the hard rows only.
-PLAN_LED = 'plan_led'
 
 
 def collision_radius(controller: HerdingController) -> float:
@@ -74,11 +69,4 @@ class PredictivePolicy:
         self.last_plan = plan
         u_nom = cap_speed(plan.u[0], OCTAGON_APOTHEM * self.dog_max_speed)
         out = self.controller.solve(sheep, dogs, u_nominal=u_nom)
-        if out.max_slack > SLACK_TOLERANCE or out.status in ('relaxed', 'collision_only'):
-            # The barrier rows cannot all hold: their slack-minimising answer chases the
-            # rows one tick at a time, which is what loses races.  The plan leads instead,
-            # filtered by the hard rows (collision, walls, speed) only.
-            led = self.controller.solve(sheep, dogs, u_nominal=u_nom, herding=False)
-            if led.ok:
-                out = replace(led, status=PLAN_LED, max_slack=out.max_slack)
         return replace(out, solve_time=time.perf_counter() - start, plan_status=plan.status)

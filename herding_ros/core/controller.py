@@ -352,18 +352,10 @@ class HerdingController:
             return clear, 'collision_only'
         return failed, failed.status
 
-    def solve(self, sheep_xy, dog_xy, u_nominal=None, herding: bool = True) -> ControlResult:
-        """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``.
-
-        ``herding=False`` leaves the soft (herding) rows out and keeps the hard ones
-        (collision, walls, speed): for a caller whose nominal already plans the herding
-        when the barrier rows cannot all hold (the predictive controller).
-        """
+    def solve(self, sheep_xy, dog_xy, u_nominal=None) -> ControlResult:
+        """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``."""
         t0 = time.perf_counter()
         A, b, h = self._evaluate(sheep_xy, dog_xy)
-        if not herding:
-            b = b.copy()
-            b[:self.n_rows][self.soft] = INF
         u_nom = None
         if u_nominal is not None:
             u_nom = np.asarray(u_nominal, dtype=float).reshape(-1)

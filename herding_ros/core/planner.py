@@ -57,6 +57,7 @@ class PlannerSettings:
     margin_rows: int = 24         # lowest sampled margins linearised per iteration
     collision_rows: int = 16      # closest dog-sheep pairs linearised per iteration
     iterations: int = 1           # QP iterations per tick at most (real-time iteration: 1)
+    intercept: bool = True        # also try every dog racing to the most threatening sheep
     budget: float = 0.012         # planning time per tick [s]; past it the tick keeps the
     #                               shifted previous plan
 
@@ -277,11 +278,10 @@ class RecedingHorizonPlanner:
         """One tick: up to ``iterations`` linearise-and-QP steps within ``budget`` seconds."""
         s = self.settings
         start = time.perf_counter() if start is None else start
-        U = self.warm_start(dogs, u_ref, dt)
         U_ref = np.repeat(u_ref[None], s.blocks, axis=0)
+        U, merit = self._best_start(sheep, dogs, self.warm_start(dogs, u_ref, dt), U_ref)
         status, done = 'plan_timeout', 0
         margin = np.nan
-        merit = self._merit(sheep, dogs, U, U_ref)
         for _ in range(s.iterations):
             if time.perf_counter() - start > s.budget:
                 break
@@ -322,6 +322,29 @@ class RecedingHorizonPlanner:
             Dj = self._Dd[k].reshape(len(k), self.m, 2, self.P)[r, j]
             return np.einsum('rc,rcp->rp', unit, Sx - Dj)
         return h, grad_of
+
+    def _best_start(self, sheep, dogs, shifted, U_ref):
+        """The best of three linearisation points by the exact merit: the shifted plan,
+        the reference, and an intercept (every dog at full speed towards the sheep
+        that the shifted plan lets come closest to a boundary, where it does).
+
+        From a distance the margins' sensitivity to a dog is nearly flat (k_D / r^2),
+        so one QP step from the shifted plan rarely discovers a race to the flock;
+        the intercept start offers it, and the merit decides.
+        """
+        starts = [shifted, U_ref]
+        if self.settings.intercept:
+            xs, _, _ = self.rollout(sheep, dogs, shifted, sensitivities=False)
+            mg = self.margins(xs)[1:]
+            if mg.size:
+                k, i, _ = np.unravel_index(int(np.argmin(mg)), mg.shape)
+                heading = xs[k + 1, i] - dogs
+                dist = np.maximum(np.linalg.norm(heading, axis=1, keepdims=True), 1e-9)
+                starts.append(np.repeat((self.vmax * heading / dist)[None], self.settings.blocks,
+                                        axis=0))
+        values = [self._merit(sheep, dogs, U, U_ref) for U in starts]
+        best = int(np.argmax(values))
+        return starts[best], values[best]
 
     def _merit(self, sheep, dogs, U, U_ref) -> float:
         """The program's objective at U with the soft rows priced in (higher is better)."""

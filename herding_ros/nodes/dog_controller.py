@@ -85,6 +85,7 @@ class DogController(Node):
         self.ticks = 0
         self.failures = 0
         self.status_counts: Counter = Counter()
+        self.plan_counts: Counter = Counter()
         self.overruns = 0
         self._last_tick_ns: int | None = None
         self._rate = 0.0
@@ -276,6 +277,11 @@ class DogController(Node):
             self._diagnose_due(DiagnosticStatus.ERROR, str(exc), {})
             return
         self.status_counts[out.status] += 1
+        if out.plan_status:
+            self.plan_counts[out.plan_status] += 1
+            if out.plan_status != 'planned':
+                self.log('warning', f'plan {out.plan_status}: the previous plan\'s next step '
+                         'was used', 'plan')
         u = np.asarray(out.u, dtype=float)
         if not out.ok or not np.isfinite(u).all():
             self.failures += 1
@@ -298,6 +304,8 @@ class DogController(Node):
             'qp_failures': self.failures,
             'dropped_poses': self.sheep.dropped + self.dogs.dropped,
             'implausible_poses': self.sheep.implausible + self.dogs.implausible,
+            **({'plan_status': out.plan_status,
+                'plan_status_counts': dict(self.plan_counts)} if out.plan_status else {}),
             **self._estimate_values()})
         if self.ticks % max(1, int(self.spec.control_rate / MARKER_RATE)) == 0:
             self._publish_markers(sheep_poses, sheep_xy, dog_poses, dog_xy)

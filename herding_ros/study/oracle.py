@@ -23,6 +23,19 @@ and its gap to the practical controller is what better control could still gain.
 
 ``herding_oracle --study DIR`` runs it on the lost runs of a finished study
 (seeds and config from DIR/results.csv and summary.json).
+
+One program, two solvers.  The predictive controller (core/planner.py) plans the
+same program online: sheep margins against a level it maximises, the speed cap,
+the dog-sheep clearance, the same sheep model and RK4 step.  The oracle keeps its
+own solver on purpose: its job is to find a defence whenever one exists, so it
+solves to convergence (IPOPT, exact Hessian, every tick a shooting node, three
+warm starts), where the online planner takes one time-budgeted QP step per tick.
+And its plan is replayed open loop, not through the CBF-QP: the predictive
+controller's plan must pass the collision barrier's rate condition
+(d/dt h >= -gamma h), which the oracle's plans are free to break, so some of the
+oracle's wins (a dog standing its ground in front of a charging sheep) are out of
+reach of any controller whose last word is that barrier at gamma = 5
+(docs/predictive.md measures this).
 """
 
 from __future__ import annotations

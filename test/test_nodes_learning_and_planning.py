@@ -1,4 +1,4 @@
-"""sheep_estimator node and dog_controller's estimate_model: the estimator on live poses."""
+"""Nodes that learn and plan: sheep_estimator, dog_controller estimate_model and predictive."""
 
 import math
 
@@ -112,3 +112,15 @@ def test_estimate_model_with_a_kind_that_cannot_adapt_is_refused(ros):
     with pytest.raises(ValueError, match='cannot adapt'):
         ros.add(DogController, estimate_model=True, **{**CONTROL, 'controller': 'paper',
                                                        'dog_max_speed': 0.0})
+
+
+def test_the_predictive_controller_runs_in_the_node_and_reports_its_plans(ros):
+    node = ros.add(DogController, **{**CONTROL, 'controller': 'predictive'})
+    diags = ros.collect(DiagnosticArray, '/diagnostics')
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    ros.advance(1.5, every=Flock(ros), step=STEP)
+    values = _values(diags)
+    assert values['plan_status'] in ('planned', 'plan_timeout', 'plan_failed')
+    assert sum(node.plan_counts.values()) > 40 and cmds
+    assert all(math.isfinite(c.linear.x) and math.isfinite(c.angular.z) for c in cmds)
+    assert abs(max(c.linear.x for c in cmds)) <= 0.5 + 1e-9

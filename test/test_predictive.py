@@ -1,0 +1,153 @@
+"""The predictive controller: a receding-horizon plan filtered by the practical CBF-QP."""
+
+import numpy as np
+import pytest
+
+from herding_ros import SheepModel
+from herding_ros.control.predictive import PredictivePolicy, PredictiveSettings
+from herding_ros.control.registry import KINDS, ControlSpec
+from herding_ros.core.planner import RecedingHorizonPlanner
+from herding_ros.sim.simulation import simulate
+from herding_ros.study.config import load_config
+from herding_ros.study.families import random_scenario, run_seed
+from herding_ros.study.montecarlo import main as montecarlo
+
+MODEL = SheepModel(k_s=0.4, k_g=0.8, k_d=0.1, r_s=0.2, goal=(0.3, -0.1))
+
+
+def _transit(n, m, run, controller='predictive', **changes):
+    cfg = load_config(['experiments/speed_limited.yaml'], [], 'transit')
+    sc = random_scenario('transit', n, m, run_seed(0, n, m, run), cfg, controller=controller)
+    return sc.with_(**changes) if changes else sc
+
+
+@pytest.mark.parametrize('cap', [None, 0.4])
+def test_plan_sensitivities_match_finite_differences(cap):
+    rng = np.random.default_rng(1)
+    xs, xd = rng.uniform(-1, 1, (5, 2)), rng.uniform(-1, 1, (3, 2))
+    planner = RecedingHorizonPlanner(5, 3, 1.0, collision_radius=0.2)
+    planner.set_model(MODEL)
+    planner.sheep_max_speed = np.inf if cap is None else cap
+    U = rng.uniform(-1, 1, (10, 3, 2))
+    X, _, S = planner.rollout(xs, xd, U)
+    for j in (0, 7, 30, 59):
+        dU = np.zeros(U.size)
+        dU[j] = 1e-6
+        X2, _, _ = planner.rollout(xs, xd, U + dU.reshape(U.shape), sensitivities=False)
+        fd = (X2 - X).reshape(len(X), -1) / 1e-6
+        assert np.abs(fd - S[:, :, j]).max() < 1e-4 * max(1.0, np.abs(fd).max()), j
+
+
+def test_the_plan_respects_the_speed_cap_and_does_not_plan_collisions():
+    sc = _transit(2, 2, 7)
+    policy = sc.policy()
+    planner = policy.planner
+    worst_gap = np.inf
+    traj_states = []
+
+    def record(xs, xd):
+        out = policy(xs, xd)
+        plan = policy.last_plan
+        assert np.linalg.norm(plan.u, axis=-1).max() <= planner.vmax + 1e-9
+        xsr, dsr, _ = planner.rollout(xs, xd, plan.u, sensitivities=False)
+        gap = np.linalg.norm(xsr[:, :, None] - dsr[:, None], axis=-1).min()
+        traj_states.append(gap)
+        return out
+    record.controller = policy.controller
+    traj = simulate(sc.with_(duration=1.5), record)
+    worst_gap = min(traj_states)
+    assert worst_gap >= planner.collision_radius - 0.01
+    assert not traj.metrics['collided']
+    assert np.linalg.norm(traj.dog_velocity, axis=-1).max() <= sc.dog_max_speed + 1e-9
+
+
+def test_a_tick_out_of_time_uses_the_previous_plan_and_says_so():
+    sc = _transit(2, 2, 3)
+    policy = sc.policy()
+    xs, xd = np.array(sc.sheep), np.array(sc.dogs)
+    first = policy(xs, xd)
+    assert first.plan_status == 'planned'
+    previous = policy.planner.previous.copy()
+    policy.planner.settings = PredictiveSettings(budget=1e-12)
+    out = policy(xs, xd)
+    assert out.plan_status == 'plan_timeout' and policy.last_plan.iterations == 0
+    shifted = policy.planner.warm_start(xd, np.zeros_like(xd), policy.dt)
+    a = policy.dt / PredictiveSettings().block_time
+    np.testing.assert_allclose(policy.last_plan.u[0], (1 - a) * previous[0] + a * previous[1])
+    assert np.isfinite(out.u).all() and shifted.shape == previous.shape
+
+
+def test_the_cbf_filter_keeps_the_rows_whenever_they_are_feasible():
+    sc = _transit(4, 4, 2)
+    policy = sc.policy()
+    ctrl = policy.controller
+    checked = 0
+
+    def record(xs, xd):
+        nonlocal checked
+        out = policy(xs, xd)
+        if out.status == 'solved' and out.max_slack == 0.0:
+            A, b = ctrl.all_constraints(xs, xd)
+            assert (A @ out.u.ravel() - b).max() <= 1e-5 * max(1.0, np.abs(b).max())
+            checked += 1
+        return out
+    record.controller = ctrl
+    simulate(sc.with_(duration=1.0), record)
+    assert checked > 10
+
+
+def test_the_plan_predicts_the_sheep_as_the_simulator_moves_them():
+    """The planner's coarse RK4 rollout (0.05 s steps) against the study's simulator
+    (10 sub-steps per 20 ms tick) under the same constant dog velocities, for 1 s."""
+    from herding_ros.sim.simulation import SheepIntegrator                  # noqa: PLC0415
+    sc = _transit(4, 3, 5)
+    planner = RecedingHorizonPlanner(4, 3, 2.0, collision_radius=sc.r_s)
+    planner.set_model(sc.model)
+    u = np.array([[0.5, -0.3], [-0.4, 0.2], [0.0, 0.6]])
+    xs, ds, _ = planner.rollout(np.array(sc.sheep), np.array(sc.dogs),
+                                np.repeat(u[None], 10, axis=0), sensitivities=False)
+    integ = SheepIntegrator(sc.model, 4, 3)
+    x, d = np.array(sc.sheep), np.array(sc.dogs)
+    for _ in range(50):
+        x, d = integ.advance(x, d, u, 0.02, 10)
+    assert np.abs(xs[-1] - x).max() < 0.01 and np.allclose(ds[-1], d)
+
+
+@pytest.mark.parametrize('settings, match', [
+    ({'blocks': 0}, 'blocks'), ({'budget': -1.0}, 'budget'), ({'target': float('nan')}, 'target'),
+    ({'horizon': 2.0}, 'unknown predictive settings'), ({'iterations': 1.5}, 'iterations'),
+])
+def test_bad_predictive_settings_are_refused_by_name(settings, match):
+    with pytest.raises(ValueError, match=match):
+        ControlSpec(controller='predictive', dog_max_speed=1.0, predictive=settings)
+
+
+def test_predictive_needs_a_speed_cap_and_is_registered():
+    assert 'predictive' in KINDS and KINDS['predictive'].can_adapt
+    with pytest.raises(ValueError, match='dog_max_speed'):
+        ControlSpec(controller='predictive')
+
+
+def test_the_study_compares_predictive_and_refuses_bad_settings(tmp_path, capsys):
+    out = tmp_path / 'study'
+    base = ['--sheep', '2', '--dogs', '2', '--runs', '2', '--collision', 'on', '--scenario',
+            'transit', '--config', 'experiments/speed_limited.yaml', '--no-progress',
+            '--set', 'duration=1.0']
+    assert montecarlo(base + ['--controller', 'practical,predictive', '--out', str(out)]) == 0
+    assert 'practical / predictive' in (out / 'tables.md').read_text()
+    with pytest.raises(SystemExit) as exc:
+        montecarlo(base + ['--controller', 'predictive', '--set', 'predictive.blocks=0',
+                           '--out', str(tmp_path / 'bad')])
+    assert exc.value.code == 2 and 'blocks' in capsys.readouterr().err
+
+
+def test_adaptive_predictive_gives_the_planner_the_estimate():
+    sc = _transit(2, 2, 1, adaptive=True, duration=0.5, k_g=1.5)   # truth: k_g 1.5
+    belief = sc.with_(k_g=SheepModel().k_g)
+    from herding_ros.control.registry import make_policy            # noqa: PLC0415
+    policy = make_policy(belief, belief.sheep, belief.dogs)
+    simulate(sc, policy)
+    assert isinstance(policy.inner, PredictivePolicy)
+    planner_gains = policy.inner.planner._step.inputs[3]
+    assert planner_gains[1] == pytest.approx(policy.controller.model.k_g)
+    assert abs(policy.controller.model.k_g - 1.5) < abs(SheepModel().k_g - 1.5)
