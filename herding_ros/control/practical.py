@@ -53,6 +53,7 @@ from herding_ros.core.barriers import Pen, ProtectedZone
 from herding_ros.core.controller import OCTAGON_APOTHEM, ControlResult, HerdingController
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import SheepModel
+from herding_ros.core.validation import settings_from_dict
 
 SLACK_PENALTY = 1e3
 #: Price of a hard (collision) row's slack when they cannot all hold: 100 x the herding rows'.
@@ -84,12 +85,7 @@ class PracticalSettings:
     @classmethod
     def from_dict(cls, values: dict | None) -> 'PracticalSettings':
         """Settings from a config mapping (e.g. the study's ``practical:`` key)."""
-        values = dict(values or {})
-        unknown = sorted(set(values) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f'unknown practical settings {unknown}; known: '
-                             f'{sorted(cls.__dataclass_fields__)}')
-        return cls(**values)
+        return settings_from_dict(cls, values, 'practical')
 
     def __post_init__(self) -> None:
         if self.nominal not in ('core', 'guard'):

@@ -34,6 +34,7 @@ import proxsuite
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import SheepModel
+from herding_ros.core.validation import settings_from_dict
 
 INF = 1e20
 #: ProxSuite iterations per plan step (a bounded time per tick).
@@ -63,12 +64,8 @@ class PlannerSettings:
 
     @classmethod
     def from_dict(cls, values: dict | None) -> 'PlannerSettings':
-        values = dict(values or {})
-        unknown = sorted(set(values) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f'unknown predictive settings {unknown}; known: '
-                             f'{sorted(cls.__dataclass_fields__)}')
-        return cls(**values)
+        """Settings from a config mapping (the ``predictive:`` key)."""
+        return settings_from_dict(cls, values, 'predictive')
 
     def __post_init__(self) -> None:
         for name in ('blocks', 'samples_per_block', 'margin_rows', 'iterations'):

@@ -59,3 +59,13 @@ def check_points(name: str, points, count: int | None = None,
         bad = np.argwhere(~np.isfinite(arr))[0][0]
         raise ValueError(f'{name} row {bad} is not finite: {arr[bad].tolist()}')
     return arr
+
+
+def settings_from_dict(cls, values: dict | None, label: str):
+    """``cls(**values)`` for a settings dataclass, unknown keys refused by name."""
+    values = dict(values or {})
+    unknown = sorted(set(values) - set(cls.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f'unknown {label} settings {unknown}; known: '
+                         f'{sorted(cls.__dataclass_fields__)}')
+    return cls(**values)

@@ -123,22 +123,20 @@ def _bounded_int(lo: int, hi: int):
     return parse
 
 
-def _controllers(text: str) -> list[str]:
-    values = [v.strip() for v in text.split(',') if v.strip()]
-    bad = [v for v in values if v not in CONTROLLERS]
-    if not values or bad:
-        raise argparse.ArgumentTypeError(f'unknown controller {bad or text!r}; choose from '
-                                         f'{", ".join(CONTROLLERS)} (comma-separated)')
-    return values
+def _choices(what: str, allowed) -> callable:
+    """A parser of comma-separated names from ``allowed`` (e.g. controller kinds)."""
+    def parse(text: str) -> list[str]:
+        values = [v.strip() for v in text.split(',') if v.strip()]
+        bad = [v for v in values if v not in allowed]
+        if not values or bad:
+            raise argparse.ArgumentTypeError(f'unknown {what} {bad or text!r}; choose from '
+                                             f'{", ".join(allowed)} (comma-separated)')
+        return values
+    return parse
 
 
-def _models(text: str) -> list[str]:
-    values = [v.strip() for v in text.split(',') if v.strip()]
-    bad = [v for v in values if v not in MODELS]
-    if not values or bad:
-        raise argparse.ArgumentTypeError(f'unknown model {bad or text!r}; choose from '
-                                         f'{", ".join(MODELS)} (comma-separated)')
-    return values
+_controllers = _choices('controller', CONTROLLERS)
+_models = _choices('model', MODELS)
 
 
 def _model_error(text: str) -> float:
