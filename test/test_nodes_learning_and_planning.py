@@ -71,7 +71,24 @@ def test_the_standalone_estimator_waits_for_every_pose(ros):
     assert node.frames == 0 and node.estimator.model == SheepModel()
 
 
+def test_the_standalone_estimator_works_without_dogs_and_says_k_d_is_unknown(ros):
+    flock = Flock(ros)
+
+    def sheep_only():
+        for i, (x, y) in enumerate(flock.sheep):
+            ros.publish_pose(f's{i + 1}', x, y)
+        flock.sheep = sheep_step(TRUE, flock.sheep, np.zeros((0, 2)), np.zeros((0, 2)), STEP)
+    node = ros.add(SheepEstimator, sheep_names=['s1', 's2', 's3'], dog_names=[],
+                   offset_distance=0.001)
+    ros.advance(2.0, every=sheep_only, step=STEP)
+    report = node.estimator.report()
+    assert report['samples'] > 100 and not report['determined.k_d']
+    assert report['k_d'] == pytest.approx(SheepModel().k_d)
+    assert report['k_g'] == pytest.approx(TRUE.k_g, rel=0.05)
+
+
 @pytest.mark.parametrize('override, match', [
+    ({'sheep_names': ['a', 'a']}, 'sheep_names'), ({'dog_names': ['sheep1']}, 'dog_names'),
     ({'estimate_rate': 0.0}, 'estimate_rate'), ({'k_g': -1.0}, 'k_g'),
     ({'sheep_mode': 'horse'}, 'sheep_mode'), ({'estimat_rate': 5.0}, 'estimat_rate'),
 ])

@@ -46,6 +46,11 @@ class SheepEstimator(Node):
             'report_period': declare(self, 'report_period', 5.0,
                                      'seconds between logged estimates', 0.1, 3600.0),
         }
+        if not p['sheep_names'] or len(set(p['sheep_names'])) != len(p['sheep_names']):
+            raise ValueError('parameter sheep_names must be non-empty, unique names')
+        if len(set(p['dog_names'])) != len(p['dog_names']) or \
+                set(p['sheep_names']) & set(p['dog_names']):
+            raise ValueError('parameter dog_names must be unique and not sheep names')
         check_templates(p, len(p['sheep_names']) + len(p['dog_names']), 0)
         values = declare_spec(self, PRIOR_FIELDS)
         try:
