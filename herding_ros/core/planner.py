@@ -272,13 +272,18 @@ class RecedingHorizonPlanner:
 
     def plan(self, sheep: np.ndarray, dogs: np.ndarray, u_ref: np.ndarray, dt: float,
              start: float | None = None) -> Plan:
-        """One tick: up to ``iterations`` linearise-and-QP steps within ``budget`` seconds."""
+        """One tick: up to ``iterations`` linearise-and-QP steps within ``budget`` seconds.
+
+        Each stage starts only while the budget lasts (a started QP step is finished);
+        a tick with no time left keeps the previous plan shifted by one tick.
+        """
         s = self.settings
         start = time.perf_counter() if start is None else start
         U_ref = np.repeat(u_ref[None], s.blocks, axis=0)
-        U, merit = self._best_start(sheep, dogs, self.warm_start(dogs, u_ref, dt), U_ref)
+        U = self.warm_start(dogs, u_ref, dt)
         status, done = 'plan_timeout', 0
-        margin = np.nan
+        if time.perf_counter() - start <= s.budget:
+            U, merit = self._best_start(sheep, dogs, U, U_ref)
         for _ in range(s.iterations):
             if time.perf_counter() - start > s.budget:
                 break
