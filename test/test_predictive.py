@@ -148,6 +148,6 @@ def test_adaptive_predictive_gives_the_planner_the_estimate():
     policy = make_policy(belief, belief.sheep, belief.dogs)
     simulate(sc, policy)
     assert isinstance(policy.inner, PredictivePolicy)
-    planner_gains = policy.inner.planner._step.inputs[3]
+    planner_gains = policy.inner.planner.model.gain_vector()
     assert planner_gains[1] == pytest.approx(policy.controller.model.k_g)
     assert abs(policy.controller.model.k_g - 1.5) < abs(SheepModel().k_g - 1.5)

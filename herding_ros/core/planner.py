@@ -188,7 +188,7 @@ class RecedingHorizonPlanner:
     # -- configuration ------------------------------------------------------------------
     def set_model(self, model: SheepModel) -> None:
         self.model = model
-        self._step.inputs[3][:] = model.gain_vector()
+        self._gains = model.gain_vector()
 
     def set_gamma(self, gamma: float) -> None:
         """The CBF-QP's collision gain, so the plan's approaches pass its filter."""
@@ -209,47 +209,32 @@ class RecedingHorizonPlanner:
         """Sheep (samples + 1, n, 2), dogs (samples + 1, m, 2), and dx_k/dU
         (samples + 1, 2n, P) under the plan U (blocks, m, 2).
 
-        The states come from the compiled RK4 step, the sensitivities from the same
-        step's exact Jacobian (``planner_step_jacobian``, generated C).
+        The states come from the compiled RK4 step; with ``sensitivities`` from the
+        same step's generated C with its exact Jacobian (``planner_step_jacobian``),
+        chained here in numpy.
         """
-        K, n2 = self.samples, 2 * self.n
-        buf = self._step
+        K, n2, w = self.samples, 2 * self.n, 2 * self.m
+        buf = self._jac if sensitivities else self._step
+        buf.inputs[3][:] = self._gains
         buf.inputs[4][0] = self.h
         buf.inputs[5][0] = self.sheep_max_speed if np.isfinite(self.sheep_max_speed) else 1e9
         xs = np.empty((K + 1, n2))
         xs[0] = sheep.ravel()
         flat_u = U.reshape(self.settings.blocks, -1)
         ds = dogs.ravel()[None, :] + self._Dd @ U.reshape(-1)
-        for k in range(K):
-            buf.inputs[0][:] = xs[k]
-            buf.inputs[1][:] = ds[k]
-            buf.inputs[2][:] = flat_u[self._block_of[k]]
-            xs[k + 1] = buf()[0]
-        S = self._sensitivities(xs, ds, U) if sensitivities else None
-        return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), S
-
-    def _sensitivities(self, xs: np.ndarray, ds: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """dx_k/dU along a rollout: each RK4 step's exact Jacobian (generated C), chained.
-
-        Only the chaining is numpy: S_{k+1} = F_x S_k + F_d dd_k/dU + F_u E_b.
-        """
-        K, n2, w = self.samples, 2 * self.n, 2 * self.m
-        buf = self._jac
-        buf.inputs[3][:] = self._step.inputs[3]
-        buf.inputs[4][0] = self._step.inputs[4][0]
-        buf.inputs[5][0] = self._step.inputs[5][0]
-        S = np.zeros((K + 1, n2, self.P))
-        flat_u = U.reshape(self.settings.blocks, -1)
+        S = np.zeros((K + 1, n2, self.P)) if sensitivities else None
         for k in range(K):
             b = self._block_of[k]
             buf.inputs[0][:] = xs[k]
             buf.inputs[1][:] = ds[k]
             buf.inputs[2][:] = flat_u[b]
-            jac = buf()[1].reshape(n2, n2 + 2 * w, order='F')
-            fx, fd, fu = jac[:, :n2], jac[:, n2:n2 + w], jac[:, n2 + w:]
-            S[k + 1] = fx @ S[k] + fd @ self._Dd[k]
-            S[k + 1][:, b * w:(b + 1) * w] += fu
-        return S
+            out = buf()
+            xs[k + 1] = out[0]
+            if sensitivities:        # S_{k+1} = F_x S_k + F_d dd_k/dU + F_u E_b
+                jac = out[1].reshape(n2, n2 + 2 * w, order='F')
+                S[k + 1] = jac[:, :n2] @ S[k] + jac[:, n2:n2 + w] @ self._Dd[k]
+                S[k + 1][:, b * w:(b + 1) * w] += jac[:, n2 + w:]
+        return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), S
 
     def margins(self, xs: np.ndarray) -> np.ndarray:
         """(samples + 1, n, zones + pens) margins of every sheep to every boundary."""
@@ -281,9 +266,9 @@ class RecedingHorizonPlanner:
         start = time.perf_counter() if start is None else start
         U_ref = np.repeat(u_ref[None], s.blocks, axis=0)
         U = self.warm_start(dogs, u_ref, dt)
-        status, done = 'plan_timeout', 0
+        status, done, xs_best = 'plan_timeout', 0, None
         if time.perf_counter() - start <= s.budget:
-            U, merit = self._best_start(sheep, dogs, U, U_ref)
+            U, merit, xs_best = self._best_start(sheep, dogs, U, U_ref)
         for _ in range(s.iterations):
             if time.perf_counter() - start > s.budget:
                 break
@@ -298,14 +283,15 @@ class RecedingHorizonPlanner:
                 # The QP's box lets a block reach sqrt(2) x the cap on a diagonal: the
                 # trial is projected onto the speed disc before it is judged.
                 trial = cap_speed((U + scale * step).reshape(-1, 2), self.vmax).reshape(U.shape)
-                value = self._merit(sheep, dogs, trial, U_ref)
+                value, xs_trial = self._merit(sheep, dogs, trial, U_ref)
                 if value >= merit:
-                    U, merit = trial, value
+                    U, merit, xs_best = trial, value, xs_trial
                     break
             done += 1
             status = 'planned'
-        xs, _, _ = self.rollout(sheep, dogs, U, sensitivities=False)
-        mg = self.margins(xs)
+        if xs_best is None:                        # out of time: the shifted plan, unjudged
+            xs_best = self.rollout(sheep, dogs, U, sensitivities=False)[0]
+        mg = self.margins(xs_best)
         margin = float(mg[1:].min()) if mg.size else np.nan
         self.previous = U
         return Plan(U, status, done, margin, time.perf_counter() - start)
@@ -325,7 +311,7 @@ class RecedingHorizonPlanner:
             return np.einsum('rc,rcp->rp', unit, Sx - Dj)
         return h, grad_of
 
-    def _best_start(self, sheep, dogs, shifted, U_ref):
+    def _best_start(self, sheep, dogs, shifted, U_ref):  # -> (U, merit, its sheep rollout)
         """The best of three linearisation points by the exact merit: the shifted plan,
         the reference, and an intercept (every dog at full speed towards the sheep
         that the shifted plan lets come closest to a boundary, where it does).
@@ -334,31 +320,36 @@ class RecedingHorizonPlanner:
         so one QP step from the shifted plan rarely discovers a race to the flock;
         the intercept start offers it, and the merit decides.
         """
-        starts = [shifted, U_ref]
+        rolled = self.rollout(sheep, dogs, shifted, sensitivities=False)
+        best = (*self._merit(sheep, dogs, shifted, U_ref, rolled), shifted)
+        others = [U_ref]
         if self.settings.intercept:
-            xs, _, _ = self.rollout(sheep, dogs, shifted, sensitivities=False)
-            mg = self.margins(xs)[1:]
+            xs, mg = rolled[0], self.margins(rolled[0])[1:]
             if mg.size:
                 k, i, _ = np.unravel_index(int(np.argmin(mg)), mg.shape)
                 heading = xs[k + 1, i] - dogs
                 dist = np.maximum(np.linalg.norm(heading, axis=1, keepdims=True), 1e-9)
-                starts.append(np.repeat((self.vmax * heading / dist)[None], self.settings.blocks,
+                others.append(np.repeat((self.vmax * heading / dist)[None], self.settings.blocks,
                                         axis=0))
-        values = [self._merit(sheep, dogs, U, U_ref) for U in starts]
-        best = int(np.argmax(values))
-        return starts[best], values[best]
+        for U in others:
+            value, xs = self._merit(sheep, dogs, U, U_ref)
+            if value > best[0]:
+                best = (value, xs, U)
+        return best[2], best[0], best[1]
 
-    def _merit(self, sheep, dogs, U, U_ref) -> float:
-        """The program's objective at U with the soft rows priced in (higher is better)."""
+    def _merit(self, sheep, dogs, U, U_ref, rolled=None) -> tuple[float, np.ndarray]:
+        """The program's objective at U with the soft rows priced in (higher is better),
+        and the sheep rollout it was judged on (``rolled``: a rollout of U to reuse)."""
         s = self.settings
-        xs, ds, _ = self.rollout(sheep, dogs, U, sensitivities=False)
+        xs, ds, _ = rolled if rolled is not None else self.rollout(sheep, dogs, U,
+                                                                    sensitivities=False)
         mg = self.margins(xs)[1:]
         value = min(float(mg.min()), s.target) if mg.size else 0.0
         if s.collision_rows:
             h, _ = self._collision_barrier(xs, ds)
             resid = h[1:] - max(0.0, 1.0 - self.gamma * self.h) * h[:-1]
             value -= s.collision_price * max(0.0, -float(resid.min()))
-        return value - 0.5 * s.rho * float(np.sum((U - U_ref) ** 2))
+        return value - 0.5 * s.rho * float(np.sum((U - U_ref) ** 2)), xs
 
     def _qp_step(self, xs, ds, S, U, U_ref) -> np.ndarray | None:
         """The linearised program around U: a plan step (blocks, m, 2), or None."""
