@@ -120,8 +120,10 @@ def test_tables_count_cells_where_practical_beats_the_others():
                          'success': bool(w), 'collided': False, 'closest_zone_margin': 0.1,
                          'qp_failures': 0, 'dog_distance': 1.0 + w})
     text = tables_markdown(summarise(rows), [2, 4], [2], 'transit', 'cmd')
-    assert 'practical against paper: better in 1 cells, equal in 1, worse in 0.' in text
-    assert 'practical against parked: better in 0 cells, equal in 2, worse in 0.' in text
+    assert ('practical against paper: better in 1 cells, equal in 1, worse in 0; within 2 '
+            'points in 1.') in text
+    assert ('practical against parked: better in 0 cells, equal in 2, worse in 0; within 2 '
+            'points in 2.') in text
     assert 'practical at or above 95 % in 2 of 2 cells.' in text
     assert 'paper 1.50 m' in text
 

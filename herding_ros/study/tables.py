@@ -15,14 +15,16 @@ def _comparison_lines(cells: dict, controllers: list[str], col: bool) -> list[st
     grid = sorted({(n, m) for (_, c, n, m) in cells if c == col})
     if 'practical' in controllers:
         for other in (c for c in controllers if c != 'practical'):
-            tally = {'better': 0, 'equal': 0, 'worse': 0}
+            tally = {'better': 0, 'equal': 0, 'worse': 0, 'close': 0}
             for n, m in grid:
                 a, b = cells.get(('practical', col, n, m)), cells.get((other, col, n, m))
                 if a and b:
                     d = a['success_rate'] - b['success_rate']
                     tally['better' if d > 0 else 'worse' if d < 0 else 'equal'] += 1
+                    tally['close'] += abs(d) <= 2.0
             lines.append(f"practical against {other}: better in {tally['better']} cells, "
-                         f"equal in {tally['equal']}, worse in {tally['worse']}.")
+                         f"equal in {tally['equal']}, worse in {tally['worse']}; within 2 "
+                         f"points in {tally['close']}.")
         ok = sum(1 for n, m in grid if cells.get(('practical', col, n, m))
                  and cells[('practical', col, n, m)]['success_rate'] >= 95.0)
         lines.append(f'practical at or above 95 % in {ok} of {len(grid)} cells.')
