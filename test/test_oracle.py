@@ -124,3 +124,14 @@ def test_cli_bad_arguments_exit_2(argv, flag, tmp_path, capsys):
         main(argv)
     assert exc.value.code == 2
     assert f'error: {flag}' in capsys.readouterr().err
+
+
+def test_the_oracle_table_puts_the_studys_other_controllers_beside_the_plans():
+    from herding_ros.study.oracle import oracle_table  # noqa: PLC0415
+    rows = [{'n_sheep': 2, 'n_dogs': 2, 'run': r, 'head_start': 0.1 if r else -0.2,
+             'practical_success': r == 0, 'defended': r < 2} for r in range(3)]
+    text = oracle_table(rows, {'predictive': {(2, 2, 0): True, (2, 2, 2): True}})
+    assert 'practical / predictive / practical or an oracle plan' in text
+    assert '1 / 2 / 2 of 3' in text
+    assert 'practical won 0, predictive 1, practical or a plan 1.' in text
+    assert 'practical / practical or an oracle plan' in oracle_table(rows)

@@ -316,28 +316,39 @@ def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
     return out
 
 
-def oracle_table(rows: list[dict]) -> str:
-    """Per cell: runs, won by practical, won by practical or a plan; then totals by head start."""
+def oracle_table(rows: list[dict], others: dict | None = None) -> str:
+    """Per cell: runs, won by practical, [by each of ``others``], by practical or a plan;
+    then totals by head start.  ``others``: controller -> {(n, m, run): success}."""
+    others = others or {}
     cells: dict = {}
     for r in rows:
-        c = cells.setdefault((int(r['n_sheep']), int(r['n_dogs'])), [0, 0, 0])
-        c[0] += 1
-        c[1] += bool(r['practical_success'])
-        c[2] += bool(r['defended'])
+        key = (int(r['n_sheep']), int(r['n_dogs']))
+        c = cells.setdefault(key, {'runs': 0, 'practical': 0, 'plan': 0,
+                                   **dict.fromkeys(others, 0)})
+        c['runs'] += 1
+        c['practical'] += bool(r['practical_success'])
+        c['plan'] += bool(r['defended'])
+        for name, won in others.items():
+            c[name] += won.get((key[0], key[1], int(r['run'])), False)
     sheep = sorted({k[0] for k in cells})
     dogs = sorted({k[1] for k in cells})
+    names = ['practical', *others, 'plan']
 
     def entry(n, m):
         c = cells.get((n, m))
-        return '-' if c is None else f'{c[1]} / {c[2]} of {c[0]}'
-    lines = ['Runs won: practical / practical or an oracle plan, of the runs tried', '']
+        return '-' if c is None else ' / '.join(str(c[k]) for k in names) + f" of {c['runs']}"
+    label = ' / '.join(['practical', *others, 'practical or an oracle plan'])
+    lines = [f'Runs won: {label}, of the runs tried', '']
     lines += grid(sheep, dogs, entry) + ['']
-    for label, keep in (('some dog can get there first', lambda h: h >= 0),
-                        ('no dog can', lambda h: h < 0)):
+    for side, keep in (('some dog can get there first', lambda h: h >= 0),
+                       ('no dog can', lambda h: h < 0)):
         sel = [r for r in rows if r.get('head_start') is not None and keep(float(r['head_start']))]
-        lines.append(f"Head start {label}: {len(sel)} runs, practical won "
-                     f"{sum(bool(r['practical_success']) for r in sel)}, practical or a plan "
-                     f"{sum(bool(r['defended']) for r in sel)}.")
+        keys = [(int(r['n_sheep']), int(r['n_dogs']), int(r['run'])) for r in sel]
+        extra = ''.join(f', {name} {sum(won.get(k, False) for k in keys)}'
+                        for name, won in others.items())
+        lines.append(f"Head start {side}: {len(sel)} runs, practical won "
+                     f"{sum(bool(r['practical_success']) for r in sel)}{extra}, practical or a "
+                     f"plan {sum(bool(r['defended']) for r in sel)}.")
     return '\n'.join(lines) + '\n'
 
 
@@ -374,11 +385,18 @@ def main(argv: list[str] | None = None) -> int:
         config = json.loads((study / 'summary.json').read_text())['config']
     except (OSError, KeyError, ValueError) as exc:
         p.error(f'--study: {exc}')
-    rows = [r for r in rows if r['controller'] == 'practical' and r['collision']
-            and (r.get('model') or 'known') == 'known'
-            and (args.sheep is None or r['n_sheep'] in args.sheep)
-            and (args.dogs is None or r['n_dogs'] in args.dogs)
-            and (args.runs is None or r['run'] < args.runs)]
+    def chosen(r):
+        return (r['collision'] and (r.get('model') or 'known') == 'known'
+                and (args.sheep is None or r['n_sheep'] in args.sheep)
+                and (args.dogs is None or r['n_dogs'] in args.dogs)
+                and (args.runs is None or r['run'] < args.runs))
+    # The study's other controllers on the same runs, shown beside the plans.
+    others: dict = {}
+    for r in rows:
+        if r['controller'] not in ('practical', 'parked', 'paper') and chosen(r):
+            others.setdefault(r['controller'], {})[(r['n_sheep'], r['n_dogs'], r['run'])] = \
+                bool(r['success'])
+    rows = [r for r in rows if r['controller'] == 'practical' and chosen(r)]
     if not rows:
         p.error('no practical, collision-on runs of the study match --sheep/--dogs/--runs')
     if args.draw:
@@ -394,7 +412,7 @@ def main(argv: list[str] | None = None) -> int:
         writer.writeheader()
         writer.writerows({k: r.get(k) for k in ORACLE_COLUMNS} for r in results)
     command = 'herding_oracle ' + ' '.join(argv if argv is not None else sys.argv[1:])
-    text = f'Command: `{command}`\n\n' + oracle_table(results)
+    text = f'Command: `{command}`\n\n' + oracle_table(results, others)
     (out / 'oracle.md').write_text(text)
     print(text)
     print(f'{sum(r["planned"] for r in results)} runs planned in {elapsed:.1f} s; '
