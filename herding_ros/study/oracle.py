@@ -343,7 +343,8 @@ def oracle_table(rows: list[dict], others: dict | None = None) -> str:
     for side, keep in (('some dog can get there first', lambda h: h >= 0),
                        ('no dog can', lambda h: h < 0)):
         sel = [r for r in rows if r.get('head_start') is not None and keep(float(r['head_start']))]
-        keys = [(int(r['n_sheep']), int(r['n_dogs']), int(r['run'])) for r in sel]
+        keys = [(int(r['n_sheep']), int(r['n_dogs']), int(r['run'])) for r in sel] if others \
+            else []
         extra = ''.join(f', {name} {sum(won.get(k, False) for k in keys)}'
                         for name, won in others.items())
         lines.append(f"Head start {side}: {len(sel)} runs, practical won "
