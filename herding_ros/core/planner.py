@@ -103,6 +103,14 @@ class Plan:
     plan_time: float              # seconds spent
 
 
+def _capped(x, d, gains, vmax, n_sheep: int, n_dogs: int):
+    """The sheep model's velocity (flat), each sheep's speed saturated at ``vmax``."""
+    fx = SheepModel().symbolic_velocity(ca.reshape(x, 2, n_sheep).T,
+                                        ca.reshape(d, 2, n_dogs).T, gains)
+    speed = ca.sqrt(ca.sum2(fx ** 2) + 1e-12)
+    return ca.vec((fx * ca.repmat(vmax / ca.fmax(vmax, speed), 1, 2)).T)
+
+
 def planner_step(n_sheep: int, n_dogs: int) -> ca.Function:
     """(x, d, u, gains, h, vmax) -> x+: one RK4 step of speed-capped sheep, dogs at u.
 
@@ -114,11 +122,7 @@ def planner_step(n_sheep: int, n_dogs: int) -> ca.Function:
     gains = [p[i] for i in range(6)]
 
     def f(xx, dd):
-        fx = SheepModel().symbolic_velocity(ca.reshape(xx, 2, n_sheep).T,
-                                            ca.reshape(dd, 2, n_dogs).T, gains)
-        speed = ca.sqrt(ca.sum2(fx ** 2) + 1e-12)
-        fx = fx * ca.repmat(vmax / ca.fmax(vmax, speed), 1, 2)
-        return ca.vec(fx.T)
+        return _capped(xx, dd, gains, vmax, n_sheep, n_dogs)
 
     k1 = f(x, d)
     k2 = f(x + 0.5 * h * k1, d + 0.5 * h * u)
@@ -130,23 +134,25 @@ def planner_step(n_sheep: int, n_dogs: int) -> ca.Function:
 
 @functools.lru_cache(maxsize=None)
 def compiled_steps(n_sheep: int, n_dogs: int, compile: str | bool = 'auto'):
-    """(step, step with Jacobian, compiled?) for a size, built once per process.
-
-    Generating the Jacobian's C takes seconds at 10 x 10 (and compiling it minutes,
-    once, into the codegen cache), so every planner of a size shares them.
-    """
-    step = planner_step(n_sheep, n_dogs)
-    fn, compiled = maybe_compile(step, compile)
-    jac, _ = maybe_compile(planner_step_jacobian(step), compile)
+    """(RK4 step, velocity with Jacobian, compiled?) for a size, built once per process."""
+    fn, compiled = maybe_compile(planner_step(n_sheep, n_dogs), compile)
+    jac, _ = maybe_compile(velocity_jacobian(n_sheep, n_dogs), compile)
     return fn, jac, compiled
 
 
-def planner_step_jacobian(step: ca.Function) -> ca.Function:
-    """``step`` and its dense Jacobian with respect to (x, d, u), for the sensitivities."""
-    args = [step.sx_in(i) for i in range(step.n_in())]
-    nxt = step(*args)
-    jac = ca.densify(ca.jacobian(nxt, ca.vertcat(*args[:3])))
-    return ca.Function('planner_step_jacobian', args, [nxt, jac])
+def velocity_jacobian(n_sheep: int, n_dogs: int) -> ca.Function:
+    """(x, d, gains, vmax) -> (f, df/d(x, d)): the speed-capped sheep velocity and its
+    dense Jacobian, the pieces of an RK4 step's exact derivative.
+
+    Generated C for the velocity alone is small (about 4 us a call at 10 x 10, seconds
+    to compile); the Jacobian of a whole RK4 step was a hundred times larger to run and
+    took minutes of gcc per problem size.
+    """
+    x, d = ca.SX.sym('x', 2 * n_sheep), ca.SX.sym('d', 2 * n_dogs)
+    p, vmax = ca.SX.sym('p', 6), ca.SX.sym('v')
+    f = _capped(x, d, [p[i] for i in range(6)], vmax, n_sheep, n_dogs)
+    return ca.Function('sheep_velocity_jacobian', [x, d, p, vmax],
+                       [f, ca.densify(ca.jacobian(f, ca.vertcat(x, d)))])
 
 
 class RecedingHorizonPlanner:
@@ -163,6 +169,7 @@ class RecedingHorizonPlanner:
         fn, jac, self.compiled = compiled_steps(self.n, self.m, compile)
         self._step, self._jac = BufferedFunction(fn), BufferedFunction(jac)
         self.h = s.block_time / s.samples_per_block
+        self._eye = np.eye(2 * self.n)
         self.samples = s.blocks * s.samples_per_block
         self.P = 2 * self.m * s.blocks                        # plan variables
         # Dog positions are linear in the plan: d_k = d_0 + Dd[k] @ U (U block-major).
@@ -210,31 +217,68 @@ class RecedingHorizonPlanner:
         (samples + 1, 2n, P) under the plan U (blocks, m, 2).
 
         The states come from the compiled RK4 step; with ``sensitivities`` from the
-        same step's generated C with its exact Jacobian (``planner_step_jacobian``),
-        chained here in numpy.
+        same RK4 arithmetic stage by stage, whose exact derivative is chained from the
+        compiled velocity Jacobian (``velocity_jacobian``) in numpy.
         """
         K, n2, w = self.samples, 2 * self.n, 2 * self.m
-        buf = self._jac if sensitivities else self._step
-        buf.inputs[3][:] = self._gains
-        buf.inputs[4][0] = self.h
-        buf.inputs[5][0] = self.sheep_max_speed if np.isfinite(self.sheep_max_speed) else 1e9
         xs = np.empty((K + 1, n2))
         xs[0] = sheep.ravel()
         flat_u = U.reshape(self.settings.blocks, -1)
         ds = dogs.ravel()[None, :] + self._Dd @ U.reshape(-1)
-        S = np.zeros((K + 1, n2, self.P)) if sensitivities else None
+        if sensitivities:
+            S = np.zeros((K + 1, n2, self.P))
+            for k in range(K):
+                b = self._block_of[k]
+                xs[k + 1], fx, fd, fu = self._step_with_jacobian(xs[k], ds[k], flat_u[b])
+                S[k + 1] = fx @ S[k] + fd @ self._Dd[k]      # + F_u E_b:
+                S[k + 1][:, b * w:(b + 1) * w] += fu
+            return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), S
+        buf = self._step
+        buf.inputs[3][:] = self._gains
+        buf.inputs[4][0] = self.h
+        buf.inputs[5][0] = self._vmax_sheep()
         for k in range(K):
-            b = self._block_of[k]
             buf.inputs[0][:] = xs[k]
             buf.inputs[1][:] = ds[k]
-            buf.inputs[2][:] = flat_u[b]
-            out = buf()
-            xs[k + 1] = out[0]
-            if sensitivities:        # S_{k+1} = F_x S_k + F_d dd_k/dU + F_u E_b
-                jac = out[1].reshape(n2, n2 + 2 * w, order='F')
-                S[k + 1] = jac[:, :n2] @ S[k] + jac[:, n2:n2 + w] @ self._Dd[k]
-                S[k + 1][:, b * w:(b + 1) * w] += jac[:, n2 + w:]
-        return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), S
+            buf.inputs[2][:] = flat_u[self._block_of[k]]
+            xs[k + 1] = buf()[0]
+        return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), None
+
+    def _vmax_sheep(self) -> float:
+        return self.sheep_max_speed if np.isfinite(self.sheep_max_speed) else 1e9
+
+    def _step_with_jacobian(self, x, d, u):
+        """One RK4 step (the compiled step's arithmetic) and its exact derivatives
+        d x+ / d x, d x+ / d d, d x+ / d u, chained from the four stages' Jacobians."""
+        h, n2 = self.h, 2 * self.n
+        buf = self._jac
+        buf.inputs[2][:] = self._gains
+        buf.inputs[3][0] = self._vmax_sheep()
+
+        def stage(xx, dd):
+            buf.inputs[0][:] = xx
+            buf.inputs[1][:] = dd
+            f, jac = buf()
+            jac = jac.reshape(n2, -1, order='F')
+            return f.copy(), jac[:, :n2].copy(), jac[:, n2:].copy()
+        eye = self._eye
+        k1, A1, B1 = stage(x, d)
+        d2 = d + 0.5 * h * u
+        k2, A2, B2 = stage(x + 0.5 * h * k1, d2)
+        k3, A3, B3 = stage(x + 0.5 * h * k2, d2)
+        k4, A4, B4 = stage(x + h * k3, d + h * u)
+        kx2 = A2 @ (eye + 0.5 * h * A1)
+        kd2 = 0.5 * h * (A2 @ B1) + B2
+        ku2 = 0.5 * h * B2
+        kx3 = A3 @ (eye + 0.5 * h * kx2)
+        kd3 = 0.5 * h * (A3 @ kd2) + B3
+        ku3 = 0.5 * h * (A3 @ ku2) + 0.5 * h * B3
+        kx4 = A4 @ (eye + h * kx3)
+        kd4 = h * (A4 @ kd3) + B4
+        ku4 = h * (A4 @ ku3) + h * B4
+        nxt = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return (nxt, eye + h / 6.0 * (A1 + 2 * kx2 + 2 * kx3 + kx4),
+                h / 6.0 * (B1 + 2 * kd2 + 2 * kd3 + kd4), h / 6.0 * (2 * ku2 + 2 * ku3 + ku4))
 
     def margins(self, xs: np.ndarray) -> np.ndarray:
         """(samples + 1, n, zones + pens) margins of every sheep to every boundary."""
