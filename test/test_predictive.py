@@ -113,6 +113,19 @@ def test_the_plan_predicts_the_sheep_as_the_simulator_moves_them():
     assert np.abs(xs[-1] - x).max() < 0.01 and np.allclose(ds[-1], d)
 
 
+def test_a_run_the_practical_controller_loses_and_the_predictive_one_wins():
+    """Transit 6 sheep v 6 dogs, run 0 of seed 0, collision gain 20 (the study of
+    docs/predictive.md): the practical controller is breached 2 cm deep at 0.36 s, the
+    planned defence keeps every sheep out.  (At the default gain 5 no such run was found:
+    the collision rows decide the race, see the docs.)"""
+    practical = _transit(6, 6, 0, 'practical', gamma=20.0, duration=4.0)
+    predictive = practical.with_(controller='predictive')
+    lost = simulate(practical, practical.policy())
+    won = simulate(predictive, predictive.policy())
+    assert not lost.metrics['success'] and lost.metrics['closest_zone_margin'] < -0.01
+    assert won.metrics['success'] and not won.metrics['collided']
+
+
 @pytest.mark.parametrize('settings, match', [
     ({'blocks': 0}, 'blocks'), ({'budget': -1.0}, 'budget'), ({'target': float('nan')}, 'target'),
     ({'horizon': 2.0}, 'unknown predictive settings'), ({'iterations': 1.5}, 'iterations'),
