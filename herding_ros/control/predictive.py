@@ -23,12 +23,24 @@ from dataclasses import replace
 
 import numpy as np
 
-from herding_ros.control.practical import PracticalPolicy, PracticalSettings
+from herding_ros.control.practical import PracticalPolicy, PracticalSettings, practical_controller
 from herding_ros.core.controller import OCTAGON_APOTHEM, ControlResult, HerdingController
 from herding_ros.core.limits import cap_speed
-from herding_ros.core.planner import PlannerSettings, RecedingHorizonPlanner
+from herding_ros.core.planner import PlannerSettings, RecedingHorizonPlanner, compiled_steps
 
 PredictiveSettings = PlannerSettings
+
+
+def predictive_controller(model, n_sheep: int, n_dogs: int, zones, pens,
+                          dog_max_speed: float | None, settings=None,
+                          **kwargs) -> HerdingController:
+    """The practical HerdingController, with the planner's compiled functions built now:
+    a node makes its policy at the first full set of poses, and that tick must not wait
+    for code generation."""
+    controller = practical_controller(model, n_sheep, n_dogs, zones, pens, dog_max_speed,
+                                      settings, **kwargs)
+    compiled_steps(n_sheep, n_dogs, kwargs.get('compile', 'auto'))
+    return controller
 
 
 def collision_radius(controller: HerdingController) -> float:

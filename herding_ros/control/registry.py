@@ -24,7 +24,8 @@ import numpy as np
 from herding_ros.control.adaptive import AdaptivePolicy
 from herding_ros.control.paper import PaperPolicy, paper_controller, paper_geometry
 from herding_ros.control.parked import ParkedPolicy
-from herding_ros.control.predictive import PredictivePolicy, PredictiveSettings
+from herding_ros.control.predictive import (PredictivePolicy, PredictiveSettings,
+                                            predictive_controller)
 from herding_ros.control.practical import (PracticalPolicy, PracticalSettings,
                                            practical_controller, practical_geometry)
 from herding_ros.core.barriers import TABLE, ArenaWalls, check_bounds
@@ -239,7 +240,7 @@ KINDS: dict[str, ControllerKind] = {
         policy=lambda ctrl, spec: PredictivePolicy(
             ctrl, spec.zones, spec.pens, spec.dog_max_speed, spec.control_rate,
             PredictiveSettings.from_dict(spec.predictive), spec.settings, spec.sheep_max_speed),
-        build=practical_controller, geometry=practical_geometry,
+        build=predictive_controller, geometry=practical_geometry,
         settings_type=PracticalSettings, needs_speed_limit=True, walls_default=True,
         can_adapt=True),
     'parked': ControllerKind(
