@@ -124,7 +124,8 @@ def main() -> int:
     args = ap.parse_args()
     for n, m, kind in ((4, 4, 'paper'), (args.sheep, args.dogs, args.controller)):
         r = run(n, m, args.seconds, controller=kind)
-        print(f'{kind:10s} {n:4d} sheep x {m:3d} dogs: commands every {r["median_ms"]:.1f} ms median, '
+        print(f'{kind:10s} {n:4d} sheep x {m:3d} dogs: commands every '
+              f'{r["median_ms"]:.1f} ms median, '
               f'p99 {r["p99_ms"]:.1f} ms, max {r["max_ms"]:.1f} ms '
               f'({r["rate_hz"]:.1f} Hz of 50), CPU {100 * r["cpu"]:.0f} % of a core, '
               f'{r["overruns"]} overruns logged', flush=True)

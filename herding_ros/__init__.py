@@ -11,14 +11,15 @@ from herding_ros.core.barriers import (CustomBarrier, DogDogSeparation, DogSheep
 from herding_ros.core.controller import ControlResult, HerdingController
 from herding_ros.core.estimation import SheepModelEstimator
 from herding_ros.core.model import CoincidentAgentsError, SheepModel
-from herding_ros.core.planner import PlannerSettings, RecedingHorizonPlanner
+from herding_ros.core.planner import PredictiveSettings, RecedingHorizonPlanner
 from herding_ros.core.unicycle import offset_point, offset_point_command, unicycle_step
 from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
 from herding_ros.sim.simulation import simulate
 
 __all__ = [
     'CONTROLLERS', 'CoincidentAgentsError', 'ControlResult', 'ControlSpec', 'CustomBarrier',
-    'DogDogSeparation', 'DogSheepCollision', 'HerdingController', 'Pen', 'PlannerSettings',
-    'ProtectedZone', 'RecedingHorizonPlanner', 'Scenario', 'SheepModel', 'SheepModelEstimator', 'default_arena', 'load_scenario', 'make_policy',
+    'DogDogSeparation', 'DogSheepCollision', 'HerdingController', 'Pen', 'PredictiveSettings',
+    'ProtectedZone', 'RecedingHorizonPlanner', 'Scenario', 'SheepModel', 'SheepModelEstimator',
+    'default_arena', 'load_scenario', 'make_policy',
     'offset_point', 'offset_point_command', 'simulate', 'unicycle_step',
 ]

@@ -26,9 +26,7 @@ import numpy as np
 from herding_ros.control.practical import PracticalPolicy, PracticalSettings, practical_controller
 from herding_ros.core.controller import OCTAGON_APOTHEM, ControlResult, HerdingController
 from herding_ros.core.limits import cap_speed
-from herding_ros.core.planner import PlannerSettings, RecedingHorizonPlanner, compiled_steps
-
-PredictiveSettings = PlannerSettings
+from herding_ros.core.planner import PredictiveSettings, RecedingHorizonPlanner, compiled_steps
 
 
 def predictive_controller(model, n_sheep: int, n_dogs: int, zones, pens,
@@ -76,6 +74,7 @@ class PredictivePolicy:
         sheep, dogs = np.asarray(sheep_xy, dtype=float), np.asarray(dog_xy, dtype=float)
         self.planner.set_model(self.controller.model)     # the adaptive estimate, if any
         self.planner.set_gamma(self.controller.gamma)
+        self.planner.collision_radius = collision_radius(self.controller)   # adaptive widens it
         u_ref = self.practical.nominal(sheep, dogs)
         plan = self.planner.plan(sheep, dogs, u_ref, self.dt, start)
         self.last_plan = plan

@@ -44,7 +44,7 @@ BIG = 100.0
 
 
 @dataclass(frozen=True)
-class PlannerSettings:
+class PredictiveSettings:
     """Horizon, weights and budget of the receding-horizon planner (docs/predictive.md)."""
 
     blocks: int = 10              # piecewise-constant velocity blocks over the horizon
@@ -63,7 +63,7 @@ class PlannerSettings:
     #                               shifted previous plan
 
     @classmethod
-    def from_dict(cls, values: dict | None) -> 'PlannerSettings':
+    def from_dict(cls, values: dict | None) -> 'PredictiveSettings':
         """Settings from a config mapping (the ``predictive:`` key)."""
         return settings_from_dict(cls, values, 'predictive')
 
@@ -159,9 +159,9 @@ class RecedingHorizonPlanner:
     """Plans every tick from the shifted previous plan (see module docstring)."""
 
     def __init__(self, n_sheep: int, n_dogs: int, dog_max_speed: float,
-                 settings: PlannerSettings | None = None, collision_radius: float = 0.15,
+                 settings: PredictiveSettings | None = None, collision_radius: float = 0.15,
                  compile: str | bool = 'auto') -> None:
-        self.settings = s = settings or PlannerSettings()
+        self.settings = s = settings or PredictiveSettings()
         self.n, self.m = int(n_sheep), int(n_dogs)
         self.vmax = float(dog_max_speed)      # the plan's speed cap (see PredictivePolicy)
         self.collision_radius = float(collision_radius)

@@ -15,8 +15,8 @@ import os
 from pathlib import Path
 from typing import Iterable, Iterator
 
-COLUMNS = ['scenario', 'controller', 'model', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed', 'success',
-           'collided', 'breach_time', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
+COLUMNS = ['scenario', 'controller', 'model', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed',
+           'success', 'collided', 'breach_time', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
            'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'head_start', 'error']
 #: Breaches shallower than this (1 mm) are counted separately as grazes in summary.json:
 #: still failures, but they show where h -> 0 meets the sampling period.
