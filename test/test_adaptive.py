@@ -151,6 +151,13 @@ def test_without_model_error_the_study_runs_the_known_model_only(tmp_path):
         assert {r['model'] for r in csv.DictReader(fh)} == {'known'}
 
 
+def test_a_configured_adaptive_controller_is_not_dropped_by_the_known_variant():
+    config = load_config(['experiments/speed_limited.yaml'], ['adaptive=true'], 'transit')
+    task = Task('transit', 'practical', 2, 2, True, 0, run_seed(0, 2, 2, 0))
+    belief, _ = believed_and_true(task, config)
+    assert belief.adaptive
+
+
 @pytest.mark.parametrize('args, match', [
     (['--model-error', '-0.1'], '--model-error'), (['--model-error', '2'], '--model-error'),
     (['--model-error', 'nan'], '--model-error'), (['--model', 'guess'], '--model'),

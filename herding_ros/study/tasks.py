@@ -84,9 +84,10 @@ def scenario_for(task: Task, config: dict):
 def believed_and_true(task: Task, config: dict):
     """(the spec the controller is built from, the Scenario simulated) of a task.
 
-    ``known``: the controller is told the true model; ``nominal``: it keeps the
-    nominal one; ``adaptive``: it starts from the nominal one and learns
-    (``adaptive: true``).  Without model error all three start from the truth.
+    ``known``: the controller is told the true model (and adapts only if the config
+    says ``adaptive: true``); ``nominal``: it keeps the nominal one; ``adaptive``: it
+    starts from the nominal one and learns.  Without model error all three start from
+    the truth.
     """
     if task.model not in MODELS:
         raise ValueError(f'model must be one of {", ".join(MODELS)}, got {task.model!r}')
@@ -94,8 +95,8 @@ def believed_and_true(task: Task, config: dict):
                               controller=task.controller, collision=task.collision)
     error = float(config.get('model_error', 0.0))
     truth = true_model(nominal, error, task.seed) if error > 0 else nominal
-    if task.model == 'known':
-        return truth.with_(adaptive=False), truth
+    if task.model == 'known':              # adaptive only if the config asks for it
+        return truth, truth
     return nominal.with_(adaptive=task.model == 'adaptive',
                          collision_radius=truth.collision_radius), truth
 
