@@ -72,7 +72,16 @@ def feed(n: int, m: int, seconds: float) -> None:
     rclpy.try_shutdown(context=context)
 
 
-def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'paper') -> dict:
+def make_executor(kind: str, context):
+    """rclpy's SingleThreadedExecutor, or its EventsExecutor (``events``)."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'paper',
+        executor_kind: str = 'single') -> dict:
     sheep, dogs, _, _ = layout(n, m)
     feeder_proc = subprocess.Popen([sys.executable, __file__, '--feed', str(n), str(m),
                                     str(seconds + 5.0)])
@@ -89,7 +98,7 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'p
     stamps = []
     node.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.perf_counter()),
                              10)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(executor_kind, context)
     executor.add_node(node)
     give_up = time.perf_counter() + 60.0
     while len(stamps) < 10:                             # until commands flow (an event)
@@ -121,10 +130,13 @@ def main() -> int:
     ap.add_argument('--dogs', type=int, default=20)
     ap.add_argument('--seconds', type=float, default=10.0)
     ap.add_argument('--controller', default='paper', help='controller kind (baseline: paper)')
+    ap.add_argument('--executor', choices=('single', 'events'), default='single',
+                    help="the node's executor (baseline 4 x 4: single)")
     args = ap.parse_args()
-    for n, m, kind in ((4, 4, 'paper'), (args.sheep, args.dogs, args.controller)):
-        r = run(n, m, args.seconds, controller=kind)
-        print(f'{kind:10s} {n:4d} sheep x {m:3d} dogs: commands every '
+    for n, m, kind, ex in ((4, 4, 'paper', 'single'),
+                           (args.sheep, args.dogs, args.controller, args.executor)):
+        r = run(n, m, args.seconds, controller=kind, executor_kind=ex)
+        print(f'{kind:10s} {ex:6s} {n:4d} sheep x {m:3d} dogs: commands every '
               f'{r["median_ms"]:.1f} ms median, '
               f'p99 {r["p99_ms"]:.1f} ms, max {r["max_ms"]:.1f} ms '
               f'({r["rate_hz"]:.1f} Hz of 50), CPU {100 * r["cpu"]:.0f} % of a core, '

@@ -35,11 +35,26 @@ def install_stop_signals() -> None:
         signal.signal(sig, _interrupt)
 
 
+def make_executor(context):
+    """rclpy's EventsExecutor where this rclpy has it, else the SingleThreadedExecutor.
+
+    With 120 robots at 100 Hz the SingleThreadedExecutor's own bookkeeping (waking,
+    rebuilding the wait set, a Task per callback) took a whole core and delayed the
+    control timer (p99 28 ms between commands at 50 Hz); the EventsExecutor ran the
+    same node at 42 % of a core, p99 24 ms (benchmarks/node_scale.py --executor).
+    """
+    try:
+        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
+    except ImportError:                                  # pragma: no cover - older rclpy
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
 def spin_until_stopped(node: Node, warn_after: float = 2.0) -> None:
     """Spin in short waits, so a stop signal ends the node promptly even when nothing is
     scheduled (on simulated time with no /clock, timers never fire), and say once in the log
     when the node runs on simulated time that is not coming."""
-    executor = SingleThreadedExecutor(context=node.context)
+    executor = make_executor(node.context)
     executor.add_node(node)
     start, warned = time.monotonic(), False
     sim_time = node.get_parameter('use_sim_time').value
