@@ -69,6 +69,51 @@ def test_stop_signals_send_final_zero_twist_and_exit_zero(monkeypatch, sig,
         ros.close()
 
 
+def test_a_node_process_answers_its_enable_service_and_parameter_changes(monkeypatch):
+    """The executor the nodes spin (runner.py) serves ~/enable and set_parameters."""
+    from rcl_interfaces.srv import SetParameters                      # noqa: PLC0415
+    from rclpy.parameter import Parameter                             # noqa: PLC0415
+    from std_srvs.srv import SetBool                                  # noqa: PLC0415
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(100 + os.getpid() % 40))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'herding_ros.nodes.dog_controller', '--ros-args',
+         '-p', 'sheep_names:=[s1]', '-p', 'dog_names:=[d1]', '-p', 'zones:=[0.0, 0.0, 0.3]',
+         '-p', 'control_rate:=20', '-p', 'pose_timeout:=5.0', '-p', 'p1:=3.0', '-p', 'p2:=3.0'],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ros = RosHarness(sim_time=False)
+    try:
+        cmds = ros.collect(Twist, '/d1/cmd_vel')
+
+        def publish():
+            ros.publish_pose('s1', 0.35, 0.02)
+            ros.publish_pose('d1', 0.9, 0.3, math.pi)
+        assert ros.spin(60.0, until=lambda: any(c.linear.x or c.angular.z for c in cmds),
+                        every=publish)
+        params = ros.node.create_client(SetParameters, '/dog_controller/set_parameters')
+        assert ros.spin(30.0, until=params.service_is_ready, every=publish)
+        request = SetParameters.Request(
+            parameters=[Parameter('max_linear_speed', value=0.05).to_parameter_msg()])
+        future = params.call_async(request)
+        assert ros.spin(30.0, until=future.done, every=publish)
+        assert future.result().results[0].successful
+        enable = ros.node.create_client(SetBool, '/dog_controller/enable')
+        assert ros.spin(30.0, until=enable.service_is_ready, every=publish)
+        future = enable.call_async(SetBool.Request(data=False))
+        assert ros.spin(30.0, until=future.done, every=publish)
+        assert future.result().success
+        seen = len(cmds)
+        assert ros.spin(30.0, until=lambda: len(cmds) > seen + 10, every=publish)
+        assert all(c.linear.x == 0.0 and c.angular.z == 0.0 for c in cmds[seen + 2:])
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        ros.close()
+
+
 @pytest.mark.slow
 def test_closed_loop_default_arena_keeps_sheep_out():
     """mock_vicon + sheep_simulator + dog_controller in one executor, real topics."""
