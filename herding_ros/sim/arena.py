@@ -190,7 +190,7 @@ def simulate_arena(scenario, policy):
     vel = np.zeros((ticks, m, 2))
     sheep_rec[0], dog_rec[0] = sheep[:, :2], dogs[:, :2]
     traj = Trajectory(times, sheep_rec, dog_rec, vel)
-    fails, slack, done, top_sheep = 0, 0.0, ticks, 0.0
+    done, top_sheep = ticks, 0.0
     mocap.capture(0.0, np.r_[dogs, sheep])
     for k in range(ticks):
         t = k * dt
@@ -240,15 +240,13 @@ def simulate_arena(scenario, policy):
             traj.error = f'tick {k}: {exc}'
             done = k
             break
-        fails += not out.ok
-        slack = max(slack, out.max_slack)
-        traj.status.append(out.status)
+        traj.record(out)
         step = dogs[:, :2] - dog_rec[k]
         vel[k] = step / dt
         top_sheep = max(top_sheep, float(np.linalg.norm(sheep[:, :2] - sheep_rec[k],
                                                         axis=1).max()) / dt)
         sheep_rec[k + 1], dog_rec[k + 1] = sheep[:, :2], dogs[:, :2]
-    finish(scenario, traj, done, fails, slack)
+    finish(scenario, traj, done)
     traj.metrics.update(wall_contacts_dogs=contacts['dogs'],
                         wall_contacts_sheep=contacts['sheep'],
                         max_sheep_speed=top_sheep,

@@ -18,6 +18,14 @@ class Trajectory:
     status: list = field(default_factory=list)
     error: str | None = None
     metrics: dict = field(default_factory=dict)
+    qp_failures: int = 0         # ticks whose controller gave no certified answer
+    max_slack: float = 0.0       # largest herding-row slack of any tick
+
+    def record(self, out) -> None:
+        """Book one tick's ControlResult (the same in every loop that runs a policy)."""
+        self.qp_failures += not out.ok
+        self.max_slack = max(self.max_slack, out.max_slack)
+        self.status.append(out.status)
 
 
 def boundary_margins(scenario, xs: np.ndarray) -> list[np.ndarray]:
@@ -64,8 +72,7 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
     }
 
 
-def finish(scenario, traj: Trajectory, done: int, qp_failures: int,
-           max_slack: float) -> Trajectory:
+def finish(scenario, traj: Trajectory, done: int) -> Trajectory:
     """Cut the arrays after the last completed tick ``done`` and measure the run.
 
     Both loops (the ideal one and the arena's) end this way, so a run stopped by
@@ -75,5 +82,5 @@ def finish(scenario, traj: Trajectory, done: int, qp_failures: int,
         traj.times, traj.sheep, traj.dogs = (traj.times[:done + 1], traj.sheep[:done + 1],
                                              traj.dogs[:done + 1])
         traj.dog_velocity = traj.dog_velocity[:done]
-    traj.metrics = outcome_metrics(scenario, traj, qp_failures, max_slack)
+    traj.metrics = outcome_metrics(scenario, traj, traj.qp_failures, traj.max_slack)
     return traj

@@ -117,7 +117,6 @@ def simulate(scenario: Scenario, policy, integrator: SheepIntegrator | None = No
     vel = np.zeros((ticks, m, 2))
     sheep[0], dogs[0] = xs, xd
     traj = Trajectory(np.arange(ticks + 1) * dt, sheep, dogs, vel)
-    fails, slack = 0, 0.0
     done = ticks
     for k in range(ticks):
         try:
@@ -128,9 +127,7 @@ def simulate(scenario: Scenario, policy, integrator: SheepIntegrator | None = No
             traj.error = f'tick {k}: {exc}'
             done = k
             break
-        fails += not out.ok
-        slack = max(slack, out.max_slack)
-        traj.status.append(out.status)
+        traj.record(out)
         vel[k] = u
         sheep[k + 1], dogs[k + 1] = xs, xd
-    return finish(scenario, traj, done, fails, slack)
+    return finish(scenario, traj, done)
