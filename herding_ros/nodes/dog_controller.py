@@ -26,7 +26,8 @@ from herding_ros.core.barriers import check_bounds
 from herding_ros.core.design import check_design
 from herding_ros.core.unicycle import offset_point_command, offset_points
 from herding_ros.nodes.messages import (LogThrottle, MarkerBoard, check_range, check_templates,
-                                        declare, diagnostic, refuse_unknown, topic_for, twist)
+                                        declare, diagnostic, diagnostic_values, refuse_unknown,
+                                        topic_for, twist)
 from herding_ros.nodes.parameters import NESTED, PARAMETER_NAMES, declare_spec, field_value
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
@@ -315,8 +316,7 @@ class DogController(Node):
         estimator = getattr(self.policy, 'estimator', None)
         if estimator is None:
             return {}
-        values = {f'estimate.{k}': (f'{v:.6g}' if isinstance(v, float) else v)
-                  for k, v in estimator.report().items()}
+        values = diagnostic_values(estimator.report(), 'estimate.')
         values['estimate.margin_m'] = f'{self.policy.margin:.4f}'
         return values
 

@@ -249,6 +249,12 @@ def flat_points(name: str, values, count: int, width: int = 2) -> list[tuple]:
 
 
 # -- diagnostics and markers ---------------------------------------------------------
+def diagnostic_values(values: dict, prefix: str = '') -> dict[str, str]:
+    """Key/values for a diagnostic status: floats to 6 significant digits, keys prefixed."""
+    return {prefix + k: (f'{v:.6g}' if isinstance(v, float) else str(v))
+            for k, v in values.items()}
+
+
 def diagnostic(name: str, level, message: str, values: dict, stamp) -> DiagnosticArray:
     """A one-status DiagnosticArray with key/values as strings."""
     arr = DiagnosticArray()

@@ -18,7 +18,8 @@ from rclpy.node import Node
 from herding_ros.control.registry import ControlSpec
 from herding_ros.core.estimation import SheepModelEstimator
 from herding_ros.core.unicycle import offset_points
-from herding_ros.nodes.messages import check_templates, declare, diagnostic, refuse_unknown
+from herding_ros.nodes.messages import (check_templates, declare, diagnostic, diagnostic_values,
+                                        refuse_unknown)
 from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
@@ -104,8 +105,7 @@ class SheepEstimator(Node):
                                           if undetermined else '; every parameter determined'))
 
     def _diagnose(self, stale) -> None:
-        r = self.estimator.report()
-        values = {k: (f'{v:.6g}' if isinstance(v, float) else v) for k, v in r.items()}
+        values = diagnostic_values(self.estimator.report())
         values.update(frames=self.frames, dropped_poses=self.sheep.dropped + self.dogs.dropped)
         level = DiagnosticStatus.WARN if stale else DiagnosticStatus.OK
         message = f'stale poses: {stale}' if stale else 'estimating'
