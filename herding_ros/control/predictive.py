@@ -52,21 +52,18 @@ class PredictivePolicy:
 
     def __init__(self, controller: HerdingController, zones, pens, dog_max_speed: float,
                  control_rate: float, settings: PredictiveSettings | None = None,
-                 practical: PracticalSettings | None = None, sheep_max_speed: float | None = None,
-                 planner: RecedingHorizonPlanner | None = None) -> None:
+                 practical: PracticalSettings | None = None,
+                 sheep_max_speed: float | None = None) -> None:
         self.controller = controller
         self.practical = PracticalPolicy(controller, zones, pens, dog_max_speed, practical)
         self.dt = 1.0 / float(control_rate)
         self.dog_max_speed = float(dog_max_speed)
-        if planner is None:
-            # Planned speeds the CBF-QP's speed octagon admits in every direction.
-            planner = RecedingHorizonPlanner(controller.n_sheep, controller.n_dogs,
-                                             OCTAGON_APOTHEM * dog_max_speed, settings,
-                                             collision_radius(controller))
-        self.planner = planner
+        # Planned speeds the CBF-QP's speed octagon admits in every direction.
+        self.planner = planner = RecedingHorizonPlanner(
+            controller.n_sheep, controller.n_dogs, OCTAGON_APOTHEM * dog_max_speed, settings,
+            collision_radius(controller))
         planner.set_geometry(list(zones), list(pens))
         planner.sheep_max_speed = np.inf if sheep_max_speed is None else float(sheep_max_speed)
-        planner.reset()
         self.last_plan = None
 
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:

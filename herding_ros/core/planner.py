@@ -32,6 +32,7 @@ import numpy as np
 import proxsuite
 
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
+from herding_ros.core.controller import GAMMA
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import SheepModel
 from herding_ros.core.validation import settings_from_dict
@@ -165,7 +166,7 @@ class RecedingHorizonPlanner:
         self.n, self.m = int(n_sheep), int(n_dogs)
         self.vmax = float(dog_max_speed)      # the plan's speed cap (see PredictivePolicy)
         self.collision_radius = float(collision_radius)
-        self.gamma = 5.0                      # the collision barrier's gain (set_gamma)
+        self.gamma = GAMMA                    # the collision barrier's gain (set_gamma)
         fn, jac, self.compiled = compiled_steps(self.n, self.m, compile)
         self._step, self._jac = BufferedFunction(fn), BufferedFunction(jac)
         self.h = s.block_time / s.samples_per_block
