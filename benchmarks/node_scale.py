@@ -3,20 +3,26 @@
     .venv/bin/python benchmarks/node_scale.py [--sheep 100 --dogs 20 --seconds 10]
     .venv/bin/python benchmarks/node_scale.py --controller predictive --sheep 4 --dogs 4
 
-Prints the inter-arrival time of dog1's commands (median / p99 / max, against the
-control period) and the node's CPU per wall second, beside the same run at 4 x 4
-as the baseline in the same process.  The poses come from a second process (as
-from a Vicon driver), on a ROS domain of its own.  Wall clock on purpose: this is
-the node as an operator runs it.
+Prints the inter-arrival time of dog 0's commands (median / p99 / max, against the
+control period) as a robot receives them, in a process of its own, and the node's
+CPU per wall second, beside the same run at 4 x 4 as the baseline in the same
+process.  The poses come from a second process (as from a Vicon driver), on a ROS
+domain of its own.  ``--in-process`` also prints the arrivals at a subscription
+inside the node's own process, where each command waits behind the callbacks
+queued on the same executor (a robot never sees that queue).  Wall clock on
+purpose: this is the node as an operator runs it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import subprocess
 import sys
+import signal
+import struct
 import time
 from pathlib import Path
 
@@ -31,6 +37,7 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
 
 from herding_ros.nodes.dog_controller import DogController  # noqa: E402
 from herding_ros.nodes.messages import pose_msg  # noqa: E402
@@ -57,12 +64,19 @@ def feed(n: int, m: int, seconds: float) -> None:
     pubs = {name: feeder.create_publisher(PoseStamped, f'/vicon/{name}/{name}',
                                           qos_profile_sensor_data) for name in sheep + dogs}
 
+    # Serialized once, only the stamp patched (a Vicon bridge is C++: the feeder's own
+    # Python cost should not load the machine the node is measured on).
+    stamp = feeder.get_clock().now().to_msg()
+    frames = [(pubs[name], bytearray(serialize_message(
+        pose_msg('PoseStamped', x, y, theta, stamp, 'world'))))
+        for names, xy, theta in ((sheep, sheep_xy, 0.0), (dogs, dog_xy, math.pi))
+        for name, (x, y) in zip(names, xy)]
+
     def publish():
-        now = feeder.get_clock().now().to_msg()
-        for name, (x, y) in zip(sheep, sheep_xy):
-            pubs[name].publish(pose_msg('PoseStamped', x, y, 0.0, now, 'world'))
-        for name, (x, y) in zip(dogs, dog_xy):
-            pubs[name].publish(pose_msg('PoseStamped', x, y, math.pi, now, 'world'))
+        sec, nanosec = divmod(feeder.get_clock().now().nanoseconds, 10 ** 9)
+        for pub, frame in frames:
+            struct.pack_into('<iI', frame, 4, sec, nanosec)     # after the CDR header
+            pub.publish(bytes(frame))
     feeder.create_timer(0.01, publish)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(feeder)
@@ -70,6 +84,36 @@ def feed(n: int, m: int, seconds: float) -> None:
     while time.perf_counter() < end:
         executor.spin_once(timeout_sec=0.01)
     rclpy.try_shutdown(context=context)
+
+
+def robot(topic: str) -> None:
+    """A robot's command subscriber: records arrival times (wall clock) until SIGTERM,
+    then prints them as JSON on stdout."""
+    stamps: list[float] = []
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('robot', context=context)
+    node.create_subscription(Twist, topic, lambda _: stamps.append(time.time()), 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+
+    def stop(signum, frame):
+        raise SystemExit(0)
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        while True:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        print(json.dumps(stamps), flush=True)
+        rclpy.try_shutdown(context=context)
+
+
+def gap_figures(stamps: list[float], wall0: float, wall1: float) -> dict:
+    """Median / p99 / max inter-arrival (ms) and mean rate of the stamps in [wall0, wall1]."""
+    inside = [t for t in stamps if wall0 <= t <= wall1]
+    gaps = np.diff(inside[len(inside) // 5:]) * 1e3          # skip the start-up
+    return {'median_ms': float(np.median(gaps)), 'p99_ms': float(np.percentile(gaps, 99)),
+            'max_ms': float(gaps.max()), 'rate_hz': 1e3 / float(np.mean(gaps))}
 
 
 def make_executor(kind: str, context):
@@ -85,6 +129,8 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'p
     sheep, dogs, _, _ = layout(n, m)
     feeder_proc = subprocess.Popen([sys.executable, __file__, '--feed', str(n), str(m),
                                     str(seconds + 5.0)])
+    robot_proc = subprocess.Popen([sys.executable, __file__, '--robot', '/d0/cmd_vel'],
+                                  stdout=subprocess.PIPE, text=True)
     context = Context()
     rclpy.init(context=context)
     params = [Parameter('sheep_names', value=sheep), Parameter('dog_names', value=dogs),
@@ -96,34 +142,39 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'p
         params.append(Parameter('dog_max_speed', value=0.5))
     node = DogController(context=context, parameter_overrides=params)
     stamps = []
-    node.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.perf_counter()),
-                             10)
+    node.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.time()), 10)
     executor = make_executor(executor_kind, context)
     executor.add_node(node)
     give_up = time.perf_counter() + 60.0
     while len(stamps) < 10:                             # until commands flow (an event)
         executor.spin_once(timeout_sec=0.05)
         if feeder_proc.poll() is not None or time.perf_counter() > give_up:
+            robot_proc.kill()
             raise RuntimeError('no commands: the pose feeder did not reach the node')
     del stamps[:]
-    cpu0, wall0 = time.process_time(), time.perf_counter()
-    while time.perf_counter() - wall0 < seconds:
+    cpu0, wall0, start = time.process_time(), time.time(), time.perf_counter()
+    while time.perf_counter() - start < seconds:
         executor.spin_once(timeout_sec=0.01)
-    cpu = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
+    cpu = (time.process_time() - cpu0) / (time.perf_counter() - start)
+    wall1 = time.time()
+    robot_proc.terminate()
+    robot_stamps = json.loads(robot_proc.communicate(timeout=30)[0])
     executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown(context=context)
     feeder_proc.kill()
     feeder_proc.wait()
-    gaps = np.diff(stamps[len(stamps) // 5:]) * 1e3          # skip the start-up
-    return {'median_ms': float(np.median(gaps)), 'p99_ms': float(np.percentile(gaps, 99)),
-            'max_ms': float(gaps.max()), 'rate_hz': 1e3 / float(np.mean(gaps)),
+    return {**gap_figures(robot_stamps, wall0, wall1),
+            'in_process': gap_figures(stamps, wall0, wall1),
             'cpu': cpu, 'overruns': node.overruns, 'commands': len(stamps)}
 
 
 def main() -> int:
     if sys.argv[1:2] == ['--feed']:
         feed(int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]))
+        return 0
+    if sys.argv[1:2] == ['--robot']:
+        robot(sys.argv[2])
         return 0
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--sheep', type=int, default=100)
@@ -132,6 +183,8 @@ def main() -> int:
     ap.add_argument('--controller', default='paper', help='controller kind (baseline: paper)')
     ap.add_argument('--executor', choices=('single', 'events'), default='single',
                     help="the node's executor (baseline 4 x 4: single)")
+    ap.add_argument('--in-process', action='store_true',
+                    help="also the arrivals at a subscription in the node's own process")
     args = ap.parse_args()
     for n, m, kind, ex in ((4, 4, 'paper', 'single'),
                            (args.sheep, args.dogs, args.controller, args.executor)):
@@ -141,6 +194,10 @@ def main() -> int:
               f'p99 {r["p99_ms"]:.1f} ms, max {r["max_ms"]:.1f} ms '
               f'({r["rate_hz"]:.1f} Hz of 50), CPU {100 * r["cpu"]:.0f} % of a core, '
               f'{r["overruns"]} overruns logged', flush=True)
+        if args.in_process:
+            q = r['in_process']
+            print(f'{"":17s} in the node\'s process: {q["median_ms"]:.1f} ms median, '
+                  f'p99 {q["p99_ms"]:.1f} ms, max {q["max_ms"]:.1f} ms', flush=True)
     return 0
 
 

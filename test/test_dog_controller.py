@@ -5,11 +5,12 @@ import math
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist
 from visualization_msgs.msg import MarkerArray
 
 from herding_ros.nodes.dog_controller import DogController
-from herding_ros.nodes.messages import pose_msg
+from herding_ros.nodes.messages import MarkerBoard, pose_msg
 from herding_ros.core.controller import ControlResult
 from ros_helpers import RosHarness
 
@@ -59,6 +60,24 @@ def test_zones_are_drawn_before_any_pose(ros):
     marks = ros.collect(MarkerArray, '/herding/markers')
     assert ros.advance(1.0, until=lambda: marks)                # no pose published at all
     assert {m.ns for m in marks[0].markers} == {'zones'}
+
+
+@pytest.mark.parametrize('parts', [1, 3, 10, 60])
+def test_a_marker_frame_spread_over_ticks_draws_every_marker_once(parts):
+    names = {'sheep': [f's{i}' for i in range(7)], 'dog': ['d1', 'd2']}
+    board = MarkerBoard([(0.0, 0.0, 0.3)], [(1.0, 1.0, 0.5)], names)
+    sheep = np.c_[np.arange(7.0), np.zeros(7), np.full(7, np.nan)]
+    dogs = np.array([[0.5, 0.5, 0.0], [-0.5, 0.5, 1.0]])
+    poses = {'sheep': (sheep, sheep[:, :2]), 'dog': (dogs, dogs[:, :2])}
+    whole = board.frame(Time(), poses).markers
+    keys = [(m.ns, m.id) for m in whole]
+    spread = [(m.ns, m.id, m.pose.position.x) for j in range(parts)
+              for m in board.frame(Time(), poses, (j, parts)).markers]
+    assert sorted(k[:2] for k in spread) == sorted(keys)      # each marker once
+    assert {m.ns for m in board.frame(Time(), poses, (0, parts)).markers} >= {
+        'zones', 'pens', 'sheep', 'dogs', 'dog_headings', 'sheep_points', 'dog_points'}
+    label_x = {k[1]: k[2] for k in spread if k[0] == 'sheep_names'}
+    assert sorted(label_x.values()) == list(np.arange(7.0))  # each label at its robot
 
 
 def test_missing_and_stale_poses_give_zero_twist(ros):

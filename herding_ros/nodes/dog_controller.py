@@ -257,8 +257,7 @@ class DogController(Node):
             self.log('warning', f'stale or missing poses {stale}: dogs stopped', 'stale')
             self.publish_zero()
             self._diagnose_due(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
-            if self.ticks % max(1, int(self.spec.control_rate / MARKER_RATE)) == 1:
-                self._publish_markers()               # the zones, before any pose
+            self._publish_markers()                   # the zones, before any pose
             return
         sheep_poses = self.sheep.poses()
         sheep_xy = (offset_points(sheep_poses, self.spec.offset_distance) if self.sheep_robots
@@ -308,8 +307,7 @@ class DogController(Node):
             **({'plan_status': out.plan_status,
                 'plan_status_counts': dict(self.plan_counts)} if out.plan_status else {}),
             **self._estimate_values()})
-        if self.ticks % max(1, int(self.spec.control_rate / MARKER_RATE)) == 0:
-            self._publish_markers(sheep_poses, sheep_xy, dog_poses, dog_xy)
+        self._publish_markers(sheep_poses, sheep_xy, dog_poses, dog_xy)
 
     def _estimate_values(self) -> dict:
         """The sheep-model estimate, its uncertainty and margin (estimate_model only)."""
@@ -326,14 +324,22 @@ class DogController(Node):
 
     def _publish_markers(self, sheep_poses=None, sheep_xy=None, dog_poses=None,
                          dog_xy=None) -> None:
-        """Zones and pens always (from the start, before any pose); robots when known."""
+        """Zones and pens always (from the start, before any pose); robots when known.
+
+        One frame every 1 / MARKER_RATE s, spread over the ticks in between (the name
+        labels in parts), so that drawing never delays a tick by a burst.
+        """
+        period = max(1, int(self.spec.control_rate / MARKER_RATE))
+        part = self.ticks % period
         poses = None
         if sheep_poses is not None:
             sheep = np.array(sheep_poses, dtype=float)
             if not self.sheep_robots:
                 sheep[:, 2] = np.nan                    # virtual sheep have no heading
             poses = {'sheep': (sheep, sheep_xy), 'dog': (dog_poses, dog_xy)}
-        self.marker_pub.publish(self.board.frame(self.get_clock().now().to_msg(), poses))
+        frame = self.board.frame(self.get_clock().now().to_msg(), poses, (part, period))
+        if frame.markers:
+            self.marker_pub.publish(frame)
 
     def _start_policy(self, sheep_xy, dog_xy) -> None:
         """The policy, once every pose is known: 'auto' gains come from this state."""

@@ -318,28 +318,49 @@ class MarkerBoard:
             mid += 3 + len(robot_names)
             self.robots[kind] = (body, heading, point, labels)
 
-    def frame(self, stamp, poses: dict | None = None) -> MarkerArray:
+    def frame(self, stamp, poses: dict | None = None, share: tuple[int, int] = (0, 1)
+              ) -> MarkerArray:
         """The markers at ``stamp``; ``poses[kind] = (centres (k, 3) with theta or NaN,
-        points (k, 2))``, or None before any pose (then only zones and pens)."""
+        points (k, 2))``, or None before any pose (then only zones and pens).
+
+        ``share = (j, n)``: part j of n.  Part 0 holds zones, pens, bodies, headings and
+        points; the name labels (one Marker each, the costly part to serialize: 1.4 ms
+        for 120 robots) go to the part of their index modulo n, so a node can spread
+        one frame over the n ticks until the next instead of one burst.
+        """
+        j, n = share
         out = MarkerArray()
-        for m in self.static:
-            m.header.stamp = stamp
-        out.markers = list(self.static)
+        if j == 0:
+            for m in self.static:
+                m.header.stamp = stamp
+            out.markers = list(self.static)
         for kind, (centres, points) in (poses or {}).items():
             body, heading, point, labels = self.robots[kind]
-            body.points = [Point(x=float(x), y=float(y)) for x, y, _ in centres]
-            point.points = [Point(x=float(x), y=float(y)) for x, y in points]
-            segments = []
-            for x, y, th in centres:
-                if math.isfinite(th):
-                    segments += [Point(x=float(x), y=float(y)),
-                                 Point(x=float(x + 0.15 * math.cos(th)),
-                                       y=float(y + 0.15 * math.sin(th)))]
-            heading.points = segments
-            for label, (x, y, _) in zip(labels, centres):
+            if j == 0:
+                out.markers += self._lists(stamp, body, heading, point, centres, points)
+            for k in range(j, len(labels), n):
+                x, y, _ = centres[k]
+                label = labels[k]
                 label.pose.position.x, label.pose.position.y = float(x), float(y)
                 label.pose.position.z = 0.12
-            for m in (body, point, *labels) + ((heading,) if segments else ()):
-                m.header.stamp = stamp
-                out.markers.append(m)
+                label.header.stamp = stamp
+                out.markers.append(label)
+        return out
+
+    @staticmethod
+    def _lists(stamp, body: Marker, heading: Marker, point: Marker, centres, points
+               ) -> list[Marker]:
+        """Bodies, offset points and (where the heading is known) heading segments."""
+        body.points = [Point(x=float(x), y=float(y)) for x, y, _ in centres]
+        point.points = [Point(x=float(x), y=float(y)) for x, y in points]
+        segments = []
+        for x, y, th in centres:
+            if math.isfinite(th):
+                segments += [Point(x=float(x), y=float(y)),
+                             Point(x=float(x + 0.15 * math.cos(th)),
+                                   y=float(y + 0.15 * math.sin(th)))]
+        heading.points = segments
+        out = [body, point] + ([heading] if segments else [])
+        for m in out:
+            m.header.stamp = stamp
         return out
