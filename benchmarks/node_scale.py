@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/node_scale.py [--sheep 100 --dogs 20 --seconds 10]
     .venv/bin/python benchmarks/node_scale.py --controller predictive --sheep 4 --dogs 4
 
-Prints the inter-arrival time of dog 0's commands (median / p99 / max, against the
-control period) as a robot receives them, in a process of its own, and the node's
+Prints the intervals between dog 0's commands (median / p99 / max, against the
+control period) as the node publishes them and as a robot receives them, in a
+process of its own (adding the transport's delivery jitter), and the node's
 CPU per wall second, beside the same run at 4 x 4 as the baseline in the same
 process.  The poses come from a second process (as from a Vicon driver), on a ROS
 domain of its own.  ``--in-process`` also prints the arrivals at a subscription
@@ -116,6 +117,20 @@ def gap_figures(stamps: list[float], wall0: float, wall1: float) -> dict:
             'max_ms': float(gaps.max()), 'rate_hz': 1e3 / float(np.mean(gaps))}
 
 
+class StampedPublisher:
+    """A publisher that notes the wall time of every publish (the node's side)."""
+
+    def __init__(self, pub, stamps: list[float]) -> None:
+        self.pub, self.stamps = pub, stamps
+
+    def publish(self, msg) -> None:
+        self.pub.publish(msg)
+        self.stamps.append(time.time())
+
+    def __getattr__(self, name):
+        return getattr(self.pub, name)
+
+
 def make_executor(kind: str, context):
     """rclpy's SingleThreadedExecutor, or its EventsExecutor (``events``)."""
     if kind == 'events':
@@ -141,7 +156,8 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'p
     if controller != 'paper':
         params.append(Parameter('dog_max_speed', value=0.5))
     node = DogController(context=context, parameter_overrides=params)
-    stamps = []
+    stamps, sent = [], []
+    node.cmd_pubs[0] = StampedPublisher(node.cmd_pubs[0], sent)
     node.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.time()), 10)
     executor = make_executor(executor_kind, context)
     executor.add_node(node)
@@ -166,6 +182,7 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'p
     feeder_proc.wait()
     return {**gap_figures(robot_stamps, wall0, wall1),
             'in_process': gap_figures(stamps, wall0, wall1),
+            'published': gap_figures(sent, wall0, wall1),
             'cpu': cpu, 'overruns': node.overruns, 'commands': len(stamps)}
 
 
@@ -181,23 +198,26 @@ def main() -> int:
     ap.add_argument('--dogs', type=int, default=20)
     ap.add_argument('--seconds', type=float, default=10.0)
     ap.add_argument('--controller', default='paper', help='controller kind (baseline: paper)')
-    ap.add_argument('--executor', choices=('single', 'events'), default='single',
-                    help="the node's executor (baseline 4 x 4: single)")
+    ap.add_argument('--executor', choices=('single', 'events'), default='events',
+                    help="the node's executor (default: events, as the nodes spin; the 4 x 4 "
+                    'baseline: single)')
     ap.add_argument('--in-process', action='store_true',
                     help="also the arrivals at a subscription in the node's own process")
     args = ap.parse_args()
     for n, m, kind, ex in ((4, 4, 'paper', 'single'),
                            (args.sheep, args.dogs, args.controller, args.executor)):
         r = run(n, m, args.seconds, controller=kind, executor_kind=ex)
-        print(f'{kind:10s} {ex:6s} {n:4d} sheep x {m:3d} dogs: commands every '
-              f'{r["median_ms"]:.1f} ms median, '
-              f'p99 {r["p99_ms"]:.1f} ms, max {r["max_ms"]:.1f} ms '
-              f'({r["rate_hz"]:.1f} Hz of 50), CPU {100 * r["cpu"]:.0f} % of a core, '
-              f'{r["overruns"]} overruns logged', flush=True)
+        q = r['published']
+        print(f'{kind:10s} {ex:6s} {n:4d} sheep x {m:3d} dogs: CPU {100 * r["cpu"]:.0f} % of a '
+              f'core, {r["overruns"]} overruns logged', flush=True)
+        rows = [('published by the node', r['published']),
+                ('received by a robot process', r)]
         if args.in_process:
-            q = r['in_process']
-            print(f'{"":17s} in the node\'s process: {q["median_ms"]:.1f} ms median, '
-                  f'p99 {q["p99_ms"]:.1f} ms, max {q["max_ms"]:.1f} ms', flush=True)
+            rows.append(("received in the node's process", r['in_process']))
+        for label, q in rows:
+            print(f'    {label:31s} every {q["median_ms"]:.1f} ms median, p99 '
+                  f'{q["p99_ms"]:.1f} ms, max {q["max_ms"]:.1f} ms ({q["rate_hz"]:.1f} Hz '
+                  'of 50)', flush=True)
     return 0
 
 
