@@ -161,3 +161,95 @@ def test_robot_collisions_are_judged_on_bodies_not_on_the_controllers_radius():
     assert 0.15 < d < 0.4 and not traj.metrics['collided']
     traj = simulate(sc, Constant([0.4, 0.0]))                       # drives into the sheep
     assert traj.metrics['closest_dog_sheep'] < 0.15 and traj.metrics['collided']
+
+
+# -- collision rows between robot bodies ---------------------------------------------
+
+def _pair_controller(form='squared'):
+    from herding_ros.core.barriers import ProtectedZone
+    from herding_ros.core.controller import HerdingController
+    from herding_ros.core.model import SheepModel
+    ctrl = HerdingController(SheepModel(), 2, 2, zones=[ProtectedZone((0.0, 0.0), 0.3)],
+                             collision=True, collision_form=form, dog_max_speed=0.3,
+                             relax_penalty=1e4)
+    ctrl.use_bodies = True
+    return ctrl
+
+
+@pytest.mark.parametrize('form', ['squared', 'distance'])
+def test_body_rows_are_the_compiled_rows_when_nothing_is_shifted_or_fleeing(form):
+    ctrl = _pair_controller(form)
+    xs = np.array([[1.0, 0.2], [1.2, -0.3]])
+    xd = np.array([[0.7, 0.1], [0.9, -0.5]])
+    A0, b0 = ctrl.all_constraints(xs, xd)
+    ctrl.set_bodies(np.zeros((2, 2)), np.zeros((2, 2)))
+    A1, b1 = ctrl.all_constraints(xs, xd)
+    sl = ctrl.rows.slices['collision']
+    np.testing.assert_allclose(A1, A0, atol=1e-12)             # same gradients everywhere
+    other = np.ones(len(b0), dtype=bool)
+    other[sl] = False
+    np.testing.assert_allclose(b1[other], b0[other], atol=1e-12)
+    # The paper's row credits a fleeing sheep's motion; the body row only a closing one.
+    f = ctrl.model.velocity(xs, xd)
+    z = (xs[:, None] - xd[None]).reshape(-1, 2)
+    fleeing = np.einsum('ij,ij->i', z, np.repeat(f, 2, axis=0)) > 0
+    assert fleeing.any() and (~fleeing).any()                   # both kinds of pair
+    np.testing.assert_allclose(b1[sl][~fleeing], b0[sl][~fleeing], atol=1e-12)
+    assert (b1[sl][fleeing] < b0[sl][fleeing] - 1e-9).all()
+
+
+def test_body_rows_see_bodies_that_touch_while_their_offset_points_are_apart():
+    from herding_ros.core.unicycle import body_offsets, offset_points
+    ctrl = _pair_controller()
+    d = 0.06
+    # A sheep facing the wall (+x) and a dog backing off it (-x): points 0.20 apart,
+    # centres 0.08 apart (the sheep robots of the arena runs that collided).
+    sheep = np.array([[2.30, 0.30, 0.0], [1.0, -0.6, 0.0]])
+    dogs = np.array([[2.22, 0.30, np.pi], [0.2, -0.6, 0.0]])
+    xs, xd = offset_points(sheep, d), offset_points(dogs, d)
+    assert np.linalg.norm(xs[0] - xd[0]) == pytest.approx(0.20)
+    paper = ctrl.solve(xs, xd)
+    assert paper.min_collision_barrier > 0                     # the points are clear
+    ctrl.set_bodies(body_offsets(sheep, d), body_offsets(dogs, d))
+    out = ctrl.solve(xs, xd)
+    assert out.min_collision_barrier == pytest.approx(0.08 ** 2 - 0.15 ** 2)
+    assert out.u[0] @ (xd[0] - xs[0]) > 0                     # the dog moves off the sheep
+    ctrl.set_bodies(None, None)
+    assert ctrl.solve(xs, xd).min_collision_barrier == pytest.approx(paper.min_collision_barrier)
+
+
+def test_set_bodies_checks_shapes_and_is_ignored_unless_asked():
+    ctrl = _pair_controller()
+    with pytest.raises(ValueError, match='dog_offsets'):
+        ctrl.set_bodies(np.zeros((2, 2)), np.zeros((3, 2)))
+    with pytest.raises(ValueError, match='sheep_offsets'):
+        ctrl.set_bodies(np.full((2, 2), np.nan), np.zeros((2, 2)))
+    ctrl.use_bodies = False
+    ctrl.set_bodies(np.ones((2, 2)), np.ones((2, 2)))
+    assert ctrl.bodies is None
+
+
+def test_collision_bodies_option_by_kind_and_bad_values_by_name():
+    from herding_ros import ControlSpec
+    assert ControlSpec(controller='practical', dog_max_speed=0.3).uses_bodies
+    assert not ControlSpec(controller='paper').uses_bodies
+    assert ControlSpec(controller='paper', collision_bodies='on').uses_bodies
+    assert not ControlSpec(controller='practical', dog_max_speed=0.3,
+                           collision_bodies='off').uses_bodies
+    with pytest.raises(ValueError, match='collision_bodies'):
+        ControlSpec(collision_bodies='yes')
+
+
+def test_body_rows_keep_robots_further_apart_in_an_arena_run():
+    """A 1 v 1 table layout where the sheep robot ends pressed against a wall."""
+    from herding_ros.study.config import load_config
+    from herding_ros.study.tasks import Task, simulate_task
+    closest = {}
+    for bodies in ('off', 'on'):
+        config = load_config(None, [f'collision_bodies={bodies}'], family='arena')
+        task = Task('arena', 'practical', 1, 1, True, 9, 1360281058)
+        scenario, traj, _ = simulate_task(task, config)
+        assert traj.metrics['wall_contacts_sheep'] > 0 and not traj.metrics['off_table']
+        closest[bodies] = traj.metrics['closest_dog_sheep']
+    assert closest['off'] < scenario.r_s                     # bodies touched
+    assert closest['on'] > closest['off'] + 0.03

@@ -196,6 +196,20 @@ def test_practical_controller_option(ros):
     assert any(c.linear.x != 0 for c in cmds)
 
 
+@pytest.mark.parametrize('bodies', ['auto', 'off'])
+def test_the_collision_rows_are_told_where_the_dog_bodies_are(ros, bodies):
+    node = ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.4,
+                   collision_bodies=bodies)
+    cmds = ros.collect(Twist, '/d1/cmd_vel')
+    assert ros.advance(1.0, until=lambda: len(cmds) > 5, every=feed(ros))
+    if bodies == 'off':
+        assert node.controller.bodies is None
+        return
+    sheep_offsets, dog_offsets = node.controller.bodies
+    np.testing.assert_allclose(sheep_offsets, 0.0)            # virtual sheep: points
+    np.testing.assert_allclose(dog_offsets, [[0.06, 0.0]], atol=1e-9)   # facing -x
+
+
 def test_parked_runs_as_parked_under_ros(ros):
     """controller:=parked is the parked baseline (no QP), not the paper controller."""
     node = ros.add(DogController, **{**PARAMS, 'controller': 'parked'})
@@ -329,10 +343,12 @@ def test_implausible_poses_are_dropped_and_the_dogs_stop(ros):
     assert node.dogs.implausible > 10
 
 
-@pytest.mark.parametrize('arena, walls', [([-2.0, 2.0, -2.0, 2.0], True), ([], False)])
-def test_arena_parameter_sets_or_removes_the_walls(ros, arena, walls):
+@pytest.mark.parametrize('arena, option, walls', [([-2.0, 2.0, -2.0, 2.0], 'auto', True),
+                                                   ([-2.0, 2.0, -2.0, 2.0], 'off', False),
+                                                   ([], 'auto', False)])
+def test_arena_parameter_sets_or_removes_the_walls(ros, arena, option, walls):
     node = ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.3,
-                   arena=arena)
+                   arena=arena, walls=option)
     assert (node.spec.arena == tuple(arena)) if arena else node.spec.arena is None
     assert ('walls' in node.controller.rows.slices) == walls
     with pytest.raises(ValueError, match='arena'):

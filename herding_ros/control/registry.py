@@ -107,6 +107,11 @@ class ControlSpec:
                         '(None: an unbounded plane)', 'm')
     walls: str = _field('auto', "keep every dog inside the arena with wall rows: 'auto' (the "
                         "kind's choice: practical yes, paper no), 'on' or 'off'")
+    collision_bodies: str = _field('auto', "dog-sheep collision rows between robot bodies: "
+                                   "centres from the headings, a sheep's motion counted "
+                                   "only where it closes on the dog (robots only; 'auto': "
+                                   "the kind's choice: practical yes, paper no), 'on' or "
+                                   "'off' (the paper's rows between the offset points)")
     wall_margin: float = _field(0.15, 'distance the wall rows keep offset points from the '
                                 'walls (robot radius plus offset distance)', 'm', 0.0, 1.0)
     practical: dict = _field(None, 'practical controller settings (PracticalSettings fields)',
@@ -132,8 +137,12 @@ class ControlSpec:
                 setattr(self, name, check_positive(name, getattr(self, name)))
         if self.sheep_mode not in SHEEP_MODES:
             raise ValueError(f'sheep_mode must be one of {SHEEP_MODES}, got {self.sheep_mode!r}')
-        if self.walls not in WALLS:
-            raise ValueError(f'walls must be one of {WALLS}, got {self.walls!r}')
+        for name in ('walls', 'collision_bodies'):
+            value = getattr(self, name)
+            if isinstance(value, bool):           # YAML reads a bare on / off as a boolean
+                setattr(self, name, 'on' if value else 'off')
+            if getattr(self, name) not in WALLS:
+                raise ValueError(f'{name} must be one of {WALLS}, got {getattr(self, name)!r}')
         if self.arena is not None and len(np.ravel(self.arena)) == 0:
             self.arena = None                   # ROS writes "no arena" as []
         if self.arena is not None:
@@ -167,9 +176,15 @@ class ControlSpec:
         return kind(self.controller).settings_from(self)
 
     @property
+    def uses_bodies(self) -> bool:
+        """Whether the collision rows are between robot bodies (see ``collision_bodies``)."""
+        return {'on': True, 'off': False,
+                'auto': kind(self.controller).arena_rows_default}[self.collision_bodies]
+
+    @property
     def wall_barrier(self) -> ArenaWalls | None:
         """The wall rows this spec's controller gets, or None (see ``walls``)."""
-        use = {'on': True, 'off': False, 'auto': kind(self.controller).walls_default}[self.walls]
+        use = {'on': True, 'off': False, 'auto': kind(self.controller).arena_rows_default}[self.walls]
         if not use or self.arena is None:
             return None
         return ArenaWalls(self.arena, self.wall_margin)
@@ -196,7 +211,7 @@ class ControllerKind:
     geometry: Callable | None = None
     settings_type: type | None = None
     needs_speed_limit: bool = False
-    walls_default: bool = False
+    arena_rows_default: bool = False     # wall rows and body rows unless told otherwise
     can_adapt: bool = False
 
     def settings_from(self, spec: ControlSpec):
@@ -232,7 +247,7 @@ KINDS: dict[str, ControllerKind] = {
         policy=lambda ctrl, spec: PracticalPolicy(ctrl, spec.zones, spec.pens,
                                                   spec.dog_max_speed, spec.settings),
         build=practical_controller, geometry=practical_geometry,
-        settings_type=PracticalSettings, needs_speed_limit=True, walls_default=True,
+        settings_type=PracticalSettings, needs_speed_limit=True, arena_rows_default=True,
         can_adapt=True),
     'predictive': ControllerKind(
         'predictive', 'practical CBF-QP fed by a receding-horizon plan of the dogs, one QP per '
@@ -241,7 +256,7 @@ KINDS: dict[str, ControllerKind] = {
             ctrl, spec.zones, spec.pens, spec.dog_max_speed, spec.control_rate,
             PredictiveSettings.from_dict(spec.predictive), spec.settings, spec.sheep_max_speed),
         build=predictive_controller, geometry=practical_geometry,
-        settings_type=PracticalSettings, needs_speed_limit=True, walls_default=True,
+        settings_type=PracticalSettings, needs_speed_limit=True, arena_rows_default=True,
         can_adapt=True),
     'parked': ControllerKind(
         'parked', 'baseline: dogs drive to the zone nearest the flock and stay (no QP)',
@@ -287,6 +302,7 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
     controller.set_zones(*kind(spec.controller).geometry(spec.zones, spec.pens, spec.settings))
     if controller.collision_barrier is not None:      # an adaptive run may have widened it
         controller.set_collision_radius(spec.collision_radius or spec.r_s)
+    controller.use_bodies, controller.bodies = spec.uses_bodies, None
     p1, p2 = spec.p1, spec.p2
     if 'auto' in (p1, p2):
         a1, a2 = choose_p1_p2(controller, sheep_xy, dog_xy)

@@ -137,6 +137,32 @@ class DogSheepCollision(Barrier):
                 rows.append(collision_barrier(ca.dot(d, d), p[0], self.form))
         return ca.vertcat(*rows)
 
+    def body_rows(self, centres_s: np.ndarray, centres_d: np.ndarray, sheep_velocity: np.ndarray,
+                  gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The rows between robot *bodies*, in numpy: (g (n*m, 2), b, h), row i*m+k
+        reads g . u_k <= b, scaled like the compiled rows.
+
+        Robots are seen and steered at their offset points, but they touch at their
+        centres, up to two offset distances closer (a dog backing away from a sheep
+        that faces a wall: points 0.20 m apart, bodies 0.08 m).  So h is taken between
+        the centres, with the headings frozen over the tick (the centre moves with the
+        point), and of the sheep's modelled velocity only the part that *closes* on the
+        dog counts: a sheep robot pressed against a wall, still turning, or slowed by
+        its speed cap does not flee as the model says, and the paper's row would let
+        the dog follow it at the model's speed.  Cheaper than the compiled rows to
+        change, and the same numbers when nothing is shifted or fleeing (tested).
+        """
+        z = (centres_s[:, None, :] - centres_d[None, :, :]).reshape(-1, 2)
+        dist = np.sqrt(np.einsum('ij,ij->i', z, z))
+        if self.form == 'distance':
+            h, g = dist - self.radius, z / np.maximum(dist, 1e-12)[:, None]
+        else:
+            h, g = dist ** 2 - self.radius ** 2, 2.0 * z
+        closing = np.minimum(np.einsum('ij,ij->i', g, np.repeat(sheep_velocity,
+                                                                centres_d.shape[0], axis=0)),
+                             0.0)
+        return 0.5 * g, 0.5 * (gamma * h + closing), h
+
 
 @dataclass(frozen=True)
 class DogDogSeparation(Barrier):

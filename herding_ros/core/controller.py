@@ -130,6 +130,8 @@ class HerdingController:
         self.custom = [self._typed(z, Barrier, 'barriers') for z in barriers]
         self.walls = None if walls is None else self._typed(walls, ArenaWalls, 'walls')
         self.collision = bool(collision)
+        self.use_bodies = False          # collision rows between robot bodies (set_bodies)
+        self.bodies: tuple[np.ndarray, np.ndarray] | None = None
         radius = model.r_s if collision_radius is None else collision_radius
         self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
                                   else None)
@@ -298,7 +300,47 @@ class HerdingController:
         A, b, h, finite, self._min_soft, self._min_collision = self._builder.evaluate()
         if not finite:
             self._raise_coincident(xs.reshape(-1, 2), xd.reshape(-1, 2))
+        if self.bodies is not None:
+            self._body_rows(A, b, h, xs.reshape(-1, 2), xd.reshape(-1, 2))
         return A, b, h
+
+    def set_bodies(self, sheep_offsets, dog_offsets) -> None:
+        """Where each robot's body centre is, from its controlled point (used when
+        ``use_bodies``; ignored otherwise, so every loop may call it every tick).
+
+        ``sheep_offsets`` (n, 2) and ``dog_offsets`` (m, 2): centre minus point, i.e.
+        -d (cos theta, sin theta) for a unicycle seen at its offset point, zeros for a
+        point agent.  The collision rows then keep the *bodies* apart and count a
+        sheep's modelled motion only where it approaches the dog
+        (``DogSheepCollision.body_rows``); None goes back to the paper's rows.
+        """
+        if not self.use_bodies or self.collision_barrier is None:
+            return
+        if sheep_offsets is None:
+            self.bodies = None
+            return
+        shapes = ((self.n_sheep, 2), (self.n_dogs, 2))
+        arrays = tuple(np.asarray(a, dtype=float) for a in (sheep_offsets, dog_offsets))
+        for name, a, shape in zip(('sheep_offsets', 'dog_offsets'), arrays, shapes):
+            if a.shape != shape or not np.isfinite(a).all():
+                raise ValueError(f'{name} must be {shape[0]} finite [dx, dy] rows, '
+                                 f'got shape {a.shape}')
+        self.bodies = arrays
+
+    def _body_rows(self, A, b, h, xs: np.ndarray, xd: np.ndarray) -> None:
+        """Overwrite the collision rows with the body rows (same layout, sheep-major)."""
+        sl = self.rows.slices['collision']
+        n, m = self.n_sheep, self.n_dogs
+        sheep_offsets, dog_offsets = self.bodies
+        g, b_rows, h_rows = self.collision_barrier.body_rows(
+            xs + sheep_offsets, xd + dog_offsets, self.model._velocity(xs, xd), self.gamma)
+        block = A[sl]
+        block[:] = 0.0
+        rows, dogs = np.arange(n * m), np.tile(np.arange(m), n)
+        block[rows, 2 * dogs] = g[:, 0]
+        block[rows, 2 * dogs + 1] = g[:, 1]
+        A[sl], b[sl], h[sl] = block, b_rows, h_rows
+        self._min_collision = float(h_rows.min())
 
     def _layout_params(self) -> dict:
         p, sl = self._p, self._param_slices

@@ -30,6 +30,12 @@ def offset_points(poses: np.ndarray, d: float) -> np.ndarray:
     return poses[:, :2] + d * np.c_[np.cos(poses[:, 2]), np.sin(poses[:, 2])]
 
 
+def body_offsets(poses: np.ndarray, d: float) -> np.ndarray:
+    """Body centre minus offset point (k, 2) of unicycle poses (k, 3): -d (cos, sin)."""
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    return -d * np.c_[np.cos(poses[:, 2]), np.sin(poses[:, 2])]
+
+
 def offset_point_command(u_xy, theta: float, d: float, max_v: float | None = None,
                          max_omega: float | None = None) -> tuple[float, float]:
     """(v, omega) that moves the offset point with velocity ``u_xy`` (inverse of M).

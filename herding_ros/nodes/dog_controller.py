@@ -24,7 +24,7 @@ from visualization_msgs.msg import MarkerArray
 from herding_ros.control.registry import ControlSpec, build_controller, make_policy, spec_fields
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.design import check_design
-from herding_ros.core.unicycle import offset_point_command, offset_points
+from herding_ros.core.unicycle import body_offsets, offset_point_command, offset_points
 from herding_ros.nodes.messages import (LogThrottle, MarkerBoard, check_range, check_templates,
                                         declare, diagnostic, diagnostic_values, refuse_unknown,
                                         topic_for, twist)
@@ -267,6 +267,11 @@ class DogController(Node):
         try:
             if self.policy is None:
                 self._start_policy(sheep_xy, dog_xy)
+            if self.controller is not None:                 # where the bodies are
+                d = self.spec.offset_distance
+                self.controller.set_bodies(
+                    body_offsets(sheep_poses, d) if self.sheep_robots
+                    else np.zeros((len(sheep_xy), 2)), body_offsets(dog_poses, d))
             if self.spec.adaptive:
                 self.policy.observe(self.get_clock().now().nanoseconds * 1e-9, sheep_xy, dog_xy)
             out = self.policy(sheep_xy, dog_xy)

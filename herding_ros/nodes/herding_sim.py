@@ -56,7 +56,7 @@ FLAG_KEYS = {
     'controller': str, 'sheep_mode': str, 'dog_mode': str, 'sheep_max_speed': float,
     'dog_max_speed': float, 'mocap_noise': float, 'mocap_heading_noise': float,
     'mocap_latency': float, 'mocap_drop': float, 'mocap_rate': float, 'control_rate': float,
-    'seed': int, 'duration': float, 'walls': str,
+    'seed': int, 'duration': float, 'walls': str, 'collision_bodies': str,
 }
 
 

@@ -51,6 +51,11 @@ def _declare_auto(node: Node, f: dataclasses.Field):
         raise ValueError(f'parameter {f.name}: {exc}') from None
 
 
+def _auto_number(f: dataclasses.Field) -> bool:
+    """A number or 'auto' (p1, p2), not a choice of words that includes 'auto' (walls)."""
+    return _default(f) == 'auto' and f.type != 'str'
+
+
 def declare_field(node: Node, f: dataclasses.Field):
     """Declare the parameter of one ControlSpec field; its value as the field takes it.
 
@@ -67,7 +72,7 @@ def declare_field(node: Node, f: dataclasses.Field):
     elif f.name in ('goal', 'arena'):
         extra = ' ([] = none)' if f.name == 'arena' else ''
         raw = declare(node, f.name, [float(v) for v in default or ()], _description(f, extra))
-    elif default == 'auto':
+    elif _auto_number(f):
         raw = _declare_auto(node, f)
     elif default is None:                 # optional number: 0 = off
         raw = declare(node, f.name, 0.0, _description(f, ' (0 = off)'), 0.0, hi)
@@ -94,7 +99,7 @@ def field_value(name: str, value):
         return tuple(float(v) for v in value)
     if name == 'arena':
         return tuple(float(v) for v in value) if len(value) else None
-    if default == 'auto':
+    if _auto_number(f):
         if value == 'auto':
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:

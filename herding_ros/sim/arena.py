@@ -13,9 +13,10 @@
    dogs, turned into (v, omega) by the offset-point map and the differential-
    drive limit (``wheel_max_speed``: v and omega saturate together).  Sheep
    robots do the same with ``sheepdynamics`` at their offset points, from the
-   same frames, capped at ``sheep_max_speed``.  Commands reach the wheels
-   ``cmd_latency`` later; one is lost with probability ``cmd_drop`` (the robot
-   keeps the previous one).
+   same frames, capped at ``sheep_max_speed``.  The controller is told where the
+   robots' bodies are (``HerdingController.set_bodies``, from the seen headings).
+   Commands reach the wheels ``cmd_latency`` later; one is lost with probability
+   ``cmd_drop`` (the robot keeps the previous one).
 3. Physics over the tick in ``substeps``: wheel speeds follow their commands
    within ``max_acceleration``; unicycles move on exact arcs; virtual sheep follow
    the (capped) model by RK4 from the true dog offset points; nothing leaves the
@@ -34,8 +35,8 @@ import numpy as np
 
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import CoincidentAgentsError
-from herding_ros.core.unicycle import (accelerate_wheels, diff_drive_limit, offset_points,
-                                       wheel_speeds)
+from herding_ros.core.unicycle import (accelerate_wheels, body_offsets, diff_drive_limit,
+                                       offset_points, wheel_speeds)
 from herding_ros.sim.outcome import Trajectory, finish
 
 
@@ -184,6 +185,11 @@ def simulate_arena(scenario, policy):
     point_u = np.zeros((m, 2))                     # point dogs' velocity as delivered
     max_change = None if scenario.max_acceleration is None else scenario.max_acceleration * h
 
+    controller = getattr(policy, 'controller', None)     # its collision rows see bodies
+
+    def bodies(seen: np.ndarray, robot: bool) -> np.ndarray:
+        return body_offsets(seen, d) if robot else np.zeros((len(seen), 2))
+
     times = np.arange(ticks + 1) * dt
     sheep_rec = np.empty((ticks + 1, n, 2))
     dog_rec = np.empty((ticks + 1, m, 2))
@@ -198,6 +204,8 @@ def simulate_arena(scenario, policy):
         seen_dogs, seen_sheep = seen[:m], seen[m:]
         dog_pts = offset_points(seen_dogs, d) if dog_robot else seen_dogs[:, :2]
         sheep_pts = offset_points(seen_sheep, d) if sheep_robot else seen_sheep[:, :2]
+        if controller is not None:
+            controller.set_bodies(bodies(seen_sheep, sheep_robot), bodies(seen_dogs, dog_robot))
         try:
             out = policy(sheep_pts, dog_pts)
             u = cap_speed(np.asarray(out.u, dtype=float).reshape(m, 2), scenario.dog_max_speed)
