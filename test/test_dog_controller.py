@@ -208,6 +208,13 @@ def test_the_collision_rows_are_told_where_the_dog_bodies_are(ros, bodies):
     sheep_offsets, dog_offsets = node.controller.bodies
     np.testing.assert_allclose(sheep_offsets, 0.0)            # virtual sheep: points
     np.testing.assert_allclose(dog_offsets, [[0.06, 0.0]], atol=1e-9)   # facing -x
+    from rclpy.parameter import Parameter                              # noqa: PLC0415
+    [ok] = node.set_parameters([Parameter('collision_bodies', value='off')])  # live
+    assert ok.successful
+    ros.advance(0.2, every=feed(ros))
+    assert node.controller.bodies is None
+    [bad] = node.set_parameters([Parameter('collision_bodies', value='maybe')])
+    assert not bad.successful and 'collision_bodies' in bad.reason
 
 
 def test_parked_runs_as_parked_under_ros(ros):

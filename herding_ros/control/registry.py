@@ -175,17 +175,20 @@ class ControlSpec:
         """The controller kind's own settings object (PracticalSettings, or None)."""
         return kind(self.controller).settings_from(self)
 
+    def _switch(self, name: str) -> bool:
+        """An 'on' / 'off' / 'auto' field, 'auto' resolved by the controller kind."""
+        return {'on': True, 'off': False,
+                'auto': kind(self.controller).arena_rows_default}[getattr(self, name)]
+
     @property
     def uses_bodies(self) -> bool:
         """Whether the collision rows are between robot bodies (see ``collision_bodies``)."""
-        return {'on': True, 'off': False,
-                'auto': kind(self.controller).arena_rows_default}[self.collision_bodies]
+        return self._switch('collision_bodies')
 
     @property
     def wall_barrier(self) -> ArenaWalls | None:
         """The wall rows this spec's controller gets, or None (see ``walls``)."""
-        use = {'on': True, 'off': False, 'auto': kind(self.controller).arena_rows_default}[self.walls]
-        if not use or self.arena is None:
+        if not self._switch('walls') or self.arena is None:
             return None
         return ArenaWalls(self.arena, self.wall_margin)
 

@@ -334,12 +334,12 @@ class HerdingController:
         sheep_offsets, dog_offsets = self.bodies
         g, b_rows, h_rows = self.collision_barrier.body_rows(
             xs + sheep_offsets, xd + dog_offsets, self.model._velocity(xs, xd), self.gamma)
-        block = A[sl]
+        block = A[sl]                                   # a view: written in place
         block[:] = 0.0
-        rows, dogs = np.arange(n * m), np.tile(np.arange(m), n)
-        block[rows, 2 * dogs] = g[:, 0]
-        block[rows, 2 * dogs + 1] = g[:, 1]
-        A[sl], b[sl], h[sl] = block, b_rows, h_rows
+        rows, dogs = np.arange(n * m), 2 * np.tile(np.arange(m), n)
+        block[rows, dogs] = g[:, 0]
+        block[rows, dogs + 1] = g[:, 1]
+        b[sl], h[sl] = b_rows, h_rows
         self._min_collision = float(h_rows.min())
 
     def _layout_params(self) -> dict:
