@@ -289,3 +289,12 @@ def test_a_study_leaves_the_callers_signal_handlers_as_they_were(tmp_path):
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     assert main(SMALL + ['--workers', '2', '--out', str(tmp_path)]) == 0
     assert {s: signal.getsignal(s) for s in before} == before
+
+
+def test_a_dead_worker_is_an_error_not_a_hang():
+    """A worker that dies (here os._exit, in the field a crash in native code) loses its
+    job; the pool would wait for it forever, the backend raises instead."""
+    import os  # noqa: PLC0415
+    from herding_ros.study.backends import LocalBackend, WorkerDied  # noqa: PLC0415
+    with pytest.raises(WorkerDied, match='died'):
+        list(LocalBackend(2).map_unordered(os._exit, [3, 3], 4))

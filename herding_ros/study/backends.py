@@ -6,8 +6,13 @@ stream is consumed lazily, so memory stays bounded whatever the study's size.
 The study puts the rows back into task order (results.Journal), so every backend
 writes the same results.csv.
 
-* ``local`` (default): serial with one worker, else a process pool (fork on
-  Linux, so each worker keeps its compiled objects across the runs it is given).
+* ``local`` (default): serial with one worker, else a process pool whose workers
+  keep their compiled objects across the runs they are given.  The workers come
+  from a fork server (a clean process started once), not from forking the caller:
+  a caller with threads (an rclpy node's DDS threads, a test session) hands a
+  plain fork locks and thread state that can crash the child, and a pool whose
+  worker died would wait for its lost job forever.  A dead worker is therefore
+  detected and raised as ``WorkerDied`` instead.
 * ``ray``: Ray tasks on a local Ray instance (``--workers`` CPUs) or an existing
   cluster (``--address``); Ray reuses worker processes, which keep their compiled
   objects the same way.  Ray is an optional dependency (``pip install ray``).
@@ -29,6 +34,22 @@ class BackendError(RuntimeError):
     """A backend could not start (e.g. Ray not installed, cluster unreachable)."""
 
 
+class WorkerDied(RuntimeError):
+    """A pool worker ended mid-study (e.g. a crash in native code); its job is lost."""
+
+
+#: How often (s) the pool's workers are checked for life while waiting for a result.
+LIVENESS_PERIOD = 1.0
+
+
+def _context():
+    if not sys.platform.startswith('linux'):
+        return mp.get_context('spawn')
+    ctx = mp.get_context('forkserver')
+    ctx.set_forkserver_preload(['herding_ros.study.tasks'])     # imported once, by the server
+    return ctx
+
+
 class LocalBackend:
     """Serial, or a process pool of ``workers``."""
 
@@ -40,8 +61,7 @@ class LocalBackend:
             for job in jobs:
                 yield fn(job)
             return
-        ctx = mp.get_context('fork' if sys.platform.startswith('linux') else 'spawn')
-        pool = ctx.Pool(self.workers, initializer=_worker_signals)
+        pool = _context().Pool(self.workers, initializer=_worker_signals)
         try:
             yield from _bounded(pool, fn, iter(jobs), window)
             pool.close()
@@ -74,15 +94,28 @@ def _bounded(pool, fn: Callable, jobs: Iterator, window: int) -> Iterator:
         inflight += 1
         return True
 
+    workers = _worker_pids(pool)
     while inflight < window and submit():
         pass
     while inflight:
-        result = done.get()
+        try:
+            result = done.get(timeout=LIVENESS_PERIOD)
+        except queue.Empty:
+            if _worker_pids(pool) != workers:       # the pool replaced a dead worker
+                raise WorkerDied('a study worker process died (see the system log for a '
+                                 'crash); the runs finished so far are kept') from None
+            continue
         inflight -= 1
         if isinstance(result, BaseException):
             raise result
         yield result
         submit()
+
+
+def _worker_pids(pool) -> set[int]:
+    """The pool's worker processes (multiprocessing keeps them in ``_pool``; without
+    ``maxtasksperchild`` a worker is only ever replaced when it died)."""
+    return {p.pid for p in pool._pool}
 
 
 class RayBackend:

@@ -24,7 +24,7 @@ import numpy as np
 import yaml
 
 from herding_ros.control.registry import CONTROLLERS
-from herding_ros.study.backends import BACKENDS, BackendError, make_backend
+from herding_ros.study.backends import BACKENDS, BackendError, WorkerDied, make_backend
 from herding_ros.study.config import MAX_MODEL_ERROR, load_config
 from herding_ros.study.families import FAMILIES, MODELS
 from herding_ros.study.results import Journal, iter_rows, summarise, variant
@@ -271,6 +271,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f'\ninterrupted: {journal.recorded} of {total} runs saved in '
               f'{out}/; finish with: herding_montecarlo --resume {out}', file=sys.stderr)
         return 130
+    except WorkerDied as exc:
+        journal.close(complete=False)
+        print(f'herding_montecarlo: {exc}: {journal.recorded} of {total} runs saved in {out}/; '
+              f'finish with: herding_montecarlo --resume {out}', file=sys.stderr)
+        return 1
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
