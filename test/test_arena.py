@@ -253,3 +253,16 @@ def test_body_rows_keep_robots_further_apart_in_an_arena_run():
         closest[bodies] = traj.metrics['closest_dog_sheep']
     assert closest['off'] < scenario.r_s                     # bodies touched
     assert closest['on'] > closest['off'] + 0.03
+
+
+def test_a_robot_dogs_body_row_sees_only_the_command_along_its_heading():
+    from herding_ros.core.barriers import DogSheepCollision
+    rows = DogSheepCollision(0.15)
+    sheep, dog, f = np.array([[1.0, 0.0]]), np.array([[0.8, 0.0]]), np.zeros((1, 2))
+    point, _, _ = rows.body_rows(sheep, dog, f, 5.0)
+    facing, _, _ = rows.body_rows(sheep, dog, f, 5.0, np.array([[-1.0, 0.0]]))
+    sideways, _, _ = rows.body_rows(sheep, dog, f, 5.0, np.array([[0.0, 1.0]]))
+    diagonal, _, _ = rows.body_rows(sheep, dog, f, 5.0, np.array([[np.sqrt(0.5)] * 2]))
+    np.testing.assert_allclose(facing, point)            # along the heading: all of it
+    np.testing.assert_allclose(sideways, 0.0)            # sideways it turns, centre stays
+    np.testing.assert_allclose(diagonal, [[0.1, 0.1]])   # half of 0.2 along (1, 1)/sqrt 2

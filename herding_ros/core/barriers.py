@@ -138,7 +138,8 @@ class DogSheepCollision(Barrier):
         return ca.vertcat(*rows)
 
     def body_rows(self, centres_s: np.ndarray, centres_d: np.ndarray, sheep_velocity: np.ndarray,
-                  gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  gamma: float, dog_headings: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The rows between robot *bodies*, in numpy: (g (n*m, 2), b, h), row i*m+k
         reads g . u_k <= b, scaled like the compiled rows.
 
@@ -149,8 +150,11 @@ class DogSheepCollision(Barrier):
         point), and of the sheep's modelled velocity only the part that *closes* on the
         dog counts: a sheep robot pressed against a wall, still turning, or slowed by
         its speed cap does not flee as the model says, and the paper's row would let
-        the dog follow it at the model's speed.  Cheaper than the compiled rows to
-        change, and the same numbers when nothing is shifted or fleeing (tested).
+        the dog follow it at the model's speed.  ``dog_headings`` (m, 2) unit vectors,
+        rows of zeros for point dogs: a unicycle's centre moves only along its heading
+        (the command's sideways part turns it), so a robot dog's row sees the
+        projection of its command on the heading.  The same numbers as the compiled
+        rows when nothing is shifted, turned or fleeing (tested).
         """
         z = (centres_s[:, None, :] - centres_d[None, :, :]).reshape(-1, 2)
         dist = np.sqrt(np.einsum('ij,ij->i', z, z))
@@ -161,6 +165,11 @@ class DogSheepCollision(Barrier):
         closing = np.minimum(np.einsum('ij,ij->i', g, np.repeat(sheep_velocity,
                                                                 centres_d.shape[0], axis=0)),
                              0.0)
+        if dog_headings is not None:
+            e = np.tile(dog_headings, (centres_s.shape[0], 1))
+            robot = np.einsum('ij,ij->i', e, e) > 0
+            along = np.einsum('ij,ij->i', g, e)[:, None] * e
+            g = np.where(robot[:, None], along, g)
         return 0.5 * g, 0.5 * (gamma * h + closing), h
 
 

@@ -310,9 +310,10 @@ class HerdingController:
 
         ``sheep_offsets`` (n, 2) and ``dog_offsets`` (m, 2): centre minus point, i.e.
         -d (cos theta, sin theta) for a unicycle seen at its offset point, zeros for a
-        point agent.  The collision rows then keep the *bodies* apart and count a
-        sheep's modelled motion only where it approaches the dog
-        (``DogSheepCollision.body_rows``); None goes back to the paper's rows.
+        point agent.  The collision rows then keep the *bodies* apart, count a
+        sheep's modelled motion only where it approaches the dog and a robot dog's
+        command only along its heading (``DogSheepCollision.body_rows``); None goes
+        back to the paper's rows.
         """
         if not self.use_bodies or self.collision_barrier is None:
             return
@@ -332,8 +333,12 @@ class HerdingController:
         sl = self.rows.slices['collision']
         n, m = self.n_sheep, self.n_dogs
         sheep_offsets, dog_offsets = self.bodies
+        reach = np.linalg.norm(dog_offsets, axis=1, keepdims=True)   # d, or 0 for a point
+        headings = np.divide(-dog_offsets, reach, out=np.zeros_like(dog_offsets),
+                             where=reach > 0)
         g, b_rows, h_rows = self.collision_barrier.body_rows(
-            xs + sheep_offsets, xd + dog_offsets, self.model._velocity(xs, xd), self.gamma)
+            xs + sheep_offsets, xd + dog_offsets, self.model._velocity(xs, xd), self.gamma,
+            headings)
         block = A[sl]                                   # a view: written in place
         block[:] = 0.0
         rows, dogs = np.arange(n * m), 2 * np.tile(np.arange(m), n)
