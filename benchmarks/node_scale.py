@@ -20,10 +20,10 @@ import argparse
 import json
 import math
 import os
-import subprocess
-import sys
 import signal
 import struct
+import subprocess
+import sys
 import time
 from pathlib import Path
 
