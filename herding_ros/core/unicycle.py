@@ -31,7 +31,8 @@ def offset_points(poses: np.ndarray, d: float) -> np.ndarray:
 
 
 def body_offsets(poses: np.ndarray, d: float) -> np.ndarray:
-    """Body centre minus offset point (k, 2) of unicycle poses (k, 3): -d (cos, sin)."""
+    """Body centre minus offset point (k, 2) of unicycle poses (k, 3): -d (cos, sin);
+    zeros for point agents (``d = 0``: the point is the body)."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
     return -d * np.c_[np.cos(poses[:, 2]), np.sin(poses[:, 2])]
 

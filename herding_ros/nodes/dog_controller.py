@@ -269,9 +269,8 @@ class DogController(Node):
                 self._start_policy(sheep_xy, dog_xy)
             if self.controller is not None:                 # where the bodies are
                 d = self.spec.offset_distance
-                self.controller.set_bodies(
-                    body_offsets(sheep_poses, d) if self.sheep_robots
-                    else np.zeros((len(sheep_xy), 2)), body_offsets(dog_poses, d))
+                self.controller.set_bodies(body_offsets(sheep_poses, d if self.sheep_robots
+                                                        else 0.0), body_offsets(dog_poses, d))
             if self.spec.adaptive:
                 self.policy.observe(self.get_clock().now().nanoseconds * 1e-9, sheep_xy, dog_xy)
             out = self.policy(sheep_xy, dog_xy)

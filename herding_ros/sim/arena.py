@@ -187,9 +187,6 @@ def simulate_arena(scenario, policy):
 
     controller = getattr(policy, 'controller', None)     # its collision rows see bodies
 
-    def bodies(seen: np.ndarray, robot: bool) -> np.ndarray:
-        return body_offsets(seen, d) if robot else np.zeros((len(seen), 2))
-
     times = np.arange(ticks + 1) * dt
     sheep_rec = np.empty((ticks + 1, n, 2))
     dog_rec = np.empty((ticks + 1, m, 2))
@@ -205,7 +202,8 @@ def simulate_arena(scenario, policy):
         dog_pts = offset_points(seen_dogs, d) if dog_robot else seen_dogs[:, :2]
         sheep_pts = offset_points(seen_sheep, d) if sheep_robot else seen_sheep[:, :2]
         if controller is not None:
-            controller.set_bodies(bodies(seen_sheep, sheep_robot), bodies(seen_dogs, dog_robot))
+            controller.set_bodies(body_offsets(seen_sheep, d if sheep_robot else 0.0),
+                                  body_offsets(seen_dogs, d if dog_robot else 0.0))
         try:
             out = policy(sheep_pts, dog_pts)
             u = cap_speed(np.asarray(out.u, dtype=float).reshape(m, 2), scenario.dog_max_speed)
