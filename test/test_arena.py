@@ -255,6 +255,44 @@ def test_body_rows_keep_robots_further_apart_in_an_arena_run():
     assert closest['on'] > closest['off'] + 0.03
 
 
+def test_collision_margin_covers_the_loop_latency_and_one_tick():
+    from herding_ros import ControlSpec
+    spec = ControlSpec(controller='practical', dog_max_speed=0.3, sheep_max_speed=0.2,
+                       control_rate=20.0)
+    assert spec.collision_clearance == pytest.approx(0.15 + 0.05 * 0.5)   # one tick, no latency
+    sc = _scenario(controller='practical', dog_max_speed=0.3, control_rate=20.0,
+                   mocap_latency=0.03, cmd_latency=0.02)
+    assert sc.loop_latency == pytest.approx(0.05)
+    assert sc.collision_clearance == pytest.approx(0.15 + (0.05 + 0.05) * 0.6)
+    points = sc.with_(dog_mode='point', sheep_mode='virtual')
+    assert points.collision_clearance == pytest.approx(0.15)    # the paper's point agents
+    assert sc.with_(collision_bodies='off').collision_clearance == pytest.approx(0.15)
+    assert sc.with_(controller='paper').collision_clearance == pytest.approx(0.15)
+    assert sc.with_(collision_margin=0.01, collision_radius=0.2).collision_clearance \
+        == pytest.approx(0.21)
+    controller = sc.build_controller(compile=False)
+    sc.policy(controller)
+    assert controller.collision_barrier.radius == pytest.approx(sc.collision_clearance)
+    for bad in (-0.1, 'wide', float('nan'), 2.0):
+        with pytest.raises(ValueError, match='collision_margin'):
+            ControlSpec(collision_margin=bad)
+
+
+def test_the_collision_margin_keeps_bodies_apart_where_latency_made_them_touch():
+    """The 1 v 1 table run above: with body rows alone the dog, seeing poses 30 ms old and
+    acting 20 ms later, still grazes the sheep robot pinned at the wall."""
+    from herding_ros.study.config import load_config
+    from herding_ros.study.tasks import Task, simulate_task
+    closest = {}
+    for margin in ('0', 'auto'):
+        config = load_config(None, [f'collision_margin={margin}'], family='arena')
+        task = Task('arena', 'practical', 1, 1, True, 9, 1360281058)
+        scenario, traj, _ = simulate_task(task, config)
+        closest[margin] = traj.metrics['closest_dog_sheep']
+        assert traj.metrics['success']
+    assert closest['0'] < scenario.r_s < closest['auto']
+
+
 def test_a_robot_dogs_body_row_sees_only_the_command_along_its_heading():
     from herding_ros.core.barriers import DogSheepCollision
     rows = DogSheepCollision(0.15)

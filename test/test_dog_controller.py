@@ -217,6 +217,23 @@ def test_the_collision_rows_are_told_where_the_dog_bodies_are(ros, bodies):
     assert not bad.successful and 'collision_bodies' in bad.reason
 
 
+def test_the_collision_margin_is_a_live_parameter(ros):
+    """'auto' keeps one tick at the dogs' cap (a node cannot know its loop's latency);
+    an operator who knows it gives the margin, live."""
+    node = ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.4)
+    assert ros.advance(1.0, until=lambda: node.policy is not None, every=feed(ros))
+    radius = node.spec.r_s
+    assert node.controller.collision_barrier.radius == pytest.approx(
+        radius + 0.4 / node.spec.control_rate)
+    from rclpy.parameter import Parameter                              # noqa: PLC0415
+    [ok] = node.set_parameters([Parameter('collision_margin', value=0.05)])
+    assert ok.successful
+    assert ros.advance(1.0, until=lambda: node.policy is not None, every=feed(ros))
+    assert node.controller.collision_barrier.radius == pytest.approx(radius + 0.05)
+    [bad] = node.set_parameters([Parameter('collision_margin', value=-0.1)])
+    assert not bad.successful and 'collision_margin' in bad.reason
+
+
 def test_parked_runs_as_parked_under_ros(ros):
     """controller:=parked is the parked baseline (no QP), not the paper controller."""
     node = ros.add(DogController, **{**PARAMS, 'controller': 'parked'})
@@ -246,6 +263,9 @@ def test_herding_sim_gives_the_node_the_scenario_under_the_same_names(ros):
             assert node.spec.settings == scenario.settings
         elif f.name == 'predictive':
             assert PredictiveSettings.from_dict(mine) == PredictiveSettings.from_dict(theirs)
+        elif f.name == 'collision_margin':      # 'auto' resolved with the simulated latency
+            assert mine == pytest.approx(scenario.latency_margin) and mine > 0
+            assert node.spec.collision_clearance == pytest.approx(scenario.collision_clearance)
         else:
             assert mine == theirs, f.name
     assert dataclasses.asdict(node.spec.settings)['core_zone'] == 'nearest'

@@ -27,7 +27,7 @@ def test_flags_override_the_scenario_key_of_the_same_name():
     sc = _scenario(['--controller', 'paper', '--sheep-mode', 'virtual', '--dog-max-speed', '0.4',
                     '--sheep-max-speed', 'none', '--mocap-noise', '0.003', '--mocap-latency',
                     '0.07', '--mocap-drop', '0.2', '--seed', '9', '--control-rate', '25',
-                    '--set', 'wheel_max_speed=0.8'])
+                    '--collision-margin', '0.02', '--set', 'wheel_max_speed=0.8'])
     assert (sc.controller, sc.sheep_mode, sc.dog_max_speed, sc.sheep_max_speed) == \
         ('paper', 'virtual', 0.4, None)
     assert (sc.mocap_noise, sc.mocap_latency, sc.mocap_drop, sc.seed) == (0.003, 0.07, 0.2, 9)
@@ -36,6 +36,7 @@ def test_flags_override_the_scenario_key_of_the_same_name():
     assert params['mock_vicon']['noise_std'] == 0.003 and params['mock_vicon']['latency'] == 0.07
     assert params['mock_vicon']['wheel_max_speed'] == 0.8
     assert params['dog_controller']['dog_max_speed'] == 0.4
+    assert params['dog_controller']['collision_margin'] == sc.collision_margin == 0.02
     assert params['sheep_simulator']['mode'] == 'virtual'
 
 
@@ -50,7 +51,9 @@ def test_robot_sheep_are_robots_of_mock_vicon():
     (['--mocap-drop', '2'], 'mocap_drop'), (['--sheep-mode', 'ghost'], 'sheep_mode'),
     (['--dog-max-speed', 'abc'], '--dog-max-speed'), (['--set', 'bogus=1'], 'bogus'),
     (['--controller', 'magic'], 'controller'), (['--seed', '-3'], 'seed'),
-    (['--set', 'name=../../x'], 'name'), (['--realtime-factor', '0'], 'realtime-factor')])
+    (['--set', 'name=../../x'], 'name'), (['--realtime-factor', '0'], 'realtime-factor'),
+    (['--collision-margin', 'wide'], '--collision-margin'),
+    (['--collision-margin', '-1'], 'collision_margin')])
 def test_bad_flags_exit_2_naming_them(argv, named, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)

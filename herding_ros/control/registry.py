@@ -112,6 +112,11 @@ class ControlSpec:
                                    "only where it closes on the dog (robots only; 'auto': "
                                    "the kind's choice: practical yes, paper no), 'on' or "
                                    "'off' (the paper's rows between the offset points)")
+    collision_margin: Any = _field('auto', 'clearance the collision rows keep beyond the '
+                                   'collision radius, for what moves between a pose being '
+                                   "captured and its command's last instant: 'auto' = "
+                                   '(loop latency + one tick) x (dog cap + sheep cap) for '
+                                   'robots with body rows, else 0', 'm', 0.0, 1.0)
     wall_margin: float = _field(0.15, 'distance the wall rows keep offset points from the '
                                 'walls (robot radius plus offset distance)', 'm', 0.0, 1.0)
     practical: dict = _field(None, 'practical controller settings (PracticalSettings fields)',
@@ -148,6 +153,11 @@ class ControlSpec:
         if self.arena is not None:
             self.arena = check_bounds('arena', self.arena)
         check_nonnegative('wall_margin', self.wall_margin)
+        if self.collision_margin != 'auto':
+            self.collision_margin = check_nonnegative('collision_margin', self.collision_margin)
+            if self.collision_margin > 1.0:
+                raise ValueError(f"collision_margin must be 'auto' or a number in [0, 1] m, "
+                                 f'got {self.collision_margin!r}')
         if self.walls == 'on' and self.arena is None:
             raise ValueError("walls 'on' needs an arena [xmin, xmax, ymin, ymax]")
         self.zones = discs('zones', self.zones)
@@ -184,6 +194,39 @@ class ControlSpec:
     def uses_bodies(self) -> bool:
         """Whether the collision rows are between robot bodies (see ``collision_bodies``)."""
         return self._switch('collision_bodies')
+
+    @property
+    def drives_robots(self) -> bool:
+        """Whether bodies and delays are real: a controller alone drives robots
+        (dog_controller); a Scenario of point agents does not."""
+        return True
+
+    @property
+    def loop_latency(self) -> float:
+        """Seconds from a pose's capture to the wheels acting on its command.  A
+        controller alone does not know it (0); a simulated Scenario does."""
+        return 0.0
+
+    @property
+    def latency_margin(self) -> float:
+        """The clearance the collision rows keep beyond the collision radius (m).
+
+        The rows hold at the poses the controller saw, but the robots keep moving for
+        the loop latency and the tick the command is held, each at up to its cap: over
+        that time a pair can close by (latency + 1 / rate) x (dog cap + sheep cap),
+        which 'auto' keeps when the rows are between robot bodies.
+        """
+        if self.collision_margin != 'auto':
+            return self.collision_margin
+        if not (self.uses_bodies and self.drives_robots) or self.dog_max_speed is None:
+            return 0.0
+        speed = self.dog_max_speed + (self.sheep_max_speed or 0.0)
+        return (self.loop_latency + 1.0 / self.control_rate) * speed
+
+    @property
+    def collision_clearance(self) -> float:
+        """The distance the collision rows keep between bodies: radius plus margin."""
+        return (self.collision_radius or self.r_s) + self.latency_margin
 
     @property
     def wall_barrier(self) -> ArenaWalls | None:
@@ -304,7 +347,7 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
     controller.set_model(spec.model)
     controller.set_zones(*kind(spec.controller).geometry(spec.zones, spec.pens, spec.settings))
     if controller.collision_barrier is not None:      # an adaptive run may have widened it
-        controller.set_collision_radius(spec.collision_radius or spec.r_s)
+        controller.set_collision_radius(spec.collision_clearance)
     controller.use_bodies, controller.bodies = spec.uses_bodies, None
     p1, p2 = spec.p1, spec.p2
     if 'auto' in (p1, p2):

@@ -51,12 +51,18 @@ from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
 RECORD_RATE = 50.0           # Hz
 #: Exit status of ``--check`` when a sheep breached or a dog collided with a sheep.
 EXIT_LOST = 1
+def auto_or_number(text: str):
+    """'auto' or a float (a flag whose scenario key may be either)."""
+    return 'auto' if text == 'auto' else float(text)
+
+
 #: Flags that override the scenario key of the same name (dashes for underscores).
 FLAG_KEYS = {
     'controller': str, 'sheep_mode': str, 'dog_mode': str, 'sheep_max_speed': float,
     'dog_max_speed': float, 'mocap_noise': float, 'mocap_heading_noise': float,
     'mocap_latency': float, 'mocap_drop': float, 'mocap_rate': float, 'control_rate': float,
     'seed': int, 'duration': float, 'walls': str, 'collision_bodies': str,
+    'collision_margin': auto_or_number,
 }
 
 
@@ -87,6 +93,8 @@ def node_parameters(scenario: Scenario, pose_type: str = 'PoseStamped') -> dict:
     controller = dict(common, sheep_names=sheep, dog_names=dogs, **spec_parameters(scenario),
                       max_linear_speed=min(float(scenario.dog_max_speed or top_v), top_v),
                       max_angular_speed=top_turn)
+    # The node alone cannot know the loop's latency: give it the scenario's margin.
+    controller['collision_margin'] = float(scenario.latency_margin)
     shepherd = dict(common, sheep_names=sheep, dog_names=dogs,
                     mode='robot' if robot_sheep else 'virtual',
                     **spec_parameters(scenario, ('k_s', 'k_g', 'k_d', 'r_s', 'goal',

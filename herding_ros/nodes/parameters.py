@@ -102,9 +102,9 @@ def field_value(name: str, value):
     if _auto_number(f):
         if value == 'auto':
             return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-            raise ValueError(f"parameter {name} must be 'auto' or a number > 0, got {value!r}")
-        return float(value)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"parameter {name} must be 'auto' or a number, got {value!r}")
+        return float(value)                 # its range: the ControlSpec checks it
     if default is None:
         return None if value == 0 else float(value)
     if isinstance(default, float):

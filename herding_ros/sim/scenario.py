@@ -97,6 +97,16 @@ class Scenario(ControlSpec):
                                                        'cmd_latency', 'cmd_drop')))
 
     @property
+    def drives_robots(self) -> bool:
+        """Robot dogs or robot sheep: bodies and delays are real (``ideal`` agents are points)."""
+        return self.dog_mode == 'robot' or self.sheep_mode == 'robot'
+
+    @property
+    def loop_latency(self) -> float:
+        """The simulated loop's pose-to-wheel delay: motion capture plus command link."""
+        return self.mocap_latency + self.cmd_latency
+
+    @property
     def ticks(self) -> int:
         """Control ticks in one run (duration x control rate, rounded)."""
         return int(round(self.duration * self.control_rate))
