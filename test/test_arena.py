@@ -293,6 +293,17 @@ def test_the_collision_margin_keeps_bodies_apart_where_latency_made_them_touch()
     assert closest['0'] < scenario.r_s < closest['auto']
 
 
+def test_the_arena_study_defaults_to_the_tables_cells_and_names_a_bad_margin(tmp_path, capsys):
+    """Without --sheep/--dogs the arena family runs 1-5 sheep x 1-3 dogs (ten robots do not
+    fit the table's spacing), so a bad key is what the user hears about."""
+    from herding_ros.study.families import DEFAULT_CELLS
+    from herding_ros.study.montecarlo import main
+    assert DEFAULT_CELLS['arena'] == ((1, 2, 3, 4, 5), (1, 2, 3))
+    with pytest.raises(SystemExit) as exc:
+        main(['--scenario', 'arena', '--set', 'collision_margin=-1', '--out', str(tmp_path)])
+    assert exc.value.code == 2 and 'collision_margin' in capsys.readouterr().err
+
+
 def test_a_robot_dogs_body_row_sees_only_the_command_along_its_heading():
     from herding_ros.core.barriers import DogSheepCollision
     rows = DogSheepCollision(0.15)

@@ -22,6 +22,10 @@ FAMILIES = ('adversarial', 'transit', 'two-zones', 'arena')
 #: What the controller knows of the sheep (results.csv column ``model``).
 MODELS = ('known', 'nominal', 'adaptive')
 _MAX_TRIES = 10_000
+#: The cells (sheep counts, dog counts) a family's study runs unless told: the paper's
+#: Tables I-II for the open-plane families, the group's hardware scale on the table.
+DEFAULT_CELLS = {'arena': ((1, 2, 3, 4, 5), (1, 2, 3))}
+PAPER_CELLS = ((2, 4, 6, 8, 10), (2, 4, 6, 8, 10))
 
 
 def run_seed(base_seed: int, n_sheep: int, n_dogs: int, run: int) -> int:

@@ -26,7 +26,7 @@ import yaml
 from herding_ros.control.registry import CONTROLLERS
 from herding_ros.study.backends import BACKENDS, BackendError, WorkerDied, make_backend
 from herding_ros.study.config import MAX_MODEL_ERROR, load_config
-from herding_ros.study.families import FAMILIES, MODELS
+from herding_ros.study.families import DEFAULT_CELLS, FAMILIES, MODELS, PAPER_CELLS
 from herding_ros.study.results import Journal, iter_rows, summarise, variant
 from herding_ros.study.tables import tables_markdown, variants
 from herding_ros.study.tasks import Task, believed_and_true, iter_tasks, outcome_row, run_task, \
@@ -151,8 +151,10 @@ def _model_error(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='herding_montecarlo', description=__doc__.split('\n')[0])
-    p.add_argument('--sheep', type=_int_list, default=[2, 4, 6, 8, 10])
-    p.add_argument('--dogs', type=_int_list, default=[2, 4, 6, 8, 10])
+    p.add_argument('--sheep', type=_int_list, default=None,
+                   help="sheep counts (default: the family's, 2,4,6,8,10; arena 1,2,3,4,5)")
+    p.add_argument('--dogs', type=_int_list, default=None,
+                   help="dog counts (default: the family's, 2,4,6,8,10; arena 1,2,3)")
     p.add_argument('--runs', type=_bounded_int(1, MAX_RUNS), default=100, help='runs per cell')
     p.add_argument('--collision', choices=['on', 'off', 'both'], default='both')
     p.add_argument('--controller', type=_controllers, default=['paper'],
@@ -228,6 +230,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.resume:
         argv, args = _resumed_args(parser, Path(args.resume))
+    sheep, dogs = DEFAULT_CELLS.get(args.scenario, PAPER_CELLS)
+    args.sheep = list(sheep) if args.sheep is None else args.sheep
+    args.dogs = list(dogs) if args.dogs is None else args.dogs
     sets = list(args.set)
     if args.model_error is not None:
         sets.append(f'model_error={args.model_error!r}')
