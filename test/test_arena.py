@@ -273,6 +273,7 @@ def test_collision_margin_covers_the_loop_latency_and_one_tick():
     controller = sc.build_controller(compile=False)
     sc.policy(controller)
     assert controller.collision_barrier.radius == pytest.approx(sc.collision_clearance)
+    assert controller.sheep_max_speed == sc.sheep_max_speed == 0.3     # bounds closing credit
     for bad in (-0.1, 'wide', float('nan'), 2.0):
         with pytest.raises(ValueError, match='collision_margin'):
             ControlSpec(collision_margin=bad)
@@ -302,6 +303,30 @@ def test_the_arena_study_defaults_to_the_tables_cells_and_names_a_bad_margin(tmp
     with pytest.raises(SystemExit) as exc:
         main(['--scenario', 'arena', '--set', 'collision_margin=-1', '--out', str(tmp_path)])
     assert exc.value.code == 2 and 'collision_margin' in capsys.readouterr().err
+
+
+def test_body_rows_credit_a_capped_sheep_robot_at_most_its_cap():
+    """A robot dog facing +x between a sheep just behind it and a sheep ahead that the
+    model sends at it at 3 m/s (its goal lies behind the dog).  Crediting the model's
+    closing speed asks the dog to back off at over 2 m/s while the sheep behind asks it
+    forward: no command holds.  A sheep robot capped at 0.3 m/s closes at most at that,
+    and the dog escapes forward, between the two."""
+    from herding_ros.core.barriers import ProtectedZone
+    from herding_ros.core.controller import HerdingController
+    from herding_ros.core.model import SheepModel
+    ctrl = HerdingController(SheepModel(goal=(-3.0, 0.0)), 2, 1,
+                             zones=[ProtectedZone((-3.0, 2.0), 0.3)], collision=True,
+                             collision_form='distance', dog_max_speed=0.3, relax_penalty=1e4)
+    ctrl.use_bodies = True
+    xs = np.array([[-0.13, 0.0], [0.30, 0.0]])           # behind (touching), ahead
+    xd = np.array([[0.06, 0.0]])                          # offset point; centre at 0
+    ctrl.set_bodies(np.zeros((2, 2)), np.array([[-0.06, 0.0]]))
+    assert np.linalg.norm(ctrl.model.velocity(xs, xd)[1]) > 2.0
+    uncapped = ctrl.solve(xs, xd)
+    assert uncapped.status != 'solved'
+    ctrl.sheep_max_speed = 0.3
+    capped = ctrl.solve(xs, xd)
+    assert capped.status == 'solved' and capped.u[0, 0] > 0.05       # forward, off the sheep
 
 
 def test_a_robot_dogs_body_row_sees_only_the_command_along_its_heading():

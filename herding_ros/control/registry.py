@@ -349,6 +349,7 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
     if controller.collision_barrier is not None:      # an adaptive run may have widened it
         controller.set_collision_radius(spec.collision_clearance)
     controller.use_bodies, controller.bodies = spec.uses_bodies, None
+    controller.sheep_max_speed = spec.sheep_max_speed
     p1, p2 = spec.p1, spec.p2
     if 'auto' in (p1, p2):
         a1, a2 = choose_p1_p2(controller, sheep_xy, dog_xy)

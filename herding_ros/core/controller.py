@@ -19,6 +19,7 @@ from herding_ros.core.barriers import (ArenaWalls, Barrier, DogDogSeparation,
                                        DogSheepCollision, Pen, ProtectedZone)
 from herding_ros.core.flock_rows import FlockRows, PerSheepRows
 from herding_ros.core.graph_rows import GraphRows
+from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
 from herding_ros.core.qp import INF, BarrierQP
 from herding_ros.core.validation import check_points, check_positive
@@ -132,6 +133,9 @@ class HerdingController:
         self.collision = bool(collision)
         self.use_bodies = False          # collision rows between robot bodies (set_bodies)
         self.bodies: tuple[np.ndarray, np.ndarray] | None = None
+        # A robot sheep's top speed (None: the model's, unbounded): the body rows credit
+        # a sheep's modelled closing motion at most at this speed.
+        self.sheep_max_speed: float | None = None
         radius = model.r_s if collision_radius is None else collision_radius
         self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
                                   else None)
@@ -336,9 +340,12 @@ class HerdingController:
         reach = np.linalg.norm(dog_offsets, axis=1, keepdims=True)   # d, or 0 for a point
         headings = np.divide(-dog_offsets, reach, out=np.zeros_like(dog_offsets),
                              where=reach > 0)
+        # The paper's model sends a sheep near a dog off at metres per second; a capped
+        # sheep robot closes at most at its cap, and crediting more forbids a dog's
+        # escape from a sheep on either side of it (seen in the arena family).
+        velocity = cap_speed(self.model._velocity(xs, xd), self.sheep_max_speed)
         g, b_rows, h_rows = self.collision_barrier.body_rows(
-            xs + sheep_offsets, xd + dog_offsets, self.model._velocity(xs, xd), self.gamma,
-            headings)
+            xs + sheep_offsets, xd + dog_offsets, velocity, self.gamma, headings)
         block = A[sl]                                   # a view: written in place
         block[:] = 0.0
         rows, dogs = np.arange(n * m), 2 * np.tile(np.arange(m), n)

@@ -51,6 +51,8 @@ from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
 RECORD_RATE = 50.0           # Hz
 #: Exit status of ``--check`` when a sheep breached or a dog collided with a sheep.
 EXIT_LOST = 1
+
+
 def auto_or_number(text: str):
     """'auto' or a float (a flag whose scenario key may be either)."""
     return 'auto' if text == 'auto' else float(text)
