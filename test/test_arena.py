@@ -329,6 +329,36 @@ def test_body_rows_credit_a_capped_sheep_robot_at_most_its_cap():
     assert capped.status == 'solved' and capped.u[0, 0] > 0.05       # forward, off the sheep
 
 
+@pytest.mark.parametrize('form', ['squared', 'distance'])
+@pytest.mark.parametrize('lookahead', [0.0, 0.02, 0.06])
+def test_a_robot_dogs_body_row_is_the_rate_of_its_barrier_under_unicycle_motion(form, lookahead):
+    """Finite differences: drive the robot (centre along its heading, heading turned by the
+    sideways part of the offset-point command) and compare the change of h with the row."""
+    from herding_ros.core.barriers import DogSheepCollision
+    rows = DogSheepCollision(0.15, form)
+    d, dt = 0.06, 1e-6
+    sheep = np.array([[0.25, 0.12]])
+    centre, theta = np.array([0.0, 0.0]), 0.7
+    for u in (np.array([0.2, -0.1]), np.array([-0.05, 0.3]), np.array([0.0, 0.0])):
+        e = np.array([np.cos(theta), np.sin(theta)])
+        g, b, h = rows.body_rows(sheep, centre[None], np.zeros((1, 2)), 5.0, e[None],
+                                 lookahead, np.array([d]))
+        v, omega = e @ u, (np.array([-e[1], e[0]]) @ u) / d
+        centre2, theta2 = centre + dt * v * e, theta + dt * omega
+        e2 = np.array([np.cos(theta2), np.sin(theta2)])
+        _, _, h2 = rows.body_rows(sheep, centre2[None], np.zeros((1, 2)), 5.0, e2[None],
+                                  lookahead, np.array([d]))
+        # The row reads 0.5 g . u <= ..., with g = -dh/dq: dh/dt = -2 (0.5 g) . u.
+        assert (h2[0] - h[0]) / dt == pytest.approx(-2.0 * g[0] @ u, abs=1e-6)
+    # q keeps radius + lookahead: the centre then keeps the radius.
+    _, _, h = rows.body_rows(sheep, centre[None], np.zeros((1, 2)), 5.0,
+                             np.array([[1.0, 0.0]]), lookahead, np.array([d]))
+    q = centre + lookahead * np.array([1.0, 0.0])
+    dist = np.linalg.norm(sheep[0] - q)
+    r = 0.15 + lookahead
+    assert h[0] == pytest.approx(dist - r if form == 'distance' else dist ** 2 - r ** 2)
+
+
 def test_a_robot_dogs_body_row_sees_only_the_command_along_its_heading():
     from herding_ros.core.barriers import DogSheepCollision
     rows = DogSheepCollision(0.15)

@@ -112,6 +112,11 @@ class ControlSpec:
                                    "only where it closes on the dog (robots only; 'auto': "
                                    "the kind's choice: practical yes, paper no), 'on' or "
                                    "'off' (the paper's rows between the offset points)")
+    collision_lookahead: float = _field(0.0, "body rows of a robot dog: the point this far "
+                                        "ahead of its centre stands for it, the radius "
+                                        "grown by as much, so that its turns count (0: "
+                                        "the centre, which moves only along the heading)",
+                                        'm', 0.0, 1.0)
     collision_margin: Any = _field('auto', 'clearance the collision rows keep beyond the '
                                    'collision radius, for what moves between a pose being '
                                    "captured and its command's last instant: 'auto' = "
@@ -153,6 +158,11 @@ class ControlSpec:
         if self.arena is not None:
             self.arena = check_bounds('arena', self.arena)
         check_nonnegative('wall_margin', self.wall_margin)
+        self.collision_lookahead = check_nonnegative('collision_lookahead',
+                                                     self.collision_lookahead)
+        if self.collision_lookahead > 1.0:
+            raise ValueError(f'collision_lookahead must be in [0, 1] m, '
+                             f'got {self.collision_lookahead!r}')
         if self.collision_margin != 'auto':
             self.collision_margin = check_nonnegative('collision_margin', self.collision_margin)
             if self.collision_margin > 1.0:
@@ -350,6 +360,7 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
         controller.set_collision_radius(spec.collision_clearance)
     controller.use_bodies, controller.bodies = spec.uses_bodies, None
     controller.sheep_max_speed = spec.sheep_max_speed
+    controller.body_lookahead = spec.collision_lookahead
     p1, p2 = spec.p1, spec.p2
     if 'auto' in (p1, p2):
         a1, a2 = choose_p1_p2(controller, sheep_xy, dog_xy)

@@ -138,8 +138,8 @@ class DogSheepCollision(Barrier):
         return ca.vertcat(*rows)
 
     def body_rows(self, centres_s: np.ndarray, centres_d: np.ndarray, sheep_velocity: np.ndarray,
-                  gamma: float, dog_headings: np.ndarray | None = None
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  gamma: float, dog_headings: np.ndarray | None = None, lookahead: float = 0.0,
+                  reach: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The rows between robot *bodies*, in numpy: (g (n*m, 2), b, h), row i*m+k
         reads g . u_k <= b, scaled like the compiled rows.
 
@@ -155,21 +155,37 @@ class DogSheepCollision(Barrier):
         (the command's sideways part turns it), so a robot dog's row sees the
         projection of its command on the heading.  The same numbers as the compiled
         rows when nothing is shifted, turned or fleeing (tested).
+
+        ``lookahead`` lambda > 0 (with ``reach``, each dog's offset distance d) stands
+        a robot dog by the point q = centre + lambda heading, kept radius + lambda from
+        the sheep: as |q - centre| = lambda, the centre keeps the radius.  q moves with
+        the whole command, along the heading at full speed and sideways at lambda / d
+        of it as the robot turns, so a row sees a turn towards a sheep coming and a dog
+        standing sideways to a sheep keeps a command that takes it away (at the centre,
+        lambda = 0, it has none until it has turned); the price is up to 2 lambda of
+        extra clearance when the dog faces the sheep.
         """
-        z = (centres_s[:, None, :] - centres_d[None, :, :]).reshape(-1, 2)
+        n, m = centres_s.shape[0], centres_d.shape[0]
+        e = np.zeros((m, 2)) if dog_headings is None else np.asarray(dog_headings, float)
+        robot = np.einsum('ij,ij->i', e, e) > 0
+        lam = np.where(robot, lookahead, 0.0)
+        q = centres_d + lam[:, None] * e
+        z = (centres_s[:, None, :] - q[None, :, :]).reshape(-1, 2)
         dist = np.sqrt(np.einsum('ij,ij->i', z, z))
+        radius = self.radius + np.tile(lam, n)
         if self.form == 'distance':
-            h, g = dist - self.radius, z / np.maximum(dist, 1e-12)[:, None]
+            h, g = dist - radius, z / np.maximum(dist, 1e-12)[:, None]
         else:
-            h, g = dist ** 2 - self.radius ** 2, 2.0 * z
-        closing = np.minimum(np.einsum('ij,ij->i', g, np.repeat(sheep_velocity,
-                                                                centres_d.shape[0], axis=0)),
+            h, g = dist ** 2 - radius ** 2, 2.0 * z
+        closing = np.minimum(np.einsum('ij,ij->i', g, np.repeat(sheep_velocity, m, axis=0)),
                              0.0)
         if dog_headings is not None:
-            e = np.tile(dog_headings, (centres_s.shape[0], 1))
-            robot = np.einsum('ij,ij->i', e, e) > 0
-            along = np.einsum('ij,ij->i', g, e)[:, None] * e
-            g = np.where(robot[:, None], along, g)
+            gain = np.zeros(m) if reach is None else np.divide(
+                lam, reach, out=np.zeros(m), where=robot & (np.asarray(reach) > 0))
+            e_rows, perp = np.tile(e, (n, 1)), np.tile(np.c_[-e[:, 1], e[:, 0]], (n, 1))
+            along = (np.einsum('ij,ij->i', g, e_rows)[:, None] * e_rows
+                     + (np.tile(gain, n) * np.einsum('ij,ij->i', g, perp))[:, None] * perp)
+            g = np.where(np.tile(robot, n)[:, None], along, g)
         return 0.5 * g, 0.5 * (gamma * h + closing), h
 
 

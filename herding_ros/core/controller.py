@@ -136,6 +136,8 @@ class HerdingController:
         # A robot sheep's top speed (None: the model's, unbounded): the body rows credit
         # a sheep's modelled closing motion at most at this speed.
         self.sheep_max_speed: float | None = None
+        # How far ahead of a robot dog's centre its body rows stand it (see body_rows).
+        self.body_lookahead = 0.0
         radius = model.r_s if collision_radius is None else collision_radius
         self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
                                   else None)
@@ -345,7 +347,8 @@ class HerdingController:
         # escape from a sheep on either side of it (seen in the arena family).
         velocity = cap_speed(self.model._velocity(xs, xd), self.sheep_max_speed)
         g, b_rows, h_rows = self.collision_barrier.body_rows(
-            xs + sheep_offsets, xd + dog_offsets, velocity, self.gamma, headings)
+            xs + sheep_offsets, xd + dog_offsets, velocity, self.gamma, headings,
+            self.body_lookahead, reach[:, 0])
         block = A[sl]                                   # a view: written in place
         block[:] = 0.0
         rows, dogs = np.arange(n * m), 2 * np.tile(np.arange(m), n)
