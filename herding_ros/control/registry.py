@@ -112,7 +112,7 @@ class ControlSpec:
                                    "only where it closes on the dog (robots only; 'auto': "
                                    "the kind's choice: practical yes, paper no), 'on' or "
                                    "'off' (the paper's rows between the offset points)")
-    collision_lookahead: float = _field(0.0, "body rows of a robot dog: the point this far "
+    collision_lookahead: float = _field(0.02, "body rows of a robot dog: the point this far "
                                         "ahead of its centre stands for it, the radius "
                                         "grown by as much, so that its turns count (0: "
                                         "the centre, which moves only along the heading)",

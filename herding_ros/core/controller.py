@@ -136,7 +136,8 @@ class HerdingController:
         # A robot sheep's top speed (None: the model's, unbounded): the body rows credit
         # a sheep's modelled closing motion at most at this speed.
         self.sheep_max_speed: float | None = None
-        # How far ahead of a robot dog's centre its body rows stand it (see body_rows).
+        # How far ahead of a robot dog's centre its body rows stand it (see body_rows;
+        # configure sets the spec's collision_lookahead).
         self.body_lookahead = 0.0
         radius = model.r_s if collision_radius is None else collision_radius
         self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
