@@ -232,6 +232,13 @@ def test_the_collision_margin_is_a_live_parameter(ros):
     assert node.controller.collision_barrier.radius == pytest.approx(radius + 0.05)
     [bad] = node.set_parameters([Parameter('collision_margin', value=-0.1)])
     assert not bad.successful and 'collision_margin' in bad.reason
+    assert node.controller.body_lookahead == pytest.approx(0.02)          # the default
+    [ok] = node.set_parameters([Parameter('collision_lookahead', value=0.04)])
+    assert ok.successful
+    assert ros.advance(1.0, until=lambda: node.policy is not None, every=feed(ros))
+    assert node.controller.body_lookahead == pytest.approx(0.04)
+    [bad] = node.set_parameters([Parameter('collision_lookahead', value=-0.01)])
+    assert not bad.successful
 
 
 def test_parked_runs_as_parked_under_ros(ros):
