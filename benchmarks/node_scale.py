@@ -24,6 +24,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -89,12 +90,18 @@ def feed(n: int, m: int, seconds: float) -> None:
 
 def robot(topic: str) -> None:
     """A robot's command subscriber: records arrival times (wall clock) until SIGTERM,
-    then prints them as JSON on stdout."""
+    then prints them as JSON on stdout (after a line 'receiving' at the first command,
+    so that the measurement starts once this process hears the node)."""
     stamps: list[float] = []
     context = Context()
     rclpy.init(context=context)
     node = rclpy.create_node('robot', context=context)
-    node.create_subscription(Twist, topic, lambda _: stamps.append(time.time()), 10)
+
+    def arrived(_msg) -> None:
+        if not stamps:
+            print('receiving', flush=True)
+        stamps.append(time.time())
+    node.create_subscription(Twist, topic, arrived, 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
 
@@ -113,6 +120,9 @@ def gap_figures(stamps: list[float], wall0: float, wall1: float) -> dict:
     """Median / p99 / max inter-arrival (ms) and mean rate of the stamps in [wall0, wall1]."""
     inside = [t for t in stamps if wall0 <= t <= wall1]
     gaps = np.diff(inside[len(inside) // 5:]) * 1e3          # skip the start-up
+    if len(gaps) < 2:
+        raise RuntimeError(f'only {len(inside)} commands arrived in the {wall1 - wall0:.1f} s '
+                           'window: too short, or the machine too loaded')
     return {'median_ms': float(np.median(gaps)), 'p99_ms': float(np.percentile(gaps, 99)),
             'max_ms': float(gaps.max()), 'rate_hz': 1e3 / float(np.mean(gaps))}
 
@@ -161,12 +171,17 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'p
     node.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.time()), 10)
     executor = make_executor(executor_kind, context)
     executor.add_node(node)
+    robot_lines: list[str] = []
+    reader = threading.Thread(target=lambda: robot_lines.extend(robot_proc.stdout), daemon=True)
+    reader.start()
     give_up = time.perf_counter() + 60.0
-    while len(stamps) < 10:                             # until commands flow (an event)
+    while len(stamps) < 10 or not robot_lines:         # until commands flow to both (events)
         executor.spin_once(timeout_sec=0.05)
         if feeder_proc.poll() is not None or time.perf_counter() > give_up:
             robot_proc.kill()
-            raise RuntimeError('no commands: the pose feeder did not reach the node')
+            feeder_proc.kill()
+            raise RuntimeError('no commands: the pose feeder, the node or the robot process '
+                               'did not hear each other within 60 s')
     del stamps[:]
     cpu0, wall0, start = time.process_time(), time.time(), time.perf_counter()
     while time.perf_counter() - start < seconds:
@@ -174,7 +189,9 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'p
     cpu = (time.process_time() - cpu0) / (time.perf_counter() - start)
     wall1 = time.time()
     robot_proc.terminate()
-    robot_stamps = json.loads(robot_proc.communicate(timeout=30)[0])
+    robot_proc.wait(timeout=30)
+    reader.join(timeout=30)
+    robot_stamps = json.loads(robot_lines[-1])
     executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown(context=context)
