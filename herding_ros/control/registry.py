@@ -32,7 +32,8 @@ from herding_ros.core.barriers import TABLE, ArenaWalls, check_bounds
 from herding_ros.core.controller import COLLISION, GAMMA, HerdingController
 from herding_ros.core.design import choose_p1_p2
 from herding_ros.core.model import SheepModel
-from herding_ros.core.validation import check_nonnegative, check_points, check_positive
+from herding_ros.core.validation import (check_finite, check_nonnegative, check_points,
+                                         check_positive)
 
 _MODEL = SheepModel()
 SHEEP_MODES = ('virtual', 'robot')
@@ -158,16 +159,9 @@ class ControlSpec:
         if self.arena is not None:
             self.arena = check_bounds('arena', self.arena)
         check_nonnegative('wall_margin', self.wall_margin)
-        self.collision_lookahead = check_nonnegative('collision_lookahead',
-                                                     self.collision_lookahead)
-        if self.collision_lookahead > 1.0:
-            raise ValueError(f'collision_lookahead must be in [0, 1] m, '
-                             f'got {self.collision_lookahead!r}')
+        self._check_declared_range('collision_lookahead')
         if self.collision_margin != 'auto':
-            self.collision_margin = check_nonnegative('collision_margin', self.collision_margin)
-            if self.collision_margin > 1.0:
-                raise ValueError(f"collision_margin must be 'auto' or a number in [0, 1] m, "
-                                 f'got {self.collision_margin!r}')
+            self._check_declared_range('collision_margin')
         if self.walls == 'on' and self.arena is None:
             raise ValueError("walls 'on' needs an arena [xmin, xmax, ymin, ymax]")
         self.zones = discs('zones', self.zones)
@@ -185,6 +179,15 @@ class ControlSpec:
         if not isinstance(self.predictive, dict):
             raise ValueError(f'predictive must be a mapping of settings, got {self.predictive!r}')
         kind(self.controller).check(self)
+
+    def _check_declared_range(self, name: str) -> None:
+        """A number field within the range its field metadata declares (the one place
+        of that range, which the ROS parameters and docs/vocabulary.md show too)."""
+        lo, hi = next(f for f in fields(self) if f.name == name).metadata['range']
+        value = check_finite(name, getattr(self, name))
+        if not lo <= value <= hi:
+            raise ValueError(f'{name} must be in [{lo:g}, {hi:g}], got {getattr(self, name)!r}')
+        setattr(self, name, value)
 
     @property
     def model(self) -> SheepModel:

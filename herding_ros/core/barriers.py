@@ -172,7 +172,7 @@ class DogSheepCollision(Barrier):
         q = centres_d + lam[:, None] * e
         z = (centres_s[:, None, :] - q[None, :, :]).reshape(-1, 2)
         dist = np.sqrt(np.einsum('ij,ij->i', z, z))
-        radius = self.radius + np.tile(lam, n)
+        radius = self.radius + np.tile(lam, n)                   # rows are sheep-major
         if self.form == 'distance':
             h, g = dist - radius, z / np.maximum(dist, 1e-12)[:, None]
         else:
@@ -183,8 +183,8 @@ class DogSheepCollision(Barrier):
             gain = np.zeros(m) if reach is None else np.divide(
                 lam, reach, out=np.zeros(m), where=robot & (np.asarray(reach) > 0))
             e_rows, perp = np.tile(e, (n, 1)), np.tile(np.c_[-e[:, 1], e[:, 0]], (n, 1))
-            along = (np.einsum('ij,ij->i', g, e_rows)[:, None] * e_rows
-                     + (np.tile(gain, n) * np.einsum('ij,ij->i', g, perp))[:, None] * perp)
+            sideways = np.tile(gain, n) * np.einsum('ij,ij->i', g, perp)
+            along = np.einsum('ij,ij->i', g, e_rows)[:, None] * e_rows + sideways[:, None] * perp
             g = np.where(np.tile(robot, n)[:, None], along, g)
         return 0.5 * g, 0.5 * (gamma * h + closing), h
 

@@ -53,8 +53,8 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
     # Robots collide when their bodies' centres come within R_S (two Khepera bodies touch at
     # 0.14 m), whatever radius the controller keeps between offset points; point agents
     # collide within the controller's collision radius, as the paper defines it.
-    radius = scenario.collision_radius or scenario.r_s
-    radius = scenario.r_s if scenario.drives_robots else radius
+    radius = (scenario.r_s if scenario.drives_robots
+              else scenario.collision_radius or scenario.r_s)
     speeds = np.linalg.norm(traj.dog_velocity, axis=-1)
     return {
         'success': bool(not breached.any() and traj.error is None),

@@ -149,12 +149,18 @@ def _model_error(text: str) -> float:
     return value
 
 
+def _cells_help(axis: int, noun: str) -> str:
+    """``--sheep`` / ``--dogs`` help, from the families' default cells (one place)."""
+    def counts(cells) -> str:
+        return ','.join(map(str, cells[axis]))
+    own = '; '.join(f'{family} {counts(cells)}' for family, cells in DEFAULT_CELLS.items())
+    return f'{noun} counts (default: {counts(PAPER_CELLS)}; {own})'
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='herding_montecarlo', description=__doc__.split('\n')[0])
-    p.add_argument('--sheep', type=_int_list, default=None,
-                   help="sheep counts (default: the family's, 2,4,6,8,10; arena 1,2,3,4,5)")
-    p.add_argument('--dogs', type=_int_list, default=None,
-                   help="dog counts (default: the family's, 2,4,6,8,10; arena 1,2,3)")
+    p.add_argument('--sheep', type=_int_list, default=None, help=_cells_help(0, 'sheep'))
+    p.add_argument('--dogs', type=_int_list, default=None, help=_cells_help(1, 'dog'))
     p.add_argument('--runs', type=_bounded_int(1, MAX_RUNS), default=100, help='runs per cell')
     p.add_argument('--collision', choices=['on', 'off', 'both'], default='both')
     p.add_argument('--controller', type=_controllers, default=['paper'],
