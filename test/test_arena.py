@@ -255,6 +255,30 @@ def test_body_rows_keep_robots_further_apart_in_an_arena_run():
     assert closest['on'] > closest['off'] + 0.03
 
 
+def test_capped_model_reaches_the_rows_of_a_study_run_and_bad_values_are_named():
+    """``capped_model: true`` builds rows whose sheep saturate at the family's sheep cap;
+    on a 3 v 1 table layout they steer the lone dog differently (docs/arena.md)."""
+    from herding_ros import ControlSpec
+    from herding_ros.study.config import load_config
+    from herding_ros.study.tasks import Task, simulate_task
+    assert not ControlSpec(controller='practical', dog_max_speed=0.3).models_sheep_cap
+    assert not ControlSpec(controller='practical', dog_max_speed=0.3,
+                           capped_model=True).models_sheep_cap      # nothing to cap at
+    with pytest.raises(ValueError, match='capped_model'):
+        ControlSpec(capped_model='yes')
+    margins = {}
+    for capped in ('false', 'true'):
+        config = load_config(None, [f'capped_model={capped}'], family='arena')
+        task = Task('arena', 'practical', 3, 1, True, 0, 1731350734)
+        scenario, traj, policy = simulate_task(task, config)
+        ctrl = policy.controller
+        assert ctrl.capped_model == (capped == 'true') and ctrl.sheep_max_speed == 0.3
+        if ctrl.capped_model:
+            assert ctrl._p[-1] == 0.3
+        margins[capped] = traj.metrics['closest_zone_margin']
+    assert abs(margins['true'] - margins['false']) > 1e-3
+
+
 def test_collision_margin_covers_the_loop_latency_and_one_tick():
     from herding_ros import ControlSpec
     spec = ControlSpec(controller='practical', dog_max_speed=0.3, sheep_max_speed=0.2,

@@ -39,6 +39,58 @@ def test_rows_match_finite_differences(n, m, n_zones, collision, separation, see
     np.testing.assert_allclose(got, expected, rtol=2e-4, atol=2e-4 * (1 + np.abs(expected).max()))
 
 
+@pytest.mark.parametrize('n,m,n_zones,collision,separation', CASES[1:])
+@pytest.mark.parametrize('seed', [0, 1])
+def test_capped_model_rows_match_finite_differences_of_capped_sheep(n, m, n_zones, collision,
+                                                                    separation, seed):
+    """With ``capped_model`` the rows are those of sheep saturating at sheep_max_speed:
+    checked against finite differences of capped motion, in states where some sheep
+    run at the cap and others do not (the cap sits between their model speeds)."""
+    rng = np.random.default_rng(seed + 100 * n + 10 * m)
+    model = SheepModel(k_s=0.3, k_g=1.0, k_d=0.08, r_s=0.15, goal=(3.0, 0.5))
+    zones = [ProtectedZone(tuple(rng.uniform(-1, 1, 2)), rng.uniform(0.1, 0.4))
+             for _ in range(n_zones)]
+    ctrl = HerdingController(model, n, m, zones=zones, pens=[Pen((0.1, 0.0), 3.5)],
+                             p1=rng.uniform(0.5, 3), p2=rng.uniform(0.5, 3),
+                             gamma=rng.uniform(0.5, 3), collision=collision,
+                             collision_form='distance', dog_separation=separation,
+                             capped_model=True, compile=False)
+    xs, xd = _random_state(rng, n, m)
+    speeds = np.linalg.norm(model.velocity(xs, xd), axis=1)
+    ordered = np.sort(speeds)                 # a cap between two sheep's speeds: off the kink
+    cap = 0.5 * float(ordered[n // 2 - 1] + ordered[n // 2])
+    ctrl.sheep_max_speed = cap
+    assert (speeds > cap).any()
+    u = rng.normal(size=(m, 2))
+    A, b = ctrl.all_constraints(xs, xd)
+    h, hd, hdd = barrier_derivatives_fd(ctrl, xs, xd, u, sheep_max_speed=cap)
+    alpha, beta = ctrl.p1 + ctrl.p2, ctrl.p1 * ctrl.p2
+    expected = np.where(ctrl.rows.degree == 2, hdd + alpha * hd + beta * h, hd + ctrl.gamma * h)
+    got = 2.0 * (b - A @ u.ravel())
+    np.testing.assert_allclose(got, expected, rtol=2e-4, atol=2e-4 * (1 + np.abs(expected).max()))
+    # ... and they are not the unbounded model's rows, which this state tells apart.
+    plain = HerdingController(model, n, m, zones=zones, pens=[Pen((0.1, 0.0), 3.5)],
+                              p1=ctrl.p1, p2=ctrl.p2, gamma=ctrl.gamma, collision=collision,
+                              collision_form='distance', dog_separation=separation,
+                              compile=False)
+    A0, b0 = plain.all_constraints(xs, xd)
+    assert np.abs(b0 - b).max() > 1e-3
+    # No cap (None) is the unbounded model, to round-off.
+    ctrl.sheep_max_speed = None
+    A1, b1 = ctrl.all_constraints(xs, xd)
+    np.testing.assert_allclose(A1, A0, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(b1, b0, rtol=1e-12, atol=1e-12)
+
+
+def test_capped_model_needs_the_single_graph():
+    with pytest.raises(ValueError, match='capped model'):
+        HerdingController(SheepModel(), 3, 2, zones=[ProtectedZone((0, 0), 0.3)],
+                          capped_model=True, rows='per_sheep', compile=False)
+    with pytest.raises(ValueError, match='sheep_max_speed'):
+        HerdingController(SheepModel(), 3, 2, zones=[ProtectedZone((0, 0), 0.3)],
+                          capped_model=True, compile=False).sheep_max_speed = -1.0
+
+
 def test_paper_rows_closed_form_herdingcon1_and_collisioncon1():
     """constraints() reproduces the printed A^H_i, b^H_i and A^C_i, b^C_i for n = 2, m = 2."""
     rng = np.random.default_rng(7)

@@ -104,6 +104,9 @@ class ControlSpec:
     sheep_max_speed: float | None = _field(None, "the sheep's top speed, where simulated sheep "
                                            'saturate (None: unbounded, the paper)', 'm/s',
                                            0.0, 100.0)
+    capped_model: bool = _field(False, "the rows' sheep model saturates at sheep_max_speed "
+                                'as the sheep robots do (False: the paper\'s unbounded model, '
+                                'measured better: docs/arena.md)')
     arena: Any = _field(TABLE, 'the table [xmin, xmax, ymin, ymax]: robots cannot leave it '
                         '(None: an unbounded plane)', 'm')
     walls: str = _field('auto', "keep every dog inside the arena with wall rows: 'auto' (the "
@@ -170,6 +173,9 @@ class ControlSpec:
         if not isinstance(self.collision, (bool, np.bool_)):
             raise ValueError(f'collision must be true or false, got {self.collision!r}')
         self.collision = bool(self.collision)
+        if not isinstance(self.capped_model, (bool, np.bool_)):
+            raise ValueError(f'capped_model must be true or false, got {self.capped_model!r}')
+        self.capped_model = bool(self.capped_model)
         if not isinstance(self.adaptive, (bool, np.bool_)):
             raise ValueError(f'adaptive must be true or false, got {self.adaptive!r}')
         self.adaptive = bool(self.adaptive)
@@ -207,6 +213,11 @@ class ControlSpec:
     def uses_bodies(self) -> bool:
         """Whether the collision rows are between robot bodies (see ``collision_bodies``)."""
         return self._switch('collision_bodies')
+
+    @property
+    def models_sheep_cap(self) -> bool:
+        """Whether the rows' sheep model saturates: asked for, and a cap to saturate at."""
+        return self.capped_model and self.sheep_max_speed is not None
 
     @property
     def drives_robots(self) -> bool:
@@ -348,7 +359,8 @@ def build_controller(spec: ControlSpec, n_sheep: int, n_dogs: int,
                    settings=spec.settings, p1=_auto(spec.p1), p2=_auto(spec.p2),
                    gamma=spec.gamma, collision=spec.collision,
                    collision_radius=spec.collision_radius, dog_separation=spec.dog_separation,
-                   walls=spec.wall_barrier, compile=compile)
+                   walls=spec.wall_barrier, capped_model=spec.models_sheep_cap,
+                   compile=compile)
 
 
 def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy) -> None:

@@ -19,7 +19,7 @@ from herding_ros.core.barriers import (ArenaWalls, Barrier, DogDogSeparation,
                                        DogSheepCollision, Pen, ProtectedZone)
 from herding_ros.core.flock_rows import FlockRows, PerSheepRows
 from herding_ros.core.graph_rows import GraphRows
-from herding_ros.core.limits import cap_speed
+from herding_ros.core.limits import UNBOUNDED_SPEED, cap_speed
 from herding_ros.core.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
 from herding_ros.core.qp import INF, BarrierQP
 from herding_ros.core.validation import check_points, check_positive
@@ -107,6 +107,15 @@ class HerdingController:
     (dogs too slow to keep clear of a fast sheep inside the box), solve once more
     with them soft at this much higher price and return that least-violating
     command with status ``'relaxed'`` instead of stopping every dog.
+
+    ``capped_model``: the rows' sheep model saturates each sheep's speed at
+    ``sheep_max_speed`` (settable without rebuilding), as sheep robots do.  With
+    the paper's unbounded model a sheep far from its goal "moves" at metres per
+    second and a dog "slows" it by adding its push; a capped sheep runs at its cap
+    whatever the push, and only turns, so these rows credit a dog only with turning
+    it.  Off by default: on the arena family the exact model's rows pull a lone dog
+    out of the zone it guards after single sheep and lose more runs than the
+    paper's (docs/arena.md).
     """
 
     def __init__(self, model: SheepModel, n_sheep: int, n_dogs: int,
@@ -117,7 +126,7 @@ class HerdingController:
                  dog_separation: float | None = None,
                  velocity_box: float | None = None, dog_max_speed: float | None = None,
                  slack_penalty: float | None = None, relax_penalty: float | None = None,
-                 walls: ArenaWalls | None = None,
+                 walls: ArenaWalls | None = None, capped_model: bool = False,
                  compile: str | bool = 'auto', rows: str = 'auto') -> None:
         if not isinstance(model, SheepModel):
             raise TypeError(f'model must be a SheepModel, got {type(model).__name__}')
@@ -133,9 +142,8 @@ class HerdingController:
         self.collision = bool(collision)
         self.use_bodies = False          # collision rows between robot bodies (set_bodies)
         self.bodies: tuple[np.ndarray, np.ndarray] | None = None
-        # A robot sheep's top speed (None: the model's, unbounded): the body rows credit
-        # a sheep's modelled closing motion at most at this speed.
-        self.sheep_max_speed: float | None = None
+        self.capped_model = bool(capped_model)
+        self._sheep_max_speed: float | None = None
         # How far ahead of a robot dog's centre its body rows stand it (see body_rows;
         # configure sets the spec's collision_lookahead).
         self.body_lookahead = 0.0
@@ -157,12 +165,14 @@ class HerdingController:
                               else check_positive('relax_penalty', relax_penalty))
         if rows not in ('auto', 'graph', 'per_sheep'):
             raise ValueError(f"rows must be 'auto', 'graph' or 'per_sheep', got {rows!r}")
-        if rows == 'per_sheep' and (self.custom or self.walls):
-            raise ValueError("rows='per_sheep' handles zones, pens and collision rows; "
-                             'custom barriers and walls need the single graph')
+        graph_only = bool(self.custom or self.walls or self.capped_model)
+        if rows == 'per_sheep' and graph_only:
+            raise ValueError("rows='per_sheep' handles zones, pens and collision rows of the "
+                             'unbounded model; custom barriers, walls and a capped model '
+                             'need the single graph')
         if rows == 'auto':
             big = self.n_sheep * (self.n_sheep + self.n_dogs) > PER_SHEEP_ABOVE
-            rows = 'per_sheep' if big and not (self.custom or self.walls) else 'graph'
+            rows = 'per_sheep' if big and not graph_only else 'graph'
         self.row_builder = rows
         self._p = np.zeros(9)
         self._build(compile)
@@ -192,7 +202,8 @@ class HerdingController:
         n, m = self.n_sheep, self.n_dogs
         labelled = self._labelled_barriers()
         params = [b.parameters() for _, b in labelled]
-        self._p = np.r_[np.zeros(9), *params]
+        # The capped model's speed is the last parameter, after every barrier's.
+        self._p = np.r_[np.zeros(9), *params, [UNBOUNDED_SPEED] if self.capped_model else []]
         self._p[:6] = self.model.gain_vector()
         offsets = np.cumsum([9] + [q.size for q in params])
         self._param_slices = {label: slice(int(a), int(b_))
@@ -211,7 +222,8 @@ class HerdingController:
                 self._xs, self._xd, self._p, self._layout_params)
         else:
             self._builder = GraphRows(self.model, labelled, self._param_slices, self._xs,
-                                      self._xd, self._p, compile_mode)
+                                      self._xd, self._p, compile_mode,
+                                      capped=self.capped_model)
         self.rows, self.n_rows = self._builder.rows, self._builder.n_rows
         self.compiled = self._builder.compiled
         beyond = [self.rows.slices[k].start for k in ('walls', 'dog_separation')
@@ -272,6 +284,22 @@ class HerdingController:
             prefix = 'zone' if label == 'zones' else 'pen'
             for i, z in enumerate(new):
                 self._p[self._param_slices[f'{prefix}{i}']] = z.parameters()
+
+    @property
+    def sheep_max_speed(self) -> float | None:
+        """A sheep robot's top speed (None: unbounded, the paper's sheep).
+
+        The body rows credit a sheep's modelled closing motion at most at this speed,
+        and a ``capped_model`` saturates the rows' sheep model at it.
+        """
+        return self._sheep_max_speed
+
+    @sheep_max_speed.setter
+    def sheep_max_speed(self, value: float | None) -> None:
+        self._sheep_max_speed = (None if value is None
+                                 else check_positive('sheep_max_speed', value))
+        if self.capped_model:
+            self._p[-1] = UNBOUNDED_SPEED if value is None else self._sheep_max_speed
 
     def set_collision_radius(self, radius: float) -> None:
         """Change the dog-sheep collision radius (collision rows on) without rebuilding."""

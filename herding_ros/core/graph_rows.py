@@ -23,6 +23,7 @@ import numpy as np
 
 from herding_ros.core.barriers import derive_rows
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
+from herding_ros.core.limits import cap_speed_symbolic
 
 
 def _row_summary(rows) -> ca.SX:
@@ -45,13 +46,15 @@ class GraphRows:
     """Every row in one compiled graph, reading the controller's buffers in place."""
 
     def __init__(self, model, labelled, param_slices: dict, xs: np.ndarray, xd: np.ndarray,
-                 p: np.ndarray, compile_mode) -> None:
+                 p: np.ndarray, compile_mode, capped: bool = False) -> None:
         n, m = xs.size // 2, xd.size // 2
         self.n_dogs = m
         xs_v, xd_v = ca.SX.sym('xs', 2 * n), ca.SX.sym('xd', 2 * m)
         xs_s, xd_s = ca.reshape(xs_v, 2, n).T, ca.reshape(xd_v, 2, m).T
         ps = ca.SX.sym('p', p.size)
         f = model.symbolic_velocity(xs_s, xd_s, [ps[i] for i in range(6)])
+        if capped:                      # the sheep robots' top speed: the last parameter
+            f = cap_speed_symbolic(f, ps[p.size - 1])
         with_params = [(label, barrier, ps[param_slices[label]]) for label, barrier in labelled]
         rows = derive_rows(with_params, xs_s, xd_s, f, ps[6], ps[7], ps[8])
         self.rows = rows

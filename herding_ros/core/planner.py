@@ -33,7 +33,7 @@ import proxsuite
 
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
 from herding_ros.core.controller import GAMMA
-from herding_ros.core.limits import cap_speed
+from herding_ros.core.limits import UNBOUNDED_SPEED, cap_speed, cap_speed_symbolic
 from herding_ros.core.model import SheepModel
 from herding_ros.core.validation import settings_from_dict
 
@@ -108,14 +108,13 @@ def _capped(x, d, gains, vmax, n_sheep: int, n_dogs: int):
     """The sheep model's velocity (flat), each sheep's speed saturated at ``vmax``."""
     fx = SheepModel().symbolic_velocity(ca.reshape(x, 2, n_sheep).T,
                                         ca.reshape(d, 2, n_dogs).T, gains)
-    speed = ca.sqrt(ca.sum2(fx ** 2) + 1e-12)
-    return ca.vec((fx * ca.repmat(vmax / ca.fmax(vmax, speed), 1, 2)).T)
+    return ca.vec(cap_speed_symbolic(fx, vmax).T)
 
 
 def planner_step(n_sheep: int, n_dogs: int) -> ca.Function:
     """(x, d, u, gains, h, vmax) -> x+: one RK4 step of speed-capped sheep, dogs at u.
 
-    ``vmax`` saturates each sheep's velocity (1e9: the paper's unbounded sheep), so
+    ``vmax`` saturates each sheep's velocity (UNBOUNDED_SPEED: the paper's sheep), so
     the plan predicts speed-capped sheep robots as they move.
     """
     x, d = ca.SX.sym('x', 2 * n_sheep), ca.SX.sym('d', 2 * n_dogs)
@@ -246,7 +245,7 @@ class RecedingHorizonPlanner:
         return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), None
 
     def _vmax_sheep(self) -> float:
-        return self.sheep_max_speed if np.isfinite(self.sheep_max_speed) else 1e9
+        return self.sheep_max_speed if np.isfinite(self.sheep_max_speed) else UNBOUNDED_SPEED
 
     def _step_with_jacobian(self, x, d, u):
         """One RK4 step (the compiled step's arithmetic) and its exact derivatives
