@@ -38,6 +38,19 @@ def test_adaptive_is_refused_by_kinds_that_cannot_adapt():
         _spec(adaptive='yes')
     with pytest.raises(ValueError, match='adaptive_margin'):
         _spec(adaptive=True, adaptive_margin=-1.0)
+    for bad in (-0.1, float('nan'), 11.0, 'short'):
+        with pytest.raises(ValueError, match='adaptive_window'):
+            _spec(adaptive=True, adaptive_window=bad)
+
+
+def test_the_velocity_window_is_the_adaptive_window_in_ticks():
+    """0.2 s at 50 Hz is 11 frames (the default); 0.08 s is 5, the shortest fit kept."""
+    sheep, dogs = _state()
+    for window, rate, frames in ((0.2, 50.0, 11), (0.08, 50.0, 5), (0.0, 50.0, 5),
+                                 (0.2, 100.0, 21)):
+        policy = make_policy(_spec(adaptive=True, adaptive_window=window, control_rate=rate),
+                             sheep, dogs)
+        assert policy.estimator.window == frames
 
 
 def test_trusted_keeps_each_gain_within_the_trust_factor():

@@ -69,11 +69,11 @@ class AdaptivePolicy:
 
     def __init__(self, inner, controller: HerdingController, prior: SheepModel,
                  n_sheep: int, n_dogs: int, control_rate: float,
-                 adaptive_margin: float) -> None:
+                 adaptive_margin: float, adaptive_window: float) -> None:
         self.inner, self.controller, self.prior = inner, controller, prior
-        # A 0.2 s velocity window at the control rate: the first estimate comes after
-        # 0.2 s (the race to a flock is often decided within half a second).
-        window = max(5, 2 * int(round(0.1 * control_rate)) + 1)
+        # The velocity window in ticks (odd, at least 5): the first estimate comes this
+        # late, and a race to a flock is often decided within half a second.
+        window = max(5, 2 * int(round(0.5 * adaptive_window * control_rate)) + 1)
         self.estimator = SheepModelEstimator(n_sheep, n_dogs, prior=prior, window=window)
         self.dt = 1.0 / float(control_rate)
         self.adaptive_margin = float(adaptive_margin)

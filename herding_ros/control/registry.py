@@ -136,6 +136,10 @@ class ControlSpec:
                             'control with the estimate (practical; docs/estimation.md)')
     adaptive_margin: float = _field(1.0, 'adaptive: zones widen by 2 x the predicted sheep '
                                     "velocity's std times this", 's', 0.0, 100.0)
+    adaptive_window: float = _field(0.2, 'adaptive: the sheep velocities the estimator learns '
+                                    'from are fitted over this much of the pose stream (the '
+                                    'first estimate comes this late; at least 5 ticks)', 's',
+                                    0.0, 10.0)
 
     def __post_init__(self) -> None:
         for name in ('k_s', 'k_g', 'k_d'):
@@ -180,6 +184,7 @@ class ControlSpec:
             raise ValueError(f'adaptive must be true or false, got {self.adaptive!r}')
         self.adaptive = bool(self.adaptive)
         self.adaptive_margin = check_nonnegative('adaptive_margin', self.adaptive_margin)
+        self._check_declared_range('adaptive_window')
         if not isinstance(self.practical, dict):
             raise ValueError(f'practical must be a mapping of settings, got {self.practical!r}')
         if not isinstance(self.predictive, dict):
@@ -399,6 +404,6 @@ def make_policy(spec: ControlSpec, sheep_xy, dog_xy,
     policy = k.policy(controller, spec)
     if spec.adaptive:
         policy = AdaptivePolicy(policy, controller, spec.model, len(sheep_xy), len(dog_xy),
-                                spec.control_rate, spec.adaptive_margin)
+                                spec.control_rate, spec.adaptive_margin, spec.adaptive_window)
     return policy
 

@@ -44,7 +44,7 @@ SPEC_NAMES = {f.name for f in spec_fields()} - set(PARAMETER_NAMES)
 #: ControlSpec fields that shape the compiled controller: read-only while running.
 READ_ONLY_SPEC = ('controller', 'collision', 'collision_radius', 'dog_separation',
                   'dog_max_speed', 'sheep_mode', 'sheep_max_speed', 'capped_model', 'arena',
-                  'walls', 'wall_margin')
+                  'walls', 'wall_margin', 'adaptive_window')
 #: PracticalSettings fields compiled into the QP.
 COMPILED_PRACTICAL = ('collision_form', 'slack_penalty')
 
