@@ -128,6 +128,22 @@ def test_core_points_ring_the_zone_nearest_the_flock():
     assert len({tuple(np.round(p, 9)) for p in pts}) == 5          # distinct places
 
 
+def test_core_points_in_the_first_zone_on_the_flocks_way_to_its_goal():
+    """'goal': the first zone the segment flock -> goal crosses, whatever the flock's present
+    velocity; a zone beyond the goal is not on the way; none crossed: the nearest."""
+    from herding_ros.control.practical import core_points                       # noqa: PLC0415
+    zones = [(0.0, 0.0, 0.3), (2.0, 0.0, 0.3), (-2.0, 1.0, 0.3)]
+    sheep = np.array([[1.3, 1.0], [1.5, 1.0]])          # nearest: the zone at (2, 0)
+    settings = PracticalSettings(core_radius=0.5, core_zone='goal')
+    towards_a = np.tile([-1.0, -0.7], (2, 1))
+    for goal, centre in (((-1.0, -1.0), (0.0, 0.0)),     # the way crosses (0, 0) first
+                         ((-3.0, 1.0), (-2.0, 1.0)),     # straight along y = 1 to the third
+                         ((-1.0, 1.0), (2.0, 0.0)),      # the third lies beyond the goal
+                         ((1.4, 3.0), (2.0, 0.0))):      # crosses none: the nearest
+        pts = core_points(sheep, zones, 3, settings, towards_a, goal)
+        np.testing.assert_allclose(np.linalg.norm(pts - centre, axis=1), 0.15)
+
+
 def test_core_points_in_the_zone_reached_first_and_shifted_towards_the_flock():
     from herding_ros.control.practical import core_points                       # noqa: PLC0415
     zones = [(0.0, 0.0, 0.3), (2.0, 0.0, 0.3)]          # B nearer, but the flock heads for A
@@ -147,7 +163,7 @@ def test_core_points_in_the_zone_reached_first_and_shifted_towards_the_flock():
     towards = sheep.mean(axis=0) - (2.0, 0.0)
     centre = (2.0, 0.0) + 0.3 * towards / np.linalg.norm(towards)
     np.testing.assert_allclose(np.linalg.norm(shifted - centre, axis=1), 0.15)
-    with pytest.raises(ValueError, match='core_zone'):
+    with pytest.raises(ValueError, match="'nearest', 'first' or 'goal'"):
         PracticalSettings(core_zone='closest')
     with pytest.raises(ValueError, match='core_shift'):
         PracticalSettings.from_dict({'core_shift': float('nan')})

@@ -78,7 +78,8 @@ class PracticalSettings:
     core_radius: float = 0.1     # core ring radius as a fraction of the zone radius
     core_shift: float = 0.0      # core ring moved this fraction of the zone radius towards
     #                              the flock
-    core_zone: str = 'first'     # core ring in the zone the flock reaches 'first' or 'nearest'
+    core_zone: str = 'first'     # core ring in the zone the flock reaches 'first', the one
+    #                              on its way to its 'goal', or the 'nearest'
     collision_form: str = 'distance'   # collision barrier: 'distance' or the paper's 'squared'
     slack_penalty: float = SLACK_PENALTY  # price of the herding rows' slack
 
@@ -92,8 +93,8 @@ class PracticalSettings:
             raise ValueError(f"practical nominal must be 'core' or 'guard', got {self.nominal!r}")
         if not (np.isfinite(self.core_shift) and self.core_shift >= 0.0):
             raise ValueError(f'practical core_shift must be finite and >= 0, got {self.core_shift}')
-        if self.core_zone not in ('nearest', 'first'):
-            raise ValueError("practical core_zone must be 'nearest' or 'first', "
+        if self.core_zone not in ('nearest', 'first', 'goal'):
+            raise ValueError("practical core_zone must be 'nearest', 'first' or 'goal', "
                              f"got {self.core_zone!r}")
 
 
@@ -159,12 +160,16 @@ def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dog
 
 
 def core_points(sheep_xy: np.ndarray, zones, n_dogs: int, settings: PracticalSettings,
-                sheep_vel: np.ndarray | None = None) -> np.ndarray:
+                sheep_vel: np.ndarray | None = None, goal=None) -> np.ndarray:
     """(n_dogs, 2) points evenly on a ring inside the zone the flock threatens.
 
     ``core_zone='nearest'``: the zone whose boundary is nearest the flock's centre;
     ``'first'``: the zone the flock reaches first at its present mean velocity
-    (``sheep_vel``), the nearest when it heads for none.  The ring is turned so
+    (``sheep_vel``), the nearest when it heads for none; ``'goal'``: the first zone on
+    the straight way from the flock's centre to the sheep's ``goal``, the nearest when
+    none is.  Without dogs the flock's centre runs straight at the goal (cohesion
+    cancels in the mean), so 'goal' is where the flock is going, while the present
+    velocity also carries a passing dog's push.  The ring is turned so
     that its first point faces the flock and moved ``core_shift`` x the zone
     radius towards it.
     """
@@ -174,6 +179,8 @@ def core_points(sheep_xy: np.ndarray, zones, n_dogs: int, settings: PracticalSet
     z = int(np.argmin(np.linalg.norm(centres - flock, axis=1) - radii))
     if settings.core_zone == 'first' and sheep_vel is not None:
         z = _first_reached(flock, sheep_vel.mean(axis=0), centres, radii, z)
+    if settings.core_zone == 'goal' and goal is not None:
+        z = _first_reached(flock, np.asarray(goal) - flock, centres, radii, z, limit=1.0)
     towards = flock - centres[z]
     facing = np.arctan2(towards[1], towards[0])
     centre = centres[z] + settings.core_shift * radii[z] * np.array([np.cos(facing),
@@ -184,8 +191,9 @@ def core_points(sheep_xy: np.ndarray, zones, n_dogs: int, settings: PracticalSet
 
 
 def _first_reached(p: np.ndarray, v: np.ndarray, centres: np.ndarray, radii: np.ndarray,
-                   default: int) -> int:
-    """Index of the disc a point moving at constant v from p enters first, else default."""
+                   default: int, limit: float = np.inf) -> int:
+    """Index of the disc a point moving at constant v from p enters first, else default
+    (only discs entered by time ``limit``: 1 for the segment from p to p + v)."""
     rel = p - centres
     a = float(v @ v)
     if a < 1e-12:
@@ -196,6 +204,7 @@ def _first_reached(p: np.ndarray, v: np.ndarray, centres: np.ndarray, radii: np.
     enter, leave = (-half_b - root) / a, (-half_b + root) / a
     # Entered later, or inside already (now); a disc behind the point or off its line: never.
     t = np.where((disc >= 0) & (leave >= 0), np.maximum(enter, 0.0), np.inf)
+    t = np.where(t <= limit, t, np.inf)
     # A ray that misses every disc threatens none: keep the nearest.
     return int(np.argmin(t)) if np.isfinite(t).any() else default
 
@@ -233,11 +242,12 @@ class PracticalPolicy:
     def nominal(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> np.ndarray:
         """Velocities that drive each dog to its core or guard point, within the speed cap."""
         core = self.settings.nominal == 'core' and bool(self.zones)
-        # Only the nearest-zone core ring does without the sheep's velocity.
-        vel = (None if core and self.settings.core_zone == 'nearest'
+        # Only the 'first' core ring and guard points need the sheep's velocity.
+        vel = (None if core and self.settings.core_zone != 'first'
                else self.controller.model.velocity(sheep_xy, dog_xy))
         if core:
-            targets = core_points(sheep_xy, self.zones, len(dog_xy), self.settings, vel)
+            targets = core_points(sheep_xy, self.zones, len(dog_xy), self.settings, vel,
+                                  self.controller.model.goal)
         else:
             targets = guard_points(sheep_xy, vel, self.zones, self.pens, len(dog_xy),
                                    self.settings)
