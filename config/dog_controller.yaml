@@ -21,3 +21,4 @@
     start_enabled: false                  # call ~/enable with true once everyone is ready
     practical:
       zone_margin: 0.05
+      core_zone: goal                     # guard the zone on the flock's way to its goal (docs/arena.md)
