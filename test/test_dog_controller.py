@@ -217,6 +217,24 @@ def test_the_collision_rows_are_told_where_the_dog_bodies_are(ros, bodies):
     assert not bad.successful and 'collision_bodies' in bad.reason
 
 
+def test_a_capped_model_keeps_its_cap_in_the_rows_and_refuses_to_lose_it_live(ros):
+    """capped_model shapes the compiled rows: read-only; the cap itself may change live,
+    but not turn off (or on), which would need other rows."""
+    node = ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.4,
+                   sheep_max_speed=0.3, capped_model=True)
+    assert ros.advance(1.0, until=lambda: node.policy is not None, every=feed(ros))
+    assert node.controller.capped_model and node.controller._p[-1] == 0.3
+    from rclpy.parameter import Parameter                              # noqa: PLC0415
+    [ok] = node.set_parameters([Parameter('sheep_max_speed', value=0.5)])
+    assert ok.successful
+    assert ros.advance(1.0, until=lambda: node.policy is not None, every=feed(ros))
+    assert node.controller._p[-1] == 0.5
+    [bad] = node.set_parameters([Parameter('sheep_max_speed', value=0.0)])
+    assert not bad.successful and 'sheep_max_speed' in bad.reason
+    [bad] = node.set_parameters([Parameter('capped_model', value=False)])
+    assert not bad.successful and 'capped_model' in bad.reason
+
+
 def test_the_collision_margin_is_a_live_parameter(ros):
     """'auto' keeps one tick at the dogs' cap (a node cannot know its loop's latency);
     an operator who knows it gives the margin, live."""

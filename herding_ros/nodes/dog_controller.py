@@ -43,8 +43,8 @@ LIVE = {'max_linear_speed': (1e-3, 10.0), 'max_angular_speed': (1e-3, 100.0),
 SPEC_NAMES = {f.name for f in spec_fields()} - set(PARAMETER_NAMES)
 #: ControlSpec fields that shape the compiled controller: read-only while running.
 READ_ONLY_SPEC = ('controller', 'collision', 'collision_radius', 'dog_separation',
-                  'dog_max_speed', 'sheep_mode', 'sheep_max_speed', 'capped_model', 'arena',
-                  'walls', 'wall_margin', 'adaptive_window')
+                  'dog_max_speed', 'sheep_mode', 'capped_model', 'arena', 'walls',
+                  'wall_margin', 'adaptive_window')
 #: PracticalSettings fields compiled into the QP.
 COMPILED_PRACTICAL = ('collision_form', 'slack_penalty')
 
@@ -215,6 +215,10 @@ class DogController(Node):
             if getattr(spec, name) != getattr(self.spec, name):
                 raise ValueError(f'{name} cannot change while running (it shapes the compiled '
                                  'controller); restart the node with the new value')
+        if spec.models_sheep_cap != self.spec.models_sheep_cap:
+            raise ValueError('sheep_max_speed cannot turn on or off while running with '
+                             'capped_model (the cap is compiled into the rows); restart the '
+                             'node with the new value')
         for name in ('zones', 'pens'):
             if len(getattr(spec, name)) != len(getattr(self.spec, name)):
                 raise ValueError(f'{name} must keep its count ({len(getattr(self.spec, name))}) '
