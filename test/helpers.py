@@ -4,7 +4,6 @@ from itertools import combinations
 
 import numpy as np
 
-from herding_ros.core.limits import cap_speed
 from herding_ros.sim.simulation import sheep_step
 
 
@@ -13,20 +12,10 @@ def barrier_derivatives_fd(ctrl, xs, xd, u, delta=5e-5, steps=20, sheep_max_spee
     (the sheep saturating at ``sheep_max_speed`` when given)."""
     model = ctrl.model
 
-    def capped_step(x, d, dt):
-        def f(xx, dd):
-            return cap_speed(model._velocity(xx, dd), sheep_max_speed)
-        k1 = f(x, d)
-        k2 = f(x + 0.5 * dt * k1, d + 0.5 * dt * u)
-        k3 = f(x + 0.5 * dt * k2, d + 0.5 * dt * u)
-        k4 = f(x + dt * k3, d + dt * u)
-        return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-
     def h_at(t):
         x, d, dt = xs.copy(), xd.copy(), t / steps
         for _ in range(steps):
-            x = (sheep_step(model, x, d, u, dt) if sheep_max_speed is None
-                 else capped_step(x, d, dt))
+            x = sheep_step(model, x, d, u, dt, sheep_max_speed)
             d = d + dt * u
         return ctrl.barrier_values(x, d)[0]
 

@@ -174,15 +174,11 @@ class ControlSpec:
         self.zones = discs('zones', self.zones)
         self.pens = discs('pens', self.pens)
         self.goal = tuple(check_points('goal', self.goal, 1)[0].tolist())
-        if not isinstance(self.collision, (bool, np.bool_)):
-            raise ValueError(f'collision must be true or false, got {self.collision!r}')
-        self.collision = bool(self.collision)
-        if not isinstance(self.capped_model, (bool, np.bool_)):
-            raise ValueError(f'capped_model must be true or false, got {self.capped_model!r}')
-        self.capped_model = bool(self.capped_model)
-        if not isinstance(self.adaptive, (bool, np.bool_)):
-            raise ValueError(f'adaptive must be true or false, got {self.adaptive!r}')
-        self.adaptive = bool(self.adaptive)
+        for name in ('collision', 'capped_model', 'adaptive'):
+            value = getattr(self, name)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f'{name} must be true or false, got {value!r}')
+            setattr(self, name, bool(value))
         self.adaptive_margin = check_nonnegative('adaptive_margin', self.adaptive_margin)
         self._check_declared_range('adaptive_window')
         if not isinstance(self.practical, dict):

@@ -24,12 +24,15 @@ __all__ = ['SheepIntegrator', 'Trajectory', 'boundary_margins', 'outcome_metrics
 
 
 def sheep_step(model: SheepModel, xs: np.ndarray, xd: np.ndarray, u: np.ndarray,
-               dt: float) -> np.ndarray:
-    """One RK4 step of the sheep with dogs moving at constant velocity u."""
-    k1 = model._velocity(xs, xd)
-    k2 = model._velocity(xs + 0.5 * dt * k1, xd + 0.5 * dt * u)
-    k3 = model._velocity(xs + 0.5 * dt * k2, xd + 0.5 * dt * u)
-    k4 = model._velocity(xs + dt * k3, xd + dt * u)
+               dt: float, max_speed: float | None = None) -> np.ndarray:
+    """One RK4 step of the sheep with dogs moving at constant velocity u (each sheep's
+    speed saturated at ``max_speed``; None: the paper's unbounded sheep)."""
+    def f(x, d):
+        return cap_speed(model._velocity(x, d), max_speed)
+    k1 = f(xs, xd)
+    k2 = f(xs + 0.5 * dt * k1, xd + 0.5 * dt * u)
+    k3 = f(xs + 0.5 * dt * k2, xd + 0.5 * dt * u)
+    k4 = f(xs + dt * k3, xd + dt * u)
     return xs + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
