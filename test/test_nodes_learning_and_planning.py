@@ -138,6 +138,8 @@ def test_the_predictive_controller_runs_in_the_node_and_reports_its_plans(ros):
     ros.advance(1.5, every=Flock(ros), step=STEP)
     values = _values(diags)
     assert values['plan_status'] in ('planned', 'plan_timeout', 'plan_failed')
+    gain = float(values['collision_gain'])
+    assert node.controller.gamma <= gain <= node.policy.planner.settings.collision_gain
     assert sum(node.plan_counts.values()) > 40 and cmds
     assert all(math.isfinite(c.linear.x) and math.isfinite(c.angular.z) for c in cmds)
     assert abs(max(c.linear.x for c in cmds)) <= 0.5 + 1e-9

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from herding_ros import SheepModel
+from herding_ros import HerdingController, ProtectedZone, SheepModel
+from herding_ros.core.barriers import ArenaWalls
 from herding_ros.control.predictive import PredictivePolicy, PredictiveSettings
 from herding_ros.control.registry import KINDS, ControlSpec
 from herding_ros.core.planner import RecedingHorizonPlanner
@@ -78,22 +79,91 @@ def test_a_tick_out_of_time_uses_the_previous_plan_and_says_so():
 
 
 def test_the_cbf_filter_keeps_the_rows_whenever_they_are_feasible():
-    sc = _transit(4, 4, 2)
+    """At the collision gain each tick reports (raised on most of these ticks)."""
+    sc = _transit(4, 8, 1)
     policy = sc.policy()
     ctrl = policy.controller
-    checked = 0
+    checked = raised = 0
 
     def record(xs, xd):
-        nonlocal checked
+        nonlocal checked, raised
         out = policy(xs, xd)
         if out.status == 'solved' and out.max_slack == 0.0:
-            A, b = ctrl.all_constraints(xs, xd)
+            A, b = ctrl.all_constraints(xs, xd, out.collision_gain)
             assert (A @ out.u.ravel() - b).max() <= 1e-5 * max(1.0, np.abs(b).max())
             checked += 1
+            raised += out.collision_gain > ctrl.gamma
         return out
     record.controller = ctrl
     simulate(sc.with_(duration=1.0), record)
-    assert checked > 10
+    assert checked > 10 and raised > 5
+
+
+def _gain_controllers(rows, bodies, gammas=(5.0, 12.0)):
+    walls = None if rows == 'per_sheep' else ArenaWalls((-3.0, 3.0, -3.0, 3.0))
+    out = []
+    for gamma in gammas:
+        ctrl = HerdingController(MODEL, 3, 2, zones=[ProtectedZone((0.0, 0.0), 0.3)],
+                                 collision=True, collision_form='distance', walls=walls,
+                                 gamma=gamma, rows=rows)
+        ctrl.use_bodies = bodies
+        ctrl.set_bodies(np.full((3, 2), 0.03), np.full((2, 2), -0.04))
+        out.append(ctrl)
+    return out
+
+
+@pytest.mark.parametrize('rows, bodies', [('graph', False), ('per_sheep', False),
+                                          ('graph', True)])
+def test_a_collision_gain_range_admits_the_nominal_approach_and_no_faster_one(rows, bodies):
+    """solve(..., collision_gain=(low, high)): the collision rows (compiled, per sheep, or
+    between bodies) get the least gain in the range that the nominal's approach needs,
+    the walls keep gamma, and the command keeps the rows at the gain it reports."""
+    base, built = _gain_controllers(rows, bodies)
+    xs = np.array([[1.0, 0.0], [-1.5, 2.0], [2.0, -2.0]])
+    xd = np.array([[0.2, 0.0], [-1.5, -1.0]])
+    still = np.zeros((2, 2))
+    assert base.solve(xs, xd, still, collision_gain=(5.0, 40.0)).collision_gain == 5.0
+    assert base.solve(xs, xd, still).collision_gain == 5.0
+    sl = base.rows.slices['collision']
+    seen = []
+    for speed in (0.5, 2.0, 4.0, 6.0, 60.0):
+        toward = np.array([[speed, 0.0], [0.0, 0.0]])     # dog 0 runs at sheep 0
+        out = base.solve(xs, xd, toward, collision_gain=(5.0, 40.0))
+        gain = out.collision_gain
+        seen.append(gain)
+        assert 5.0 <= gain <= 40.0
+        ref, = _gain_controllers(rows, bodies, (gain,))
+        A, b = ref.all_constraints(xs, xd)
+        np.testing.assert_allclose(base.all_constraints(xs, xd, gain)[1][sl], b[sl], atol=1e-12)
+        held = (A[sl] @ toward.ravel() - b[sl]).max() <= 1e-9
+        assert held == (gain < 40.0), (speed, gain)          # admitted unless beyond the top
+        if out.status == 'solved':
+            assert (A[sl] @ out.u.ravel() - b[sl]).max() <= 1e-6
+    assert seen == sorted(seen) and seen[-1] == 40.0 and any(5.0 < g < 40.0 for g in seen)
+    # The walls and every other row keep gamma: compare with a controller built at 12.
+    toward = np.array([[2.0, 0.0], [0.0, 0.0]])
+    A0, b0 = base.all_constraints(xs, xd)
+    A12, b12 = built.all_constraints(xs, xd)
+    rest = np.ones(len(b0), dtype=bool)
+    rest[sl] = False
+    assert 'walls' not in base.rows.slices or not np.allclose(b12[rest], b0[rest])
+    assert base.solve(xs, xd, toward).collision_gain == 5.0      # no range: gamma
+
+
+def test_the_predictive_controller_reports_its_collision_gain_within_its_range():
+    sc = _transit(2, 2, 7)
+    policy = sc.policy()
+    gains = []
+
+    def record(xs, xd):
+        out = policy(xs, xd)
+        gains.append(out.collision_gain)
+        return out
+    record.controller = policy.controller
+    simulate(sc.with_(duration=1.0), record)
+    top = policy.planner.settings.collision_gain
+    assert min(gains) >= policy.controller.gamma and max(gains) <= top
+    assert max(gains) > policy.controller.gamma         # the plan asked for a closer approach
 
 
 def test_the_plan_predicts_the_sheep_as_the_simulator_moves_them():
@@ -126,9 +196,22 @@ def test_a_run_the_practical_controller_loses_and_the_predictive_one_wins():
     assert won.metrics['success'] and not won.metrics['collided']
 
 
+def test_the_gain_the_plan_admits_wins_a_run_the_practical_controller_loses():
+    """Transit 2 v 2, run 7 of seed 0 at the default gains: the practical controller's
+    collision rows (gamma 5) make its dog give way and the flock breaches 4 cm deep; the
+    predictive controller's plan admits a closer stand and holds, without a collision."""
+    practical = _transit(2, 2, 7, 'practical', duration=3.0)
+    predictive = practical.with_(controller='predictive')
+    lost = simulate(practical, practical.policy())
+    won = simulate(predictive, predictive.policy())
+    assert not lost.metrics['success'] and lost.metrics['closest_zone_margin'] < -0.03
+    assert won.metrics['success'] and not won.metrics['collided']
+
+
 @pytest.mark.parametrize('settings, match', [
     ({'blocks': 0}, 'blocks'), ({'budget': -1.0}, 'budget'), ({'target': float('nan')}, 'target'),
     ({'horizon': 2.0}, 'unknown predictive settings'), ({'iterations': 1.5}, 'iterations'),
+    ({'collision_gain': 0.0}, 'collision_gain'), ({'collision_gain': True}, 'collision_gain'),
 ])
 def test_bad_predictive_settings_are_refused_by_name(settings, match):
     with pytest.raises(ValueError, match=match):

@@ -8,6 +8,12 @@ practical controller's CBF-QP (same HerdingController, same rows: speed octagon,
 soft herding rows, hard collision rows, walls), so whenever the paper's rows are
 feasible the command satisfies them: the barrier keeps the last word.
 
+The plan also sets the collision rows' gain for the tick: it was made with the rows
+at ``collision_gain``, so the filter admits the approach its first velocity makes
+(the least gain in [gamma, collision_gain] that keeps it) and no faster one.  At the
+practical default gamma = 5 a dog must give way to a charging sheep from 0.6 m out;
+the plan has checked the closer stand over its horizon (docs/predictive.md).
+
 When the herding rows cannot all hold, the QP's soft rows decide as they do for the
 practical controller: letting the plan lead then instead (filtered by the hard rows
 only) was measured and lost runs the practical controller wins (docs/predictive.md).
@@ -70,11 +76,13 @@ class PredictivePolicy:
         start = time.perf_counter()
         sheep, dogs = np.asarray(sheep_xy, dtype=float), np.asarray(dog_xy, dtype=float)
         self.planner.set_model(self.controller.model)     # the adaptive estimate, if any
-        self.planner.set_gamma(self.controller.gamma)
         self.planner.collision_radius = collision_radius(self.controller)   # adaptive widens it
         u_ref = self.practical.nominal(sheep, dogs)
         plan = self.planner.plan(sheep, dogs, u_ref, self.dt, start)
         self.last_plan = plan
         u_nom = cap_speed(plan.u[0], OCTAGON_APOTHEM * self.dog_max_speed)
-        out = self.controller.solve(sheep, dogs, u_nominal=u_nom)
+        # The filter admits the approach the plan checked at collision_gain, no faster one.
+        top = self.planner.settings.collision_gain
+        out = self.controller.solve(sheep, dogs, u_nominal=u_nom,
+                                    collision_gain=(min(self.controller.gamma, top), top))
         return replace(out, solve_time=time.perf_counter() - start, plan_status=plan.status)

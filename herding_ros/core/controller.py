@@ -86,6 +86,8 @@ class ControlResult:
     #: A planning controller's word on this tick's plan ('planned', 'plan_timeout':
     #: the budget ran out and the previous plan's next step was used, 'plan_failed').
     plan_status: str = ''
+    #: The collision rows' gain this tick (gamma unless ``solve`` was given a range).
+    collision_gain: float = math.nan
     extras: dict = field(default_factory=dict)
 
 
@@ -409,10 +411,37 @@ class HerdingController:
         k = self.n_paper_rows
         return A[:k].copy(), b[:k].copy()
 
-    def all_constraints(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
-        """Every row the QP sees, dog-dog rows included (no box or slack)."""
-        A, b, _ = self._evaluate(sheep_xy, dog_xy)
-        return A.copy(), b.copy()
+    def _admit_approach(self, A, b, h, u_nom, low: float, high: float) -> float:
+        """Set the collision rows of (A, b) to the gain ``u_nom`` needs in [low, high].
+
+        First-order rows read A u <= (hd + gain h) / 2, so a row u_nom breaks by r at
+        gamma holds from gain = gamma + 2 r / h on (h > 0: the pair is clear).
+        """
+        sl = self.rows.slices['collision']
+        hc = h[sl]
+        need = low
+        if u_nom is not None:
+            excess = A[sl] @ u_nom - b[sl]
+            clear = hc > 1e-9
+            if clear.any():
+                need = max(low, 1.1 * float(np.max(self.gamma + 2.0 * excess[clear] / hc[clear])))
+        gain = min(need, high)
+        self._with_collision_gain(b, h, gain)
+        return gain
+
+    def _with_collision_gain(self, b, h, gain: float) -> None:
+        sl = self.rows.slices['collision']
+        b[sl] += 0.5 * (gain - self.gamma) * h[sl]
+
+    def all_constraints(self, sheep_xy, dog_xy,
+                        collision_gain: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Every row the QP sees, dog-dog rows included (no box or slack), the
+        collision rows at ``collision_gain`` if given (a ``ControlResult``'s)."""
+        A, b, h = self._evaluate(sheep_xy, dog_xy)
+        b = b.copy()
+        if collision_gain is not None and self.collision_barrier is not None:
+            self._with_collision_gain(b, h, collision_gain)
+        return A.copy(), b
 
     def barrier_values(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """h, hd and hdd (dogs at rest) for every row, e.g. for the p1/p2 conditions."""
@@ -438,8 +467,16 @@ class HerdingController:
             return clear, 'collision_only'
         return failed, failed.status
 
-    def solve(self, sheep_xy, dog_xy, u_nominal=None) -> ControlResult:
-        """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``."""
+    def solve(self, sheep_xy, dog_xy, u_nominal=None,
+              collision_gain: tuple[float, float] | None = None) -> ControlResult:
+        """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``.
+
+        ``collision_gain`` (low, high): the collision rows' gain for this tick is the
+        least one in [low, high] that ``u_nominal``'s approach needs (plus 10 %), and
+        ``high`` when even that is too slow; the other first-order rows (walls, the
+        dogs' separation) keep gamma.  The predictive controller passes it: its plan
+        has checked over the horizon the approaches this admits.
+        """
         t0 = time.perf_counter()
         A, b, h = self._evaluate(sheep_xy, dog_xy)
         u_nom = None
@@ -447,6 +484,9 @@ class HerdingController:
             u_nom = np.asarray(u_nominal, dtype=float).reshape(-1)
             if u_nom.size != 2 * self.n_dogs or not np.isfinite(u_nom).all():
                 raise ValueError(f'u_nominal must be {self.n_dogs} finite [vx, vy] rows')
+        gain = self.gamma
+        if collision_gain is not None and self.collision_barrier is not None:
+            gain = self._admit_approach(A, b, h, u_nom, *collision_gain)
         if len(self._speed_b):
             self._A_qp[:self.n_rows], self._b_qp[:self.n_rows] = A, b
             A, b = self._A_qp, self._b_qp
@@ -464,4 +504,4 @@ class HerdingController:
             min_barrier=self._min_soft, min_collision_barrier=self._min_collision,
             max_slack=float(out.slack.max()) if ok and out.slack.size else 0.0,
             max_violation=max_violation, solver_called=out.solver_called,
-            iterations=out.iterations, fallback=not ok)
+            iterations=out.iterations, fallback=not ok, collision_gain=gain)

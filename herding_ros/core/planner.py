@@ -7,7 +7,8 @@ sheep model, the dogs at their block's velocity), for the program
 
     max  t - (rho / 2) |U - U_ref|^2
     s.t. margin of every sampled sheep to every zone (pen)  >= t,   t <= target
-         |sheep - dog| >= collision radius + clearance   (soft, price ``collision_price``)
+         h_{k+1} >= exp(-g dt) h_k, h = |sheep - dog| - (R + clearance), g = collision_gain
+                                                   (soft, price ``collision_price``)
          |u_jb| <= dog_max_speed    (a box in the QP, the disc by projection)
 
 with U_ref the practical controller's pre-positioning velocity, so a flock no
@@ -32,7 +33,6 @@ import numpy as np
 import proxsuite
 
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
-from herding_ros.core.controller import GAMMA
 from herding_ros.core.limits import UNBOUNDED_SPEED, cap_speed, cap_speed_symbolic
 from herding_ros.core.model import SheepModel
 from herding_ros.core.validation import settings_from_dict
@@ -62,6 +62,8 @@ class PredictiveSettings:
     intercept: bool = True        # also try every dog racing to the most threatening sheep
     budget: float = 0.012         # planning time per tick [s]; past it the tick keeps the
     #                               shifted previous plan
+    collision_gain: float = 20.0  # highest gain of the collision barrier, in the plan and,
+    #                               as far as the plan's first step needs it, in the filter
 
     @classmethod
     def from_dict(cls, values: dict | None) -> 'PredictiveSettings':
@@ -77,7 +79,8 @@ class PredictiveSettings:
                 self.collision_rows or self.collision_rows < 0:
             raise ValueError(f'predictive collision_rows must be an integer >= 0, '
                              f'got {self.collision_rows!r}')
-        for name in ('block_time', 'rho', 'trust', 'collision_price', 'budget'):
+        for name in ('block_time', 'rho', 'trust', 'collision_price', 'budget',
+                     'collision_gain'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not np.isfinite(value) or value <= 0:
@@ -165,7 +168,6 @@ class RecedingHorizonPlanner:
         self.n, self.m = int(n_sheep), int(n_dogs)
         self.vmax = float(dog_max_speed)      # the plan's speed cap (see PredictivePolicy)
         self.collision_radius = float(collision_radius)
-        self.gamma = GAMMA                    # the collision barrier's gain (set_gamma)
         fn, jac, self.compiled = compiled_steps(self.n, self.m, compile)
         self._step, self._jac = BufferedFunction(fn), BufferedFunction(jac)
         self.h = s.block_time / s.samples_per_block
@@ -196,10 +198,6 @@ class RecedingHorizonPlanner:
     def set_model(self, model: SheepModel) -> None:
         self.model = model
         self._gains = model.gain_vector()
-
-    def set_gamma(self, gamma: float) -> None:
-        """The CBF-QP's collision gain, so the plan's approaches pass its filter."""
-        self.gamma = float(gamma)
 
     def set_geometry(self, zones, pens) -> None:
         """Keep-out discs and keep-in discs as (x, y, r) rows."""
@@ -355,6 +353,11 @@ class RecedingHorizonPlanner:
             return np.einsum('rc,rcp->rp', unit, Sx - Dj)
         return h, grad_of
 
+    def _decay(self) -> float:
+        """exp(-g h): what dh/dt >= -g h (g = collision_gain) lets h shrink to over one
+        sample; the filter admits the gain the plan's first step needs, up to g."""
+        return float(np.exp(-self.settings.collision_gain * self.h))
+
     def _best_start(self, sheep, dogs, shifted, U_ref):  # -> (U, merit, its sheep rollout)
         """The best of three linearisation points by the exact merit: the shifted plan,
         the reference, and an intercept (every dog at full speed towards the sheep
@@ -391,7 +394,7 @@ class RecedingHorizonPlanner:
         value = min(float(mg.min()), s.target) if mg.size else 0.0
         if s.collision_rows:
             h, _ = self._collision_barrier(xs, ds)
-            resid = h[1:] - max(0.0, 1.0 - self.gamma * self.h) * h[:-1]
+            resid = h[1:] - self._decay() * h[:-1]
             value -= s.collision_price * max(0.0, -float(resid.min()))
         return value - 0.5 * s.rho * float(np.sum((U - U_ref) ** 2)), xs
 
@@ -415,11 +418,11 @@ class RecedingHorizonPlanner:
             lo.append(np.full(len(pick), -INF))
             hi.append(flat[pick])
         # Collision rows, in the discrete form of the CBF-QP's own collision barrier
-        # h = |sheep - dog| - R:  h_{k+1} >= (1 - gamma h) h_k  (soft, slack sigma), so the
-        # plan asks for no approach the barrier filter would refuse.
+        # h = |sheep - dog| - R:  h_{k+1} >= exp(-g h) h_k at g = collision_gain (soft,
+        # slack sigma), so the plan asks for no approach the filter would refuse.
         if s.collision_rows:
             h, grad_of = self._collision_barrier(xs, ds, S)
-            decay = max(0.0, 1.0 - self.gamma * self.h)
+            decay = self._decay()
             resid = h[1:] - decay * h[:-1]                          # (K, n, m)
             flat = resid.reshape(-1)
             pick = np.argsort(flat)[:s.collision_rows]

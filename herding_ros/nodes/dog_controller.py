@@ -314,7 +314,8 @@ class DogController(Node):
             'dropped_poses': self.sheep.dropped + self.dogs.dropped,
             'implausible_poses': self.sheep.implausible + self.dogs.implausible,
             **({'plan_status': out.plan_status,
-                'plan_status_counts': dict(self.plan_counts)} if out.plan_status else {}),
+                'plan_status_counts': dict(self.plan_counts),
+                'collision_gain': f'{out.collision_gain:.3g}'} if out.plan_status else {}),
             **self._estimate_values()})
         self._publish_markers(sheep_poses, sheep_xy, dog_poses, dog_xy)
 
