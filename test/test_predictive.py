@@ -184,10 +184,9 @@ def test_the_plan_predicts_the_sheep_as_the_simulator_moves_them():
 
 
 def test_a_run_the_practical_controller_loses_and_the_predictive_one_wins():
-    """Transit 6 sheep v 6 dogs, run 0 of seed 0, collision gain 20 (the study of
-    docs/predictive.md): the practical controller is breached 2 cm deep at 0.36 s, the
-    planned defence keeps every sheep out.  (At the default gain 5 no such run was found:
-    the collision rows decide the race, see the docs.)"""
+    """Transit 6 sheep v 6 dogs, run 0 of seed 0, both at gamma 20 (so the predictive
+    controller's gain range is [20, 20]): at an equal gain the practical controller is
+    breached 2 cm deep at 0.36 s and the planned defence keeps every sheep out."""
     practical = _transit(6, 6, 0, 'practical', gamma=20.0, duration=4.0)
     predictive = practical.with_(controller='predictive')
     lost = simulate(practical, practical.policy())

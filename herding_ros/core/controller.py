@@ -472,10 +472,11 @@ class HerdingController:
         """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``.
 
         ``collision_gain`` (low, high): the collision rows' gain for this tick is the
-        least one in [low, high] that ``u_nominal``'s approach needs (plus 10 %), and
-        ``high`` when even that is too slow; the other first-order rows (walls, the
-        dogs' separation) keep gamma.  The predictive controller passes it: its plan
-        has checked over the horizon the approaches this admits.
+        least one in [low, high] under which ``u_nominal``'s approach keeps them (plus
+        10 %), ``high`` if it needs more (the QP then slows that approach); the other
+        first-order rows (walls, the dogs' separation) keep gamma.  The predictive
+        controller passes it: its plan has checked over the horizon the approaches this
+        admits.  ``ControlResult.collision_gain`` reports the gain used.
         """
         t0 = time.perf_counter()
         A, b, h = self._evaluate(sheep_xy, dog_xy)
