@@ -161,7 +161,7 @@ def test_the_predictive_controller_reports_its_collision_gain_within_its_range()
         return out
     record.controller = policy.controller
     simulate(sc.with_(duration=1.0), record)
-    top = policy.planner.settings.collision_gain
+    top = policy.filter_gain_limit()
     assert min(gains) >= policy.controller.gamma and max(gains) <= top
     assert max(gains) > policy.controller.gamma         # the plan asked for a closer approach
 
@@ -193,6 +193,22 @@ def test_a_run_the_practical_controller_loses_and_the_predictive_one_wins():
     won = simulate(predictive, predictive.policy())
     assert not lost.metrics['success'] and lost.metrics['closest_zone_margin'] < -0.01
     assert won.metrics['success'] and not won.metrics['collided']
+
+
+def test_the_filter_gain_stays_below_half_the_control_rate():
+    sc = _transit(2, 2, 7)
+    assert sc.policy().filter_gain_limit() == 20.0                 # 50 Hz: the setting
+    slow = sc.with_(control_rate=20.0).policy()
+    assert slow.filter_gain_limit() == 10.0                        # 20 Hz: g dt = 1/2
+    gains = []
+
+    def record(xs, xd):
+        out = slow(xs, xd)
+        gains.append(out.collision_gain)
+        return out
+    record.controller = slow.controller
+    simulate(sc.with_(control_rate=20.0, duration=1.0), record)
+    assert max(gains) <= 10.0 + 1e-12
 
 
 def test_the_gain_the_plan_admits_wins_a_run_the_practical_controller_loses():

@@ -82,7 +82,15 @@ class PredictivePolicy:
         self.last_plan = plan
         u_nom = cap_speed(plan.u[0], OCTAGON_APOTHEM * self.dog_max_speed)
         # The filter admits the approach the plan checked at collision_gain, no faster one.
-        top = self.planner.settings.collision_gain
+        top = self.filter_gain_limit()
         out = self.controller.solve(sheep, dogs, u_nominal=u_nom,
                                     collision_gain=(min(self.controller.gamma, top), top))
         return replace(out, solve_time=time.perf_counter() - start, plan_status=plan.status)
+
+    def filter_gain_limit(self) -> float:
+        """The highest collision gain the filter may use: ``collision_gain``, and at most
+        half the control rate.  A sampled row d/dt h >= -g h lets h shrink by g x dt in
+        one tick; at g dt = 1 (gain 20 at 20 Hz) a dog could close the whole clearance
+        between two ticks, so the filter keeps g dt <= 1/2 (25 at 50 Hz: no limit at
+        the default 20)."""
+        return min(self.planner.settings.collision_gain, 0.5 / self.dt)

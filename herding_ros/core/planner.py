@@ -64,6 +64,7 @@ class PredictiveSettings:
     #                               shifted previous plan
     collision_gain: float = 20.0  # highest gain of the collision barrier, in the plan and,
     #                               as far as the plan's first step needs it, in the filter
+    #                               (there at most half the control rate)
 
     @classmethod
     def from_dict(cls, values: dict | None) -> 'PredictiveSettings':
