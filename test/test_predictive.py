@@ -140,14 +140,22 @@ def test_a_collision_gain_range_admits_the_nominal_approach_and_no_faster_one(ro
         if out.status == 'solved':
             assert (A[sl] @ out.u.ravel() - b[sl]).max() <= 1e-6
     assert seen == sorted(seen) and seen[-1] == 40.0 and any(5.0 < g < 40.0 for g in seen)
-    # The walls and every other row keep gamma: compare with a controller built at 12.
-    toward = np.array([[2.0, 0.0], [0.0, 0.0]])
+    # Only the collision rows move: the others (the walls) keep gamma, although a controller
+    # built at another gamma moves them too; and the command keeps the walls at gamma.
     A0, b0 = base.all_constraints(xs, xd)
-    A12, b12 = built.all_constraints(xs, xd)
     rest = np.ones(len(b0), dtype=bool)
     rest[sl] = False
-    assert 'walls' not in base.rows.slices or not np.allclose(b12[rest], b0[rest])
-    assert base.solve(xs, xd, toward).collision_gain == 5.0      # no range: gamma
+    np.testing.assert_allclose(base.all_constraints(xs, xd, 30.0)[1][rest], b0[rest], atol=1e-12)
+    if 'walls' in base.rows.slices:
+        assert not np.allclose(built.all_constraints(xs, xd)[1][rest], b0[rest])
+        near = np.array([[0.2, 0.0], [-1.5, -2.7]])               # dog 1 near the wall y = -3
+        into = np.array([[60.0, 0.0], [0.0, -60.0]])
+        out = base.solve(xs, near, into, collision_gain=(5.0, 40.0))
+        Aw, bw = base.all_constraints(xs, near)
+        walls = base.rows.slices['walls']
+        assert out.collision_gain == 40.0
+        assert (Aw[walls] @ out.u.ravel() - bw[walls]).max() <= 1e-6
+    assert base.solve(xs, xd, still).collision_gain == 5.0        # no range: gamma
 
 
 def test_the_predictive_controller_reports_its_collision_gain_within_its_range():
