@@ -158,9 +158,8 @@ def test_a_collision_gain_range_admits_the_nominal_approach_and_no_faster_one(ro
     assert base.solve(xs, xd, still).collision_gain == 5.0        # no range: gamma
 
 
-def test_the_predictive_controller_reports_its_collision_gain_within_its_range():
-    sc = _transit(2, 2, 7)
-    policy = sc.policy()
+def _gains_in_closed_loop(scenario, policy) -> list[float]:
+    """The collision gain of every tick of a 1 s run that ``policy`` drives."""
     gains = []
 
     def record(xs, xd):
@@ -168,7 +167,14 @@ def test_the_predictive_controller_reports_its_collision_gain_within_its_range()
         gains.append(out.collision_gain)
         return out
     record.controller = policy.controller
-    simulate(sc.with_(duration=1.0), record)
+    simulate(scenario.with_(duration=1.0), record)
+    return gains
+
+
+def test_the_predictive_controller_reports_its_collision_gain_within_its_range():
+    sc = _transit(2, 2, 7)
+    policy = sc.policy()
+    gains = _gains_in_closed_loop(sc, policy)
     top = policy.filter_gain_limit()
     assert min(gains) >= policy.controller.gamma and max(gains) <= top
     assert max(gains) > policy.controller.gamma         # the plan asked for a closer approach
@@ -206,17 +212,10 @@ def test_a_run_the_practical_controller_loses_and_the_predictive_one_wins():
 def test_the_filter_gain_stays_below_half_the_control_rate():
     sc = _transit(2, 2, 7)
     assert sc.policy().filter_gain_limit() == 20.0                 # 50 Hz: the setting
-    slow = sc.with_(control_rate=20.0).policy()
+    slow_sc = sc.with_(control_rate=20.0)
+    slow = slow_sc.policy()
     assert slow.filter_gain_limit() == 10.0                        # 20 Hz: g dt = 1/2
-    gains = []
-
-    def record(xs, xd):
-        out = slow(xs, xd)
-        gains.append(out.collision_gain)
-        return out
-    record.controller = slow.controller
-    simulate(sc.with_(control_rate=20.0, duration=1.0), record)
-    assert max(gains) <= 10.0 + 1e-12
+    assert max(_gains_in_closed_loop(slow_sc, slow)) <= 10.0 + 1e-12
 
 
 def test_the_gain_the_plan_admits_wins_a_run_the_practical_controller_loses():
