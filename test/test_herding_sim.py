@@ -107,8 +107,10 @@ def test_parallel_runs_on_one_domain_give_the_outcome_of_each_alone(tmp_path):
         assert m['success'] == alone['success'] and not m['foreign_publishers']
         assert m['closest_zone_margin'] == pytest.approx(alone['closest_zone_margin'], abs=0.005)
         assert m['max_dog_speed'] == pytest.approx(alone['max_dog_speed'], abs=0.01)
-    # The check can fail: two visible runs on one domain see each other and refuse.
-    a, b = start('va', '--visible'), start('vb', '--visible')
+    # The check can fail: two visible runs on one domain see each other and refuse.  Their
+    # nodes hear both runs' clocks and poses, which makes each step slow on a loaded machine;
+    # the check samples every simulated second, so 2 s of each are enough.
+    a, b = start('va', '--visible', '--duration', '2'), start('vb', '--visible', '--duration', '2')
     codes = [result(p) for p in (a, b)]
     assert any(c == 3 and '/clock' in m['foreign_publishers'] for c, m, _ in codes)
 
