@@ -135,3 +135,64 @@ def test_the_oracle_table_puts_the_studys_other_controllers_beside_the_plans():
     assert '1 / 2 / 2 of 3' in text
     assert 'practical won 0, predictive 1, practical or a plan 1.' in text
     assert 'practical / practical or an oracle plan' in oracle_table(rows)
+
+
+# --- Robot-aware plans: the arena family's capped robots on the table -----------------
+
+@pytest.fixture(scope='module')
+def arena_1v1():
+    cfg = load_config(family='arena')
+    return random_scenario('arena', 1, 1, run_seed(0, 1, 1, 0), cfg, controller='practical')
+
+
+def test_plans_change_velocity_every_tick_for_the_papers_agents_and_every_01_s_on_the_table(
+        transit_2v2, arena_1v1):
+    from herding_ros.study.oracle import ROBOT_PLAN_STEP, plan_block  # noqa: PLC0415
+    assert plan_block(transit_2v2) == 1
+    assert plan_block(arena_1v1) == round(ROBOT_PLAN_STEP * arena_1v1.control_rate) > 1
+    assert plan_block(transit_2v2, 0.1) == round(0.1 * transit_2v2.control_rate)
+    for bad in (0.0, -0.1, float('nan'), float('inf')):
+        with pytest.raises(ValueError, match='plan step'):
+            plan_block(arena_1v1, bad)
+
+
+def test_the_robot_tick_map_keeps_capped_sheep_under_their_cap(arena_1v1):
+    """A plan must not count on pushing a sheep robot faster than it drives."""
+    sc = arena_1v1
+    step = tick_map(sc, block=5)
+    dt = 5.0 / sc.control_rate
+    sheep, dogs = np.array(sc.sheep, float), np.array(sc.dogs, float)
+    # A dog right behind the sheep: the unbounded model would push it at many times the cap.
+    dogs = sheep + np.array([[0.16, 0.0]])
+    after = np.array(step(sheep.ravel(), dogs.ravel(), np.zeros(2))).reshape(-1, 2)
+    moved = np.linalg.norm(after - sheep, axis=1)
+    assert 0.5 * sc.sheep_max_speed * dt < moved.max() <= sc.sheep_max_speed * dt + 1e-9
+
+
+def test_a_robot_plan_keeps_inside_the_walls_under_its_share_of_the_cap(arena_1v1):
+    from herding_ros.study.oracle import ROBOT_PLAN_SPEED, plan_block  # noqa: PLC0415
+    sc = arena_1v1
+    plan = plan_defence(sc, horizon=2.0, max_iter=60)
+    block = plan_block(sc)
+    K = round(2.0 * sc.control_rate / block)
+    assert plan.u.shape == (K * block, 1, 2)
+    blocks = plan.u.reshape(K, block, 1, 2)
+    np.testing.assert_array_equal(blocks, np.repeat(blocks[:, :1], block, axis=1))
+    assert np.linalg.norm(plan.u, axis=2).max() <= ROBOT_PLAN_SPEED * sc.dog_max_speed + 1e-6
+    path = np.asarray(sc.dogs)[None] + np.cumsum(plan.u, axis=0) / sc.control_rate
+    xmin, xmax, ymin, ymax = sc.arena
+    w = sc.wall_margin
+    assert (path[..., 0] >= xmin + w - 1e-6).all() and (path[..., 0] <= xmax - w + 1e-6).all()
+    assert (path[..., 1] >= ymin + w - 1e-6).all() and (path[..., 1] <= ymax - w + 1e-6).all()
+    # The replay is a robot run: capped, on the table, planned first, then practical.
+    m = plan.replay.metrics
+    assert m['max_dog_speed'] <= sc.dog_max_speed + 1e-9
+    assert plan.replay.status[:K * block] == ['planned'] * (K * block)
+    assert plan.replay.status[K * block] != 'planned'
+
+
+def test_cli_rejects_a_bad_plan_step(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(['--study', str(tmp_path), '--plan-step', '0'])
+    assert exc.value.code == 2
+    assert 'error: --plan-step' in capsys.readouterr().err

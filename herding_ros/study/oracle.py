@@ -53,6 +53,7 @@ import numpy as np
 
 from herding_ros.core.controller import ControlResult
 from herding_ros.core.limits import cap_speed
+from herding_ros.core.planner import planner_step
 from herding_ros.sim.head_start import flock_arrival
 from herding_ros.sim.scenario import Scenario
 from herding_ros.sim.simulation import Trajectory, sheep_rk4, simulate
@@ -66,6 +67,12 @@ from herding_ros.study.tasks import COMPILED, Task, simulate_task
 TARGET_MARGIN = 0.05
 #: Planned dog-sheep clearance above the collision radius, against the replay's sub-steps [m].
 CLEARANCE = 0.005
+#: Seconds between a robot plan's velocity changes (robot-aware plans, off the paper's agents).
+ROBOT_PLAN_STEP = 0.1
+#: A robot plan keeps this share of the dogs' cap, the rest left to follow it under noise.
+ROBOT_PLAN_SPEED = 0.9
+#: Gain [1/s] with which a replayed robot plan corrects the dogs towards its positions.
+TRACK_GAIN = 2.0
 
 
 @dataclass
@@ -84,32 +91,48 @@ class OraclePlan:
         return bool(self.replay.metrics['success'] and not self.replay.metrics['collided'])
 
 
-def tick_map(scenario: Scenario, substeps: int = 1) -> ca.Function:
-    """(sheep, dogs, u) -> sheep one control period later, ``substeps`` RK4 steps.
+def tick_map(scenario: Scenario, substeps: int = 1, block: int = 1) -> ca.Function:
+    """(sheep, dogs, u) -> sheep ``block`` control periods later, ``substeps`` RK4 steps each.
 
     One RK4 step per 20 ms tick is enough for the oracle: the stiffest term, the
     dog repulsion at the collision radius, has rate 2 k_D / R^3 ~ 47 /s, well
     inside RK4's stability limit at h = 0.02 s; the replay with the study's 10
-    sub-steps is what decides, and a test checks that the two agree.
+    sub-steps is what decides, and a test checks that the two agree.  Sheep with a
+    speed cap (``sheep_max_speed``: the arena's robots) are rolled forward capped,
+    with the predictive planner's step, so a plan does not count on a push the
+    robots cannot follow.
     """
     n, m = len(scenario.sheep), len(scenario.dogs)
-    step = sheep_rk4(scenario.model, n, m)
     gains = ca.DM(scenario.model.gain_vector())
     h = 1.0 / scenario.control_rate / substeps
+    if scenario.sheep_max_speed is None:
+        rk4 = sheep_rk4(scenario.model, n, m)
+
+        def step(x, d, u):
+            return rk4(x, d, u, gains, h)
+    else:
+        capped, cap = planner_step(n, m), float(scenario.sheep_max_speed)
+
+        def step(x, d, u):
+            return capped(x, d, u, gains, h, cap)
     x0, d0, u = ca.SX.sym('x', 2 * n), ca.SX.sym('d', 2 * m), ca.SX.sym('u', 2 * m)
     x, d = x0, d0
-    for _ in range(substeps):
-        x, d = step(x, d, u, gains, h), d + h * u
+    for _ in range(substeps * block):
+        x, d = step(x, d, u), d + h * u
     return ca.Function('tick', [x0, d0, u], [x])
 
 
 def plan_defence(scenario: Scenario, horizon: float = 1.0, warm_start: np.ndarray | None = None,
-                 max_iter: int = 300, integrator=None, controller=None) -> OraclePlan:
+                 max_iter: int = 300, integrator=None, controller=None,
+                 plan_step: float | None = None) -> OraclePlan:
     """Plan the dogs over ``horizon`` s, then replay the plan and the practical controller.
 
     ``warm_start`` is a (>= K, m, 2) sequence of dog velocities to start IPOPT from
     (default: the practical controller's own run of this scenario); ``integrator``
     and ``controller`` (a practical HerdingController of this size) may be reused.
+    ``plan_step``: seconds between the plan's velocity changes (None: one control
+    tick for the paper's agents, ``ROBOT_PLAN_STEP`` on the arena, where runs are
+    decided over tens of seconds and a plan of every tick would be 1,500 nodes).
     """
     if scenario.dog_max_speed is None:
         raise ValueError('the oracle plans for speed-capped dogs: set dog_max_speed')
@@ -119,25 +142,47 @@ def plan_defence(scenario: Scenario, horizon: float = 1.0, warm_start: np.ndarra
         raise ValueError('the oracle needs a zone or a pen to defend')
     practical = scenario.with_(controller='practical')
     dt = 1.0 / scenario.control_rate
-    ticks = scenario.ticks
-    K = max(1, min(ticks, int(round(horizon / dt))))
+    block = plan_block(scenario, plan_step)
+    K = max(1, min(scenario.ticks // block, int(round(horizon / (dt * block)))))
     m = len(scenario.dogs)
     if warm_start is None:
         warm_start = simulate(practical, practical.policy(controller),
                               integrator).dog_velocity
-    guess = np.zeros((K, m, 2))
-    guess[:min(K, len(warm_start))] = np.asarray(warm_start, dtype=float)[:K]
+    guess = np.zeros((K * block, m, 2))
+    guess[:min(K * block, len(warm_start))] = np.asarray(warm_start, dtype=float)[:K * block]
+    guess = guess.reshape(K, block, m, 2).mean(axis=1)
     start = time.perf_counter()
-    u, margin, status = _solve(scenario, K, guess, max_iter)
+    u, margin, status = _solve(scenario, K, guess, max_iter, block)
     solve_time = time.perf_counter() - start
-    replay = simulate(practical, _PlanThenPolicy(u, practical.policy(controller)),
+    u = np.repeat(u, block, axis=0)
+    track = None if scenario.ideal else _planned_positions(scenario, u)
+    replay = simulate(practical, _PlanThenPolicy(u, practical.policy(controller), track),
                       integrator)
     return OraclePlan(u, margin, status, solve_time, replay)
 
 
+def plan_block(scenario: Scenario, plan_step: float | None = None) -> int:
+    """Control ticks per planned velocity (at least 1)."""
+    if plan_step is None:
+        plan_step = None if scenario.ideal else ROBOT_PLAN_STEP
+    if plan_step is None:
+        return 1
+    if not (np.isfinite(plan_step) and plan_step > 0):
+        raise ValueError(f'plan step must be a positive number of seconds, got {plan_step!r}')
+    return max(1, int(round(plan_step * scenario.control_rate)))
+
+
+def _planned_positions(scenario: Scenario, u: np.ndarray) -> np.ndarray:
+    """(ticks + 1, m, 2) offset points the plan's velocities take the dogs to."""
+    dt = 1.0 / scenario.control_rate
+    start = np.asarray(scenario.dogs, dtype=float)[None]
+    return np.concatenate([start, start + dt * np.cumsum(u, axis=0)])
+
+
 def best_defence(scenario: Scenario, horizons=(1.0,), integrator=None,
                  controller=None, max_iter: int = 300,
-                 practical_run: np.ndarray | None = None) -> tuple[OraclePlan, list[dict]]:
+                 practical_run: np.ndarray | None = None,
+                 plan_step: float | None = None) -> tuple[OraclePlan, list[dict]]:
     """Several starts of ``plan_defence``; the first plan that defends, else the best one.
 
     The program is nonconvex, and which horizon and warm start find a defence
@@ -157,7 +202,8 @@ def best_defence(scenario: Scenario, horizons=(1.0,), integrator=None,
     best, attempts = None, []
     for name, guess in starts.items():
         for horizon in horizons:
-            plan = plan_defence(scenario, horizon, guess, max_iter, integrator, controller)
+            plan = plan_defence(scenario, horizon, guess, max_iter, integrator, controller,
+                                plan_step)
             attempts.append({'warm_start': name, 'horizon': horizon, 'defended': plan.defended,
                              'planned_margin': plan.planned_margin,
                              'solver_status': plan.solver_status,
@@ -190,28 +236,34 @@ def _rank(plan: OraclePlan) -> tuple:
     return (plan.defended, -np.inf if margin is None else margin)
 
 
-def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int):
+def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int, block: int = 1):
     """The nonlinear program of the module docstring; (u, s, IPOPT status).
 
     Dog positions are variables too, tied by the linear d_{k+1} = d_k + dt u_k, so
-    that every constraint touches one tick (the Hessian stays block-sparse), and the
-    ticks are one mapped CasADi function, differentiated once: written tick by tick
+    that every constraint touches one node (the Hessian stays block-sparse), and the
+    nodes are one mapped CasADi function, differentiated once: written tick by tick
     with positions as sums of velocities the program took ~8 s to build at 2 x 2.
+    Each node spans ``block`` control ticks.  Off the paper's agents (robots, capped
+    sheep, walls) the plan also keeps the dogs inside the wall rows' box, keeps the
+    controller's collision clearance (radius plus latency margin) and leaves
+    ``1 - ROBOT_PLAN_SPEED`` of the cap to the replay's tracking.
     """
     n, m = len(scenario.sheep), len(scenario.dogs)
-    dt = 1.0 / scenario.control_rate
-    step = tick_map(scenario)
-    vmax = float(scenario.dog_max_speed)
-    radius = (scenario.collision_radius or scenario.r_s) + CLEARANCE
+    dt = block / scenario.control_rate
+    step = tick_map(scenario, 1, block)
+    robots = not scenario.ideal
+    vmax = float(scenario.dog_max_speed) * (ROBOT_PLAN_SPEED if robots else 1.0)
+    radius = (scenario.collision_clearance if robots
+              else scenario.collision_radius or scenario.r_s) + CLEARANCE
     radii = [r for _, _, r in scenario.zones + scenario.pens]
     target = min(TARGET_MARGIN, 0.5 * min(radii))
     x0, d0 = np.asarray(scenario.sheep, float).ravel(), np.asarray(scenario.dogs, float).ravel()
 
     opti = ca.Opti()
     U = opti.variable(2 * m, K)
-    X = opti.variable(2 * n, K)           # sheep after ticks 1 .. K
+    X = opti.variable(2 * n, K)           # sheep after nodes 1 .. K
     s = opti.variable()
-    D = opti.variable(2 * m, K)           # dogs after ticks 1 .. K (local: a sparse Hessian)
+    D = opti.variable(2 * m, K)           # dogs after nodes 1 .. K (local: a sparse Hessian)
     x_before = ca.horzcat(ca.DM(x0), X[:, :K - 1])
     d_before = ca.horzcat(ca.DM(d0), D[:, :K - 1])
     opti.subject_to(ca.vec(d_before + dt * U - D) == 0)
@@ -219,6 +271,11 @@ def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int):
     opti.subject_to(ca.vec(ca.sum1(ca.reshape(U, 2, m * K) ** 2)) <= vmax ** 2)
     opti.subject_to(ca.vec(_tick_constraints(scenario, radius).map(K)(X, D, ca.repmat(s, 1, K)))
                     >= 0)
+    if robots and scenario.arena is not None:
+        xmin, xmax, ymin, ymax = scenario.arena
+        w = scenario.wall_margin
+        opti.subject_to(opti.bounded(xmin + w, ca.vec(D[0::2, :]), xmax - w))
+        opti.subject_to(opti.bounded(ymin + w, ca.vec(D[1::2, :]), ymax - w))
     opti.subject_to(opti.bounded(-0.99 * min(radii), s, target))
     opti.minimize(-s)
     xg, dg, x_guess = x0, d0, []
@@ -259,15 +316,28 @@ def _tick_constraints(scenario: Scenario, radius: float) -> ca.Function:
 
 
 class _PlanThenPolicy:
-    """Replays planned velocities for their ticks, then hands over to ``policy``."""
+    """Replays planned velocities for their ticks, then hands over to ``policy``.
 
-    def __init__(self, u: np.ndarray, policy) -> None:
-        self.u, self.policy, self.k = u, policy, 0
+    ``track``: the plan's dog positions per tick (robot replays), towards which the
+    replay corrects at ``TRACK_GAIN``: a unicycle, motion capture's latency and the
+    wheels do not follow velocities exactly, and an open-loop plan drifts.
+    """
+
+    def __init__(self, u: np.ndarray, policy, track: np.ndarray | None = None) -> None:
+        self.u, self.policy, self.track, self.k = u, policy, track, 0
+
+    @property
+    def controller(self):
+        """The handover policy's controller (the arena loop shows it the robots' bodies)."""
+        return getattr(self.policy, 'controller', None)
 
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
         k, self.k = self.k, self.k + 1
         if k < len(self.u):
-            return ControlResult(self.u[k].copy(), status='planned')
+            u = self.u[k].copy()
+            if self.track is not None:
+                u = u + TRACK_GAIN * (self.track[k] - np.asarray(dog_xy, dtype=float))
+            return ControlResult(u, status='planned')
         return self.policy(sheep_xy, dog_xy)
 
 
@@ -279,10 +349,11 @@ ORACLE_COLUMNS = ['scenario', 'n_sheep', 'n_dogs', 'run', 'seed', 'head_start',
 
 
 def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
-               draw: Path | None = None) -> dict:
+               draw: Path | None = None, plan_step: float | None = None) -> dict:
     """The oracle's record of one practical run of a study (planned only if it was lost).
 
-    ``draw``: a folder for a picture of every defended plan's replay.
+    ``draw``: a folder for a picture of every defended plan's replay; ``plan_step`` as
+    in ``plan_defence``.
     """
     out = {k: row.get(k) for k in ('scenario', 'n_sheep', 'n_dogs', 'run', 'seed', 'head_start')}
     out.update(practical_success=bool(row['success']), planned=False, defended=bool(row['success']))
@@ -294,7 +365,7 @@ def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
         scenario, traj, policy = simulate_task(task, config)
         integrator = COMPILED.integrator(scenario)
         plan, attempts = best_defence(scenario, horizons, integrator, policy.controller, max_iter,
-                                      practical_run=traj.dog_velocity)
+                                      practical_run=traj.dog_velocity, plan_step=plan_step)
     except (ValueError, RuntimeError) as exc:
         return {**out, 'planned': True, 'defended': False, 'error': str(exc)}
     metrics = plan.replay.metrics
@@ -354,8 +425,8 @@ def oracle_table(rows: list[dict], others: dict | None = None) -> str:
 
 
 def _oracle_worker(args):
-    index, row, config, horizons, max_iter, draw = args
-    return index, oracle_row(row, config, horizons, max_iter, draw)
+    index, row, config, horizons, max_iter, draw, plan_step = args
+    return index, oracle_row(row, config, horizons, max_iter, draw, plan_step)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -367,6 +438,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--runs', type=int, default=None, help='the first RUNS runs of each cell')
     p.add_argument('--horizon', type=float, action='append', default=None,
                    help='planning horizon in s (repeat to try several; default 1.0)')
+    p.add_argument('--plan-step', type=float, default=None,
+                   help='seconds between planned velocity changes (default: one control tick '
+                   f'for the paper\'s agents, {ROBOT_PLAN_STEP:g} s for robots on the table)')
     p.add_argument('--max-iter', type=int, default=300)
     p.add_argument('--workers', type=int, default=1)
     p.add_argument('--out', default=None, help='folder for oracle.csv, oracle.md (default: --study)')
@@ -376,6 +450,8 @@ def main(argv: list[str] | None = None) -> int:
     horizons = tuple(args.horizon or [1.0])
     if any(not (np.isfinite(h) and h > 0) for h in horizons):
         p.error(f'--horizon must be > 0, got {horizons}')
+    if args.plan_step is not None and not (np.isfinite(args.plan_step) and args.plan_step > 0):
+        p.error(f'--plan-step must be > 0, got {args.plan_step}')
     for flag, value in (('--workers', args.workers), ('--max-iter', args.max_iter),
                         ('--runs', args.runs)):
         if value is not None and value < 1:
@@ -402,7 +478,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error('no practical, collision-on runs of the study match --sheep/--dogs/--runs')
     if args.draw:
         Path(args.draw).mkdir(parents=True, exist_ok=True)
-    jobs = [(i, r, config, horizons, args.max_iter, args.draw) for i, r in enumerate(rows)]
+    jobs = [(i, r, config, horizons, args.max_iter, args.draw, args.plan_step)
+            for i, r in enumerate(rows)]
     start = time.perf_counter()
     results = map_in_order(_oracle_worker, jobs, args.workers, Progress(len(jobs)))
     elapsed = time.perf_counter() - start
