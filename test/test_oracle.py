@@ -196,3 +196,23 @@ def test_cli_rejects_a_bad_plan_step(tmp_path, capsys):
         main(['--study', str(tmp_path), '--plan-step', '0'])
     assert exc.value.code == 2
     assert 'error: --plan-step' in capsys.readouterr().err
+
+
+def test_cli_head_start_only_plans_just_the_runs_a_dog_can_reach_first(tmp_path):
+    """On the table a plan takes minutes: the flag keeps the runs the targets are about."""
+    from herding_ros.study.results import COLUMNS  # noqa: PLC0415
+    heads = [0.4, -0.3, 0.0, None, -1.0]
+    with open(tmp_path / 'results.csv', 'w', newline='') as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS)
+        w.writeheader()
+        for run, hs in enumerate(heads):       # all won: nothing to plan, only to select
+            w.writerow(dict(scenario='arena', controller='practical', model='known', n_sheep=1,
+                            n_dogs=1, collision=True, run=run, seed=run, success=True,
+                            collided=False, head_start='' if hs is None else hs))
+    (tmp_path / 'summary.json').write_text('{"config": {}}')
+    assert main(['--study', str(tmp_path), '--head-start-only']) == 0
+    with open(tmp_path / 'oracle.csv') as fh:
+        assert [int(r['run']) for r in csv.DictReader(fh)] == [0, 2]
+    assert main(['--study', str(tmp_path)]) == 0
+    with open(tmp_path / 'oracle.csv') as fh:
+        assert len(list(csv.DictReader(fh))) == len(heads)

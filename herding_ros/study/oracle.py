@@ -436,6 +436,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--sheep', type=_int_list, default=None, help='cells to plan (default: all)')
     p.add_argument('--dogs', type=_int_list, default=None)
     p.add_argument('--runs', type=int, default=None, help='the first RUNS runs of each cell')
+    p.add_argument('--head-start-only', action='store_true',
+                   help='only the runs in which some dog can get there first (head start >= 0): '
+                   'on the table a plan takes minutes')
     p.add_argument('--horizon', type=float, action='append', default=None,
                    help='planning horizon in s (repeat to try several; default 1.0)')
     p.add_argument('--plan-step', type=float, default=None,
@@ -466,7 +469,9 @@ def main(argv: list[str] | None = None) -> int:
         return (r['collision'] and (r.get('model') or 'known') == 'known'
                 and (args.sheep is None or r['n_sheep'] in args.sheep)
                 and (args.dogs is None or r['n_dogs'] in args.dogs)
-                and (args.runs is None or r['run'] < args.runs))
+                and (args.runs is None or r['run'] < args.runs)
+                and (not args.head_start_only
+                     or (r.get('head_start') is not None and r['head_start'] >= 0)))
     # The study's other controllers on the same runs, shown beside the plans.
     others: dict = {}
     for r in rows:
@@ -475,7 +480,8 @@ def main(argv: list[str] | None = None) -> int:
                 bool(r['success'])
     rows = [r for r in rows if r['controller'] == 'practical' and chosen(r)]
     if not rows:
-        p.error('no practical, collision-on runs of the study match --sheep/--dogs/--runs')
+        p.error('no practical, collision-on runs of the study match '
+                '--sheep/--dogs/--runs/--head-start-only')
     if args.draw:
         Path(args.draw).mkdir(parents=True, exist_ok=True)
     jobs = [(i, r, config, horizons, args.max_iter, args.draw, args.plan_step)
