@@ -24,6 +24,15 @@ and its gap to the practical controller is what better control could still gain.
 ``herding_oracle --study DIR`` runs it on the lost runs of a finished study
 (seeds and config from DIR/results.csv and summary.json).
 
+On the table (the ``arena`` family: robots, capped sheep, motion capture, walls) the
+program is the same with the robots' terms: the sheep are rolled forward capped at
+``sheep_max_speed`` (the predictive planner's step), the dogs' velocity changes every
+``ROBOT_PLAN_STEP`` s (a 30 s run would be 1,500 nodes at 50 Hz), at most
+``ROBOT_PLAN_SPEED`` of their cap, inside the wall rows' box and at the controller's
+collision clearance; the replay runs the full robot loop and steers the dogs towards
+the plan's positions (``TRACK_GAIN``), since unicycles behind noisy, late motion
+capture do not follow velocities open loop.
+
 One program, two solvers.  The predictive controller (core/planner.py) plans the
 same program online: sheep margins against a level it maximises, the speed cap,
 the dog-sheep clearance, the same sheep model and RK4 step.  The oracle keeps its
