@@ -269,3 +269,24 @@ def test_adaptive_predictive_gives_the_planner_the_estimate():
     planner_gains = policy.inner.planner.model.gain_vector()
     assert planner_gains[1] == pytest.approx(policy.controller.model.k_g)
     assert abs(policy.controller.model.k_g - 1.5) < abs(SheepModel().k_g - 1.5)
+
+
+@pytest.mark.slow
+def test_on_the_table_the_five_second_horizon_wins_a_run_both_others_lose():
+    """Arena 1 sheep v 2 dogs, seed-0 study run 6 (head start +1.05 s), dogs guarding the
+    goal's zone: the practical controller and the predictive one with a 1 s horizon are
+    breached about 10 cm deep; with the arena family's 5 s horizon the flock is held."""
+    from herding_ros.study.tasks import Task, simulate_task  # noqa: PLC0415
+    config = load_config(None, ['practical.core_zone=goal'], family='arena')
+    assert config['predictive']['block_time'] == 0.5
+    seed = run_seed(0, 1, 2, 6)
+    outcome = {}
+    for name, sets in (('practical', {}), ('short', {'block_time': 0.1}), ('five', {})):
+        cfg = {**config, 'predictive': {**config['predictive'], **sets}}
+        kind = 'practical' if name == 'practical' else 'predictive'
+        _, traj, _ = simulate_task(Task('arena', kind, 1, 2, True, 6, seed), cfg)
+        outcome[name] = traj.metrics
+    assert outcome['practical']['closest_zone_margin'] < -0.05
+    assert outcome['short']['closest_zone_margin'] < -0.05
+    assert outcome['five']['success'] and not outcome['five']['collided']
+    assert outcome['five']['closest_zone_margin'] > 0.05
