@@ -1,9 +1,12 @@
 """Time one tick of the predictive controller beside the practical controller.
 
     python benchmarks/predictive_tick.py [--sizes 2x2,4x4,10x10] [--runs 3] [--duration 3]
+                                         [--scenario transit|arena] [--set KEY=VALUE ...]
 
-Closed-loop runs of the speed-limited transit family (the predictive controller
-drives them, so its plans meet the states they create); every tick is timed for
+Closed-loop runs of the speed-limited transit family, or of the table (``--scenario
+arena``: robots, motion capture, walls, its 5 s horizon; the practical policy is then
+timed without the robots' bodies, which only the arena loop gives it).  The predictive
+controller drives them, so its plans meet the states they create; every tick is timed for
 the predictive policy (plan + CBF-QP) and, on the same states in the same process,
 for the practical policy.  Prints median / p99 / max in milliseconds, the ratio of
 the medians, and how the plans ended (planned / plan_timeout / plan_failed).
@@ -34,12 +37,14 @@ def _timed(policy):
     return call, times, statuses
 
 
-def measure(n: int, m: int, runs: int, duration: float) -> dict:
+def measure(n: int, m: int, runs: int, duration: float, family: str = 'transit',
+            sets: tuple = ()) -> dict:
     from herding_ros.sim.simulation import simulate  # noqa: PLC0415
-    cfg = load_config(['experiments/speed_limited.yaml'], [f'duration={duration}'], 'transit')
+    paths = None if family == 'arena' else ['experiments/speed_limited.yaml']
+    cfg = load_config(paths, [*sets, f'duration={duration}'], family)
     pred_t, prac_t, status = [], [], Counter()
     for r in range(runs):
-        sc = random_scenario('transit', n, m, run_seed(0, n, m, r), cfg, controller='predictive')
+        sc = random_scenario(family, n, m, run_seed(0, n, m, r), cfg, controller='predictive')
         policy, times, statuses = _timed(sc.policy())
         states = []
 
@@ -64,12 +69,14 @@ def main() -> None:
     p.add_argument('--sizes', default='2x2,4x4,10x10')
     p.add_argument('--runs', type=int, default=3)
     p.add_argument('--duration', type=float, default=3.0)
+    p.add_argument('--scenario', default='transit', choices=('transit', 'arena'))
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
     args = p.parse_args()
     print('| size | controller | median ms | p99 ms | max ms | ticks |')
     print('|---|---|---|---|---|---|')
     for size in args.sizes.split(','):
         n, m = (int(v) for v in size.split('x'))
-        res = measure(n, m, args.runs, args.duration)
+        res = measure(n, m, args.runs, args.duration, args.scenario, tuple(args.set))
         for name in ('predictive', 'practical'):
             t = res[name]
             print(f'| {n} x {m} | {name} | {np.median(t):.2f} | {np.percentile(t, 99):.2f} | '

@@ -26,7 +26,8 @@ cmd_latency: 0.02         # s, controller to wheels (radio)
 duration: 30.0
 control_rate: 50.0
 substeps: 5               # physics sub-steps per tick (robots on arcs, virtual sheep RK4)
-# The predictive controller plans 5 s ahead on the table (10 blocks of 0.5 s, the same cost per
-# tick as the 1 s default): runs here are decided over tens of seconds (docs/predictive.md).
+# The predictive controller plans 5 s ahead on the table (10 blocks of 0.5 s, the same program
+# size as the 1 s default; a tick takes 1.5-2 x as long, well inside 20 ms): runs here are
+# decided over tens of seconds (docs/predictive.md).
 predictive:
   block_time: 0.5
