@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/node_scale.py [--sheep 100 --dogs 20 --seconds 10]
     .venv/bin/python benchmarks/node_scale.py --controller predictive --sheep 4 --dogs 4
+    .venv/bin/python benchmarks/node_scale.py --controller predictive --sheep 4 --dogs 4 --param predictive.block_time=0.5
 
 Prints the intervals between dog 0's commands (median / p99 / max, against the
 control period) as the node publishes them and as a robot receives them, in a
@@ -150,7 +151,7 @@ def make_executor(kind: str, context):
 
 
 def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'paper',
-        executor_kind: str = 'single') -> dict:
+        executor_kind: str = 'single', extra: tuple = ()) -> dict:
     sheep, dogs, _, _ = layout(n, m)
     feeder_proc = subprocess.Popen([sys.executable, __file__, '--feed', str(n), str(m),
                                     str(seconds + 5.0)])
@@ -165,6 +166,7 @@ def run(n: int, m: int, seconds: float, rate: float = 50.0, controller: str = 'p
               Parameter('controller', value=controller)]
     if controller != 'paper':
         params.append(Parameter('dog_max_speed', value=0.5))
+    params += [Parameter(name, value=value) for name, value in extra]
     node = DogController(context=context, parameter_overrides=params)
     stamps, sent = [], []
     node.cmd_pubs[0] = StampedPublisher(node.cmd_pubs[0], sent)
@@ -220,10 +222,21 @@ def main() -> int:
                     'baseline: single)')
     ap.add_argument('--in-process', action='store_true',
                     help="also the arrivals at a subscription in the node's own process")
+    ap.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                    help='a further dog_controller parameter (a number), e.g. '
+                    'predictive.block_time=0.5; not applied to the baseline')
     args = ap.parse_args()
-    for n, m, kind, ex in ((4, 4, 'paper', 'single'),
-                           (args.sheep, args.dogs, args.controller, args.executor)):
-        r = run(n, m, args.seconds, controller=kind, executor_kind=ex)
+    extra = []
+    for text in args.param:
+        name, _, value = text.partition('=')
+        try:
+            extra.append((name, float(value)))
+        except ValueError:
+            ap.error(f'--param must be NAME=NUMBER, got {text!r}')
+    for n, m, kind, ex, more in ((4, 4, 'paper', 'single', ()),
+                                 (args.sheep, args.dogs, args.controller, args.executor,
+                                  tuple(extra))):
+        r = run(n, m, args.seconds, controller=kind, executor_kind=ex, extra=more)
         q = r['published']
         print(f'{kind:10s} {ex:6s} {n:4d} sheep x {m:3d} dogs: CPU {100 * r["cpu"]:.0f} % of a '
               f'core, {r["overruns"]} overruns logged', flush=True)

@@ -23,4 +23,4 @@
       zone_margin: 0.05
       core_zone: goal                     # guard the zone on the flock's way to its goal (docs/arena.md)
     predictive:                           # used with controller: predictive
-      block_time: 0.5                     # s: a 5 s horizon on the table (docs/predictive.md)
+      block_time: 0.5                     # s: a 5 s horizon on the table; at 50 Hz it can overrun (docs/predictive.md)
