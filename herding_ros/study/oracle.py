@@ -60,6 +60,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from herding_ros.core.barriers import ArenaWalls
 from herding_ros.core.controller import ControlResult
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.planner import planner_step
@@ -173,9 +174,9 @@ def plan_defence(scenario: Scenario, horizon: float = 1.0, warm_start: np.ndarra
 def plan_block(scenario: Scenario, plan_step: float | None = None) -> int:
     """Control ticks per planned velocity (at least 1)."""
     if plan_step is None:
-        plan_step = None if scenario.ideal else ROBOT_PLAN_STEP
-    if plan_step is None:
-        return 1
+        if scenario.ideal:
+            return 1
+        plan_step = ROBOT_PLAN_STEP
     if not (np.isfinite(plan_step) and plan_step > 0):
         raise ValueError(f'plan step must be a positive number of seconds, got {plan_step!r}')
     return max(1, int(round(plan_step * scenario.control_rate)))
@@ -281,10 +282,9 @@ def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int, block: 
     opti.subject_to(ca.vec(_tick_constraints(scenario, radius).map(K)(X, D, ca.repmat(s, 1, K)))
                     >= 0)
     if robots and scenario.arena is not None:
-        xmin, xmax, ymin, ymax = scenario.arena
-        w = scenario.wall_margin
-        opti.subject_to(opti.bounded(xmin + w, ca.vec(D[0::2, :]), xmax - w))
-        opti.subject_to(opti.bounded(ymin + w, ca.vec(D[1::2, :]), ymax - w))
+        xlo, xhi, ylo, yhi = ArenaWalls(scenario.arena, scenario.wall_margin).parameters()
+        opti.subject_to(opti.bounded(xlo, ca.vec(D[0::2, :]), xhi))
+        opti.subject_to(opti.bounded(ylo, ca.vec(D[1::2, :]), yhi))
     opti.subject_to(opti.bounded(-0.99 * min(radii), s, target))
     opti.minimize(-s)
     xg, dg, x_guess = x0, d0, []
