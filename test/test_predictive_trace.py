@@ -58,3 +58,5 @@ def test_the_unchanged_variant_reruns_the_study_row(tmp_path, capsys):
     assert trace.main(['--study', str(study), '--variant', 'as is=']) == 0
     cell = capsys.readouterr().out.strip().splitlines()[-1].split('|')[3]
     assert float(cell) == pytest.approx(row['closest_zone_margin'], abs=5e-4)
+    assert trace.main(['--study', str(study), '--variant', 'as is=', '--seed', '1']) == 0
+    assert len(capsys.readouterr().out.strip().splitlines()) == 2     # header rows only

@@ -1,6 +1,6 @@
 """Rerun the runs an oracle plan wins and the predictive controller loses, changed one way each.
 
-    .venv/bin/python tools/predictive_trace.py --study DIR [--variant NAME=SPEC ...]
+    .venv/bin/python tools/predictive_trace.py --study DIR [--variant NAME=SPEC ...] [--seed S ...]
 
 DIR is a finished study with predictive rows on which ``herding_oracle --study DIR`` has
 run (its oracle.csv).  A variant's SPEC joins with '+' any of:
@@ -123,6 +123,8 @@ def main(argv=None) -> int:
     p.add_argument('--study', type=Path, required=True)
     p.add_argument('--variant', action='append', metavar='NAME=SPEC',
                    help='a variant to run (repeatable; default: the built-in list)')
+    p.add_argument('--seed', type=int, action='append',
+                   help='trace only the runs of these seeds (repeatable; default: all)')
     p.add_argument('--horizon', type=float, action='append',
                    help="the oracle's horizons for oracle-start [s] (default 1)")
     args = p.parse_args(argv)
@@ -131,7 +133,8 @@ def main(argv=None) -> int:
         for spec in variants.values():
             parse_variant(spec)
         config = json.loads((args.study / 'study.json').read_text())['config']
-        rows = traced_runs(args.study)
+        rows = [r for r in traced_runs(args.study)
+                if args.seed is None or int(r['seed']) in args.seed]
     except (OSError, ValueError, KeyError) as exc:
         print(f'predictive_trace: {exc}', file=sys.stderr)
         return 2
