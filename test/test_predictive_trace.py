@@ -28,10 +28,16 @@ def test_a_variant_is_settings_and_flags_and_a_bad_part_is_named():
 
 
 def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys):
-    assert trace.main(['--study', str(tmp_path / 'none')]) == 2
-    assert trace.main(['--study', str(tmp_path), '--variant', 'x=warp']) == 2
+    (tmp_path / 'study.json').write_text(json.dumps({'config': {}}))
+    bad = [['--study', str(tmp_path / 'none')], ['--study', str(tmp_path), '--variant', 'x=warp'],
+           ['--study', str(tmp_path), '--variant', 'no-name'],
+           ['--study', str(tmp_path), '--variant', 'x=iterations=0'],
+           ['--study', str(tmp_path), '--variant', 'x=warp=3']]
+    for argv in bad:
+        assert trace.main(argv) == 2, argv
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and all(line.startswith('predictive_trace: ') for line in err)
+    assert len(err) == len(bad) and all(line.startswith('predictive_trace: ') for line in err)
+    assert 'iterations' in err[3] and 'warp' in err[4]
 
 
 def _study(tmp_path: Path, config: dict, row: dict) -> Path:

@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from herding_ros.control.registry import make_policy  # noqa: E402
 from herding_ros.core.controller import OCTAGON_APOTHEM  # noqa: E402
 from herding_ros.core.limits import cap_speed  # noqa: E402
+from herding_ros.core.planner import PredictiveSettings  # noqa: E402
 from herding_ros.sim.simulation import simulate  # noqa: E402
 from herding_ros.study.oracle import best_defence  # noqa: E402
 from herding_ros.study.tasks import COMPILED, Task, believed_and_true  # noqa: E402
@@ -62,6 +63,17 @@ def parse_variant(spec: str) -> tuple[dict, set[str]]:
     return settings, flags
 
 
+def named_variants(texts: list[str]) -> dict[str, str]:
+    """{NAME: SPEC} of ``--variant NAME=SPEC`` arguments; a text without '=' is refused."""
+    out = {}
+    for text in texts:
+        if '=' not in text:
+            raise ValueError(f'a variant is NAME=SPEC, got {text!r}')
+        name, spec = text.split('=', 1)
+        out[name] = spec
+    return out
+
+
 def traced_runs(study: Path) -> list[dict]:
     """The study's predictive rows lost in runs that an oracle plan defended."""
     won = {(o['n_sheep'], o['n_dogs'], o['seed']) for o in csv.DictReader(
@@ -89,8 +101,8 @@ def margin(row: dict, config: dict, spec: str, horizons) -> float:
     """Closest zone margin of the row's run with the predictive controller changed by spec."""
     settings, flags = parse_variant(spec)
     config = {**config, 'predictive': {**config.get('predictive', {}), **settings}}
-    task = Task(row['scenario'], 'predictive', int(row['n_sheep']), int(row['n_dogs']), True,
-                int(row['run']), int(row['seed']))
+    task = Task(row['scenario'], 'predictive', int(row['n_sheep']), int(row['n_dogs']),
+                row['collision'] == 'True', int(row['run']), int(row['seed']))
     belief, scenario = believed_and_true(task, config)
     controller = belief.build_controller()
     policy = make_policy(belief, belief.sheep, belief.dogs, controller)
@@ -129,10 +141,11 @@ def main(argv=None) -> int:
                    help="the oracle's horizons for oracle-start [s] (default 1)")
     args = p.parse_args(argv)
     try:
-        variants = dict(v.split('=', 1) for v in args.variant) if args.variant else VARIANTS
-        for spec in variants.values():
-            parse_variant(spec)
+        variants = named_variants(args.variant) if args.variant else VARIANTS
         config = json.loads((args.study / 'study.json').read_text())['config']
+        for spec in variants.values():     # every setting checked before the first rerun
+            PredictiveSettings.from_dict({**config.get('predictive', {}),
+                                          **parse_variant(spec)[0]})
         rows = [r for r in traced_runs(args.study)
                 if args.seed is None or int(r['seed']) in args.seed]
     except (OSError, ValueError, KeyError) as exc:
