@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from herding_ros import SheepModel
-from herding_ros.control.adaptive import TRUST, AdaptivePolicy, trusted
+from herding_ros.control.adaptive import TRUST, AdaptivePolicy, trusted, velocity_std
 from herding_ros.control.registry import ControlSpec, make_policy
 from herding_ros.sim.simulation import sheep_step
 from herding_ros.study.config import load_config
@@ -41,6 +41,24 @@ def test_adaptive_is_refused_by_kinds_that_cannot_adapt():
     for bad in (-0.1, float('nan'), 11.0, 'short'):
         with pytest.raises(ValueError, match='adaptive_window'):
             _spec(adaptive=True, adaptive_window=bad)
+        with pytest.raises(ValueError, match='adaptive_collision_margin'):
+            _spec(adaptive=True, collision=True, adaptive_collision_margin=bad)
+
+
+def test_the_collision_radius_grows_by_the_collision_margin_times_sigma_over_gamma():
+    """c sigma / gamma on top of the radius, capped at doubling it; c = 0 keeps it."""
+    sheep, dogs = _state()
+    grown = {}
+    for c in (0.0, 0.01, 0.02, 10.0):
+        policy = make_policy(_spec(adaptive=True, collision=True, adaptive_collision_margin=c),
+                             sheep, dogs)
+        radius = policy.controller.collision_barrier.radius
+        policy(sheep, dogs)
+        sigma = velocity_std(policy.estimator, sheep, dogs)
+        assert sigma > 0
+        grown[c] = policy.controller.collision_barrier.radius - radius
+        assert grown[c] == pytest.approx(min(c * sigma / policy.controller.gamma, radius))
+    assert grown[0.0] == 0.0 and 0 < grown[0.01] < grown[0.02] <= grown[10.0]
 
 
 def test_the_velocity_window_is_the_adaptive_window_in_ticks():

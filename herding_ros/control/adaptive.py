@@ -6,7 +6,7 @@ every zone (narrows every pen) by a margin that grows with the estimate's
 uncertainty, so that safety does not rest on a gain the data have not pinned down:
 
     margin = 2 sigma_v x adaptive_margin       (capped at half the zone radius)
-    collision radius + 2 sigma_v / gamma        (capped at twice the radius)
+    collision radius + c sigma_v / gamma        (capped at twice the radius)
 
 where sigma_v is the largest standard deviation, over sheep and axes, of the
 model's predicted sheep velocity at this state (phi_i Sigma phi_i^T with the
@@ -14,7 +14,9 @@ estimator's posterior covariance Sigma), and ``adaptive_margin`` the time in
 seconds over which that velocity error is allowed to accumulate into position.
 The collision rows hold |d/dt h| against the model's sheep velocity; a velocity
 error e shifts that by at most |e|, which the row absorbs when h carries e / gamma
-more distance, hence the collision radius's own margin.
+more distance, hence the collision radius's own margin (c = ``adaptive_collision_margin``,
+default 2 as for the zones; early in a race, with the prior's spread, it is at its cap,
+and a lower c lets the dogs stand closer while the gains are still unknown).
 Before any data the prior's spread gives a wide margin; as the flock moves (and
 the dogs' own motion, which the controller drives, excites k_D) it shrinks.
 
@@ -69,7 +71,8 @@ class AdaptivePolicy:
 
     def __init__(self, inner, controller: HerdingController, prior: SheepModel,
                  n_sheep: int, n_dogs: int, control_rate: float,
-                 adaptive_margin: float, adaptive_window: float) -> None:
+                 adaptive_margin: float, adaptive_window: float,
+                 collision_margin: float = 2.0) -> None:
         self.inner, self.controller, self.prior = inner, controller, prior
         # The velocity window in ticks (odd, at least 5): the first estimate comes this
         # late, and a race to a flock is often decided within half a second.
@@ -77,6 +80,7 @@ class AdaptivePolicy:
         self.estimator = SheepModelEstimator(n_sheep, n_dogs, prior=prior, window=window)
         self.dt = 1.0 / float(control_rate)
         self.adaptive_margin = float(adaptive_margin)
+        self.collision_margin = float(collision_margin)
         self._zones = list(controller.zones)
         self._pens = list(controller.pens)
         barrier = controller.collision_barrier
@@ -106,6 +110,7 @@ class AdaptivePolicy:
         self.margin = 2.0 * sigma * self.adaptive_margin
         self._inflate(self.margin)
         if self._collision_radius is not None:
-            extra = min(2.0 * sigma / self.controller.gamma, self._collision_radius)
+            extra = min(self.collision_margin * sigma / self.controller.gamma,
+                        self._collision_radius)
             self.controller.set_collision_radius(self._collision_radius + extra)
         return self.inner(sheep_xy, dog_xy)

@@ -136,6 +136,9 @@ class ControlSpec:
                             'control with the estimate (practical; docs/estimation.md)')
     adaptive_margin: float = _field(1.0, 'adaptive: zones widen by 2 x the predicted sheep '
                                     "velocity's std times this", 's', 0.0, 100.0)
+    adaptive_collision_margin: float = _field(2.0, 'adaptive: the collision radius grows by '
+                                              "this x the predicted sheep velocity's std / "
+                                              'gamma (at most doubled)', '', 0.0, 10.0)
     adaptive_window: float = _field(0.2, 'adaptive: the sheep velocities the estimator learns '
                                     'from are fitted over this much of the pose stream (the '
                                     'first estimate comes this late; at least 5 ticks)', 's',
@@ -181,6 +184,7 @@ class ControlSpec:
             setattr(self, name, bool(value))
         self.adaptive_margin = check_nonnegative('adaptive_margin', self.adaptive_margin)
         self._check_declared_range('adaptive_window')
+        self._check_declared_range('adaptive_collision_margin')
         if not isinstance(self.practical, dict):
             raise ValueError(f'practical must be a mapping of settings, got {self.practical!r}')
         if not isinstance(self.predictive, dict):
@@ -400,6 +404,7 @@ def make_policy(spec: ControlSpec, sheep_xy, dog_xy,
     policy = k.policy(controller, spec)
     if spec.adaptive:
         policy = AdaptivePolicy(policy, controller, spec.model, len(sheep_xy), len(dog_xy),
-                                spec.control_rate, spec.adaptive_margin, spec.adaptive_window)
+                                spec.control_rate, spec.adaptive_margin, spec.adaptive_window,
+                                spec.adaptive_collision_margin)
     return policy
 
