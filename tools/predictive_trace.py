@@ -33,7 +33,7 @@ from herding_ros.core.limits import cap_speed  # noqa: E402
 from herding_ros.core.planner import PredictiveSettings  # noqa: E402
 from herding_ros.sim.simulation import simulate  # noqa: E402
 from herding_ros.study.oracle import best_defence  # noqa: E402
-from herding_ros.study.tasks import COMPILED, Task, believed_and_true  # noqa: E402
+from herding_ros.study.tasks import COMPILED, Task, believed_and_true, simulate_task  # noqa: E402
 
 VARIANTS = {
     'as is': '',
@@ -83,15 +83,26 @@ def traced_runs(study: Path) -> list[dict]:
             and (r['n_sheep'], r['n_dogs'], r['seed']) in won]
 
 
-def oracle_blocks(task: Task, config: dict, horizons, blocks: int, per_block: int):
-    """The oracle's defence of the run as the planner's blocks (None if it finds none)."""
-    belief, scenario = believed_and_true(replace(task, controller='practical'), config)
-    controller = belief.build_controller()
-    make_policy(belief, belief.sheep, belief.dogs, controller)
-    plan, _ = best_defence(scenario, horizons, COMPILED.integrator(scenario), controller)
-    if not plan.defended:
-        return None
-    u = np.asarray(plan.u)
+#: The oracle's defence per (run, horizons, study config): every oracle-start variant of a
+#: run starts from the same plan, solved once.
+_ORACLE_PLANS: dict = {}
+
+
+def oracle_plan(task: Task, config: dict, horizons) -> np.ndarray | None:
+    """The oracle's defence of the run, (ticks, m, 2) velocities (None if it finds none)."""
+    key = (replace(task, controller='practical'), tuple(horizons),
+           json.dumps(config, sort_keys=True))
+    if key not in _ORACLE_PLANS:
+        scenario, traj, policy = simulate_task(key[0], config)
+        plan, _ = best_defence(scenario, horizons, COMPILED.integrator(scenario),
+                               policy.controller, practical_run=traj.dog_velocity)
+        _ORACLE_PLANS[key] = np.asarray(plan.u) if plan.defended else None
+    return _ORACLE_PLANS[key]
+
+
+def as_blocks(u: np.ndarray, blocks: int, per_block: int) -> np.ndarray:
+    """Per-tick velocities averaged into ``blocks`` blocks of ``per_block`` ticks (the last
+    block repeated where the plan is shorter)."""
     out = [u[i * per_block:(i + 1) * per_block].mean(axis=0) for i in range(blocks)
            if i * per_block < len(u)]
     return np.array(out + [out[-1]] * (blocks - len(out)))
@@ -100,18 +111,20 @@ def oracle_blocks(task: Task, config: dict, horizons, blocks: int, per_block: in
 def margin(row: dict, config: dict, spec: str, horizons) -> float:
     """Closest zone margin of the row's run with the predictive controller changed by spec."""
     settings, flags = parse_variant(spec)
+    study_config = config
     config = {**config, 'predictive': {**config.get('predictive', {}), **settings}}
     task = Task(row['scenario'], 'predictive', int(row['n_sheep']), int(row['n_dogs']),
                 row['collision'] == 'True', int(row['run']), int(row['seed']))
     belief, scenario = believed_and_true(task, config)
-    controller = belief.build_controller()
+    controller = COMPILED.controller(belief)
     policy = make_policy(belief, belief.sheep, belief.dogs, controller)
     planner, cap = policy.planner, float(scenario.dog_max_speed)
     if 'full-speed' in flags:
         planner.vmax = cap
     if 'oracle-start' in flags:
         per = max(1, int(round(planner.settings.block_time * scenario.control_rate)))
-        start = oracle_blocks(task, config, horizons, planner.settings.blocks, per)
+        u = oracle_plan(task, study_config, horizons)
+        start = None if u is None else as_blocks(u, planner.settings.blocks, per)
         shifted = planner.warm_start
 
         def first(*args):          # the first tick starts from the oracle's plan
