@@ -15,7 +15,7 @@ seconds over which that velocity error is allowed to accumulate into position.
 The collision rows hold |d/dt h| against the model's sheep velocity; a velocity
 error e shifts that by at most |e|, which the row absorbs when h carries e / gamma
 more distance, hence the collision radius's own margin (c = ``adaptive_collision_margin``,
-default 2 as for the zones; early in a race, with the prior's spread, it is at its cap,
+its default in ControlSpec; early in a race, with the prior's spread, it is at its cap,
 and a lower c lets the dogs stand closer while the gains are still unknown).
 Before any data the prior's spread gives a wide margin; as the flock moves (and
 the dogs' own motion, which the controller drives, excites k_D) it shrinks.
@@ -72,7 +72,7 @@ class AdaptivePolicy:
     def __init__(self, inner, controller: HerdingController, prior: SheepModel,
                  n_sheep: int, n_dogs: int, control_rate: float,
                  adaptive_margin: float, adaptive_window: float,
-                 collision_margin: float = 2.0) -> None:
+                 collision_margin: float) -> None:
         self.inner, self.controller, self.prior = inner, controller, prior
         # The velocity window in ticks (odd, at least 5): the first estimate comes this
         # late, and a race to a flock is often decided within half a second.
