@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from herding_ros import SheepModel
-from herding_ros.control.adaptive import TRUST, AdaptivePolicy, trusted, velocity_std
+from herding_ros.control.adaptive import TRUST, AdaptivePolicy, trusted
 from herding_ros.control.registry import ControlSpec, make_policy
 from herding_ros.sim.simulation import sheep_step
 from herding_ros.study.config import load_config
@@ -45,20 +45,140 @@ def test_adaptive_is_refused_by_kinds_that_cannot_adapt():
             _spec(adaptive=True, collision=True, adaptive_collision_margin=bad)
 
 
-def test_the_collision_radius_grows_by_the_collision_margin_times_sigma_over_gamma():
-    """c sigma / gamma on top of the radius, capped at doubling it; c = 0 keeps it."""
-    sheep, dogs = _state()
-    grown = {}
-    for c in (0.0, 0.01, 0.02, 10.0):
+def _near_state():
+    """Two pairs within one radius of contact clearance (0.2 and 0.25 m apart), the rest
+    beyond it."""
+    sheep = np.array([[1.2, 0.1], [1.3, -0.15], [1.4, 0.2]])
+    dogs = np.array([[1.0, 0.1], [1.3, -0.4]])
+    return sheep, dogs
+
+
+def _fade(sheep, dogs, radius):
+    dist = np.linalg.norm(sheep[:, None] - dogs[None], axis=-1).reshape(-1)
+    return dist, np.clip(1.0 - (dist - radius) / radius, 0.0, 1.0)
+
+
+def _collision_b(controller, sheep, dogs):
+    A, b = controller.all_constraints(sheep, dogs)
+    return b[controller.rows.slices['collision']]
+
+
+def test_the_collision_rows_give_up_c_sigma_along_each_pair_near_contact():
+    """Row (i, k) loses 0.5 min(c sigma_ik, gamma R) fade_ik of b (distance form), sigma_ik
+    the sheep's velocity std along its line to dog k, fade_ik = 1 - clearance / R in
+    [0, 1]: full at contact, none beyond one radius; c = 0 and other rows untouched."""
+    sheep, dogs = _near_state()
+    for c in (0.0, 0.5, 2.0, 10.0):
         policy = make_policy(_spec(adaptive=True, collision=True, adaptive_collision_margin=c),
                              sheep, dogs)
-        radius = policy.controller.collision_barrier.radius
+        controller = policy.controller
+        exact = controller.all_constraints(sheep, dogs)[1].copy()
         policy(sheep, dogs)
-        sigma = velocity_std(policy.estimator, sheep, dogs)
-        assert sigma > 0
-        grown[c] = policy.controller.collision_barrier.radius - radius
-        assert grown[c] == pytest.approx(min(c * sigma / policy.controller.gamma, radius))
-    assert grown[0.0] == 0.0 and 0 < grown[0.01] < grown[0.02] <= grown[10.0]
+        cov, confidence = controller.velocity_error
+        assert confidence == c and cov.shape == (3, 2, 2)
+        assert np.diagonal(cov, axis1=1, axis2=2).max() > 0
+        b = controller.all_constraints(sheep, dogs)[1]
+        sl = controller.rows.slices['collision']
+        z = sheep[:, None, :] - dogs[None, :, :]
+        unit = z / np.linalg.norm(z, axis=-1, keepdims=True)
+        sigma = np.sqrt(np.einsum('ika,iab,ikb->ik', unit, cov, unit)).reshape(-1)
+        radius = controller.collision_barrier.radius
+        dist, fade = _fade(sheep, dogs, radius)
+        assert (fade > 0).sum() == 2 and (fade == 0).sum() == 4
+        expected = 0.5 * np.minimum(c * sigma, controller.gamma * radius) * fade
+        assert exact[sl] - b[sl] == pytest.approx(expected, abs=1e-12)
+        others = np.ones(len(b), dtype=bool)             # zones widen by their own margin
+        for label, rows in controller.rows.slices.items():
+            others[rows] &= label not in ('collision',) and not label.startswith('zone')
+        assert others.any() and np.array_equal(b[others], exact[others])
+        assert controller.collision_barrier.radius == radius      # the radius itself stays
+        assert controller.collision_extra(sheep, dogs) == pytest.approx(
+            2 * expected / controller.gamma)
+
+
+def test_the_robust_rows_keep_the_true_sheep_out_of_contact():
+    """A dog command on the boundary of a tightened row keeps hd >= -alpha(h) when the
+    true sheep comes c sigma faster at the dog than the model says; the exact rows'
+    boundary command does not (where the tightening acts)."""
+    sheep, dogs = _near_state()
+    controller = make_policy(_spec(collision=True), sheep, dogs).controller
+    sl = controller.rows.slices['collision']
+    exact_A, exact_b = (a[sl].copy() for a in controller.all_constraints(sheep, dogs))
+    cov = np.tile(np.eye(2) * 0.04, (3, 1, 1))                # 0.2 m/s each way
+    controller.set_sheep_velocity_error(cov, 2.0)
+    A, b = (a[sl] for a in controller.all_constraints(sheep, dogs))
+    radius, gamma = controller.collision_barrier.radius, controller.gamma
+    dist, fade = _fade(sheep, dogs, radius)
+    v_model = controller.model.velocity(sheep, dogs)
+    broken = 0
+    for row, (i, k) in enumerate((i, k) for i in range(3) for k in range(2)):
+        unit = (sheep[i] - dogs[k]) / dist[row]
+        v_true = v_model[i] - 2.0 * 0.2 * unit                 # c sigma straight at the dog
+        h = dist[row] - radius
+        alpha = gamma * h + min(2.0 * 0.2, gamma * radius) * min(1.0, max(h, 0) / radius)
+        for rows_A, rows_b, robust in ((A, b, True), (exact_A, exact_b, False)):
+            a = rows_A[row, 2 * k:2 * k + 2]
+            u_k = rows_b[row] * a / (a @ a)                    # on the row's boundary
+            hd_true = unit @ (v_true - u_k)
+            if robust:
+                assert hd_true >= -alpha - 1e-9, (i, k)
+            elif fade[row] > 0:
+                broken += hd_true < -alpha - 1e-6
+    assert broken == 2
+
+
+def test_a_well_known_sheep_keeps_its_rows_while_a_poorly_known_one_gives_up_its_own():
+    """Per pair, not the flock's worst sheep on every row (a radius grown for all did)."""
+    sheep, dogs = _near_state()
+    sheep[0] = [1.2, -0.35]                                   # sheep 0 next to dog 1 too
+    controller = make_policy(_spec(collision=True), sheep, dogs).controller
+    exact = _collision_b(controller, sheep, dogs).copy()
+    cov = np.zeros((3, 2, 2))
+    cov[1] = np.diag([0.04, 0.01])          # sheep 1 only: 0.2 m/s in x, 0.1 m/s in y
+    controller.set_sheep_velocity_error(cov, 2.0)
+    shift = (exact - _collision_b(controller, sheep, dogs)).reshape(3, 2)
+    _, fade = _fade(sheep, dogs, controller.collision_barrier.radius)
+    fade = fade.reshape(3, 2)
+    assert fade[0, 1] > 0 and fade[1, 1] > 0
+    assert np.array_equal(shift[[0, 2]], np.zeros((2, 2)))
+    z = sheep[1] - dogs
+    unit = z / np.linalg.norm(z, axis=1, keepdims=True)
+    assert shift[1] == pytest.approx(0.5 * 2.0 * np.sqrt(unit ** 2 @ [0.04, 0.01]) * fade[1])
+    assert shift[1, 1] > 0
+
+
+def test_the_squared_form_scales_the_tightening_by_the_pair_distance():
+    """hd of |z|^2 - R^2 is off by 2 z . e: b loses |z| min(c sigma, gamma R) fade."""
+    sheep, dogs = _near_state()
+    spec = _spec(collision=True, practical={'collision_form': 'squared'})
+    controller = make_policy(spec, sheep, dogs).controller
+    assert controller.collision_barrier.form == 'squared'
+    exact = _collision_b(controller, sheep, dogs).copy()
+    cov = np.tile(np.eye(2) * 0.01, (3, 1, 1))                       # 0.1 m/s each way
+    controller.set_sheep_velocity_error(cov, 2.0)
+    dist, fade = _fade(sheep, dogs, controller.collision_barrier.radius)
+    assert exact - _collision_b(controller, sheep, dogs) == pytest.approx(dist * 0.2 * fade)
+
+
+def test_the_next_run_on_a_reused_controller_starts_without_the_estimate():
+    sheep, dogs = _state()
+    spec = _spec(adaptive=True, collision=True)
+    policy = make_policy(spec, sheep, dogs)
+    policy(sheep, dogs)
+    assert policy.controller.velocity_error is not None
+    again = make_policy(_spec(collision=True), sheep, dogs, controller=policy.controller)
+    assert again.controller.velocity_error is None
+
+
+def test_a_bad_velocity_error_is_refused_by_name():
+    sheep, dogs = _state()
+    controller = make_policy(_spec(collision=True), sheep, dogs).controller
+    with pytest.raises(ValueError, match='covariance must be 3 finite 2 x 2'):
+        controller.set_sheep_velocity_error(np.zeros((2, 2, 2)))
+    with pytest.raises(ValueError, match='covariance must be 3 finite 2 x 2'):
+        controller.set_sheep_velocity_error(np.full((3, 2, 2), np.nan))
+    with pytest.raises(ValueError, match='confidence'):
+        controller.set_sheep_velocity_error(np.zeros((3, 2, 2)), -1.0)
 
 
 def test_the_velocity_window_is_the_adaptive_window_in_ticks():

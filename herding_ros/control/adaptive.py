@@ -6,17 +6,16 @@ every zone (narrows every pen) by a margin that grows with the estimate's
 uncertainty, so that safety does not rest on a gain the data have not pinned down:
 
     margin = 2 sigma_v x adaptive_margin       (capped at half the zone radius)
-    collision radius + c sigma_v / gamma        (capped at twice the radius)
 
 where sigma_v is the largest standard deviation, over sheep and axes, of the
 model's predicted sheep velocity at this state (phi_i Sigma phi_i^T with the
 estimator's posterior covariance Sigma), and ``adaptive_margin`` the time in
 seconds over which that velocity error is allowed to accumulate into position.
-The collision rows hold |d/dt h| against the model's sheep velocity; a velocity
-error e shifts that by at most |e|, which the row absorbs when h carries e / gamma
-more distance, hence the collision radius's own margin (c = ``adaptive_collision_margin``,
-its default in ControlSpec; early in a race, with the prior's spread, it is at its cap,
-and a lower c lets the dogs stand closer while the gains are still unknown).
+The collision rows hold the closing speed against the model's sheep velocity; an
+error e in it is absorbed when each row gives up c standard deviations of e along
+the pair's own line (c = ``adaptive_collision_margin``, its default in ControlSpec;
+``HerdingController.set_sheep_velocity_error``): a robust barrier row, per pair, so
+that one poorly known sheep next to a dog does not push every dog off every sheep.
 Before any data the prior's spread gives a wide margin; as the flock moves (and
 the dogs' own motion, which the controller drives, excites k_D) it shrinks.
 
@@ -49,14 +48,20 @@ def trusted(estimate: SheepModel, prior: SheepModel) -> SheepModel:
                       goal=estimate.goal)
 
 
-def velocity_std(estimator: SheepModelEstimator, sheep_xy: np.ndarray,
-                 dog_xy: np.ndarray) -> float:
-    """Largest std of the predicted sheep velocity (per axis) at this state [m/s]."""
-    phi = regressor(np.asarray(sheep_xy, float), np.asarray(dog_xy, float).reshape(-1, 2))
+def velocity_covariance(estimator: SheepModelEstimator, sheep_xy: np.ndarray,
+                        dog_xy: np.ndarray) -> np.ndarray:
+    """(n, 2, 2): each sheep's predicted-velocity covariance at this state [m^2/s^2]."""
+    sheep = np.asarray(sheep_xy, float)
+    phi = regressor(sheep, np.asarray(dog_xy, float).reshape(-1, 2))
     if not np.isfinite(phi).all():
-        return 0.0
-    var = np.einsum('ij,jk,ik->i', phi, estimator.covariance, phi)
-    return float(np.sqrt(max(var.max(), 0.0)))
+        return np.zeros((len(sheep), 2, 2))
+    phi = phi.reshape(len(sheep), 2, -1)
+    return np.einsum('iaj,jk,ibk->iab', phi, estimator.covariance, phi)
+
+
+def largest_std(covariance: np.ndarray) -> float:
+    """The largest per-axis std in a stack of velocity covariances [m/s]."""
+    return float(np.sqrt(max(np.diagonal(covariance, axis1=1, axis2=2).max(initial=0.0), 0.0)))
 
 
 class AdaptivePolicy:
@@ -83,8 +88,6 @@ class AdaptivePolicy:
         self.collision_margin = float(collision_margin)
         self._zones = list(controller.zones)
         self._pens = list(controller.pens)
-        barrier = controller.collision_barrier
-        self._collision_radius = None if barrier is None else barrier.radius
         self._ticks = 0
         self._external = False
         self.margin = 0.0
@@ -106,11 +109,9 @@ class AdaptivePolicy:
             self.estimator.update(self._ticks * self.dt, sheep_xy, dog_xy)
         self._ticks += 1
         self.controller.set_model(trusted(self.estimator.model, self.prior))
-        sigma = velocity_std(self.estimator, sheep_xy, dog_xy)
-        self.margin = 2.0 * sigma * self.adaptive_margin
+        cov = velocity_covariance(self.estimator, sheep_xy, dog_xy)
+        self.margin = 2.0 * largest_std(cov) * self.adaptive_margin
         self._inflate(self.margin)
-        if self._collision_radius is not None:
-            extra = min(self.collision_margin * sigma / self.controller.gamma,
-                        self._collision_radius)
-            self.controller.set_collision_radius(self._collision_radius + extra)
+        if self.controller.collision_barrier is not None:
+            self.controller.set_sheep_velocity_error(cov, self.collision_margin)
         return self.inner(sheep_xy, dog_xy)

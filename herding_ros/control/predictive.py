@@ -76,7 +76,10 @@ class PredictivePolicy:
         start = time.perf_counter()
         sheep, dogs = np.asarray(sheep_xy, dtype=float), np.asarray(dog_xy, dtype=float)
         self.planner.set_model(self.controller.model)     # the adaptive estimate, if any
-        self.planner.collision_radius = collision_radius(self.controller)   # adaptive widens it
+        # An adaptive estimate's velocity error widens the plan's clearance as the
+        # filter's rows at the pair it costs most.
+        extra = self.controller.collision_extra(sheep, dogs)
+        self.planner.collision_radius = collision_radius(self.controller) + extra.max(initial=0.0)
         u_ref = self.practical.nominal(sheep, dogs)
         plan = self.planner.plan(sheep, dogs, u_ref, self.dt, start)
         self.last_plan = plan

@@ -136,9 +136,11 @@ class ControlSpec:
                             'control with the estimate (practical; docs/estimation.md)')
     adaptive_margin: float = _field(1.0, 'adaptive: zones widen by 2 x the predicted sheep '
                                     "velocity's std times this", 's', 0.0, 100.0)
-    adaptive_collision_margin: float = _field(2.0, 'adaptive: the collision radius grows by '
-                                              "this x the predicted sheep velocity's std / "
-                                              'gamma (at most doubled)', '', 0.0, 10.0)
+    adaptive_collision_margin: float = _field(2.0, 'adaptive: each collision row near '
+                                              'contact gives up this many stds of the '
+                                              "predicted sheep velocity along its pair's "
+                                              'line (robust rows, fading out over one '
+                                              'radius of clearance)', '', 0.0, 10.0)
     adaptive_window: float = _field(0.2, 'adaptive: the sheep velocities the estimator learns '
                                     'from are fitted over this much of the pose stream (the '
                                     'first estimate comes this late; at least 5 ticks)', 's',
@@ -376,8 +378,9 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
     """
     controller.set_model(spec.model)
     controller.set_zones(*kind(spec.controller).geometry(spec.zones, spec.pens, spec.settings))
-    if controller.collision_barrier is not None:      # an adaptive run may have widened it
+    if controller.collision_barrier is not None:
         controller.set_collision_radius(spec.collision_clearance)
+    controller.set_sheep_velocity_error(None)   # an adaptive run's estimate dies with it
     controller.use_bodies, controller.bodies = spec.uses_bodies, None
     controller.sheep_max_speed = spec.sheep_max_speed
     controller.body_lookahead = spec.collision_lookahead

@@ -149,6 +149,9 @@ class HerdingController:
         # How far ahead of a robot dog's centre its body rows stand it (see body_rows;
         # configure sets the spec's collision_lookahead).
         self.body_lookahead = 0.0
+        # The model's sheep-velocity error the collision rows hold against (see
+        # set_sheep_velocity_error): per-sheep 2 x 2 covariances and a confidence factor.
+        self.velocity_error: tuple[np.ndarray, float] | None = None
         radius = model.r_s if collision_radius is None else collision_radius
         self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
                                   else None)
@@ -311,6 +314,67 @@ class HerdingController:
                                                    self.collision_barrier.form)
         self._p[self._param_slices['collision']] = self.collision_barrier.parameters()
 
+    def set_sheep_velocity_error(self, covariance: np.ndarray | None,
+                                 confidence: float = 2.0) -> None:
+        """Hold the collision rows against a sheep velocity off the model's (robust rows).
+
+        ``covariance`` (n, 2, 2): each sheep's velocity-error covariance at this state
+        (an estimated model's spread), None for an exact model.  A row's closing speed
+        is wrong by g . e for an error e (g the row's gradient in the sheep's position),
+        so each row near contact gives up ``confidence`` standard deviations of g . e:
+        per pair, along the pair's own line, not the flock's worst sheep on every axis.
+        Safety needs that only at the boundary: the rows read
+        hd - c sigma >= -alpha(h) with alpha(h) = gamma h + c sigma min(1, h / R), a
+        class-K function, so h >= 0 still holds for the true sheep; the tightening
+        therefore fades out over one radius R of clearance, and a dog racing to a flock
+        from afar is not slowed by what its model does not yet know.  At contact it
+        equals growing the radius by c sigma / gamma (distance form), capped at doubling
+        it so that a prior's wide spread leaves the dogs a feasible problem.
+        """
+        if covariance is None:
+            self.velocity_error = None
+            return
+        cov = np.asarray(covariance, dtype=float)
+        if cov.shape != (self.n_sheep, 2, 2) or not np.isfinite(cov).all():
+            raise ValueError(f'covariance must be {self.n_sheep} finite 2 x 2 matrices, '
+                             f'got shape {cov.shape}')
+        if not (math.isfinite(confidence) and confidence >= 0):
+            raise ValueError(f'confidence must be finite and >= 0, got {confidence!r}')
+        self.velocity_error = (cov, float(confidence))
+
+    def _pairs(self, sheep_xy, dog_xy) -> np.ndarray:
+        """(n, m, 2) sheep minus dog, between body centres when the rows use bodies."""
+        xs = np.asarray(sheep_xy, dtype=float).reshape(-1, 2)
+        xd = np.asarray(dog_xy, dtype=float).reshape(-1, 2)
+        if self.bodies is not None:
+            xs, xd = xs + self.bodies[0], xd + self.bodies[1]
+        return xs[:, None, :] - xd[None, :, :]
+
+    def collision_extra(self, sheep_xy, dog_xy) -> np.ndarray:
+        """Per collision row (sheep-major), the distance the velocity error adds to the
+        radius there: min(c sigma_ik / gamma, R) x max(0, 1 - clearance_ik / R), with
+        sigma_ik sheep i's error along its line to dog k; zeros for an exact model."""
+        if self.velocity_error is None or self.collision_barrier is None:
+            return np.zeros(self.n_sheep * self.n_dogs)
+        cov, confidence = self.velocity_error
+        z = self._pairs(sheep_xy, dog_xy)
+        dist = np.linalg.norm(z, axis=-1)
+        unit = z / np.maximum(dist, 1e-12)[..., None]
+        sigma = np.sqrt(np.maximum(np.einsum('ika,iab,ikb->ik', unit, cov, unit), 0.0))
+        radius = self.collision_barrier.radius
+        fade = np.clip(1.0 - (dist - radius) / radius, 0.0, 1.0)
+        return (np.minimum(confidence * sigma / self.gamma, radius) * fade).reshape(-1)
+
+    def _tighten_collision(self, b: np.ndarray, xs: np.ndarray, xd: np.ndarray) -> None:
+        """Subtract the velocity error's share from the collision rows' b (rows are
+        scaled by 1/2: A u <= (hd + gamma h) / 2, and hd is off by |g| sigma)."""
+        sl = self.rows.slices['collision']
+        shift = self.gamma * self.collision_extra(xs, xd)
+        if self.collision_barrier.form == 'squared':          # |g| = 2 |z|
+            b[sl] -= np.linalg.norm(self._pairs(xs, xd), axis=-1).reshape(-1) * shift
+        else:                                                  # |g| = 1
+            b[sl] -= 0.5 * shift
+
     def reset(self) -> None:
         """Forget warm-start state, e.g. between Monte Carlo runs."""
         self._qp.reset()
@@ -339,6 +403,8 @@ class HerdingController:
             self._raise_coincident(xs.reshape(-1, 2), xd.reshape(-1, 2))
         if self.bodies is not None:
             self._body_rows(A, b, h, xs.reshape(-1, 2), xd.reshape(-1, 2))
+        if self.velocity_error is not None and self.collision_barrier is not None:
+            self._tighten_collision(b, xs.reshape(-1, 2), xd.reshape(-1, 2))
         return A, b, h
 
     def set_bodies(self, sheep_offsets, dog_offsets) -> None:
