@@ -30,7 +30,7 @@ import numpy as np
 
 from herding_ros.core.barriers import Pen, ProtectedZone
 from herding_ros.core.controller import ControlResult, HerdingController
-from herding_ros.core.estimation import SheepModelEstimator, regressor
+from herding_ros.core.estimation import SheepModelEstimator
 from herding_ros.core.model import SheepModel
 
 #: Each gain the controller uses stays within this factor of the prior's.
@@ -52,7 +52,7 @@ def velocity_covariance(estimator: SheepModelEstimator, sheep_xy: np.ndarray,
                         dog_xy: np.ndarray) -> np.ndarray:
     """(n, 2, 2): each sheep's predicted-velocity covariance at this state [m^2/s^2]."""
     sheep = np.asarray(sheep_xy, float)
-    phi = regressor(sheep, np.asarray(dog_xy, float).reshape(-1, 2))
+    phi = estimator.regressor(sheep, dog_xy)
     if not np.isfinite(phi).all():
         return np.zeros((len(sheep), 2, 2))
     phi = phi.reshape(len(sheep), 2, -1)

@@ -23,10 +23,13 @@ parameter, whether the data have shrunk its prior variance tenfold.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
+from herding_ros.core.codegen import BufferedFunction, maybe_compile
 from herding_ros.core.model import SheepModel
 
 PARAMETERS = ('k_s', 'k_s_r_s3', 'k_g', 'k_g_goal_x', 'k_g_goal_y', 'k_d')
@@ -48,25 +51,67 @@ def model_of(theta: np.ndarray, fallback: SheepModel) -> SheepModel:
                       goal=goal)
 
 
+def symbolic_regressor(xs: ca.SX, xd: ca.SX) -> ca.SX:
+    """(2n, 6) regressor of (n, 2) sheep and (m, 2) dog positions, rows x_1, y_1, x_2, ...:
+    the stacked sheep velocities are regressor @ theta (a test checks it against the model)."""
+    n, m = xs.shape[0], xd.shape[0]
+    rows = []
+    for i in range(n):
+        attract, repel, flee = ca.SX.zeros(1, 2), ca.SX.zeros(1, 2), ca.SX.zeros(1, 2)
+        for j in range(n):
+            if j != i:
+                d = xs[j, :] - xs[i, :]
+                r2 = ca.dot(d, d)
+                attract += d
+                repel -= d / (r2 * ca.sqrt(r2))
+        for k in range(m):
+            e = xs[i, :] - xd[k, :]
+            e2 = ca.dot(e, e)
+            flee += e / (e2 * ca.sqrt(e2))
+        for axis in range(2):
+            rows.append(ca.horzcat(attract[axis], repel[axis], -xs[i, axis],
+                                   float(axis == 0), float(axis == 1), flee[axis]))
+    return ca.vertcat(*rows)
+
+
+@functools.lru_cache(maxsize=None)
+def regressor_function(n_sheep: int, n_dogs: int, compile: str | bool = 'auto') -> ca.Function:
+    """(sheep, dogs, velocities) -> (phi^T phi, phi^T v, phi, sum of phi) for one size,
+    built (and compiled, when worthwhile) once per process: generated C makes an
+    estimator update a few microseconds where numpy's small-array calls took tens."""
+    xs, xd, v = (ca.SX.sym(name, 2 * count) for name, count in
+                 (('xs', n_sheep), ('xd', n_dogs), ('v', n_sheep)))
+    phi = symbolic_regressor(ca.reshape(xs, 2, n_sheep).T, ca.reshape(xd, 2, n_dogs).T)
+    fn = ca.Function('sheep_regressor', [xs, xd, v],
+                     [ca.densify(phi.T @ phi), ca.densify(phi.T @ v), ca.densify(phi),
+                      ca.sum1(ca.sum2(phi))])
+    return maybe_compile(fn, compile)[0]
+
+
+class Regressor:
+    """The regressor of one problem size, evaluated into owned buffers (no allocation)."""
+
+    def __init__(self, n_sheep: int, n_dogs: int, compile: str | bool = 'auto') -> None:
+        self.n, self.m = n_sheep, n_dogs
+        self._fn = BufferedFunction(regressor_function(n_sheep, n_dogs, compile))
+
+    def __call__(self, xs: np.ndarray, xd: np.ndarray, velocity: np.ndarray | None = None):
+        """(phi^T phi (6, 6), phi^T v (6,), phi (2n, 6), finite?), arrays overwritten by the
+        next call; phi^T v is zero without ``velocity``."""
+        inputs = self._fn.inputs
+        inputs[0][:] = np.ravel(xs)
+        inputs[1][:] = np.ravel(xd)
+        inputs[2][:] = 0.0 if velocity is None else np.ravel(velocity)
+        info, rhs, phi, total = self._fn()
+        return (info.reshape(6, 6), rhs, phi.reshape(6, 2 * self.n).T,
+                bool(np.isfinite(total[0])))
+
+
 def regressor(xs: np.ndarray, xd: np.ndarray) -> np.ndarray:
     """(2n, 6) regressor: the stacked sheep velocities are regressor @ theta."""
-    n = len(xs)
-    d = xs[None, :, :] - xs[:, None, :]                    # d[i, j] = x_j - x_i
-    r2 = np.einsum('ijk,ijk->ij', d, d)
-    np.fill_diagonal(r2, np.inf)
-    inv_r3 = 1.0 / (r2 * np.sqrt(r2))
-    out = np.zeros((n, 2, 6))
-    out[:, :, 0] = d.sum(axis=1)
-    out[:, :, 1] = -np.einsum('ij,ijk->ik', inv_r3, d)
-    out[:, :, 2] = -xs
-    out[:, 0, 3] = 1.0
-    out[:, 1, 4] = 1.0
-    if len(xd):
-        e = xs[:, None, :] - xd[None, :, :]
-        e2 = np.einsum('ijk,ijk->ij', e, e)
-        inv_e3 = 1.0 / (e2 * np.sqrt(e2))
-        out[:, :, 5] = np.einsum('ij,ijk->ik', inv_e3, e)
-    return out.reshape(2 * n, 6)
+    xs = np.asarray(xs, dtype=float).reshape(-1, 2)
+    xd = np.asarray(xd, dtype=float).reshape(-1, 2)
+    return Regressor(len(xs), len(xd))(xs, xd)[2].copy()
 
 
 @dataclass
@@ -120,6 +165,7 @@ class SheepModelEstimator:
         self.samples = 0
         self.rejected = 0
         self._theta = theta0.copy()
+        self._regressor = Regressor(self.n, self.m)
 
     # -- data ---------------------------------------------------------------------------
     def update(self, t: float, sheep_xy, dog_xy) -> bool:
@@ -164,15 +210,22 @@ class SheepModelEstimator:
         pos = self._pos[order]
         centre = (w[0] @ pos).reshape(self.n, 2)
         velocity = (w[1] @ pos) / span
-        phi = regressor(centre, self._dogs[c].reshape(self.m, 2))
-        if not np.isfinite(phi).all():                          # coincident agents
+        info, rhs, _, finite = self._regressor(centre, self._dogs[c], velocity)
+        if not finite:                                          # coincident agents
             self.rejected += 1
             return
         lam = self.forgetting
-        self._info = lam * self._info + phi.T @ phi
-        self._rhs = lam * self._rhs + phi.T @ velocity
+        self._info = lam * self._info + info
+        self._rhs = lam * self._rhs + rhs
         self.samples += 1
         self._theta = None
+
+    def regressor(self, sheep_xy, dog_xy) -> np.ndarray:
+        """(2n, 6) regressor at a state (a fresh array), e.g. to predict the velocity's
+        spread phi_i Sigma phi_i^T; non-finite where two agents coincide."""
+        xs = np.asarray(sheep_xy, dtype=float)
+        xd = np.asarray(dog_xy, dtype=float)
+        return self._regressor(xs, xd)[2].copy()
 
     # -- estimate -------------------------------------------------------------------------
     @property
