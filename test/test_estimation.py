@@ -11,8 +11,8 @@ TRUE = SheepModel(k_s=0.4, k_g=0.8, k_d=0.12, r_s=0.18, goal=(0.3, -0.2))
 
 
 def _flock(seed: int, seconds: float = 3.0, rate: float = 100.0, n: int = 4, m: int = 2,
-           dogs_move: bool = True):
-    """Poses of a flock following TRUE while dogs circle it (or stand far away)."""
+           dogs_move: bool = True, model: SheepModel = TRUE):
+    """Poses of a flock following ``model`` while dogs circle it (or stand far away)."""
     rng = np.random.default_rng(seed)
     xs = rng.uniform(1.0, 1.8, (n, 2))
     centre = xs.mean(axis=0)
@@ -30,7 +30,7 @@ def _flock(seed: int, seconds: float = 3.0, rate: float = 100.0, n: int = 4, m: 
         out.append((t, xs.copy(), dogs(t)[0]))
         for s in range(sub):           # dogs move continuously between frames
             xd, u = dogs(t + s / (sub * rate))
-            xs = sheep_step(TRUE, xs, xd, u, 1.0 / (sub * rate))
+            xs = sheep_step(model, xs, xd, u, 1.0 / (sub * rate))
     return out
 
 
@@ -67,6 +67,28 @@ def test_two_mm_noise_gains_within_five_percent_after_three_seconds():
         errors.append(err)
         ok += err < 0.05
     assert ok >= 19, sorted(errors)
+
+
+def test_under_noise_the_gains_are_unbiased_and_their_error_shrinks_with_data():
+    """Bias and consistency, 2 mm noise, 12 seeded flocks: the mean error of every gain is
+    well inside the spread, and k_G's and k_D's error shrinks as the dogs keep moving (k_S's
+    does not: a flock settled at its spacing no longer excites it, the prior spread stays)."""
+    rms, mean = {}, {}
+    for seconds in (1.0, 4.0):
+        errors = []
+        for seed in range(12):
+            rng = np.random.default_rng(200 + seed)
+            est = SheepModelEstimator(4, 2, prior=SheepModel(), noise_std=0.01)
+            for t, xs, xd in _flock(seed, seconds=seconds):
+                est.update(t, xs + rng.normal(0, 0.002, xs.shape),
+                           xd + rng.normal(0, 0.002, xd.shape))
+            m = est.model
+            errors.append([getattr(m, k) / getattr(TRUE, k) - 1 for k in ('k_s', 'k_g', 'k_d')])
+        errors = np.array(errors)
+        rms[seconds], mean[seconds] = np.sqrt((errors ** 2).mean(axis=0)), errors.mean(axis=0)
+    assert (np.abs(mean[4.0]) < 0.005).all(), mean[4.0]
+    assert (rms[4.0] < 0.02).all(), rms[4.0]
+    assert (rms[4.0][1:] < 0.5 * rms[1.0][1:]).all(), (rms[1.0], rms[4.0])
 
 
 def test_without_excitation_k_d_stays_at_the_prior_and_says_so():

@@ -12,7 +12,10 @@ positions alone, and theta follows from least squares.
 Velocities come from the poses by a local quadratic fit (a Savitzky-Golay filter on
 irregular time stamps) over the last ``window`` samples, evaluated at the window's
 centre, where the regressor uses the fit's smoothed positions: with 2 mm noise at
-100 Hz and a 0.2 s window the velocity error is about 8 mm/s per axis.
+100 Hz and the default 11 frames (0.1 s) the velocity error is about 19 mm/s per axis.
+A longer window is quieter but worse: a flock's motion is not quadratic over 0.2 s, and
+the fit's bias, which least squares does not average out, then dominates (measured in
+docs/estimation.md: 21 frames doubled the 95th percentile of the gains' error).
 
 The normal equations are accumulated with a forgetting factor and a Gaussian prior
 (the nominal model, with ``prior_std`` relative spread), so a parameter the data do
@@ -131,7 +134,7 @@ class SheepModelEstimator:
     """Recursive least squares for the sheep's gains, safety radius and goal (see module)."""
 
     def __init__(self, n_sheep: int, n_dogs: int, prior: SheepModel | None = None,
-                 prior_std: float = 0.5, window: int = 21, forgetting: float = 1.0,
+                 prior_std: float = 0.5, window: int = 11, forgetting: float = 1.0,
                  noise_std: float = 0.01) -> None:
         if int(n_sheep) != n_sheep or n_sheep < 1:
             raise ValueError(f'n_sheep must be a positive integer, got {n_sheep!r}')
