@@ -37,6 +37,9 @@ from herding_ros.core.model import SheepModel
 
 PARAMETERS = ('k_s', 'k_s_r_s3', 'k_g', 'k_g_goal_x', 'k_g_goal_y', 'k_d')
 
+#: Frames of the velocity fit (odd, at least 5): 0.1 s at 100 Hz (see the module docstring).
+WINDOW = 11
+
 
 def theta_of(model: SheepModel) -> np.ndarray:
     """The linear parameter vector of a model."""
@@ -134,7 +137,7 @@ class SheepModelEstimator:
     """Recursive least squares for the sheep's gains, safety radius and goal (see module)."""
 
     def __init__(self, n_sheep: int, n_dogs: int, prior: SheepModel | None = None,
-                 prior_std: float = 0.5, window: int = 11, forgetting: float = 1.0,
+                 prior_std: float = 0.5, window: int = WINDOW, forgetting: float = 1.0,
                  noise_std: float = 0.01) -> None:
         if int(n_sheep) != n_sheep or n_sheep < 1:
             raise ValueError(f'n_sheep must be a positive integer, got {n_sheep!r}')

@@ -16,7 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
 from herding_ros.control.registry import ControlSpec
-from herding_ros.core.estimation import SheepModelEstimator
+from herding_ros.core.estimation import WINDOW, SheepModelEstimator
 from herding_ros.core.unicycle import offset_points
 from herding_ros.nodes.messages import (check_templates, declare, diagnostic, diagnostic_values,
                                         refuse_unknown)
@@ -46,7 +46,12 @@ class SheepEstimator(Node):
                                     'no frame while a pose is older [s]', 1e-3, 60.0),
             'report_period': declare(self, 'report_period', 5.0,
                                      'seconds between logged estimates', 0.1, 3600.0),
+            'velocity_window': declare(self, 'velocity_window', WINDOW,
+                                       'frames of the velocity fit (odd): fewer follow a '
+                                       'turning flock, more average more noise', 5, 1001),
         }
+        if p['velocity_window'] % 2 == 0:
+            raise ValueError(f"parameter velocity_window must be odd, got {p['velocity_window']}")
         if not p['sheep_names'] or len(set(p['sheep_names'])) != len(p['sheep_names']):
             raise ValueError('parameter sheep_names must be non-empty, unique names')
         if len(set(p['dog_names'])) != len(p['dog_names']) or \
@@ -62,7 +67,7 @@ class SheepEstimator(Node):
         self.offset = spec.offset_distance
         self.sheep_robots = spec.sheep_mode == 'robot'
         self.estimator = SheepModelEstimator(len(p['sheep_names']), len(p['dog_names']),
-                                             prior=spec.model)
+                                             prior=spec.model, window=p['velocity_window'])
         self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'],
                                  self.sheep_robots)
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True)
