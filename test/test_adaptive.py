@@ -53,9 +53,13 @@ def _near_state():
     return sheep, dogs
 
 
-def _fade(sheep, dogs, radius):
+def _margin_and_fade(sheep, dogs, controller, margin):
+    """Per row: the margin m and its fade phi = clip(1 - (clearance - min(m / gamma, R)) / R)."""
+    radius, gamma = controller.collision_barrier.radius, controller.gamma
     dist = np.linalg.norm(sheep[:, None] - dogs[None], axis=-1).reshape(-1)
-    return dist, np.clip(1.0 - (dist - radius) / radius, 0.0, 1.0)
+    margin = np.broadcast_to(np.asarray(margin, float), dist.shape)
+    grown = np.minimum(margin / gamma, radius)
+    return dist, margin, np.clip(1.0 - (dist - radius - grown) / radius, 0.0, 1.0)
 
 
 def _collision_b(controller, sheep, dogs):
@@ -63,10 +67,16 @@ def _collision_b(controller, sheep, dogs):
     return b[controller.rows.slices['collision']]
 
 
+def _sigma_along(sheep, dogs, cov):
+    z = sheep[:, None, :] - dogs[None, :, :]
+    unit = z / np.linalg.norm(z, axis=-1, keepdims=True)
+    return np.sqrt(np.einsum('ika,iab,ikb->ik', unit, cov, unit)).reshape(-1)
+
+
 def test_the_collision_rows_give_up_c_sigma_along_each_pair_near_contact():
-    """Row (i, k) loses 0.5 min(c sigma_ik, gamma R) fade_ik of b (distance form), sigma_ik
-    the sheep's velocity std along its line to dog k, fade_ik = 1 - clearance / R in
-    [0, 1]: full at contact, none beyond one radius; c = 0 and other rows untouched."""
+    """Row (i, k) loses 0.5 m phi of b (distance form): m = min(c sigma_ik, gamma R), sigma_ik
+    the sheep's velocity std along its line to dog k, phi = 1 up to a clearance of m / gamma,
+    falling to 0 over one radius; c = 0 and the other rows untouched."""
     sheep, dogs = _near_state()
     for c in (0.0, 0.5, 2.0, 10.0):
         policy = make_policy(_spec(adaptive=True, collision=True, adaptive_collision_margin=c),
@@ -74,32 +84,30 @@ def test_the_collision_rows_give_up_c_sigma_along_each_pair_near_contact():
         controller = policy.controller
         exact = controller.all_constraints(sheep, dogs)[1].copy()
         policy(sheep, dogs)
-        cov, confidence = controller.velocity_error
-        assert confidence == c and cov.shape == (3, 2, 2)
+        cov, confidence, residual = controller.velocity_error
+        assert confidence == c and cov.shape == (3, 2, 2) and residual is None   # first tick
         assert np.diagonal(cov, axis1=1, axis2=2).max() > 0
         b = controller.all_constraints(sheep, dogs)[1]
         sl = controller.rows.slices['collision']
-        z = sheep[:, None, :] - dogs[None, :, :]
-        unit = z / np.linalg.norm(z, axis=-1, keepdims=True)
-        sigma = np.sqrt(np.einsum('ika,iab,ikb->ik', unit, cov, unit)).reshape(-1)
-        radius = controller.collision_barrier.radius
-        dist, fade = _fade(sheep, dogs, radius)
-        assert (fade > 0).sum() == 2 and (fade == 0).sum() == 4
-        expected = 0.5 * np.minimum(c * sigma, controller.gamma * radius) * fade
+        gamma, radius = controller.gamma, controller.collision_barrier.radius
+        m = np.minimum(c * _sigma_along(sheep, dogs, cov), gamma * radius)
+        dist, m, fade = _margin_and_fade(sheep, dogs, controller, m)
+        assert (fade[dist >= 3 * radius] == 0).all() and (dist >= 3 * radius).sum() >= 1
+        expected = 0.5 * m * fade
         assert exact[sl] - b[sl] == pytest.approx(expected, abs=1e-12)
+        assert (c == 0) == (expected.max() == 0)
         others = np.ones(len(b), dtype=bool)             # zones widen by their own margin
         for label, rows in controller.rows.slices.items():
             others[rows] &= label not in ('collision',) and not label.startswith('zone')
         assert others.any() and np.array_equal(b[others], exact[others])
         assert controller.collision_barrier.radius == radius      # the radius itself stays
-        assert controller.collision_extra(sheep, dogs) == pytest.approx(
-            2 * expected / controller.gamma)
+        assert controller.collision_extra(sheep, dogs) == pytest.approx(2 * expected)
 
 
 def test_the_robust_rows_keep_the_true_sheep_out_of_contact():
-    """A dog command on the boundary of a tightened row keeps hd >= -alpha(h) when the
-    true sheep comes c sigma faster at the dog than the model says; the exact rows'
-    boundary command does not (where the tightening acts)."""
+    """A command on a tightened row's boundary keeps hd >= -alpha(h), alpha(h) = gamma h +
+    m (1 - phi(h)) (class K: zero at contact), when the true sheep comes m faster at the dog
+    than the model says; the exact row's boundary command does not, where phi > 0."""
     sheep, dogs = _near_state()
     controller = make_policy(_spec(collision=True), sheep, dogs).controller
     sl = controller.rows.slices['collision']
@@ -108,14 +116,13 @@ def test_the_robust_rows_keep_the_true_sheep_out_of_contact():
     controller.set_sheep_velocity_error(cov, 2.0)
     A, b = (a[sl] for a in controller.all_constraints(sheep, dogs))
     radius, gamma = controller.collision_barrier.radius, controller.gamma
-    dist, fade = _fade(sheep, dogs, radius)
+    dist, m, fade = _margin_and_fade(sheep, dogs, controller, 0.4)
     v_model = controller.model.velocity(sheep, dogs)
     broken = 0
     for row, (i, k) in enumerate((i, k) for i in range(3) for k in range(2)):
         unit = (sheep[i] - dogs[k]) / dist[row]
-        v_true = v_model[i] - 2.0 * 0.2 * unit                 # c sigma straight at the dog
-        h = dist[row] - radius
-        alpha = gamma * h + min(2.0 * 0.2, gamma * radius) * min(1.0, max(h, 0) / radius)
+        v_true = v_model[i] - m[row] * unit                    # m straight at the dog
+        alpha = gamma * (dist[row] - radius) + m[row] * (1.0 - fade[row])
         for rows_A, rows_b, robust in ((A, b, True), (exact_A, exact_b, False)):
             a = rows_A[row, 2 * k:2 * k + 2]
             u_k = rows_b[row] * a / (a @ a)                    # on the row's boundary
@@ -124,7 +131,7 @@ def test_the_robust_rows_keep_the_true_sheep_out_of_contact():
                 assert hd_true >= -alpha - 1e-9, (i, k)
             elif fade[row] > 0:
                 broken += hd_true < -alpha - 1e-6
-    assert broken == 2
+    assert broken == (fade > 0).sum() >= 2
 
 
 def test_a_well_known_sheep_keeps_its_rows_while_a_poorly_known_one_gives_up_its_own():
@@ -137,18 +144,15 @@ def test_a_well_known_sheep_keeps_its_rows_while_a_poorly_known_one_gives_up_its
     cov[1] = np.diag([0.04, 0.01])          # sheep 1 only: 0.2 m/s in x, 0.1 m/s in y
     controller.set_sheep_velocity_error(cov, 2.0)
     shift = (exact - _collision_b(controller, sheep, dogs)).reshape(3, 2)
-    _, fade = _fade(sheep, dogs, controller.collision_barrier.radius)
-    fade = fade.reshape(3, 2)
-    assert fade[0, 1] > 0 and fade[1, 1] > 0
     assert np.array_equal(shift[[0, 2]], np.zeros((2, 2)))
-    z = sheep[1] - dogs
-    unit = z / np.linalg.norm(z, axis=1, keepdims=True)
-    assert shift[1] == pytest.approx(0.5 * 2.0 * np.sqrt(unit ** 2 @ [0.04, 0.01]) * fade[1])
+    m = 2.0 * _sigma_along(sheep, dogs, cov)
+    _, m, fade = _margin_and_fade(sheep, dogs, controller, m)
+    assert shift[1] == pytest.approx((0.5 * m * fade).reshape(3, 2)[1])
     assert shift[1, 1] > 0
 
 
 def test_the_squared_form_scales_the_tightening_by_the_pair_distance():
-    """hd of |z|^2 - R^2 is off by 2 z . e: b loses |z| min(c sigma, gamma R) fade."""
+    """hd of |z|^2 - R^2 is off by 2 z . e: b loses |z| m phi."""
     sheep, dogs = _near_state()
     spec = _spec(collision=True, practical={'collision_form': 'squared'})
     controller = make_policy(spec, sheep, dogs).controller
@@ -156,8 +160,46 @@ def test_the_squared_form_scales_the_tightening_by_the_pair_distance():
     exact = _collision_b(controller, sheep, dogs).copy()
     cov = np.tile(np.eye(2) * 0.01, (3, 1, 1))                       # 0.1 m/s each way
     controller.set_sheep_velocity_error(cov, 2.0)
-    dist, fade = _fade(sheep, dogs, controller.collision_barrier.radius)
-    assert exact - _collision_b(controller, sheep, dogs) == pytest.approx(dist * 0.2 * fade)
+    dist, m, fade = _margin_and_fade(sheep, dogs, controller, 0.2)
+    assert exact - _collision_b(controller, sheep, dogs) == pytest.approx(dist * m * fade)
+
+
+def test_an_observed_residual_towards_a_dog_is_given_up_and_one_away_is_not():
+    """The disturbance observer: a sheep seen closing on a dog faster than modelled costs
+    its rows that speed on top of the spread (faded the same way); one fleeing faster
+    costs nothing."""
+    sheep, dogs = _near_state()
+    controller = make_policy(_spec(collision=True), sheep, dogs).controller
+    exact = _collision_b(controller, sheep, dogs).copy()
+    unit = (sheep[1] - dogs[1]) / np.linalg.norm(sheep[1] - dogs[1])
+    cov = np.zeros((3, 2, 2))
+    for sign, costs in ((-1.0, True), (1.0, False)):
+        residual = np.zeros((3, 2))
+        residual[1] = sign * 0.5 * unit                        # 0.5 m/s at / away from dog 1
+        controller.set_sheep_velocity_error(cov, 2.0, residual)
+        shift = exact - _collision_b(controller, sheep, dogs)
+        toward = np.maximum(-np.einsum('ika,ia->ik', (sheep[:, None] - dogs[None])
+                                       / np.linalg.norm(sheep[:, None] - dogs[None], axis=-1,
+                                                        keepdims=True), residual), 0.0)
+        _, m, fade = _margin_and_fade(sheep, dogs, controller, toward.reshape(-1))
+        assert shift == pytest.approx(0.5 * m * fade)
+        assert (shift[3] == pytest.approx(0.25)) == costs    # row (1, 1): 0.5 m/s, phi = 1
+    with pytest.raises(ValueError, match='residual must be 3 finite'):
+        controller.set_sheep_velocity_error(cov, 2.0, np.zeros((2, 2)))
+
+
+def test_the_policy_observes_the_models_velocity_error_over_each_tick():
+    """Residual = displacement per tick minus the mean of the model's velocity at the
+    tick's two ends, with the model the controller used over that tick."""
+    sheep, dogs = _near_state()
+    policy = make_policy(_spec(adaptive=True, collision=True), sheep, dogs)
+    policy(sheep, dogs)
+    model, dt = policy.controller.model, policy.dt
+    moved = sheep + np.array([[0.01, 0.0], [0.0, -0.02], [0.0, 0.0]])
+    policy(moved, dogs)
+    expected = (moved - sheep) / dt - 0.5 * (model.velocity(sheep, dogs)
+                                             + model.velocity(moved, dogs))
+    assert policy.controller.velocity_error[2] == pytest.approx(expected)
 
 
 def test_the_next_run_on_a_reused_controller_starts_without_the_estimate():

@@ -15,9 +15,14 @@ The collision rows hold the closing speed against the model's sheep velocity; an
 error e in it is absorbed when each row gives up c standard deviations of e along
 the pair's own line (c = ``adaptive_collision_margin``, its default in ControlSpec;
 ``HerdingController.set_sheep_velocity_error``): a robust barrier row, per pair, so
-that one poorly known sheep next to a dog does not push every dog off every sheep.
-Before any data the prior's spread gives a wide margin; as the flock moves (and
-the dogs' own motion, which the controller drives, excites k_D) it shrinks.
+that one poorly known sheep next to a dog does not push every dog off every sheep,
+and only near contact, so that a race to the flock is not slowed by it.  The spread
+is a belief; the error actually made is observed too: over each tick the sheep's
+displacement against the model's prediction (``residual``), whose part towards a dog
+the rows also give up.  Before any data the prior's spread gives a wide margin, and
+the residual catches the sheep the prior misjudges most (one fleeing a dog far more
+slowly than the prior says); as the flock moves (and the dogs' own motion, which the
+controller drives, excites k_D) both shrink.
 
 The estimate the controller is given is kept within a factor ``TRUST`` of the
 prior for each gain: a transient of a noisy start must not switch a barrier off
@@ -31,7 +36,8 @@ import numpy as np
 from herding_ros.core.barriers import Pen, ProtectedZone
 from herding_ros.core.controller import ControlResult, HerdingController
 from herding_ros.core.estimation import SheepModelEstimator
-from herding_ros.core.model import SheepModel
+from herding_ros.core.limits import cap_speed
+from herding_ros.core.model import CoincidentAgentsError, SheepModel
 
 #: Each gain the controller uses stays within this factor of the prior's.
 TRUST = 4.0
@@ -89,6 +95,7 @@ class AdaptivePolicy:
         self._zones = list(controller.zones)
         self._pens = list(controller.pens)
         self._ticks = 0
+        self._last: tuple[np.ndarray, np.ndarray] | None = None
         self._external = False
         self.margin = 0.0
 
@@ -104,14 +111,34 @@ class AdaptivePolicy:
         pens = [Pen(p.center, p.radius - min(margin, frac * p.radius)) for p in self._pens]
         self.controller.set_zones(zones, pens)
 
+    def residual(self, sheep: np.ndarray, dogs: np.ndarray) -> np.ndarray | None:
+        """The model's velocity error over the last tick: the sheep's displacement per
+        tick minus the model's velocity at the tick's two ends (mean), with the model
+        the controller used; None on the first tick or where agents coincide."""
+        last, self._last = self._last, (sheep.copy(), dogs.copy())
+        if last is None:
+            return None
+        model, cap = self.controller.model, self.controller.sheep_max_speed
+        try:
+            predicted = 0.5 * (model.velocity(*last) + model.velocity(sheep, dogs))
+        except CoincidentAgentsError:
+            return None
+        if cap is not None:
+            predicted = cap_speed(predicted, cap)
+        residual = (sheep - last[0]) / self.dt - predicted
+        return residual if np.isfinite(residual).all() else None
+
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
+        sheep = np.asarray(sheep_xy, dtype=float)
+        dogs = np.asarray(dog_xy, dtype=float).reshape(-1, 2)
         if not self._external:
-            self.estimator.update(self._ticks * self.dt, sheep_xy, dog_xy)
+            self.estimator.update(self._ticks * self.dt, sheep, dogs)
         self._ticks += 1
+        residual = self.residual(sheep, dogs)
         self.controller.set_model(trusted(self.estimator.model, self.prior))
-        cov = velocity_covariance(self.estimator, sheep_xy, dog_xy)
+        cov = velocity_covariance(self.estimator, sheep, dogs)
         self.margin = 2.0 * largest_std(cov) * self.adaptive_margin
         self._inflate(self.margin)
         if self.controller.collision_barrier is not None:
-            self.controller.set_sheep_velocity_error(cov, self.collision_margin)
+            self.controller.set_sheep_velocity_error(cov, self.collision_margin, residual)
         return self.inner(sheep_xy, dog_xy)

@@ -76,10 +76,11 @@ class PredictivePolicy:
         start = time.perf_counter()
         sheep, dogs = np.asarray(sheep_xy, dtype=float), np.asarray(dog_xy, dtype=float)
         self.planner.set_model(self.controller.model)     # the adaptive estimate, if any
-        # An adaptive estimate's velocity error widens the plan's clearance as the
-        # filter's rows at the pair it costs most.
-        extra = self.controller.collision_extra(sheep, dogs)
-        self.planner.collision_radius = collision_radius(self.controller) + extra.max(initial=0.0)
+        # An adaptive estimate's velocity error widens the plan's clearance by the distance
+        # the filter's rows give up at the pair they cost most (at most doubling it).
+        radius = collision_radius(self.controller)
+        extra = self.controller.collision_extra(sheep, dogs).max(initial=0.0)
+        self.planner.collision_radius = radius + min(extra / self.controller.gamma, radius)
         u_ref = self.practical.nominal(sheep, dogs)
         plan = self.planner.plan(sheep, dogs, u_ref, self.dt, start)
         self.last_plan = plan

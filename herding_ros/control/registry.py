@@ -139,8 +139,9 @@ class ControlSpec:
     adaptive_collision_margin: float = _field(2.0, 'adaptive: each collision row near '
                                               'contact gives up this many stds of the '
                                               "predicted sheep velocity along its pair's "
-                                              'line (robust rows, fading out over one '
-                                              'radius of clearance)', '', 0.0, 10.0)
+                                              'line, besides the error observed (robust '
+                                              'rows, fading out beyond contact)', '', 0.0,
+                                              10.0)
     adaptive_window: float = _field(0.2, 'adaptive: the sheep velocities the estimator learns '
                                     'from are fitted over this much of the pose stream (the '
                                     'first estimate comes this late; at least 5 ticks)', 's',

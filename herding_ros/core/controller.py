@@ -315,7 +315,8 @@ class HerdingController:
         self._p[self._param_slices['collision']] = self.collision_barrier.parameters()
 
     def set_sheep_velocity_error(self, covariance: np.ndarray | None,
-                                 confidence: float = 2.0) -> None:
+                                 confidence: float = 2.0,
+                                 residual: np.ndarray | None = None) -> None:
         """Hold the collision rows against a sheep velocity off the model's (robust rows).
 
         ``covariance`` (n, 2, 2): each sheep's velocity-error covariance at this state
@@ -323,13 +324,19 @@ class HerdingController:
         is wrong by g . e for an error e (g the row's gradient in the sheep's position),
         so each row near contact gives up ``confidence`` standard deviations of g . e:
         per pair, along the pair's own line, not the flock's worst sheep on every axis.
-        Safety needs that only at the boundary: the rows read
-        hd - c sigma >= -alpha(h) with alpha(h) = gamma h + c sigma min(1, h / R), a
-        class-K function, so h >= 0 still holds for the true sheep; the tightening
-        therefore fades out over one radius R of clearance, and a dog racing to a flock
-        from afar is not slowed by what its model does not yet know.  At contact it
-        equals growing the radius by c sigma / gamma (distance form), capped at doubling
-        it so that a prior's wide spread leaves the dogs a feasible problem.
+        ``residual`` (n, 2): the model's velocity error as last observed (measured
+        velocity minus the model's), a disturbance observer for the error the spread
+        cannot bound (before any data a sheep near a dog may flee metres per second
+        slower than the prior says): its part closing on the dog is given up too.
+
+        With m = min(c sigma, gamma R) + that part and eps = min(m / gamma, R), a row
+        reads hd >= -gamma h + m phi(h), phi = 1 up to a clearance of eps, then falling
+        to 0 over one radius R: near contact it is the radius grown by eps (the set
+        h >= eps is kept, as a grown radius keeps it), and a dog racing to a flock from
+        afar is not slowed by what its model does not yet know.  For the true sheep
+        that is hd >= -alpha(h), alpha(h) = gamma h + m (1 - phi(h)), class K.  The
+        spread's cap (a radius at most doubled) leaves a prior's wide spread a feasible
+        problem; the observed part is not capped.
         """
         if covariance is None:
             self.velocity_error = None
@@ -340,7 +347,12 @@ class HerdingController:
                              f'got shape {cov.shape}')
         if not (math.isfinite(confidence) and confidence >= 0):
             raise ValueError(f'confidence must be finite and >= 0, got {confidence!r}')
-        self.velocity_error = (cov, float(confidence))
+        if residual is not None:
+            residual = np.asarray(residual, dtype=float)
+            if residual.shape != (self.n_sheep, 2) or not np.isfinite(residual).all():
+                raise ValueError(f'residual must be {self.n_sheep} finite [vx, vy] rows, '
+                                 f'got shape {residual.shape}')
+        self.velocity_error = (cov, float(confidence), residual)
 
     def _pairs(self, sheep_xy, dog_xy) -> np.ndarray:
         """(n, m, 2) sheep minus dog, between body centres when the rows use bodies."""
@@ -351,29 +363,34 @@ class HerdingController:
         return xs[:, None, :] - xd[None, :, :]
 
     def collision_extra(self, sheep_xy, dog_xy) -> np.ndarray:
-        """Per collision row (sheep-major), the distance the velocity error adds to the
-        radius there: min(c sigma_ik / gamma, R) x max(0, 1 - clearance_ik / R), with
-        sigma_ik sheep i's error along its line to dog k; zeros for an exact model."""
+        """Per collision row (sheep-major), the velocity the row gives up for the model's
+        error [m/s]: min(c sigma_ik, gamma R) phi_ik plus the observed residual's part
+        towards the dog, with sigma_ik sheep i's error along its line to dog k and
+        phi_ik = clip(1 - (clearance_ik - eps_ik) / R, 0, 1); zeros for an exact model."""
         if self.velocity_error is None or self.collision_barrier is None:
             return np.zeros(self.n_sheep * self.n_dogs)
-        cov, confidence = self.velocity_error
+        cov, confidence, residual = self.velocity_error
         z = self._pairs(sheep_xy, dog_xy)
         dist = np.linalg.norm(z, axis=-1)
         unit = z / np.maximum(dist, 1e-12)[..., None]
         sigma = np.sqrt(np.maximum(np.einsum('ika,iab,ikb->ik', unit, cov, unit), 0.0))
         radius = self.collision_barrier.radius
-        fade = np.clip(1.0 - (dist - radius) / radius, 0.0, 1.0)
-        return (np.minimum(confidence * sigma / self.gamma, radius) * fade).reshape(-1)
+        margin = np.minimum(confidence * sigma, self.gamma * radius)
+        if residual is not None:             # closing faster than modelled: -unit . r > 0
+            margin = margin + np.maximum(-np.einsum('ika,ia->ik', unit, residual), 0.0)
+        grown = np.minimum(margin / self.gamma, radius)
+        fade = np.clip(1.0 - (dist - radius - grown) / radius, 0.0, 1.0)
+        return (margin * fade).reshape(-1)
 
     def _tighten_collision(self, b: np.ndarray, xs: np.ndarray, xd: np.ndarray) -> None:
         """Subtract the velocity error's share from the collision rows' b (rows are
-        scaled by 1/2: A u <= (hd + gamma h) / 2, and hd is off by |g| sigma)."""
+        scaled by 1/2: A u <= (hd + gamma h) / 2, and hd is off by |g| x the error)."""
         sl = self.rows.slices['collision']
-        shift = self.gamma * self.collision_extra(xs, xd)
+        margin = self.collision_extra(xs, xd)
         if self.collision_barrier.form == 'squared':          # |g| = 2 |z|
-            b[sl] -= np.linalg.norm(self._pairs(xs, xd), axis=-1).reshape(-1) * shift
+            b[sl] -= np.linalg.norm(self._pairs(xs, xd), axis=-1).reshape(-1) * margin
         else:                                                  # |g| = 1
-            b[sl] -= 0.5 * shift
+            b[sl] -= 0.5 * margin
 
     def reset(self) -> None:
         """Forget warm-start state, e.g. between Monte Carlo runs."""
