@@ -150,8 +150,9 @@ class HerdingController:
         # configure sets the spec's collision_lookahead).
         self.body_lookahead = 0.0
         # The model's sheep-velocity error the collision rows hold against (see
-        # set_sheep_velocity_error): per-sheep 2 x 2 covariances and a confidence factor.
-        self.velocity_error: tuple[np.ndarray, float] | None = None
+        # set_sheep_velocity_error): per-sheep 2 x 2 covariances, the confidence factor
+        # and the observed residual (or None).
+        self.velocity_error: tuple[np.ndarray, float, np.ndarray | None] | None = None
         radius = model.r_s if collision_radius is None else collision_radius
         self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
                                   else None)
