@@ -370,6 +370,10 @@ class HerdingController:
         phi_ik = clip(1 - (clearance_ik - eps_ik) / R, 0, 1); zeros for an exact model."""
         if self.velocity_error is None or self.collision_barrier is None:
             return np.zeros(self.n_sheep * self.n_dogs)
+        return self._collision_margin(sheep_xy, dog_xy)[0]
+
+    def _collision_margin(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
+        """(collision_extra's margins, the pair distances they were faded by), per row."""
         cov, confidence, residual = self.velocity_error
         z = self._pairs(sheep_xy, dog_xy)
         dist = np.linalg.norm(z, axis=-1)
@@ -381,15 +385,15 @@ class HerdingController:
             margin = margin + np.maximum(-np.einsum('ika,ia->ik', unit, residual), 0.0)
         grown = np.minimum(margin / self.gamma, radius)
         fade = np.clip(1.0 - (dist - radius - grown) / radius, 0.0, 1.0)
-        return (margin * fade).reshape(-1)
+        return (margin * fade).reshape(-1), dist.reshape(-1)
 
     def _tighten_collision(self, b: np.ndarray, xs: np.ndarray, xd: np.ndarray) -> None:
         """Subtract the velocity error's share from the collision rows' b (rows are
         scaled by 1/2: A u <= (hd + gamma h) / 2, and hd is off by |g| x the error)."""
+        margin, dist = self._collision_margin(xs, xd)
         sl = self.rows.slices['collision']
-        margin = self.collision_extra(xs, xd)
         if self.collision_barrier.form == 'squared':          # |g| = 2 |z|
-            b[sl] -= np.linalg.norm(self._pairs(xs, xd), axis=-1).reshape(-1) * margin
+            b[sl] -= dist * margin
         else:                                                  # |g| = 1
             b[sl] -= 0.5 * margin
 

@@ -50,8 +50,6 @@ class SheepEstimator(Node):
                                        'frames of the velocity fit (odd): fewer follow a '
                                        'turning flock, more average more noise', 5, 1001),
         }
-        if p['velocity_window'] % 2 == 0:
-            raise ValueError(f"parameter velocity_window must be odd, got {p['velocity_window']}")
         if not p['sheep_names'] or len(set(p['sheep_names'])) != len(p['sheep_names']):
             raise ValueError('parameter sheep_names must be non-empty, unique names')
         if len(set(p['dog_names'])) != len(p['dog_names']) or \
@@ -66,8 +64,11 @@ class SheepEstimator(Node):
         refuse_unknown(self)
         self.offset = spec.offset_distance
         self.sheep_robots = spec.sheep_mode == 'robot'
-        self.estimator = SheepModelEstimator(len(p['sheep_names']), len(p['dog_names']),
-                                             prior=spec.model, window=p['velocity_window'])
+        try:                               # the estimator says what a window must be
+            self.estimator = SheepModelEstimator(len(p['sheep_names']), len(p['dog_names']),
+                                                 prior=spec.model, window=p['velocity_window'])
+        except ValueError as exc:
+            raise ValueError(f'parameter velocity_window: {exc}') from None
         self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'],
                                  self.sheep_robots)
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True)
