@@ -43,6 +43,8 @@ def test_adaptive_is_refused_by_kinds_that_cannot_adapt():
             _spec(adaptive=True, adaptive_window=bad)
         with pytest.raises(ValueError, match='adaptive_collision_margin'):
             _spec(adaptive=True, collision=True, adaptive_collision_margin=bad)
+        with pytest.raises(ValueError, match='adaptive_zone_stds'):
+            _spec(adaptive=True, adaptive_zone_stds=bad)
 
 
 def _near_state():
@@ -242,11 +244,13 @@ def test_trusted_keeps_each_gain_within_the_trust_factor():
     assert t.k_d == NOMINAL.k_d and t.goal == (3.0, 1.0)
 
 
-def test_the_controller_learns_the_true_gains_and_the_margin_shrinks():
+@pytest.mark.parametrize('stds', [0.0, 2.0])
+def test_the_controller_learns_the_true_gains_and_the_margin_shrinks(stds):
     """A flock following TRUE, the policy told the nominal model: k_G and k_S move from the
-    nominal values to the truth, and the uncertainty margin falls as the data come in."""
+    nominal values to the truth, and the zone margin (the model's spread and its observed
+    error towards the zone) falls as the data come in."""
     sheep, dogs = _state()
-    spec = _spec(adaptive=True)
+    spec = _spec(adaptive=True, adaptive_zone_stds=stds)
     policy = make_policy(spec, sheep, dogs)
     assert isinstance(policy, AdaptivePolicy)
     margins = []
@@ -262,10 +266,37 @@ def test_the_controller_learns_the_true_gains_and_the_margin_shrinks():
     m = ctrl.model
     assert m.k_g == pytest.approx(TRUE.k_g, rel=0.05)
     assert abs(m.k_g - TRUE.k_g) < 0.2 * abs(NOMINAL.k_g - TRUE.k_g)
-    assert margins[-1] < 0.5 * margins[0]
-    # The barrier discs are the practical ones widened by the last margin.
-    base = 0.3 + spec.settings.zone_margin
-    assert ctrl.zones[0].radius == pytest.approx(base + min(margins[-1], 0.5 * base))
+    assert (margins[0] == 0.0) == (stds == 0.0)     # no residual before the second tick
+    assert np.mean(margins[-20:]) < 0.5 * max(margins[:20])
+    # The discs stay the practical ones; each sheep's rows carry its own margin.
+    assert ctrl.zones[0].radius == pytest.approx(0.3 + spec.settings.zone_margin)
+    assert ctrl.zone_margins.max() == policy.margin
+
+
+@pytest.mark.parametrize('stds', [0.0, 0.01, 1.5])
+def test_the_zone_margin_is_the_error_towards_each_zone_capped(stds):
+    """Sheep i's margin for a zone: adaptive_margin x (c sigma_i along its line to the
+    zone's centre + its residual's part towards that centre; none of a residual away
+    from it), at most half the zone's radius; c = adaptive_zone_stds."""
+    sheep, dogs = _state()
+    for seconds in (0.02, 0.05, 100.0):
+        policy = make_policy(_spec(adaptive=True, collision=True, adaptive_margin=seconds,
+                                   adaptive_zone_stds=stds), sheep, dogs)
+        ctrl = policy.controller
+        policy(sheep, dogs)
+        assert ctrl.zone_margins.any() == (stds > 0)     # no residual yet: the spread alone
+        moved = sheep + np.array([[-0.05, 0.0], [0.0, 0.0], [0.004, 0.0]])  # 0: in, fast
+        policy(moved, dogs)
+        cov, _, residual = ctrl.velocity_error
+        inwards = -moved / np.linalg.norm(moved, axis=1, keepdims=True)
+        sigma = np.sqrt(np.einsum('ia,iab,ib->i', inwards, cov, inwards))
+        closing = np.sum(inwards * residual, axis=1)
+        radius = ctrl.zones[0].radius
+        expected = np.minimum(seconds * (stds * sigma + np.maximum(closing, 0.0)),
+                              0.5 * radius)
+        assert ctrl.zone_margins[0] == pytest.approx(expected, abs=1e-12)
+        assert (closing > 0).any() and (closing < 0).any()
+        assert (expected == 0.5 * radius).any() == (seconds == 100.0)
 
 
 def test_observe_from_outside_replaces_the_tick_clock():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from herding_ros import (CoincidentAgentsError, CustomBarrier, HerdingController, ProtectedZone,
-                         SheepModel)
+from herding_ros import (CoincidentAgentsError, CustomBarrier, HerdingController, Pen,
+                         ProtectedZone, SheepModel)
 from herding_ros.core.qp import BarrierQP
 from helpers import brute_force_min_norm
 
@@ -432,3 +432,48 @@ def test_a_planted_library_in_the_cache_is_never_loaded(tmp_path, monkeypatch):
     codegen._PRIVATE_FALLBACK.clear()
     assert codegen.private_cache_dir() != cache
     codegen._PRIVATE_FALLBACK.clear()
+
+
+@pytest.mark.parametrize('rows', ['graph', 'per_sheep'])
+def test_a_sheeps_zone_margin_gives_its_rows_the_grown_disc_and_leaves_the_others(rows):
+    """Sheep i's zone row with margin e is the row of the disc of radius R + e (a pen's:
+    R - e); the other sheep's rows, the collision rows and h itself stay as they were."""
+    sheep = np.array([[1.0, 0.2], [0.9, -0.4], [-0.8, 0.7]])
+    dogs = np.array([[0.4, 0.5], [-0.3, -0.6]])
+    zones, pens = [ProtectedZone((0.0, 0.0), 0.3), ProtectedZone((2.0, 2.0), 0.5)], \
+        [Pen((0.0, 0.5), 3.0)]
+    ctrl = HerdingController(SheepModel(), 3, 2, zones=zones, pens=pens, collision=True,
+                             compile=False, rows=rows)
+    A0, b0 = ctrl.all_constraints(sheep, dogs)
+    h0 = ctrl.barrier_values(sheep, dogs)[0]
+    eps = np.array([[0.0, 0.1, 0.0], [0.05, 0.0, 0.0], [0.0, 0.0, 0.2]])
+    ctrl.set_zone_margins(eps)
+    A, b = ctrl.all_constraints(sheep, dogs)
+    assert np.array_equal(A, A0) and np.array_equal(ctrl.barrier_values(sheep, dogs)[0], h0)
+    grown = [[ProtectedZone(z.center, z.radius + e) for z, e in zip(zones, eps[:2, i])]
+             for i in range(3)]
+    for i in range(3):
+        ref = HerdingController(SheepModel(), 3, 2, zones=grown[i],
+                                pens=[Pen(pens[0].center, pens[0].radius - eps[2, i])],
+                                collision=True, compile=False, rows=rows)
+        ref.set_gains(p1=ctrl.p1, p2=ctrl.p2)
+        b_ref = ref.all_constraints(sheep, dogs)[1]
+        for label in ('zone0', 'zone1', 'pen0'):
+            row = ctrl.rows.slices[label].start + i
+            assert b[row] == pytest.approx(b_ref[row], abs=1e-12)
+    changed = np.flatnonzero(np.abs(b - b0) > 0)
+    starts = ctrl.rows.slices
+    assert sorted(changed) == sorted([starts['zone0'].start + 1, starts['zone1'].start,
+                                      starts['pen0'].start + 2])
+    ctrl.set_zone_margins(None)
+    assert np.array_equal(ctrl.all_constraints(sheep, dogs)[1], b0)
+
+
+def test_bad_zone_margins_are_refused_by_name():
+    ctrl = HerdingController(SheepModel(), 2, 1, zones=ZONE, pens=[Pen((0.0, 0.0), 2.0)],
+                             compile=False)
+    for bad in (np.zeros((1, 2)), np.full((2, 2), np.nan), -np.ones((2, 2))):
+        with pytest.raises(ValueError, match='zone margins must be 2 x 2 finite'):
+            ctrl.set_zone_margins(bad)
+    with pytest.raises(ValueError, match='a margin of pen 0 reaches its radius 2 m'):
+        ctrl.set_zone_margins(np.array([[0.0, 0.0], [0.0, 2.0]]))

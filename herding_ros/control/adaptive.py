@@ -1,28 +1,34 @@
 """Adaptive control: a controller that learns the sheep model while it defends.
 
 Every tick the policy feeds the observed poses to a ``SheepModelEstimator`` (prior:
-the spec's nominal model), gives the controller the current estimate, and widens
-every zone (narrows every pen) by a margin that grows with the estimate's
-uncertainty, so that safety does not rest on a gain the data have not pinned down:
+the spec's nominal model), gives the controller the current estimate, and holds the
+barrier rows against the error that estimate may still make in a sheep's velocity.
+Two measures of that error: the spread the estimator believes (sigma, the std of the
+model's predicted sheep velocity at this state along a given direction, from
+phi_i Sigma phi_i^T with the posterior covariance Sigma), and the error actually made
+(``residual``: over each tick the sheep's displacement against the model's
+prediction, a disturbance observer).
 
-    margin = 2 sigma_v x adaptive_margin       (capped at half the zone radius)
+* Zones and pens, per sheep (``HerdingController.set_zone_margins``): sheep i is kept
+  a margin farther from each zone (deeper inside each pen)
 
-where sigma_v is the largest standard deviation, over sheep and axes, of the
-model's predicted sheep velocity at this state (phi_i Sigma phi_i^T with the
-estimator's posterior covariance Sigma), and ``adaptive_margin`` the time in
-seconds over which that velocity error is allowed to accumulate into position.
-The collision rows hold the closing speed against the model's sheep velocity; an
-error e in it is absorbed when each row gives up c standard deviations of e along
-the pair's own line (c = ``adaptive_collision_margin``, its default in ControlSpec;
-``HerdingController.set_sheep_velocity_error``): a robust barrier row, per pair, so
-that one poorly known sheep next to a dog does not push every dog off every sheep,
-and only near contact, so that a race to the flock is not slowed by it.  The spread
-is a belief; the error actually made is observed too: over each tick the sheep's
-displacement against the model's prediction (``residual``), whose part towards a dog
-the rows also give up.  Before any data the prior's spread gives a wide margin, and
-the residual catches the sheep the prior misjudges most (one fleeing a dog far more
-slowly than the prior says); as the flock moves (and the dogs' own motion, which the
-controller drives, excites k_D) both shrink.
+      margin_iz = adaptive_margin x (c_z sigma_iz + max(0, residual_i . d_iz))
+
+  capped at half the disc's radius, d_iz the unit vector from the sheep to the
+  zone's centre (from the pen's centre for a pen), c_z = ``adaptive_zone_stds``, and
+  ``adaptive_margin`` the time in seconds over which that velocity error is allowed
+  to accumulate into position.  Per sheep and along its own line, so that one
+  poorly known sheep far from a zone does not widen the zone for the whole flock.
+* Collision rows, per pair (``HerdingController.set_sheep_velocity_error``): each row
+  near contact gives up c standard deviations of the error along the pair's own line
+  (c = ``adaptive_collision_margin``) plus the residual's part closing on the dog: a
+  robust barrier row that fades out beyond contact, so that a race to the flock is
+  not slowed by it.
+
+Before any data the prior's spread gives wide margins and the residual catches the
+sheep the prior misjudges most (one fleeing a dog far more slowly than the prior
+says); as the flock moves (and the dogs' own motion, which the controller drives,
+excites k_D) both shrink.
 
 The estimate the controller is given is kept within a factor ``TRUST`` of the
 prior for each gain: a transient of a noisy start must not switch a barrier off
@@ -33,7 +39,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from herding_ros.core.barriers import Pen, ProtectedZone
 from herding_ros.core.controller import ControlResult, HerdingController
 from herding_ros.core.estimation import SheepModelEstimator
 from herding_ros.core.limits import cap_speed
@@ -65,11 +70,6 @@ def velocity_covariance(estimator: SheepModelEstimator, sheep_xy: np.ndarray,
     return np.einsum('iaj,jk,ibk->iab', phi, estimator.covariance, phi)
 
 
-def largest_std(covariance: np.ndarray) -> float:
-    """The largest per-axis std in a stack of velocity covariances [m/s]."""
-    return float(np.sqrt(max(np.diagonal(covariance, axis1=1, axis2=2).max(initial=0.0), 0.0)))
-
-
 class AdaptivePolicy:
     """Wraps a kind's per-tick policy: estimate, hand the estimate over, widen margins.
 
@@ -83,7 +83,7 @@ class AdaptivePolicy:
     def __init__(self, inner, controller: HerdingController, prior: SheepModel,
                  n_sheep: int, n_dogs: int, control_rate: float,
                  adaptive_margin: float, adaptive_window: float,
-                 collision_margin: float) -> None:
+                 collision_margin: float, zone_stds: float) -> None:
         self.inner, self.controller, self.prior = inner, controller, prior
         # The velocity window in ticks (odd, at least 5): the first estimate comes this
         # late, and a race to a flock is often decided within half a second.
@@ -92,6 +92,7 @@ class AdaptivePolicy:
         self.dt = 1.0 / float(control_rate)
         self.adaptive_margin = float(adaptive_margin)
         self.collision_margin = float(collision_margin)
+        self.zone_stds = float(zone_stds)
         self._zones = list(controller.zones)
         self._pens = list(controller.pens)
         self._ticks = 0
@@ -104,12 +105,28 @@ class AdaptivePolicy:
         self._external = True
         return self.estimator.update(t, sheep_xy, dog_xy)
 
-    def _inflate(self, margin: float) -> None:
-        frac = MAX_MARGIN_FRACTION
-        zones = [ProtectedZone(z.center, z.radius + min(margin, frac * z.radius))
-                 for z in self._zones]
-        pens = [Pen(p.center, p.radius - min(margin, frac * p.radius)) for p in self._pens]
-        self.controller.set_zones(zones, pens)
+    def zone_margins(self, sheep: np.ndarray, cov: np.ndarray,
+                     residual: np.ndarray | None) -> np.ndarray:
+        """(zones + pens, n): how far each sheep is kept from each disc [m].
+
+        Sheep i's margin for disc z is adaptive_margin x (c sigma_iz + its observed
+        error towards the disc), c = adaptive_zone_stds, sigma_iz the std of its predicted velocity along its
+        line to the disc's centre (inwards for a zone, outwards for a pen), capped
+        at MAX_MARGIN_FRACTION of the radius.
+        """
+        discs = self._zones + self._pens
+        out = np.zeros((len(discs), len(sheep)))
+        for k, disc in enumerate(discs):
+            off = np.asarray(disc.center) - sheep            # towards the centre
+            danger = off / np.maximum(np.linalg.norm(off, axis=1, keepdims=True), 1e-12)
+            if k >= len(self._zones):                        # a pen: leaving it is the risk
+                danger = -danger
+            sigma = np.sqrt(np.maximum(np.einsum('ia,iab,ib->i', danger, cov, danger), 0.0))
+            speed = self.zone_stds * sigma
+            if residual is not None:
+                speed = speed + np.maximum(np.einsum('ia,ia->i', danger, residual), 0.0)
+            out[k] = np.minimum(self.adaptive_margin * speed, MAX_MARGIN_FRACTION * disc.radius)
+        return out
 
     def residual(self, sheep: np.ndarray, dogs: np.ndarray) -> np.ndarray | None:
         """The model's velocity error over the last tick: the sheep's displacement per
@@ -137,8 +154,9 @@ class AdaptivePolicy:
         residual = self.residual(sheep, dogs)
         self.controller.set_model(trusted(self.estimator.model, self.prior))
         cov = velocity_covariance(self.estimator, sheep, dogs)
-        self.margin = 2.0 * largest_std(cov) * self.adaptive_margin
-        self._inflate(self.margin)
+        margins = self.zone_margins(sheep, cov, residual)
+        self.margin = float(margins.max(initial=0.0))
+        self.controller.set_zone_margins(margins)
         if self.controller.collision_barrier is not None:
             self.controller.set_sheep_velocity_error(cov, self.collision_margin, residual)
         return self.inner(sheep_xy, dog_xy)

@@ -134,8 +134,14 @@ class ControlSpec:
                               factory=dict)
     adaptive: bool = _field(False, 'learn the sheep model online from the observed poses and '
                             'control with the estimate (practical; docs/estimation.md)')
-    adaptive_margin: float = _field(1.0, 'adaptive: zones widen by 2 x the predicted sheep '
-                                    "velocity's std times this", 's', 0.0, 100.0)
+    adaptive_margin: float = _field(1.0, "adaptive: each sheep's zone rows keep it this long "
+                                    "a time's worth of its velocity error towards the zone "
+                                    'farther out (pens: in): observed error plus '
+                                    'adaptive_zone_stds stds, at most half the radius', 's',
+                                    0.0, 100.0)
+    adaptive_zone_stds: float = _field(2.0, "adaptive: the zones' velocity error counts this "
+                                       "many stds of the sheep's predicted velocity towards "
+                                       'the zone besides the error observed', '', 0.0, 10.0)
     adaptive_collision_margin: float = _field(2.0, 'adaptive: each collision row near '
                                               'contact gives up this many stds of the '
                                               "predicted sheep velocity along its pair's "
@@ -188,6 +194,7 @@ class ControlSpec:
         self.adaptive_margin = check_nonnegative('adaptive_margin', self.adaptive_margin)
         self._check_declared_range('adaptive_window')
         self._check_declared_range('adaptive_collision_margin')
+        self._check_declared_range('adaptive_zone_stds')
         if not isinstance(self.practical, dict):
             raise ValueError(f'practical must be a mapping of settings, got {self.practical!r}')
         if not isinstance(self.predictive, dict):
@@ -382,6 +389,7 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
     if controller.collision_barrier is not None:
         controller.set_collision_radius(spec.collision_clearance)
     controller.set_sheep_velocity_error(None)   # an adaptive run's estimate dies with it
+    controller.set_zone_margins(None)
     controller.use_bodies, controller.bodies = spec.uses_bodies, None
     controller.sheep_max_speed = spec.sheep_max_speed
     controller.body_lookahead = spec.collision_lookahead
@@ -409,6 +417,6 @@ def make_policy(spec: ControlSpec, sheep_xy, dog_xy,
     if spec.adaptive:
         policy = AdaptivePolicy(policy, controller, spec.model, len(sheep_xy), len(dog_xy),
                                 spec.control_rate, spec.adaptive_margin, spec.adaptive_window,
-                                spec.adaptive_collision_margin)
+                                spec.adaptive_collision_margin, spec.adaptive_zone_stds)
     return policy
 

@@ -153,6 +153,9 @@ class HerdingController:
         # set_sheep_velocity_error): per-sheep 2 x 2 covariances, the confidence factor
         # and the observed residual (or None).
         self.velocity_error: tuple[np.ndarray, float, np.ndarray | None] | None = None
+        # Per disc (zones, then pens) and sheep, how far that sheep's row widens the
+        # zone (narrows the pen) [m] (see set_zone_margins); None: the discs as given.
+        self.zone_margins: np.ndarray | None = None
         radius = model.r_s if collision_radius is None else collision_radius
         self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
                                   else None)
@@ -355,6 +358,40 @@ class HerdingController:
                                  f'got shape {residual.shape}')
         self.velocity_error = (cov, float(confidence), residual)
 
+    def set_zone_margins(self, margins: np.ndarray | None) -> None:
+        """Widen each zone (narrow each pen) by a distance of its own for each sheep.
+
+        ``margins`` (n_zones + n_pens, n): row z, column i is how much farther sheep i
+        is kept from zone z's disc [m] (pens follow the zones, each margin below its
+        pen's radius); None for the discs as given.  A sheep's row of zone z is then
+        the paper's row for the radius R_z + margin: h = |x_i - c|^2 - R^2 enters the
+        row only through beta h (hd and hdd do not depend on R), so the row's b drops
+        by beta ((R + e)^2 - R^2) / 2.  Per sheep, so that one poorly known sheep
+        widens the zone for itself and not for the flock.
+        """
+        if margins is None:
+            self.zone_margins = None
+            return
+        discs = self.zones + self.pens
+        eps = np.asarray(margins, dtype=float)
+        if eps.shape != (len(discs), self.n_sheep) or not np.isfinite(eps).all() \
+                or (eps < 0).any():
+            raise ValueError(f'zone margins must be {len(discs)} x {self.n_sheep} finite '
+                             f'values >= 0 [m], got shape {eps.shape}')
+        for k, pen in enumerate(self.pens):
+            if (eps[len(self.zones) + k] >= pen.radius).any():
+                raise ValueError(f'a margin of pen {k} reaches its radius {pen.radius:g} m')
+        self.zone_margins = eps
+
+    def _tighten_zones(self, b: np.ndarray) -> None:
+        """Subtract each sheep's zone margin from its zone and pen rows' b."""
+        beta = self.p1 * self.p2
+        for k, disc in enumerate(self.zones + self.pens):
+            eps, r = self.zone_margins[k], disc.radius
+            label = f'zone{k}' if k < len(self.zones) else f'pen{k - len(self.zones)}'
+            lost = (r + eps) ** 2 - r ** 2 if k < len(self.zones) else r ** 2 - (r - eps) ** 2
+            b[self.rows.slices[label]] -= 0.5 * beta * lost
+
     def _pairs(self, sheep_xy, dog_xy) -> np.ndarray:
         """(n, m, 2) sheep minus dog, between body centres when the rows use bodies."""
         xs = np.asarray(sheep_xy, dtype=float).reshape(-1, 2)
@@ -427,6 +464,8 @@ class HerdingController:
             self._body_rows(A, b, h, xs.reshape(-1, 2), xd.reshape(-1, 2))
         if self.velocity_error is not None and self.collision_barrier is not None:
             self._tighten_collision(b, xs.reshape(-1, 2), xd.reshape(-1, 2))
+        if self.zone_margins is not None:
+            self._tighten_zones(b)
         return A, b, h
 
     def set_bodies(self, sheep_offsets, dog_offsets) -> None:
