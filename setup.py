@@ -34,6 +34,7 @@ setup(
             f'herding_sim = {PACKAGE}.nodes.herding_sim:main',
             f'herding_montecarlo = {PACKAGE}.study.montecarlo:main',
             f'herding_oracle = {PACKAGE}.study.oracle:main',
+            f'herding_compare = {PACKAGE}.study.paired:main',
         ],
     },
 )
