@@ -11,7 +11,6 @@ the flock.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -21,28 +20,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 import numpy as np  # noqa: E402
 
 from herding_ros import SheepModel, SheepModelEstimator  # noqa: E402
+from herding_ros.cli import OneLineParser  # noqa: E402
 from test_estimation import TRUE, _flock  # noqa: E402
-
-
-class _BadArgument(Exception):
-    """A bad command line: one line on stderr, exit 2."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):            # argparse would print its usage too
-        raise _BadArgument(message)
 
 
 def main(argv: list[str] | None = None) -> int:
     try:
         return _run(argv)
-    except _BadArgument as exc:
-        print(f'estimation_accuracy: {exc}', file=sys.stderr)
-        return 2
+    except SystemExit as exc:               # a bad argument: one line, code 2
+        return int(exc.code or 0)
 
 
 def _run(argv: list[str] | None) -> int:
-    ap = _Parser(description=__doc__.split('\n')[0])
+    ap = OneLineParser(prog='estimation_accuracy', description=__doc__.split('\n')[0])
     ap.add_argument('--runs', type=int, default=100)
     ap.add_argument('--seconds', type=float, default=3.0)
     ap.add_argument('--window', type=int, default=None,

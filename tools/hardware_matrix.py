@@ -9,7 +9,6 @@ with 2 mm motion-capture noise, 50 ms latency and 10 % dropped frames together.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import sys
 from pathlib import Path
@@ -17,13 +16,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from herding_ros import load_scenario, simulate  # noqa: E402
+from herding_ros.cli import OneLineParser  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 STRESS = dict(mocap_noise=0.002, mocap_latency=0.05, mocap_drop=0.1)
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    p = OneLineParser(prog='hardware_matrix', description=__doc__.split('\n')[0])
     p.add_argument('--files', default='arena,fig4_1v1,fig5_1v2')
     p.add_argument('--caps', default='0.2,0.3,0.5,1.0')
     p.add_argument('--rates', default='20,50')

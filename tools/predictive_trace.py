@@ -16,7 +16,6 @@ two take away the barrier's last word; they say what it costs, not a controller 
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import sys
@@ -27,6 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from herding_ros.cli import OneLineParser  # noqa: E402
 from herding_ros.control.registry import make_policy  # noqa: E402
 from herding_ros.core.controller import OCTAGON_APOTHEM  # noqa: E402
 from herding_ros.core.limits import cap_speed  # noqa: E402
@@ -144,7 +144,14 @@ def margin(row: dict, config: dict, spec: str, horizons) -> float:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    try:
+        return _run(argv)
+    except SystemExit as exc:               # a bad argument: one line, code 2
+        return int(exc.code or 0)
+
+
+def _run(argv) -> int:
+    p = OneLineParser(prog='predictive_trace', description=__doc__.split('\n')[0])
     p.add_argument('--study', type=Path, required=True)
     p.add_argument('--variant', action='append', metavar='NAME=SPEC',
                    help='a variant to run (repeatable; default: the built-in list)')
@@ -162,8 +169,7 @@ def main(argv=None) -> int:
         rows = [r for r in traced_runs(args.study)
                 if args.seed is None or int(r['seed']) in args.seed]
     except (OSError, ValueError, KeyError) as exc:
-        print(f'predictive_trace: {exc}', file=sys.stderr)
-        return 2
+        p.error(str(exc))
     horizons = tuple(args.horizon or (1.0,))
     print('| run | head start [s] | ' + ' | '.join(variants) + ' |')
     print('|---' * (len(variants) + 2) + '|')

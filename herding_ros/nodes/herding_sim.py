@@ -37,6 +37,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
+from herding_ros.cli import OneLineParser
 from herding_ros.nodes.bag import BagRecorder
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import topic_for
@@ -285,7 +286,7 @@ def isolate() -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='herding_sim', description=__doc__.split('\n')[0])
+    parser = OneLineParser(prog='herding_sim', description=__doc__.split('\n')[0])
     parser.add_argument('--scenario', default=None,
                         help='scenario YAML (default: the embedded arena scenario)')
     parser.add_argument('--realtime-factor', type=float, default=1.0,

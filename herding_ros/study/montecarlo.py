@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from herding_ros.cli import OneLineParser
 from herding_ros.control.registry import CONTROLLERS
 from herding_ros.study.backends import BACKENDS, BackendError, WorkerDied, make_backend
 from herding_ros.study.config import MAX_MODEL_ERROR, load_config
@@ -158,7 +159,7 @@ def _cells_help(axis: int, noun: str) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='herding_montecarlo', description=__doc__.split('\n')[0])
+    p = OneLineParser(prog='herding_montecarlo', description=__doc__.split('\n')[0])
     p.add_argument('--sheep', type=_int_list, default=None, help=_cells_help(0, 'sheep'))
     p.add_argument('--dogs', type=_int_list, default=None, help=_cells_help(1, 'dog'))
     p.add_argument('--runs', type=_bounded_int(1, MAX_RUNS), default=100, help='runs per cell')

@@ -60,6 +60,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from herding_ros.cli import OneLineParser
 from herding_ros.core.barriers import ArenaWalls
 from herding_ros.core.controller import ControlResult
 from herding_ros.core.limits import cap_speed
@@ -439,7 +440,7 @@ def _oracle_worker(args):
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog='herding_oracle', description=__doc__.split('\n')[0])
+    p = OneLineParser(prog='herding_oracle', description=__doc__.split('\n')[0])
     p.add_argument('--study', required=True,
                    help='a herding_montecarlo output folder with practical, collision-on runs')
     p.add_argument('--sheep', type=_int_list, default=None, help='cells to plan (default: all)')

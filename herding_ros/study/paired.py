@@ -25,6 +25,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from herding_ros.cli import OneLineParser
 from herding_ros.study.results import iter_rows, variant
 
 #: The two-sided 95 % normal quantile.
@@ -124,15 +125,8 @@ def markdown(cells: list[PairedCell], names: tuple[str, str], tolerance: float) 
     return '\n'.join(lines) + '\n'
 
 
-class _OneLineParser(argparse.ArgumentParser):
-    """Bad arguments: one line naming them on stderr, exit 2 (no usage block)."""
-
-    def error(self, message: str):
-        self.exit(2, f'{self.prog}: error: {message}\n')
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _OneLineParser(prog='herding_compare', description=__doc__.split('\n\n')[0])
+    p = OneLineParser(prog='herding_compare', description=__doc__.split('\n\n')[0])
     p.add_argument('baseline_study', type=Path)
     p.add_argument('candidate_study', type=Path, nargs='?',
                    help='default: the baseline study (two variants of one study)')
