@@ -27,7 +27,8 @@ def test_the_difference_and_its_interval_come_from_the_discordant_runs():
                       candidate_only=3)
     assert cell.difference == pytest.approx(-3.5)
     b, c, n = 10, 3, 200
-    assert cell.half_width == pytest.approx(100 * 1.959964 * math.sqrt(b + c - (c - b) ** 2 / n) / n)
+    expected = 100 * 1.959964 * math.sqrt(b + c - (c - b) ** 2 / n) / n
+    assert cell.half_width == pytest.approx(expected)
     assert cell.half_width == pytest.approx(3.5, abs=0.01)
     assert cell.verdict(2.0) == 'unresolved'           # -3.5 +- 3.5: neither within nor below
     assert cell.verdict(4.0) == 'within'

@@ -110,9 +110,9 @@ class AdaptivePolicy:
         """(zones + pens, n): how far each sheep is kept from each disc [m].
 
         Sheep i's margin for disc z is adaptive_margin x (c sigma_iz + its observed
-        error towards the disc), c = adaptive_zone_stds, sigma_iz the std of its predicted velocity along its
-        line to the disc's centre (inwards for a zone, outwards for a pen), capped
-        at MAX_MARGIN_FRACTION of the radius.
+        error towards the disc), c = adaptive_zone_stds, sigma_iz the std of its
+        predicted velocity along its line to the disc's centre (inwards for a zone,
+        outwards for a pen), capped at MAX_MARGIN_FRACTION of the radius.
         """
         discs = self._zones + self._pens
         out = np.zeros((len(discs), len(sheep)))
