@@ -393,3 +393,10 @@ def test_bad_model_error_arguments_exit_2_naming_them(tmp_path, capsys, args, ma
         _study(tmp_path, *args)
     assert exc.value.code == 2
     assert match in capsys.readouterr().err
+
+
+def test_the_estimator_knows_the_sheep_robots_speed_cap():
+    sheep, dogs = _state()
+    for cap in (None, 0.3):
+        policy = make_policy(_spec(adaptive=True, sheep_max_speed=cap), sheep, dogs)
+        assert policy.estimator.max_speed == cap

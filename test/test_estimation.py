@@ -5,6 +5,7 @@ import pytest
 
 from herding_ros import SheepModel
 from herding_ros.core.estimation import SheepModelEstimator, regressor, theta_of
+from herding_ros.core.limits import cap_speed
 from herding_ros.sim.simulation import sheep_step
 
 TRUE = SheepModel(k_s=0.4, k_g=0.8, k_d=0.12, r_s=0.18, goal=(0.3, -0.2))
@@ -118,3 +119,55 @@ def test_bad_frames_are_refused_and_counted_and_shapes_checked():
             SheepModelEstimator(2, 1, **kwargs)
     fresh = SheepModelEstimator(2, 1)
     assert fresh.model == fresh.prior                        # no data: the prior
+
+
+def _capped_flock(seed: int, cap: float, seconds: float = 3.0, rate: float = 100.0):
+    """Poses of 4 sheep robots following TRUE at most at ``cap`` m/s, 2 dogs circling."""
+    rng = np.random.default_rng(seed)
+    xs = rng.uniform(1.0, 1.8, (4, 2))
+    centre, phase, sub = xs.mean(axis=0), np.arange(2) * np.pi, 8
+
+    def dogs(t):
+        return centre + 0.6 * np.c_[np.cos(0.8 * t + phase), np.sin(0.8 * t + phase)]
+    out = []
+    for k in range(int(seconds * rate)):
+        t = k / rate
+        out.append((t, xs.copy(), dogs(t)))
+        for s in range(sub):
+            xs = xs + cap_speed(TRUE.velocity(xs, dogs(t + s / (sub * rate))), cap) / (sub * rate)
+    return out
+
+
+def test_sheep_robots_at_their_speed_cap_are_left_out_of_the_fit():
+    """A capped sheep's velocity is the cap along the model's direction, not Phi theta: fitted
+    anyway the gains come out far too small and 'determined'; with ``max_speed`` the frames at
+    the cap are left out and the rest recover the truth."""
+    frames = _capped_flock(1, cap=0.8)
+    fits = {}
+    for cap in (None, 0.8):
+        est = SheepModelEstimator(4, 2, prior=SheepModel(), prior_std=10.0, noise_std=1e-4,
+                                  window=5, max_speed=cap)
+        for t, xs, xd in frames:
+            est.update(t, xs, xd)
+        fits[cap] = est
+    blind, aware = fits[None], fits[0.8]
+    assert blind.saturated == 0 and all(blind.excitation.determined.values())
+    assert blind.model.k_g < 0.7 * TRUE.k_g and blind.model.k_d < 0.7 * TRUE.k_d
+    assert aware.saturated > 0 and aware.report()['saturated'] == aware.saturated
+    for name in ('k_s', 'k_g', 'k_d', 'r_s'):
+        assert getattr(aware.model, name) == pytest.approx(getattr(TRUE, name), rel=0.01), name
+
+
+def test_a_flock_always_at_its_cap_leaves_the_estimate_at_the_prior_and_says_so():
+    est = SheepModelEstimator(4, 2, prior=SheepModel(), max_speed=0.3)
+    for t, xs, xd in _capped_flock(1, cap=0.3):
+        est.update(t, xs, xd)
+    assert est.saturated >= 4 * est.samples * 0.9
+    assert not all(est.excitation.determined.values())
+    assert est.model.k_g == pytest.approx(SheepModel().k_g, rel=0.3)
+
+
+@pytest.mark.parametrize('bad', [0.0, -1.0, float('nan'), float('inf')])
+def test_a_bad_speed_cap_is_refused_by_name(bad):
+    with pytest.raises(ValueError, match='max_speed must be > 0'):
+        SheepModelEstimator(2, 1, max_speed=bad)

@@ -39,6 +39,10 @@ PARAMETERS = ('k_s', 'k_s_r_s3', 'k_g', 'k_g_goal_x', 'k_g_goal_y', 'k_d')
 
 #: Frames of the velocity fit (odd, at least 5): 0.1 s at 100 Hz (see the module docstring).
 WINDOW = 11
+#: With ``max_speed``, a sheep seen faster than this fraction of it is taken as running at
+#: its cap: its velocity is then the cap along the model's direction, not Phi theta.  0.8
+#: leaves 3 standard deviations of the fit's velocity noise (2 mm, 100 Hz) below a 0.3 m/s cap.
+SATURATED = 0.8
 
 
 def theta_of(model: SheepModel) -> np.ndarray:
@@ -138,7 +142,7 @@ class SheepModelEstimator:
 
     def __init__(self, n_sheep: int, n_dogs: int, prior: SheepModel | None = None,
                  prior_std: float = 0.5, window: int = WINDOW, forgetting: float = 1.0,
-                 noise_std: float = 0.01) -> None:
+                 noise_std: float = 0.01, max_speed: float | None = None) -> None:
         if int(n_sheep) != n_sheep or n_sheep < 1:
             raise ValueError(f'n_sheep must be a positive integer, got {n_sheep!r}')
         if int(n_dogs) != n_dogs or n_dogs < 0:
@@ -149,6 +153,11 @@ class SheepModelEstimator:
             raise ValueError(f'forgetting must be in (0, 1], got {forgetting!r}')
         if not (prior_std > 0 and noise_std > 0):
             raise ValueError('prior_std and noise_std must be > 0')
+        if max_speed is not None and not (np.isfinite(max_speed) and max_speed > 0):
+            raise ValueError(f'max_speed must be > 0 m/s or None, got {max_speed!r}')
+        # Sheep robots capped at this speed (None: sheep that follow the model's speed).
+        self.max_speed = None if max_speed is None else float(max_speed)
+        self.saturated = 0                  # sheep-frames left out at the cap
         self.n, self.m = int(n_sheep), int(n_dogs)
         self.prior = prior if prior is not None else SheepModel()
         self.window, self.forgetting, self.noise_std = int(window), float(forgetting), noise_std
@@ -216,15 +225,27 @@ class SheepModelEstimator:
         pos = self._pos[order]
         centre = (w[0] @ pos).reshape(self.n, 2)
         velocity = (w[1] @ pos) / span
-        info, rhs, _, finite = self._regressor(centre, self._dogs[c], velocity)
+        info, rhs, phi, finite = self._regressor(centre, self._dogs[c], velocity)
         if not finite:                                          # coincident agents
             self.rejected += 1
             return
+        if self.max_speed is not None:
+            info, rhs = self._unsaturated(info, rhs, phi, velocity)
         lam = self.forgetting
         self._info = lam * self._info + info
         self._rhs = lam * self._rhs + rhs
         self.samples += 1
         self._theta = None
+
+    def _unsaturated(self, info, rhs, phi, velocity):
+        """The frame's normal equations without the sheep seen at their speed cap."""
+        fast = np.hypot(velocity[0::2], velocity[1::2]) > SATURATED * self.max_speed
+        if not fast.any():
+            return info, rhs
+        self.saturated += int(fast.sum())
+        keep = np.repeat(~fast, 2)
+        rows = phi[keep]
+        return rows.T @ rows, rows.T @ velocity[keep]
 
     def regressor(self, sheep_xy, dog_xy) -> np.ndarray:
         """(2n, 6) regressor at a state (a fresh array), e.g. to predict the velocity's
@@ -266,5 +287,5 @@ class SheepModelEstimator:
         for name, s, known in zip(PARAMETERS, std, self.excitation.determined.values()):
             out[f'std.{name}'] = float(s)
             out[f'determined.{name}'] = known
-        out.update(samples=self.samples, rejected=self.rejected)
+        out.update(samples=self.samples, rejected=self.rejected, saturated=self.saturated)
         return out

@@ -25,7 +25,8 @@ from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 
 #: The prior and how sheep are seen: the ControlSpec fields this node reads.
-PRIOR_FIELDS = ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_mode', 'offset_distance')
+PRIOR_FIELDS = ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_mode', 'offset_distance',
+                'sheep_max_speed')
 
 
 class SheepEstimator(Node):
@@ -66,7 +67,8 @@ class SheepEstimator(Node):
         self.sheep_robots = spec.sheep_mode == 'robot'
         try:                               # the estimator says what a window must be
             self.estimator = SheepModelEstimator(len(p['sheep_names']), len(p['dog_names']),
-                                                 prior=spec.model, window=p['velocity_window'])
+                                                 prior=spec.model, window=p['velocity_window'],
+                                                 max_speed=spec.sheep_max_speed)
         except ValueError as exc:
             raise ValueError(f'parameter velocity_window: {exc}') from None
         self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'],
