@@ -210,8 +210,9 @@ def test_the_next_run_on_a_reused_controller_starts_without_the_estimate():
     policy = make_policy(spec, sheep, dogs)
     policy(sheep, dogs)
     assert policy.controller.velocity_error is not None
+    assert policy.controller.zone_margins is not None
     again = make_policy(_spec(collision=True), sheep, dogs, controller=policy.controller)
-    assert again.controller.velocity_error is None
+    assert again.controller.velocity_error is None and again.controller.zone_margins is None
 
 
 def test_a_bad_velocity_error_is_refused_by_name():
