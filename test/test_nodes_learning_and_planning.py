@@ -118,6 +118,21 @@ def test_estimate_model_runs_the_adaptive_controller_and_diagnoses_the_estimate(
     assert not result.successful and 'read-only' in result.reason
 
 
+def test_a_live_change_keeps_the_estimate_unless_the_sheep_speed_cap_changes(ros):
+    """What was learnt survives a live change of the controller's settings; a new sheep
+    speed cap changes which frames the fit may use, so the estimator starts again."""
+    node = ros.add(DogController, estimate_model=True, **CONTROL)
+    ros.advance(1.0, every=Flock(ros), step=STEP)
+    learnt = node.policy.estimator
+    assert learnt.samples > 0 and learnt.max_speed is None
+    assert node.set_parameters([Parameter('gamma', value=4.0)])[0].successful
+    ros.advance(0.1, every=Flock(ros), step=STEP)
+    assert node.policy.estimator is learnt
+    assert node.set_parameters([Parameter('sheep_max_speed', value=0.3)])[0].successful
+    ros.advance(0.1, every=Flock(ros), step=STEP)
+    assert node.policy.estimator is not learnt and node.policy.estimator.max_speed == 0.3
+
+
 def test_without_estimate_model_there_is_no_estimate(ros):
     node = ros.add(DogController, **CONTROL)
     diags = ros.collect(DiagnosticArray, '/diagnostics')

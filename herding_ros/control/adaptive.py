@@ -73,8 +73,8 @@ def velocity_covariance(estimator: SheepModelEstimator, sheep_xy: np.ndarray,
 class AdaptivePolicy:
     """Wraps a kind's per-tick policy: estimate, hand the estimate over, widen margins.
 
-    ``zones`` and ``pens`` are the controller's own barrier discs (already with the
-    kind's fixed margin); the uncertainty margin is added on top of them each tick.
+    The discs are the controller's own (already with the kind's fixed margin), read
+    each tick; each sheep's uncertainty margin goes on top of them in its own rows.
     Poses reach the estimator either here, time-stamped by the tick count, or from
     outside through ``observe`` (a node feeding it at motion-capture rate): once
     ``observe`` has been called the policy stops feeding it itself.
@@ -96,8 +96,6 @@ class AdaptivePolicy:
         self.adaptive_margin = float(adaptive_margin)
         self.collision_margin = float(collision_margin)
         self.zone_stds = float(zone_stds)
-        self._zones = list(controller.zones)
-        self._pens = list(controller.pens)
         self._ticks = 0
         self._last: tuple[np.ndarray, np.ndarray] | None = None
         self._external = False
@@ -117,12 +115,12 @@ class AdaptivePolicy:
         predicted velocity along its line to the disc's centre (inwards for a zone,
         outwards for a pen), capped at MAX_MARGIN_FRACTION of the radius.
         """
-        discs = self._zones + self._pens
-        out = np.zeros((len(discs), len(sheep)))
-        for k, disc in enumerate(discs):
+        zones, pens = self.controller.zones, self.controller.pens
+        out = np.zeros((len(zones) + len(pens), len(sheep)))
+        for k, disc in enumerate(zones + pens):
             off = np.asarray(disc.center) - sheep            # towards the centre
             danger = off / np.maximum(np.linalg.norm(off, axis=1, keepdims=True), 1e-12)
-            if k >= len(self._zones):                        # a pen: leaving it is the risk
+            if k >= len(zones):                              # a pen: leaving it is the risk
                 danger = -danger
             sigma = np.sqrt(np.maximum(np.einsum('ia,iab,ib->i', danger, cov, danger), 0.0))
             speed = self.zone_stds * sigma

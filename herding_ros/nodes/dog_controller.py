@@ -355,7 +355,8 @@ class DogController(Node):
         """The policy, once every pose is known: 'auto' gains come from this state."""
         self.policy = make_policy(self.spec, sheep_xy, dog_xy, self.controller)
         old = self._estimator
-        if self.spec.adaptive and old is not None and old.prior == self.spec.model:
+        if (self.spec.adaptive and old is not None and old.prior == self.spec.model
+                and old.max_speed == self.policy.estimator.max_speed):
             self.policy.estimator = old         # a live change keeps what was learnt
         if self.controller is None:
             return
