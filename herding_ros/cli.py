@@ -8,6 +8,7 @@ still prints the usage.
 from __future__ import annotations
 
 import argparse
+from typing import Callable
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -15,3 +16,12 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(2, f'{self.prog}: error: {message}\n')
+
+
+def exit_code(run: Callable[[list[str] | None], int], argv: list[str] | None) -> int:
+    """``run(argv)``'s return value, or the code a bad argument exits with (for a
+    ``main`` that returns its code to a caller rather than leaving the process)."""
+    try:
+        return run(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)

@@ -20,15 +20,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 import numpy as np  # noqa: E402
 
 from herding_ros import SheepModel, SheepModelEstimator  # noqa: E402
-from herding_ros.cli import OneLineParser  # noqa: E402
+from herding_ros.cli import OneLineParser, exit_code  # noqa: E402
 from test_estimation import TRUE, _flock  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        return _run(argv)
-    except SystemExit as exc:               # a bad argument: one line, code 2
-        return int(exc.code or 0)
+    return exit_code(_run, argv)      # a bad argument: one line, code 2
 
 
 def _run(argv: list[str] | None) -> int:

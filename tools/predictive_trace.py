@@ -26,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from herding_ros.cli import OneLineParser  # noqa: E402
+from herding_ros.cli import OneLineParser, exit_code  # noqa: E402
 from herding_ros.control.registry import make_policy  # noqa: E402
 from herding_ros.core.controller import OCTAGON_APOTHEM  # noqa: E402
 from herding_ros.core.limits import cap_speed  # noqa: E402
@@ -144,10 +144,7 @@ def margin(row: dict, config: dict, spec: str, horizons) -> float:
 
 
 def main(argv=None) -> int:
-    try:
-        return _run(argv)
-    except SystemExit as exc:               # a bad argument: one line, code 2
-        return int(exc.code or 0)
+    return exit_code(_run, argv)      # a bad argument: one line, code 2
 
 
 def _run(argv) -> int:

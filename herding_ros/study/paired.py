@@ -66,8 +66,8 @@ class PairedCell:
         return 'within' if d >= -tolerance - 1e-9 else 'unresolved'
 
 
-def _runs(path: Path, name: str | None) -> tuple[str, dict]:
-    """(variant, {(scenario, n, m, collision, seed): success}) of one study's variant."""
+def _variants(path: Path) -> dict[str, dict]:
+    """{variant: {(scenario, n, m, collision, seed): success}} of one study, read once."""
     results = path / 'results.csv'
     if not results.is_file():
         raise ValueError(f'{path} has no results.csv')
@@ -77,6 +77,11 @@ def _runs(path: Path, name: str | None) -> tuple[str, dict]:
             continue                  # a failed run is no outcome to pair
         key = (row['scenario'], row['n_sheep'], row['n_dogs'], row['collision'], row['seed'])
         by_variant.setdefault(variant(row), {})[key] = bool(row['success'])
+    return by_variant
+
+
+def _pick(path: Path, by_variant: dict[str, dict], name: str | None) -> tuple[str, dict]:
+    """(variant, its runs): the one named, or the study's only one."""
     if name is None:
         if len(by_variant) != 1:
             raise ValueError(f'{path} holds variants {sorted(by_variant)}: name one')
@@ -105,13 +110,13 @@ def markdown(cells: list[PairedCell], names: tuple[str, str], tolerance: float) 
     base, cand = names
     lines = [f'| cell | pairs | {base} % | {cand} % | difference (points) | 95 % interval | '
              f'{base} only | {cand} only | verdict |', '|---|---|---|---|---|---|---|---|---|']
-    for c in cells:
+    verdicts = [c.verdict(tolerance) for c in cells]
+    for c, verdict in zip(cells, verdicts):
         lines.append(f'| {c.n_sheep} v {c.n_dogs} | {c.pairs} | '
                      f'{100 * c.baseline_wins / c.pairs:.1f} | '
                      f'{100 * c.candidate_wins / c.pairs:.1f} | {c.difference:+.1f} | '
                      f'{c.difference - c.half_width:+.1f} .. {c.difference + c.half_width:+.1f}'
-                     f' | {c.baseline_only} | {c.candidate_only} | {c.verdict(tolerance)} |')
-    verdicts = [c.verdict(tolerance) for c in cells]
+                     f' | {c.baseline_only} | {c.candidate_only} | {verdict} |')
     pooled = PairedCell(0, 0, sum(c.pairs for c in cells), sum(c.baseline_wins for c in cells),
                         sum(c.candidate_wins for c in cells),
                         sum(c.baseline_only for c in cells),
@@ -144,8 +149,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--tolerance must be finite and >= 0, got {args.tolerance!r}')
     other = args.candidate_study or args.baseline_study
     try:
-        base_name, base = _runs(args.baseline_study, args.baseline)
-        cand_name, cand = _runs(other, args.candidate)
+        studies = {path: _variants(path) for path in {args.baseline_study, other}}
+        base_name, base = _pick(args.baseline_study, studies[args.baseline_study],
+                                args.baseline)
+        cand_name, cand = _pick(other, studies[other], args.candidate)
     except (OSError, ValueError) as exc:
         parser.error(str(exc))
     if (args.baseline_study, base_name) == (other, cand_name):
