@@ -17,9 +17,9 @@ import argparse
 import time
 
 import numpy as np
-import proxsuite
 
 from herding_ros.control.registry import ControlSpec
+from herding_ros.core.portable import proxsuite
 from herding_ros.study.families import random_scenario, run_seed
 from herding_ros.study.config import load_config
 from herding_ros.sim.simulation import SheepIntegrator, simulate

@@ -330,7 +330,7 @@ def test_reported_barrier_minima_are_those_of_the_rows(rows, pens, collision):
             assert res.min_collision_barrier == np.inf
 
 
-@pytest.mark.parametrize('seed', range(4))
+@pytest.mark.parametrize('seed', range(8))
 def test_every_row_soft_keeps_the_qp_small_and_exact(seed):
     """The relaxed QP's shape (every row soft, per-row prices): slacks live in the row slots.
 
@@ -418,7 +418,7 @@ def test_a_planted_library_in_the_cache_is_never_loaded(tmp_path, monkeypatch):
         subprocess.run([codegen.compiler(), '-shared', '-fPIC', '-o', str(lib), str(evil),
                         '-lm'], check=True)
         target.unlink(missing_ok=True)
-        target.with_suffix('.sha256').unlink(missing_ok=True)
+        target.with_suffix(codegen.RECORD).unlink(missing_ok=True)
         if planted == 'file':
             os.replace(lib, target)
         else:

@@ -1,5 +1,7 @@
 """The predictive controller: a receding-horizon plan filtered by the practical CBF-QP."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -62,6 +64,19 @@ def test_the_plan_respects_the_speed_cap_and_does_not_plan_collisions():
     assert np.linalg.norm(traj.dog_velocity, axis=-1).max() <= sc.dog_max_speed + 1e-9
 
 
+def test_without_a_clock_only_iterations_bound_a_tick():
+    """Simulated loops leave the planner without a clock: a tick is then a function of
+    its inputs alone, however small the budget (the study's rows may not depend on
+    the machine's speed)."""
+    sc = _transit(2, 2, 3)
+    policy = sc.policy()
+    assert policy.planner.clock is None
+    policy.planner.settings = PredictiveSettings(budget=1e-12)
+    xs, xd = np.array(sc.sheep), np.array(sc.dogs)
+    out = policy(xs, xd)
+    assert out.plan_status == 'planned' and policy.last_plan.iterations == 1
+
+
 def test_a_tick_out_of_time_uses_the_previous_plan_and_says_so():
     sc = _transit(2, 2, 3)
     policy = sc.policy()
@@ -69,7 +84,9 @@ def test_a_tick_out_of_time_uses_the_previous_plan_and_says_so():
     first = policy(xs, xd)
     assert first.plan_status == 'planned'
     previous = policy.planner.previous.copy()
-    policy.planner.settings = PredictiveSettings(budget=1e-12)
+    policy.planner.settings = PredictiveSettings(budget=0.5)
+    ticks = itertools.count()                   # a clock that gains 1 s per reading
+    policy.planner.clock = lambda: float(next(ticks))
     out = policy(xs, xd)
     assert out.plan_status == 'plan_timeout' and policy.last_plan.iterations == 0
     shifted = policy.planner.warm_start(xd, np.zeros_like(xd), policy.dt)

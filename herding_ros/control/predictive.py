@@ -19,7 +19,9 @@ practical controller: letting the plan lead then instead (filtered by the hard r
 only) was measured and lost runs the practical controller wins (docs/predictive.md).
 
 A tick whose planning fails or runs out of its ``budget`` uses the previous plan's
-next step (never nothing) and says so in ``ControlResult.plan_status``.
+next step (never nothing) and says so in ``ControlResult.plan_status``.  The budget
+is counted on ``planner.clock``: the live node sets its wall clock there; every
+simulated loop leaves it unset, so a study's rows do not depend on the machine.
 """
 
 from __future__ import annotations
@@ -82,7 +84,7 @@ class PredictivePolicy:
         extra = self.controller.collision_extra(sheep, dogs).max(initial=0.0)
         self.planner.collision_radius = radius + min(extra / self.controller.gamma, radius)
         u_ref = self.practical.nominal(sheep, dogs)
-        plan = self.planner.plan(sheep, dogs, u_ref, self.dt, start)
+        plan = self.planner.plan(sheep, dogs, u_ref, self.dt)
         self.last_plan = plan
         u_nom = cap_speed(plan.u[0], OCTAGON_APOTHEM * self.dog_max_speed)
         # The filter admits the approach the plan checked at collision_gain, no faster one.

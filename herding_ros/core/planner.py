@@ -27,14 +27,15 @@ from __future__ import annotations
 import functools
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import casadi as ca
 import numpy as np
-import proxsuite
 
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
 from herding_ros.core.limits import UNBOUNDED_SPEED, cap_speed, cap_speed_symbolic
 from herding_ros.core.model import SheepModel
+from herding_ros.core.portable import proxsuite
 from herding_ros.core.validation import settings_from_dict
 
 INF = 1e20
@@ -190,6 +191,9 @@ class RecedingHorizonPlanner:
         self._qp.settings.verbose = False
         self._qp_ready = False
         self.previous: np.ndarray | None = None
+        #: The clock ``budget`` is counted on (seconds); None: no time budget, only
+        #: ``iterations`` (simulation).  The live node sets its wall clock here.
+        self.clock: Callable[[], float] | None = None
         self.zones = np.zeros((0, 3))
         self.pens = np.zeros((0, 3))
         self.set_model(SheepModel())
@@ -300,20 +304,29 @@ class RecedingHorizonPlanner:
 
     def plan(self, sheep: np.ndarray, dogs: np.ndarray, u_ref: np.ndarray, dt: float,
              start: float | None = None) -> Plan:
-        """One tick: up to ``iterations`` linearise-and-QP steps within ``budget`` seconds.
+        """One tick: up to ``iterations`` linearise-and-QP steps, within ``budget`` seconds
+        of ``clock`` when the planner has one.
 
         Each stage starts only while the budget lasts (a started QP step is finished);
-        a tick with no time left keeps the previous plan shifted by one tick.
+        a tick with no time left keeps the previous plan shifted by one tick.  Without
+        a clock (every simulated loop) only ``iterations`` bounds a tick, so a plan is a
+        function of its inputs alone, whatever the machine and its load.
         """
         s = self.settings
-        start = time.perf_counter() if start is None else start
+        began = time.perf_counter()
+        clock = self.clock
+        if clock is not None and start is None:
+            start = clock()
+
+        def time_left() -> bool:
+            return clock is None or clock() - start <= s.budget
         U_ref = np.repeat(u_ref[None], s.blocks, axis=0)
         U = self.warm_start(dogs, u_ref, dt)
         status, done, xs_best = 'plan_timeout', 0, None
-        if time.perf_counter() - start <= s.budget:
+        if time_left():
             U, merit, xs_best = self._best_start(sheep, dogs, U, U_ref)
         for _ in range(s.iterations):
-            if time.perf_counter() - start > s.budget:
+            if not time_left():
                 break
             xs, ds, S = self.rollout(sheep, dogs, U)
             step = self._qp_step(xs, ds, S, U, U_ref)
@@ -337,7 +350,7 @@ class RecedingHorizonPlanner:
         mg = self.margins(xs_best)
         margin = float(mg[1:].min()) if mg.size else np.nan
         self.previous = U
-        return Plan(U, status, done, margin, time.perf_counter() - start)
+        return Plan(U, status, done, margin, time.perf_counter() - began)
 
     def _collision_barrier(self, xs, ds, S=None):
         """h = |sheep - dog| - (R + clearance) per sample, and a function giving the

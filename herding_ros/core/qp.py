@@ -27,13 +27,17 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-import proxsuite
+
+from herding_ros.core.portable import proxsuite
 
 INF = 1e20
 #: Primal active-set steps tried before handing a tick to ProxSuite.
 ACTIVE_SET_STEPS = 6
 #: ProxSuite inner iterations per outer iteration (see _FixedQP).
 MAX_INNER_ITERATIONS = 3
+#: ... and on the retry of a problem that cannot be infeasible (ProxSuite's default): with
+#: few inner iterations its infeasibility test can fire on a badly scaled soft-only QP.
+PATIENT_INNER_ITERATIONS = 1500
 #: Above this many candidate rows the QP is solved by constraint generation.
 WORKING_SET_START = 48
 #: Rows added per round of constraint generation (the worst violations).
@@ -200,7 +204,9 @@ class _FixedQP:
         """The slacks of the first k slots in a solution z."""
         return z[self.n_u:self.n_u + k] if self.slack else np.zeros(k)
 
-    def run(self, retry: bool) -> tuple[str, np.ndarray, int]:
+    def run(self, retry: bool, patient: bool = False) -> tuple[str, np.ndarray, int]:
+        """Solve once; ``retry`` doubles the outer iterations, ``patient`` also gives
+        the inner ones ProxSuite's default (a problem known to be feasible)."""
         qp, settings = self.qp, self.qp.settings
         settings.initial_guess = (
             proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS if self.cold_next
@@ -212,13 +218,15 @@ class _FixedQP:
             self.initialised = True
         else:
             qp.update(H=self.H if self.slack else None, g=self.g, C=self.C, u=self.upper, **box)
+        saved = settings.max_iter, settings.max_iter_in
         if retry:
-            settings.max_iter *= 2
+            settings.max_iter = 2 * saved[0]
+        if patient:
+            settings.max_iter_in = PATIENT_INNER_ITERATIONS
         try:
             qp.solve()
         finally:
-            if retry:
-                settings.max_iter //= 2
+            settings.max_iter, settings.max_iter_in = saved
         status = _STATUS.get(qp.results.info.status, 'failed')
         z = np.array(qp.results.x, copy=True)     # results.x is overwritten by the next solve
         if status == 'solved' and not np.all(np.isfinite(z)):
@@ -289,11 +297,16 @@ class BarrierQP:
         self._scale = np.ones(self.n_rows)
 
     def reset(self) -> None:
-        """Forget the warm start and the screening candidate."""
+        """Forget everything a solve leaves behind: the warm start, the screening
+        candidate and the solver objects themselves.
+
+        Dropping the objects (rebuilt at the next solve, microseconds) rather than
+        flagging them cold means nothing a solve leaves inside ProxSuite can reach
+        the next run: a study's row is the same whichever runs a worker did before.
+        """
         self._last_u = None
         self._last_active = set()
-        for obj in self._objects.values():
-            obj.cold_next = True
+        self._objects.clear()
 
     def _object(self, k: int) -> _FixedQP:
         cap = self.n_rows if not self.screen else min(self.n_rows, _capacity(k))
@@ -368,11 +381,14 @@ class BarrierQP:
         warm = not obj.cold_next
         status, z, iters = obj.run(retry=False)
         retried = False
-        if status != 'solved' and (warm or status == 'max_iter'):
+        # With only soft rows (each with its slack) and a box around 0 no subset can be
+        # infeasible, whatever the solver says after its few inner iterations.
+        feasible = self.penalty is not None and bool(self.soft[keep].all())
+        if status != 'solved' and (warm or status == 'max_iter' or feasible):
             # A warm start carried over from a hard tick can stall or even report a feasible
             # problem infeasible: once more, cold, with more iterations.
             obj.cold_next = True
-            status, z, iters = obj.run(retry=True)
+            status, z, iters = obj.run(retry=True, patient=feasible)
             retried = True
         return status, z, iters, retried
 

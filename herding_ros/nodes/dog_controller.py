@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import time
 from collections import Counter
 
 import numpy as np
@@ -354,6 +355,9 @@ class DogController(Node):
     def _start_policy(self, sheep_xy, dog_xy) -> None:
         """The policy, once every pose is known: 'auto' gains come from this state."""
         self.policy = make_policy(self.spec, sheep_xy, dog_xy, self.controller)
+        planner = getattr(getattr(self.policy, 'inner', self.policy), 'planner', None)
+        if planner is not None and not self.get_parameter('use_sim_time').value:
+            planner.clock = time.perf_counter    # the time budget is real on a live table
         old = self._estimator
         if (self.spec.adaptive and old is not None and old.prior == self.spec.model
                 and old.max_speed == self.policy.estimator.max_speed):
