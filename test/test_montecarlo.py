@@ -196,16 +196,16 @@ def test_set_and_config_merge_nested_keys(tmp_path):
 
 
 def _interrupt_after(monkeypatch, count):
-    """Make the journal raise KeyboardInterrupt (as Ctrl-C would) after ``count`` rows."""
-    from herding_ros.study import results                     # noqa: PLC0415
-    original, seen = results.Journal.add, []
+    """Make the store raise KeyboardInterrupt (as Ctrl-C would) after ``count`` rows."""
+    from herding_ros.study.store import StudyStore              # noqa: PLC0415
+    original, seen = StudyStore.add, []
 
     def add(self, index, row):
         original(self, index, row)
         seen.append(index)
         if len(seen) == count:
             raise KeyboardInterrupt
-    monkeypatch.setattr(results.Journal, 'add', add)
+    monkeypatch.setattr(StudyStore, 'add', add)
 
 
 @pytest.mark.parametrize('workers', ['1', '2'])
@@ -217,13 +217,11 @@ def test_interrupted_study_keeps_its_runs_and_resume_gives_the_same_csv(workers,
         _interrupt_after(m, 5)
         assert main(SMALL + ['--workers', workers, '--out', str(part)]) == 130
     assert 'resume' in capsys.readouterr().err
-    kept = len(_rows(part / 'results.csv')) + len(_rows(part / 'pending.csv'))
-    assert kept >= 5                                        # every finished run is on disk
+    assert len(_rows(part / 'results.csv')) == 5            # every finished run is on disk
     with pytest.raises(SystemExit):                         # no silent overwrite
         main(SMALL + ['--out', str(part)])
     assert main(['--resume', str(part)]) == 0
     assert (part / 'results.csv').read_text() == (whole / 'results.csv').read_text()
-    assert not (part / 'pending.csv').exists()
     assert json.loads((part / 'summary.json').read_text())['resumed'] is True
 
 

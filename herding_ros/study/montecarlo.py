@@ -3,8 +3,9 @@
 ``herding_montecarlo --sheep 2,4 --dogs 2,4 --runs 100 --collision both --seed 0 --out results/``
 
 Before the first run the whole config is checked and ``--out`` is made writable;
-rows reach the disk as runs finish (results.Journal), so Ctrl-C keeps every
-finished run and ``--resume DIR`` completes the study with the same results.csv.
+each run is recorded as it finishes (``study.db``, store.py), so Ctrl-C, a kill
+or a full disk keeps every finished run and ``--resume DIR`` completes the stored
+study (its own options and config, refusing changed ones) with the same results.csv.
 Any run can be replayed alone (``--replay N_SHEEP N_DOGS SEED``).
 """
 
@@ -15,6 +16,7 @@ import json
 import math
 import shlex
 import signal
+import sqlite3
 import sys
 import threading
 import time
@@ -28,7 +30,8 @@ from herding_ros.control.registry import CONTROLLERS
 from herding_ros.study.backends import BACKENDS, BackendError, WorkerDied, make_backend
 from herding_ros.study.config import MAX_MODEL_ERROR, load_config
 from herding_ros.study.families import DEFAULT_CELLS, FAMILIES, MODELS, PAPER_CELLS
-from herding_ros.study.results import Journal, iter_rows, summarise, variant
+from herding_ros.study.results import iter_rows, summarise, variant
+from herding_ros.study.store import VERSION, FolderLock, StoreError, StudyStore
 from herding_ros.study.tables import tables_markdown, variants
 from herding_ros.study.tasks import Task, believed_and_true, iter_tasks, outcome_row, run_task, \
     simulate_task
@@ -72,14 +75,14 @@ def _worker(job):
     return index, run_task(task, config)
 
 
-def run_study(tasks, config: dict, journal: Journal, backend,
+def run_study(tasks, config: dict, store: StudyStore, backend,
               progress: Progress | None = None, window: int = 64) -> None:
-    """Run every task the journal has not recorded yet, recording each as it finishes."""
-    jobs = ((i, t, config) for i, t in enumerate(tasks) if not journal.finished(i))
+    """Run every task the store has not recorded yet, recording each as it finishes."""
+    jobs = ((i, t, config) for i, t in enumerate(tasks) if not store.finished(i))
     for index, row in backend.map_unordered(_worker, jobs, window):
-        journal.add(index, row)
+        store.add(index, row)
         if progress is not None:
-            progress(journal.recorded)
+            progress(store.recorded)
 
 
 def write_outputs(out: Path, summary, sheep, dogs, family, command, meta) -> None:
@@ -208,7 +211,7 @@ def check_runnable(parser, args, config: dict, collisions) -> None:
                     parser.error(f'--controller {ctrl} --model {model}: {exc}')
 
 
-def _prepare_out(parser, out: Path, resume: bool) -> None:
+def _prepare_out(parser, out: Path) -> None:
     """Make ``out`` and prove it writable before any run (not after the whole study)."""
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -217,9 +220,6 @@ def _prepare_out(parser, out: Path, resume: bool) -> None:
         probe.unlink()
     except OSError as exc:
         parser.error(f'--out {out}: not writable ({exc.strerror or exc})')
-    if not resume and (out / 'pending.csv').exists():
-        parser.error(f'--out {out} holds an interrupted study: --resume {out} finishes it, '
-                     'or choose another --out')
 
 
 def _stop_on_signals() -> dict:
@@ -231,12 +231,16 @@ def _stop_on_signals() -> dict:
     return saved
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.resume:
-        argv, args = _resumed_args(parser, Path(args.resume))
+# -- what a study is -----------------------------------------------------------------
+#: The options that decide a study's rows; --resume refuses any of them changed.
+STUDY_OPTIONS = ('sheep', 'dogs', 'runs', 'collision', 'controller', 'scenario', 'model',
+                 'seed', 'config', 'set', 'model_error')
+#: The options that only say where and how fast the runs execute.
+RUN_OPTIONS = ('workers', 'backend', 'address', 'no_progress')
+
+
+def _resolve(parser, args) -> dict:
+    """Fill the family's default grid and models into ``args``; return the config."""
     sheep, dogs = DEFAULT_CELLS.get(args.scenario, PAPER_CELLS)
     args.sheep = list(sheep) if args.sheep is None else args.sheep
     args.dogs = list(dogs) if args.dogs is None else args.dogs
@@ -249,52 +253,195 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--config/--set: {exc}')
     if args.model is None:
         args.model = list(MODELS) if config['model_error'] > 0 else ['known']
-    collisions = {'on': [True], 'off': [False], 'both': [False, True]}[args.collision]
-    out = Path(args.out)
-    if args.replay:
-        return replay(parser, args, config, collisions, out)
+    return config
+
+
+def _fingerprint(argv: list[str], args, config: dict) -> dict:
+    """Everything that decides the study's rows, as stored in study.db."""
+    options = {k: getattr(args, k) for k in STUDY_OPTIONS}
+    return {'argv': argv, 'options': options, 'config': config, 'version': VERSION}
+
+
+def _explicit(argv: list[str]) -> dict:
+    """The options written on a command line (not their defaults)."""
+    quiet = build_parser()
+    for action in quiet._actions:
+        action.default = argparse.SUPPRESS
+    return vars(quiet.parse_args(argv))
+
+
+def _first_difference(old, new, path: str = '') -> str | None:
+    """The first key (dotted) where two configs differ, with both values, or None."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new), key=str):
+            found = _first_difference(old.get(key), new.get(key), f'{path}{key}.')
+            if found:
+                return found
+        return None
+    return None if old == new else f'{path[:-1]} was {old!r}, now {new!r}'
+
+
+def _resume(parser, argv: list[str], folder: Path):
+    """(args, config, store) of the stored study in ``folder``, with this command's run
+    options; exit 2 when the folder holds no study, or the command or the
+    config files now say something else than the study did."""
+    flag = f'--resume {folder}'
+    try:
+        store = StudyStore.open(folder) if StudyStore.has_study(folder) else \
+            _import_journal(parser, folder)
+    except StoreError as exc:
+        parser.error(f'{flag}: {exc}')
+    try:
+        return _check_resume(parser, argv, folder, store)
+    except SystemExit:
+        store.close()
+        raise
+
+
+def _check_resume(parser, argv: list[str], folder: Path, store: StudyStore):
+    flag = f'--resume {folder}'
+    stored = store.fingerprint
+    args = parser.parse_args(list(stored['argv']) + ['--out', str(folder)])
+    args.resume = str(folder)
+    given = _explicit(argv)
+    for key in STUDY_OPTIONS:
+        if key in given and given[key] != stored['options'].get(key):
+            name = '--' + key.replace('_', '-')
+            parser.error(f'{flag}: {name} {given[key]!r} differs from the study\'s '
+                         f'{stored["options"].get(key)!r} (a resumed study keeps its own '
+                         'options; start a new study in another --out to change them)')
+    for key in RUN_OPTIONS:
+        if key in given:
+            setattr(args, key, given[key])
+    if stored.get('version') not in (None, VERSION):
+        parser.error(f'{flag}: the study was made by herding_ros {stored["version"]}, this is '
+                     f'{VERSION}: its rows would mix two versions')
+    now = _resolve(parser, args)
+    change = _first_difference(stored['config'], now)
+    if change:
+        parser.error(f'{flag}: the config files changed since the study began ({change}); '
+                     'restore them, or start a new study in another --out')
+    for key in STUDY_OPTIONS:
+        setattr(args, key, stored['options'].get(key, getattr(args, key)))
+    return args, stored['config'], store
+
+
+def _import_journal(parser, folder: Path) -> StudyStore:
+    """A study.db from an earlier version's CSV journal, when the folder has one."""
+    try:
+        saved = json.loads((folder / 'study.json').read_text())
+        argv, config = list(saved['argv']), saved['config']
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise StoreError(f'no study to resume ({exc})') from None
+    args = parser.parse_args(argv + ['--out', str(folder)])
+    _resolve(parser, args)
+    fingerprint = {**_fingerprint(argv, args, config), 'version': None}
+    store, dropped = StudyStore.import_csv_journal(folder, fingerprint)
+    print(f'herding_montecarlo: imported {store.recorded} runs from the CSV journal of an '
+          f'earlier version into {folder / "study.db"}'
+          + (f' ({dropped} damaged lines dropped; those runs are run again)' if dropped else ''),
+          file=sys.stderr)
+    return store
+
+
+def _new_study(parser, argv: list[str], args, config: dict, out: Path) -> StudyStore:
+    """A fresh study.db in ``out``; an unfinished study there is refused, not replaced."""
+    if StudyStore.has_study(out):
+        try:
+            old = StudyStore.open(out)
+            unfinished = not old.complete
+            old.close()
+        except StoreError:
+            unfinished = False
+        if unfinished:
+            parser.error(f'--out {out} holds an unfinished study: --resume {out} finishes it, '
+                         'or choose another --out')
+    elif (out / 'pending.csv').exists():
+        parser.error(f'--out {out} holds an interrupted study of an earlier version: '
+                     f'--resume {out} finishes it, or choose another --out')
+    return StudyStore.create(out, _fingerprint(argv, args, config))
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if args.render:
         return render(Path(args.render), argv)
-    check_runnable(parser, args, config, collisions)
-    _prepare_out(parser, out, bool(args.resume))
+    if args.resume:
+        folder = Path(args.resume)
+        if not folder.is_dir():
+            parser.error(f'--resume {folder}: no such folder')
+        lock = _lock(parser, folder, f'--resume {folder}')
+    else:
+        config = _resolve(parser, args)
+        if args.replay:
+            return replay(parser, args, config, _collisions(args), Path(args.out))
+        check_runnable(parser, args, config, _collisions(args))
+        out = Path(args.out)
+        _prepare_out(parser, out)
+        lock = _lock(parser, out, f'--out {out}')
+    store = None
+    try:                                  # the lock is released however this ends
+        if args.resume:
+            args, config, store = _resume(parser, argv, folder)
+            argv = list(store.fingerprint['argv'])
+        else:
+            store = _new_study(parser, argv, args, config, out)
+        return _run(parser, argv, args, config, store)
+    finally:
+        if store is not None:
+            store.close()
+        lock.release()
+
+
+def _collisions(args) -> list[bool]:
+    return {'on': [True], 'off': [False], 'both': [False, True]}[args.collision]
+
+
+def _lock(parser, folder: Path, flag: str) -> FolderLock:
+    try:
+        return FolderLock(folder)
+    except StoreError as exc:
+        parser.error(f'{flag}: {exc}')
+    except OSError as exc:
+        parser.error(f'{flag}: cannot lock the folder ({exc.strerror or exc})')
+
+
+def _run(parser, argv: list[str], args, config: dict, store: StudyStore) -> int:
+    """Run what the store lacks, then export results.csv, summary, tables and heatmap."""
+    out, collisions = store.folder, _collisions(args)
     command = 'herding_montecarlo ' + shlex.join(argv)
-    if not args.resume:
-        (out / 'study.json').write_text(json.dumps({'argv': argv, 'config': config}, indent=2))
     try:
         backend = make_backend(args.backend, args.workers, args.address)
     except BackendError as exc:
         parser.error(str(exc))
-    try:
-        journal = Journal(out, resume=bool(args.resume))
-    except ValueError as exc:
-        parser.error(f'--resume: {exc}')
     total = (len(args.controller) * len(args.model) * len(collisions) * len(args.sheep)
              * len(args.dogs) * args.runs)
     tasks = iter_tasks(args.sheep, args.dogs, args.runs, collisions, args.controller,
                        args.scenario, args.seed, args.model)
-    progress = None if args.no_progress else Progress(total, journal.recorded)
+    progress = None if args.no_progress else Progress(total, store.recorded)
     start = time.perf_counter()
     saved = _stop_on_signals() if threading.current_thread() is threading.main_thread() else {}
+    stopped = None
     try:
-        run_study(tasks, config, journal, backend, progress, window=16 * args.workers)
+        run_study(tasks, config, store, backend, progress, window=16 * args.workers)
     except KeyboardInterrupt:
-        journal.close(complete=False)
-        backend.close()
-        print(f'\ninterrupted: {journal.recorded} of {total} runs saved in '
-              f'{out}/; finish with: herding_montecarlo --resume {out}', file=sys.stderr)
-        return 130
+        stopped = ('\ninterrupted', 130)
     except WorkerDied as exc:
-        journal.close(complete=False)
-        print(f'herding_montecarlo: {exc}: {journal.recorded} of {total} runs saved in {out}/; '
-              f'finish with: herding_montecarlo --resume {out}', file=sys.stderr)
-        return 1
+        stopped = (f'herding_montecarlo: {exc}', 1)
+    except (sqlite3.Error, OSError) as exc:
+        stopped = (f'herding_montecarlo: cannot record a run in {out} ({exc})', 1)
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
-    journal.close(complete=True)
-    backend.close()
+        backend.close()
+    if stopped is not None:
+        return _stopped(store, total, *stopped)
+    store.mark_complete()
     elapsed = time.perf_counter() - start
-    summary = summarise(iter_rows(out / 'results.csv'))
+    store.export_results()
+    summary = summarise(store.rows())
     meta = {'command': command, 'scenario': args.scenario, 'seed': args.seed, 'runs': args.runs,
             'workers': args.workers, 'backend': args.backend, 'resumed': bool(args.resume),
             'elapsed_s': elapsed, 'runs_per_second': total / elapsed if elapsed > 0 else None,
@@ -306,16 +453,17 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _resumed_args(parser, folder: Path):
-    """The interrupted study's own arguments (from DIR/study.json), writing into DIR."""
+def _stopped(store: StudyStore, total: int, why: str, code: int) -> int:
+    """Export what is recorded and say how to finish the study."""
+    out = store.folder
     try:
-        saved = json.loads((folder / 'study.json').read_text())['argv']
-    except (OSError, KeyError, ValueError) as exc:
-        parser.error(f'--resume {folder}: no study to resume ({exc})')
-    argv = list(saved)
-    args = parser.parse_args(argv + ['--out', str(folder)])
-    args.resume = str(folder)
-    return argv, args
+        store.export_results()
+        exported = ''
+    except OSError as exc:
+        exported = f' (results.csv not exported: {exc.strerror or exc})'
+    print(f'{why}: {store.recorded} of {total} runs saved in {out}/{exported}; finish with: '
+          f'herding_montecarlo --resume {out}', file=sys.stderr)
+    return code
 
 
 def render(folder: Path, argv) -> int:

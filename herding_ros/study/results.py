@@ -1,17 +1,13 @@
-"""results.csv: its columns, writing it as runs finish, reading it back, and the summary.
+"""results.csv: its columns, reading it back, and the summary.
 
-Rows reach the disk as they finish, so an interrupted study keeps every finished
-run: ``pending.csv`` takes each row at once (with its task index), and whenever
-the next rows in task order are all there they move to ``results.csv``, which
-therefore always holds a prefix of the study in task order (the same file
-whatever the number of workers or interruptions).  Reading and summarising
-stream row by row: memory grows with the number of cells, not of runs.
+Runs are recorded in the study's database (store.py), which exports results.csv
+in task order.  Reading and summarising stream row by row: memory grows with the
+number of cells, not of runs.
 """
 
 from __future__ import annotations
 
 import csv
-import os
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -39,6 +35,8 @@ def _value(key: str, text: str):
     if text == '':
         return None
     if key in _BOOL:
+        if text not in ('True', 'False'):
+            raise ValueError(f'{key} must be True or False, got {text!r}')
         return text == 'True'
     if key in _TEXT:
         return text
@@ -47,82 +45,21 @@ def _value(key: str, text: str):
     return float(text)
 
 
+def parse_row(texts: dict) -> dict:
+    """A CSV row's strings with their types restored; ValueError naming a bad field."""
+    return {k: _value(k, v) for k, v in texts.items()}
+
+
 def iter_rows(path: Path) -> Iterator[dict]:
     """Rows of a results.csv with their types restored, one at a time."""
     with open(path, newline='') as fh:
         for row in csv.DictReader(fh):
-            yield {k: _value(k, v) for k, v in row.items()}
+            yield parse_row(row)
 
 
 def read_rows(path: Path) -> list[dict]:
     """All rows of a results.csv with their types restored."""
     return list(iter_rows(path))
-
-
-class Journal:
-    """results.csv (a task-order prefix) plus pending.csv (finished rows out of order)."""
-
-    def __init__(self, folder: Path, resume: bool = False) -> None:
-        self.folder = Path(folder)
-        self.results = self.folder / 'results.csv'
-        self.pending_path = self.folder / 'pending.csv'
-        self.done = 0                    # rows in results.csv
-        self.waiting: dict[int, dict] = {}
-        if resume:
-            self._load()
-        else:
-            with open(self.results, 'w', newline='') as fh:
-                csv.DictWriter(fh, fieldnames=COLUMNS).writeheader()
-            self.pending_path.unlink(missing_ok=True)
-        self._res = open(self.results, 'a', newline='')
-        self._res_w = csv.DictWriter(self._res, fieldnames=COLUMNS)
-        self._pend = open(self.pending_path, 'a', newline='')
-        self._pend_w = csv.DictWriter(self._pend, fieldnames=['index'] + COLUMNS)
-        if self._pend.tell() == 0:
-            self._pend_w.writeheader()
-
-    def _load(self) -> None:
-        if not self.results.exists():
-            raise ValueError(f'{self.results} does not exist: nothing to resume')
-        with open(self.results, newline='') as fh:
-            header = next(csv.reader(fh), None)
-            if header != COLUMNS:
-                raise ValueError(f'{self.results} has other columns than this version writes')
-            self.done = sum(1 for _ in fh)
-        if self.pending_path.exists():
-            for row in iter_rows(self.pending_path):
-                if row['index'] >= self.done:
-                    self.waiting[row.pop('index')] = row
-
-    @property
-    def recorded(self) -> int:
-        """Runs on disk: the results.csv prefix plus the rows waiting in pending.csv."""
-        return self.done + len(self.waiting)
-
-    def finished(self, index: int) -> bool:
-        return index < self.done or index in self.waiting
-
-    def add(self, index: int, row: dict) -> None:
-        """Record a finished run now; move every row that is next in task order."""
-        self._pend_w.writerow({'index': index, **{k: row.get(k) for k in COLUMNS}})
-        self._pend.flush()
-        self.waiting[index] = row
-        moved = False
-        while self.done in self.waiting:
-            r = self.waiting.pop(self.done)
-            self._res_w.writerow({k: r.get(k) for k in COLUMNS})
-            self.done += 1
-            moved = True
-        if moved:
-            self._res.flush()
-            os.fsync(self._res.fileno())
-
-    def close(self, complete: bool) -> None:
-        """Close both files; a complete study needs no pending.csv any more."""
-        self._res.close()
-        self._pend.close()
-        if complete and not self.waiting:
-            self.pending_path.unlink(missing_ok=True)
 
 
 def paper_value(collision: bool, n_sheep: int, n_dogs: int) -> int | None:
