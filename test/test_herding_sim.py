@@ -53,7 +53,9 @@ def test_robot_sheep_are_robots_of_mock_vicon():
     (['--controller', 'magic'], 'controller'), (['--seed', '-3'], 'seed'),
     (['--set', 'name=../../x'], 'name'), (['--realtime-factor', '0'], 'realtime-factor'),
     (['--collision-margin', 'wide'], '--collision-margin'),
-    (['--collision-margin', '-1'], 'collision_margin')])
+    (['--collision-margin', '-1'], 'collision_margin'),
+    (['--realtime-factor', '1e-6'], 'realtime-factor'), (['--duration', '1e300'], 'duration'),
+    (['--set', 'substeps=1e9'], 'substeps'), (['--set', 'control_rate="20"'], 'control_rate')])
 def test_bad_flags_exit_2_naming_them(argv, named, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -68,6 +70,26 @@ def test_check_exits_1_on_a_breach_and_metrics_come_from_true_states(tmp_path, c
     assert not metrics['success']
     assert metrics['max_dog_speed'] <= 0.01 + 1e-6                  # true, not noisy frames
     assert main(lost) == 0                                          # without --check
+
+
+def test_an_unwritable_out_is_refused_before_the_run(tmp_path, capsys):
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('x')
+    with pytest.raises(SystemExit) as exc:
+        main(['--realtime-factor', 'inf', '--out', str(blocker / 'sub')])
+    err = capsys.readouterr()
+    assert exc.value.code == 2 and '--out' in err.err and 'breach' not in err.out
+
+
+def test_a_run_in_which_the_dogs_never_got_a_pose_is_no_control_and_fails_check(tmp_path,
+                                                                               capsys):
+    blind = ['--mocap-drop', '1.0', '--duration', '2', '--realtime-factor', 'inf',
+             '--out', str(tmp_path)]
+    assert main(blind + ['--check']) == 1
+    out = capsys.readouterr().out
+    metrics = json.loads(out.strip().splitlines()[-1])
+    assert metrics['error'].startswith('no control') and not metrics['success']
+    assert 'NOT A RESULT: no control' in out
 
 
 def test_foreign_publishers_on_its_topics_are_reported():

@@ -154,6 +154,7 @@ class ControlSpec:
                                     0.0, 10.0)
 
     def __post_init__(self) -> None:
+        self._check_declared_ranges()
         for name in ('k_s', 'k_g', 'k_d'):
             check_nonnegative(name, getattr(self, name))
         for name in ('r_s', 'control_rate', 'gamma', 'offset_distance'):
@@ -200,6 +201,20 @@ class ControlSpec:
         if not isinstance(self.predictive, dict):
             raise ValueError(f'predictive must be a mapping of settings, got {self.predictive!r}')
         kind(self.controller).check(self)
+
+    def _check_declared_ranges(self) -> None:
+        """Every field that declares a range holds a number in it (None and 'auto' are the
+        fields' own sentinels), before any other check reads it: a YAML '1e9' (a string)
+        or a duration of 1e300 is named here instead of hanging or failing later."""
+        for f in fields(self):
+            lo, hi = f.metadata.get('range', (None, None))
+            value = getattr(self, f.name)
+            if lo is None or hi is None or value is None or value == 'auto':
+                continue
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float)) \
+                    or not lo <= value <= hi:
+                raise ValueError(f'{f.name} must be a number in [{lo:g}, {hi:g}], '
+                                 f'got {value!r}')
 
     def _check_declared_range(self, name: str) -> None:
         """A number field within the range its field metadata declares (the one place

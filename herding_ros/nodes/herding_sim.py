@@ -169,6 +169,10 @@ class ArenaResult:
     wall_time: float
 
 
+#: Slowest --realtime-factor: a tenth of real time (below it a run looks like a hang).
+MIN_REALTIME_FACTOR = 0.1
+
+
 def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
               context: Context | None = None, step: float = 0.005,
               bag: Path | None = None) -> ArenaResult:
@@ -226,6 +230,10 @@ def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
         if recorder is not None:
             recorder.close()
         traj = _trajectory(truth.samples, len(scenario.sheep), len(scenario.dogs))
+        commanded = controller.ticks - controller.stale_ticks - controller.failures
+        if traj.error is None and commanded <= 0:
+            traj.error = (f'no control: the dogs got no command in {controller.ticks} ticks '
+                          f'({controller.stale_ticks} with stale or missing poses)')
         metrics = outcome_metrics(scenario, traj, controller.failures, 0.0)
         metrics.update(controller_ticks=controller.ticks, stale_ticks=controller.stale_ticks,
                        samples=len(truth.samples), foreign_publishers=sorted(foreign),
@@ -345,9 +353,18 @@ def scenario_from_args(parser, args) -> Scenario:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if not args.realtime_factor > 0:
-        parser.error('--realtime-factor must be > 0 (inf for as fast as possible)')
+    if not args.realtime_factor >= MIN_REALTIME_FACTOR:
+        parser.error(f'--realtime-factor must be >= {MIN_REALTIME_FACTOR:g} (inf for as fast as '
+                     f'possible), got {args.realtime_factor!r}')
     scenario = scenario_from_args(parser, args)
+    out = Path(args.out)
+    try:                               # before the run, so its outcome is never lost
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f'.{scenario.name}.write_test'
+        probe.write_text('ok')
+        probe.unlink()
+    except OSError as exc:
+        parser.error(f'--out {out}: not writable ({exc.strerror or exc})')
     if args.bag and Path(args.bag).exists():
         parser.error(f'--bag {args.bag}: already exists (rosbag2 writes a new folder)')
     if not args.visible:
@@ -357,7 +374,6 @@ def main(argv=None) -> int:
                            bag=Path(args.bag) if args.bag else None)
     except ValueError as exc:
         parser.error(str(exc))
-    out = Path(args.out)
     from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415 - matplotlib is slow
     png = plot_trajectory(scenario, result.trajectory, out / f'{scenario.name}.png')
     csv_path = write_csv(out / f'{scenario.name}.csv', result.trajectory)
@@ -372,6 +388,8 @@ def main(argv=None) -> int:
           + (' (COLLISION)' if m['collided'] else ''))
     print(f"  largest dog speed: {m['max_dog_speed']:.3f} m/s (true states)")
     print(f"  QP failures: {m['qp_failures']} of {m['controller_ticks']} ticks")
+    if m['error'] is not None:
+        print(f"  NOT A RESULT: {m['error']}")
     lead = head_start(scenario)
     m['head_start'] = lead if math.isfinite(lead) else None      # JSON has no infinity
     print('  dogs\' head start: ' + (

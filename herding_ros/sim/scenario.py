@@ -20,10 +20,11 @@ from herding_ros.core.barriers import Pen, ProtectedZone
 from herding_ros.core.validation import check_points, check_positive
 
 DOG_MODES = ('point', 'robot')
-#: Robot and sensing fields, range-checked from their metadata.
-ROBOT_FIELDS = ('wheel_base', 'wheel_max_speed', 'max_acceleration', 'robot_radius',
-                'mocap_rate', 'mocap_noise', 'mocap_heading_noise', 'mocap_latency',
-                'mocap_drop', 'cmd_latency', 'cmd_drop', 'seed')
+#: Work one run may ask for: control ticks, and ticks x physics sub-steps.  Far beyond
+#: any study (30 s at 50 Hz x 5 sub-steps is 7,500 steps), close enough that a typo in
+#: duration, control_rate or substeps is refused instead of hanging a study.
+MAX_TICKS = 1_000_000
+MAX_PHYSICS_STEPS = 10_000_000
 
 #: Characters a scenario name may hold: it names output files, so no path separators.
 _NAME = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
@@ -74,14 +75,11 @@ class Scenario(ControlSpec):
         self.dogs = check_points('dogs', self.dogs)
         if self.dog_mode not in DOG_MODES:
             raise ValueError(f'dog_mode must be one of {DOG_MODES}, got {self.dog_mode!r}')
-        for f in fields(self):
-            lo, hi = f.metadata.get('range', (None, None))
-            value = getattr(self, f.name)
-            if f.name in ROBOT_FIELDS and value is not None and lo is not None:
-                if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                        or not lo <= value <= hi:
-                    raise ValueError(f'{f.name} must be a number in [{lo:g}, {hi:g}], '
-                                     f'got {value!r}')
+        if self.ticks > MAX_TICKS or self.ticks * self.substeps > MAX_PHYSICS_STEPS:
+            raise ValueError(f'duration {self.duration:g} s x control_rate '
+                             f'{self.control_rate:g} Hz x substeps {self.substeps} is more work '
+                             f'than one run may take ({MAX_TICKS:,} ticks, '
+                             f'{MAX_PHYSICS_STEPS:,} physics steps)')
         if int(self.seed) != self.seed:
             raise ValueError(f'seed must be an integer, got {self.seed!r}')
         self.seed = int(self.seed)
