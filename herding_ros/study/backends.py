@@ -15,14 +15,23 @@ writes the same results.csv.
   detected and raised as ``WorkerDied`` instead.
 * ``ray``: Ray tasks on a local Ray instance (``--workers`` CPUs) or an existing
   cluster (``--address``); Ray reuses worker processes, which keep their compiled
-  objects the same way.  Ray is an optional dependency (``pip install ray``).
+  objects the same way.  Ray is an optional dependency (``pip install ray``).  A
+  local instance is guarded: if the driver dies, even by SIGKILL, a watchdog kills
+  the Ray processes it started within a second.
+
+Rows do not depend on which worker ran which run: every run starts from fresh
+solver objects (``BarrierQP.reset``) and ProxSuite's portable build
+(core/portable.py), so ``--workers 1``, ``--workers 2``, ``--backend ray`` and a
+kill + resume write byte-identical results.csv files.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import queue
 import signal
+import subprocess
 import sys
 from typing import Callable, Iterable, Iterator
 
@@ -136,6 +145,7 @@ class RayBackend:
         except Exception as exc:  # noqa: BLE001 - Ray raises many kinds; report one line
             raise BackendError(f'Ray could not start ({type(exc).__name__}: {exc})') from None
         self._call = ray.remote(_call)
+        self._guard = None if address else _guard_local_ray(ray)
 
     def map_unordered(self, fn: Callable, jobs: Iterable, window: int) -> Iterator:
         ray, pending = self.ray, []
@@ -150,6 +160,76 @@ class RayBackend:
 
     def close(self) -> None:
         self.ray.shutdown()
+        if self._guard is not None:
+            self._guard.stand_down()
+
+
+#: The watchdog's program: wait for the driver's end of a pipe; EOF (the driver died, even
+#: by kill -9) means kill the Ray processes it started and their children; a byte means
+#: the driver shut Ray down itself.
+_WATCHDOG = """
+import os, signal, sys
+if os.read(0, 1):
+    sys.exit(0)
+roots = {int(p) for p in sys.argv[1:]}
+parent = {}
+for entry in os.listdir('/proc'):
+    if entry.isdigit():
+        try:
+            with open(f'/proc/{entry}/stat') as fh:
+                parent[int(entry)] = int(fh.read().rsplit(')', 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            pass
+doomed, grew = set(roots), True
+while grew:
+    more = {p for p, pp in parent.items() if pp in doomed} - doomed
+    doomed |= more
+    grew = bool(more)
+for pid in doomed:
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except OSError:
+        pass
+"""
+
+
+class _RayGuard:
+    """A small process that ends the local Ray instance when this driver dies.
+
+    Ray's own processes (GCS, raylet, workers) outlived a driver killed with
+    SIGKILL by half a minute and more; no handler runs in a killed process, but
+    the kernel closes its pipes, and the guard is waiting on one.
+    """
+
+    def __init__(self, pids: list[int]) -> None:
+        read, self._write = os.pipe()
+        try:
+            self.process = subprocess.Popen([sys.executable, '-c', _WATCHDOG, *map(str, pids)],
+                                            stdin=read, start_new_session=True)
+        finally:
+            os.close(read)
+
+    def stand_down(self) -> None:
+        """Ray was shut down cleanly: the guard leaves without killing anything."""
+        try:
+            os.write(self._write, b'x')
+            os.close(self._write)
+        except OSError:
+            pass
+        self.process.wait()
+
+
+def _guard_local_ray(ray) -> _RayGuard | None:
+    """Guard the Ray processes ``ray.init`` started here (Linux: /proc), else None."""
+    if not sys.platform.startswith('linux'):
+        return None
+    node = getattr(getattr(ray, '_private', None), 'worker', None)
+    node = getattr(node, '_global_node', None)
+    if node is None:
+        return None
+    pids = [info.process.pid for infos in node.all_processes.values() for info in infos
+            if getattr(info, 'process', None) is not None]
+    return _RayGuard(pids) if pids else None
 
 
 def _call(fn: Callable, job):
