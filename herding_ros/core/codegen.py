@@ -8,18 +8,25 @@ Without a compiler the same buffers run on CasADi's virtual machine.
 
 A library is loaded into the process, so the cache is trusted only as far as it
 is private: the folder must be the user's own, not a symlink, and not writable
-by others (it is created 0700); each library is loaded only if it is a regular
-file of the user's, not a symlink, and its SHA-256 equals the one recorded when
-this package built it.  Anything else is rebuilt (or, if the folder itself is not
-private, a private temporary folder is used, with a warning).
+by others (it is created 0700).  Each library's record is an HMAC-SHA256 of its
+bytes under a key kept outside the cache (``cache_key_path``, 0600, made on first
+use), so a library planted with a record of its own is not trusted: forging one
+needs the key, not write access to the cache.  A library is read once, checked
+against its record, and the checked bytes are what gets loaded (a private copy),
+so a file truncated or swapped after the check is never mapped; anything that
+fails the check is rebuilt.  What this does not stop: a process running as the
+same user, which can read the key (README says so).
 """
 
 from __future__ import annotations
 
+import atexit
 import fcntl
 import hashlib
+import hmac
 import logging
 import os
+import secrets
 import shutil
 import stat
 import subprocess
@@ -35,6 +42,9 @@ LOG = logging.getLogger(__name__)
 #: faster than linearly with an unrolled graph (minutes at 50 x 10 flocks).
 COMPILE_MAX_INSTRUCTIONS = 400_000
 
+
+#: A library's record (beside it): the HMAC of its bytes.
+RECORD = '.hmac'
 
 _PRIVATE_FALLBACK: list[Path] = []
 
@@ -72,19 +82,83 @@ def private_cache_dir() -> Path:
     return _PRIVATE_FALLBACK[0]
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+def cache_key_path() -> Path:
+    """The record key: $HERDING_ROS_CACHE_KEY, or ~/.config/herding_ros/cache.key (outside
+    the cache folder, so write access to the cache alone cannot forge a record)."""
+    return Path(os.environ.get('HERDING_ROS_CACHE_KEY') or os.path.join(
+        os.path.expanduser('~'), '.config', 'herding_ros', 'cache.key'))
+
+
+_KEY: dict[Path, bytes] = {}
+
+
+def _key() -> bytes:
+    """The record key, made (32 random bytes, 0600) on first use.  A key file that is not
+    private is not used: a per-process key then trusts only this process's own builds."""
+    path = cache_key_path()
+    if path in _KEY:
+        return _KEY[path]
+    key = None
+    try:
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+            with os.fdopen(fd, 'wb') as fh:
+                fh.write(secrets.token_bytes(32))
+        except FileExistsError:
+            pass
+        if _private(path) and not os.lstat(path).st_mode & (stat.S_IRGRP | stat.S_IROTH):
+            key = path.read_bytes()
+    except OSError:
+        key = None
+    if key is None or len(key) < 32:
+        LOG.warning('compiled-code cache key %s is missing, short or not private: compiled '
+                    'code is rebuilt by every process', path)
+        key = secrets.token_bytes(32)
+    _KEY[path] = key
+    return key
+
+
+def _record(data: bytes) -> str:
+    return hmac.new(_key(), data, hashlib.sha256).hexdigest()
+
+
+_LOADED: list[Path] = []
+
+
+def _loaded_dir() -> Path:
+    """A private folder for the checked copies this process loads, removed at exit."""
+    if not _LOADED:
+        _LOADED.append(Path(tempfile.mkdtemp(prefix='herding_ros_loaded_')))
+        atexit.register(shutil.rmtree, _LOADED[0], True)
+    return _LOADED[0]
+
+
+def verified_copy(lib: Path) -> Path | None:
+    """A private copy of ``lib`` made from the very bytes that matched its record, or None
+    (missing, not private, a symlink, or bytes the record does not vouch for)."""
+    record = lib.with_suffix(RECORD)
+    if not (_private(lib) and _private(record) and lib.is_file()):
+        return None
+    try:
+        data, expected = lib.read_bytes(), record.read_text().strip()
+    except OSError:
+        return None
+    if not hmac.compare_digest(expected, _record(data)):
+        return None
+    fd, copy = tempfile.mkstemp(dir=_loaded_dir(), suffix=lib.suffix)
+    with os.fdopen(fd, 'wb') as fh:
+        fh.write(data)
+    return Path(copy)
 
 
 def trusted(lib: Path) -> bool:
-    """A library this package built: private regular file whose hash matches its record."""
-    record = lib.with_suffix('.sha256')
-    if not (_private(lib) and _private(record) and lib.is_file()):
+    """A library this package built: private regular file whose record vouches for it."""
+    copy = verified_copy(lib)
+    if copy is None:
         return False
-    try:
-        return record.read_text().strip() == _sha256(lib)
-    except OSError:
-        return False
+    copy.unlink()
+    return True
 
 
 def compiler() -> str | None:
@@ -115,9 +189,13 @@ def compile_function(fn: ca.Function, flags: tuple[str, ...] = ('-O2',)) -> ca.F
     # instead of racing it (and mistaking each other's half-swapped files for planted ones).
     with open(out.with_suffix('.lock'), 'a') as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if not trusted(out):
+        copy = verified_copy(out)
+        if copy is None:
             _build(cc, flags, source, src_name, out)
-    return ca.external(fn.name(), str(out))
+            copy = verified_copy(out)
+        if copy is None:                       # e.g. a race with a planted file
+            raise RuntimeError(f'{out} could not be verified after building it')
+    return ca.external(fn.name(), str(copy))
 
 
 def _build(cc: str, flags: tuple[str, ...], source: bytes, src_name: str, out: Path) -> None:
@@ -133,12 +211,10 @@ def _build(cc: str, flags: tuple[str, ...], source: bytes, src_name: str, out: P
         if proc.returncode != 0:
             raise RuntimeError(f'compiling {out.stem} failed: {proc.stderr[-2000:]}')
         digest = Path(tmp, 'digest')
-        digest.write_text(_sha256(lib))
+        digest.write_text(_record(lib.read_bytes()))
         os.chmod(lib, 0o700)
-        os.replace(digest, out.with_suffix('.sha256'))
+        os.replace(digest, out.with_suffix(RECORD))
         os.replace(lib, out)
-    if not trusted(out):                       # e.g. a race with a planted file
-        raise RuntimeError(f'{out} could not be verified after building it')
 
 
 def maybe_compile(fn: ca.Function, mode: str | bool = 'auto') -> tuple[ca.Function, bool]:
