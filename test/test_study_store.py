@@ -255,6 +255,14 @@ def _descendants(pid: int) -> set[int]:
     return found - {pid}
 
 
+def _cmdline(pid: int) -> str:
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as fh:
+            return fh.read().replace(b'\0', b' ').decode()[:120]
+    except OSError:
+        return '?'
+
+
 def _alive(pid: int) -> bool:
     try:
         with open(f'/proc/{pid}/stat') as fh:
@@ -279,4 +287,5 @@ def test_ray_processes_die_with_a_killed_driver(tmp_path):
     deadline = time.monotonic() + 20.0                        # a bound, not a measurement
     while any(_alive(p) for p in ray_processes) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not [p for p in ray_processes if _alive(p)]
+    survivors = {p: _cmdline(p) for p in ray_processes if _alive(p)}
+    assert not survivors

@@ -168,28 +168,46 @@ class RayBackend:
 #: by kill -9) means kill the Ray processes it started and their children; a byte means
 #: the driver shut Ray down itself.
 _WATCHDOG = """
-import os, signal, sys
+import os, select, signal, sys
+
+def table():
+    out = {}
+    for entry in os.listdir('/proc'):
+        if entry.isdigit():
+            try:
+                with open(f'/proc/{entry}/stat') as fh:
+                    fields = fh.read().rsplit(')', 1)[1].split()
+                out[int(entry)] = (int(fields[1]), fields[19])     # parent, start time
+            except (OSError, ValueError, IndexError):
+                pass
+    return out
+
+def below(roots, procs):
+    found, grew = set(roots), True
+    while grew:
+        more = {p for p, (pp, _) in procs.items() if pp in found} - found
+        found |= more
+        grew = bool(more)
+    return found
+
+roots = {int(p) for p in sys.argv[1:]}
+seen = {}
+while True:
+    # Every process ever seen below Ray's own, with its start time: a child orphaned
+    # when its parent dies first is still known, and a reused pid is not mistaken for it.
+    procs = table()
+    seen.update({p: procs[p][1] for p in below(roots, procs) if p in procs})
+    if select.select([0], [], [], 0.5)[0]:
+        break
 if os.read(0, 1):
     sys.exit(0)
-roots = {int(p) for p in sys.argv[1:]}
-parent = {}
-for entry in os.listdir('/proc'):
-    if entry.isdigit():
+procs = table()
+for pid, start in seen.items():
+    if pid in procs and procs[pid][1] == start:
         try:
-            with open(f'/proc/{entry}/stat') as fh:
-                parent[int(entry)] = int(fh.read().rsplit(')', 1)[1].split()[1])
-        except (OSError, ValueError, IndexError):
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
             pass
-doomed, grew = set(roots), True
-while grew:
-    more = {p for p, pp in parent.items() if pp in doomed} - doomed
-    doomed |= more
-    grew = bool(more)
-for pid in doomed:
-    try:
-        os.kill(pid, signal.SIGKILL)
-    except OSError:
-        pass
 """
 
 
