@@ -26,7 +26,8 @@ sheep_max_speed: 0.3      # m/s, the sheep robots are capped like the dogs
 wheel_base: 0.1054        # m, Khepera IV
 wheel_max_speed: 1.0      # m/s, Khepera IV wheel top speed
 max_acceleration: 2.0     # m/s^2 per wheel (assumed)
-robot_radius: 0.07        # m, Khepera IV body
+robot_radius: 0.07        # m, Khepera IV body: no two bodies overlap, none passes a wall
+dog_separation: auto      # dog-dog rows: 2 x (robot_radius + offset_distance) + the latency margin
 arena: [-1.44, 2.43, -0.95, 1.08]   # the table; robots cannot leave it
 mocap_rate: 100.0         # Hz
 mocap_noise: 0.002        # m (std), pessimistic for Vicon

@@ -18,6 +18,8 @@
     sheep_mode: robot                     # the sheep are Khepera robots too
     arena: [-1.44, 2.43, -0.95, 1.08]
     collision_margin: 0.06                # m: (50 ms latency + one 50 ms tick) x (0.3 + 0.3 m/s)
+    robot_radius: 0.07                    # m, Khepera IV body
+    dog_separation: 0.32                  # m: 2 x (0.07 + 0.06) bodies + (50 ms + 50 ms) x 2 x 0.3 m/s
     start_enabled: false                  # call ~/enable with true once everyone is ready
     practical:
       zone_margin: 0.05

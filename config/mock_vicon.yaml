@@ -12,3 +12,5 @@
     wheel_base: 0.1054
     wheel_max_speed: 1.0
     arena: [-1.44, 2.43, -0.95, 1.08]
+    robot_radius: 0.07               # m: bodies that touch, never overlap
+    cmd_timeout: 0.5                 # s: a robot stops without commands (as a Khepera's own watchdog must)

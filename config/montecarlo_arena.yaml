@@ -10,6 +10,7 @@ goal_beyond: 0.6          # ... this far past the zone's far edge, seen from the
 flock_radius: 0.25        # sheep start within this disc around the flock centre
 min_flock_zone_distance: 0.3    # every sheep starts at least this far outside every zone
 min_sheep_separation: 0.15      # >= R_S
+min_dog_separation: 0.3         # dogs face the flock: offset points 2 x (robot_radius + offset) apart keep bodies apart
 min_dog_sheep_distance: 0.3
 min_dog_zone_clearance: 0.05
 speed_ratio: 1.0          # dog_max_speed = speed_ratio x sheep_max_speed

@@ -7,3 +7,5 @@
     goal: [0.5, 0.05]
     sheep_max_speed: 0.3
     max_linear_speed: 0.3
+    robot_radius: 0.07
+    sheep_reach_margin: 0.06         # m: a sheep robot does not drive into a body within 2 x 0.07 + this

@@ -82,11 +82,11 @@ def test_walls_stop_robots_and_wall_rows_keep_dogs_inside():
     traj = simulate(sc, Constant([0.5, 0.0]))
     xmax = sc.arena[1]
     assert traj.dogs[:, :, 0].max() <= xmax - sc.robot_radius + 1e-9
-    assert traj.metrics['wall_contacts_dogs'] > 0 and not traj.metrics['off_table']
+    assert traj.metrics['contacts_dog_wall'] > 0 and not traj.metrics['off_table']
     # The practical controller keeps its dogs off the walls (wall rows on by default).
     sc = load_scenario(config_dir() / 'fig5_1v2.yaml')
     m = simulate(sc, sc.policy()).metrics
-    assert m['wall_contacts_dogs'] == 0
+    assert m['contacts_dog_wall'] == 0
 
 
 def test_motion_capture_latency_drops_and_noise():
@@ -249,7 +249,7 @@ def test_body_rows_keep_robots_further_apart_in_an_arena_run():
         config = load_config(None, [f'collision_bodies={bodies}'], family='arena')
         task = Task('arena', 'practical', 1, 1, True, 9, 1360281058)
         scenario, traj, _ = simulate_task(task, config)
-        assert traj.metrics['wall_contacts_sheep'] > 0 and not traj.metrics['off_table']
+        assert traj.metrics['contacts_sheep_wall'] > 0 and not traj.metrics['off_table']
         closest[bodies] = traj.metrics['closest_dog_sheep']
     assert closest['off'] < scenario.r_s                     # bodies touched
     assert closest['on'] > closest['off'] + 0.03

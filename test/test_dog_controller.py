@@ -291,6 +291,9 @@ def test_herding_sim_gives_the_node_the_scenario_under_the_same_names(ros):
         elif f.name == 'collision_margin':      # 'auto' resolved with the simulated latency
             assert mine == pytest.approx(scenario.latency_margin) and mine > 0
             assert node.spec.collision_clearance == pytest.approx(scenario.collision_clearance)
+        elif f.name == 'dog_separation':        # 'auto' resolved with the simulated latency
+            assert mine == pytest.approx(scenario.separation_radius) and mine > 0
+            assert node.controller.separation_barrier.radius == pytest.approx(mine)
         else:
             assert mine == theirs, f.name
     assert dataclasses.asdict(node.spec.settings)['core_zone'] == 'nearest'

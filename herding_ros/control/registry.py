@@ -92,8 +92,13 @@ class ControlSpec:
     collision: bool = _field(COLLISION, 'dog-sheep collision rows on')
     collision_radius: float | None = _field(None, 'dog-sheep collision radius (None: R_S)',
                                             'm', 0.0, 10.0)
-    dog_separation: float | None = _field(None, 'dog-dog separation radius (None: off)',
-                                          'm', 0.0, 10.0)
+    dog_separation: Any = _field('auto', "dog-dog separation rows between offset points: "
+                                 "'auto' (robot dogs of every kind but the paper's: their "
+                                 'bodies plus the latency margin; point dogs: off), a radius, '
+                                 'or None (off; 0 in ROS)', 'm', 0.0, 10.0)
+    robot_radius: float = _field(0.07, "a robot body's radius, kept inside the arena and "
+                                 'apart from the other robots (Khepera IV: 140 mm across)',
+                                 'm', 1e-3, 1.0)
     dog_max_speed: float | None = _field(None, "cap on each dog's (offset point's) speed "
                                          '(None: unbounded, the paper)', 'm/s', 0.0, 100.0)
     offset_distance: float = _field(0.06, 'offset point ahead of the robot centre', 'm',
@@ -163,7 +168,11 @@ class ControlSpec:
             value = getattr(self, name)
             if value != 'auto':
                 setattr(self, name, check_positive(name, value))
-        for name in ('dog_max_speed', 'collision_radius', 'dog_separation', 'sheep_max_speed'):
+        if self.dog_separation == 0:               # ROS writes "off" as 0
+            self.dog_separation = None
+        if self.dog_separation != 'auto' and self.dog_separation is not None:
+            self.dog_separation = check_positive('dog_separation', self.dog_separation)
+        for name in ('dog_max_speed', 'collision_radius', 'sheep_max_speed'):
             if getattr(self, name) is not None:
                 setattr(self, name, check_positive(name, getattr(self, name)))
         if self.sheep_mode not in SHEEP_MODES:
@@ -278,6 +287,30 @@ class ControlSpec:
         return (self.loop_latency + 1.0 / self.control_rate) * speed
 
     @property
+    def robot_dogs(self) -> bool:
+        """Whether the dogs are robots with bodies: a controller alone drives robots
+        (dog_controller); a Scenario says so with ``dog_mode``."""
+        return True
+
+    @property
+    def separation_radius(self) -> float | None:
+        """The distance the dog-dog rows keep between offset points, or None (no rows).
+
+        'auto', for robot dogs of a kind that keeps dogs apart: two bodies of
+        ``robot_radius`` whose offset points are ``offset_distance`` ahead of their
+        centres touch only when the offset points are closer than 2 (radius + offset
+        distance), whatever the headings; beyond that the rows keep what two dogs, each
+        at its cap, can close over the loop's latency and one held tick.
+        """
+        if self.dog_separation != 'auto':
+            return self.dog_separation
+        if not (self.robot_dogs and kind(self.controller).keeps_dogs_apart):
+            return None
+        closing = 2.0 * (self.dog_max_speed or 0.0)
+        return (2.0 * (self.robot_radius + self.offset_distance)
+                + (self.loop_latency + 1.0 / self.control_rate) * closing)
+
+    @property
     def collision_clearance(self) -> float:
         """The distance the collision rows keep between bodies: radius plus margin."""
         return (self.collision_radius or self.r_s) + self.latency_margin
@@ -313,6 +346,7 @@ class ControllerKind:
     needs_speed_limit: bool = False
     arena_rows_default: bool = False     # wall rows and body rows unless told otherwise
     can_adapt: bool = False
+    keeps_dogs_apart: bool = True        # 'auto' dog separation for robot dogs
 
     def settings_from(self, spec: ControlSpec):
         if self.settings_type is None:
@@ -340,7 +374,7 @@ KINDS: dict[str, ControllerKind] = {
     'paper': ControllerKind(
         'paper', "the paper's QP as printed: min |u|^2, no limits",
         policy=lambda ctrl, spec: PaperPolicy(ctrl), build=paper_controller,
-        geometry=paper_geometry),
+        geometry=paper_geometry, keeps_dogs_apart=False),
     'practical': ControllerKind(
         'practical', 'speed-limited: nominal pre-positioning, octagon speed rows, soft '
         'herding rows, hard collision rows (docs/practical.md)',
@@ -361,7 +395,7 @@ KINDS: dict[str, ControllerKind] = {
     'parked': ControllerKind(
         'parked', 'baseline: dogs drive to the zone nearest the flock and stay (no QP)',
         policy=lambda ctrl, spec: ParkedPolicy(spec.zones, spec.goal, spec.dog_max_speed,
-                                               spec.control_rate)),
+                                               spec.control_rate, spec.separation_radius)),
 }
 CONTROLLERS = tuple(KINDS)
 
@@ -388,7 +422,7 @@ def build_controller(spec: ControlSpec, n_sheep: int, n_dogs: int,
     return k.build(spec.model, n_sheep, n_dogs, spec.zones, spec.pens, spec.dog_max_speed,
                    settings=spec.settings, p1=_auto(spec.p1), p2=_auto(spec.p2),
                    gamma=spec.gamma, collision=spec.collision,
-                   collision_radius=spec.collision_radius, dog_separation=spec.dog_separation,
+                   collision_radius=spec.collision_radius, dog_separation=spec.separation_radius,
                    walls=spec.wall_barrier, capped_model=spec.models_sheep_cap,
                    compile=compile)
 

@@ -116,3 +116,29 @@ def accelerate_wheels(current, target, max_change: float):
     biggest = np.abs(delta).max(axis=-1, keepdims=True)
     out = current + np.minimum(1.0, max_change / np.maximum(biggest, 1e-12)) * delta
     return tuple(out) if out.ndim == 1 else out
+
+
+def bumper(u: np.ndarray, poses: np.ndarray, obstacles: np.ndarray,
+           reach: float) -> np.ndarray:
+    """Offset-point velocities ``u`` (k, 2) of robots at ``poses`` (k, 3) that drive no
+    robot's body towards an obstacle centre within ``reach`` of its own centre.
+
+    A unicycle's centre moves only along its heading, at v = e . u; turning in place
+    moves its body (a disc about the centre) nowhere.  So a robot whose centre would
+    close on a near obstacle keeps only the part of u across its heading: v = 0, its
+    turn unchanged, like a robot stopped by its proximity sensors.  ``obstacles`` may
+    include the robots' own centres (a robot is not its own obstacle).
+    """
+    out = np.array(u, dtype=float, copy=True)
+    e = np.c_[np.cos(poses[:, 2]), np.sin(poses[:, 2])]
+    centres = poses[:, :2]
+    obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 2)
+    if not len(obstacles):
+        return out
+    rel = obstacles[None, :, :] - centres[:, None, :]              # (k, o, 2)
+    dist = np.linalg.norm(rel, axis=-1)
+    v = np.einsum('ka,ka->k', e, out)
+    closing = (dist < reach) & (dist > 1e-9) & (v[:, None] * np.einsum('ka,koa->ko', e, rel) > 0)
+    stop = closing.any(axis=1)
+    out[stop] -= v[stop, None] * e[stop]
+    return out

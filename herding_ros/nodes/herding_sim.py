@@ -45,8 +45,9 @@ from herding_ros.nodes.mock_vicon import MockVicon
 from herding_ros.nodes.parameters import spec_parameters
 from herding_ros.nodes.sheep_simulator import SheepSimulator
 from herding_ros.sim.arena import initial_headings
+from herding_ros.sim.contact import class_counts
 from herding_ros.sim.head_start import head_start
-from herding_ros.sim.outcome import Trajectory, outcome_metrics
+from herding_ros.sim.outcome import CONTACT_KEYS, Trajectory, outcome_metrics
 from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
 
 RECORD_RATE = 50.0           # Hz
@@ -96,12 +97,14 @@ def node_parameters(scenario: Scenario, pose_type: str = 'PoseStamped') -> dict:
     controller = dict(common, sheep_names=sheep, dog_names=dogs, **spec_parameters(scenario),
                       max_linear_speed=min(float(scenario.dog_max_speed or top_v), top_v),
                       max_angular_speed=top_turn)
-    # The node alone cannot know the loop's latency: give it the scenario's margin.
+    # The node alone cannot know the loop's latency: give it the scenario's margins.
     controller['collision_margin'] = float(scenario.latency_margin)
+    controller['dog_separation'] = float(scenario.separation_radius or 0.0)
     shepherd = dict(common, sheep_names=sheep, dog_names=dogs,
                     mode='robot' if robot_sheep else 'virtual',
                     **spec_parameters(scenario, ('k_s', 'k_g', 'k_d', 'r_s', 'goal',
-                                                 'sheep_max_speed')),
+                                                 'sheep_max_speed', 'robot_radius')),
+                    sheep_reach_margin=float(scenario.sheep_reach - 2 * scenario.robot_radius),
                     initial_positions=[float(v) for v in np.ravel(scenario.sheep)],
                     sim_rate=100.0, substeps=5, dog_offset_distance=scenario.offset_distance,
                     offset_distance=scenario.offset_distance,
@@ -230,6 +233,9 @@ def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
         if recorder is not None:
             recorder.close()
         traj = _trajectory(truth.samples, len(scenario.sheep), len(scenario.dogs))
+        m, n = len(scenario.dogs), len(scenario.sheep)
+        traj.contacts = class_counts(vicon.bodies, np.arange(m), m + np.arange(n)
+                                     if scenario.sheep_mode == 'robot' else [])
         commanded = controller.ticks - controller.stale_ticks - controller.failures
         if traj.error is None and commanded <= 0:
             traj.error = (f'no control: the dogs got no command in {controller.ticks} ticks '
@@ -386,6 +392,11 @@ def main(argv=None) -> int:
         print(f'  closest approach to zone/pen {i}: {c:+.3f} m from its boundary')
     print(f"  closest dog-sheep distance: {m['closest_dog_sheep']:.3f} m"
           + (' (COLLISION)' if m['collided'] else ''))
+    for pair in ('dog_dog', 'sheep_sheep'):
+        if m[f'closest_{pair}'] is not None:
+            print(f"  closest {pair.replace('_', '-')} distance: {m[f'closest_{pair}']:.3f} m")
+    print('  contacts: ' + ', '.join(f"{k[9:].replace('_', '-')} {m[k]}" for k in CONTACT_KEYS)
+          + (' (COLLISION: a dog touched something)' if m['collided'] else ''))
     print(f"  largest dog speed: {m['max_dog_speed']:.3f} m/s (true states)")
     print(f"  QP failures: {m['qp_failures']} of {m['controller_ticks']} ticks")
     if m['error'] is not None:

@@ -5,7 +5,9 @@ For each robot it integrates unicycle kinematics from the robot's latest
 receiver would.  Imperfections can be switched on to exercise the controller's
 watchdog and filtering: Gaussian position noise, dropped frames, latency, NaN
 frames.  A robot whose last command is older than ``cmd_timeout`` stops, like a
-Khepera's own watchdog.
+Khepera's own watchdog.  Robots are bodies of ``robot_radius`` (sim/contact.py, the
+same as the arena loop's): they push each other, never overlap, never pass a
+wall, and every contact is counted.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_m
 from herding_ros.nodes.runner import run_node
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.unicycle import diff_drive_limit, unicycle_step
+from herding_ros.sim.contact import Bodies
 
 
 class MockVicon(Node):
@@ -73,6 +76,10 @@ class MockVicon(Node):
         self.p = p
         names = p['robot_names']
         self.poses = np.array(flat_points('initial_poses', p['initial_poses'], len(names), 3))
+        # Bodies that touch (sim/contact.py), the same as the arena loop's.
+        self.bodies = Bodies(len(names), p['robot_radius'], self.arena)
+        self.bodies.check_apart(self.poses[:, :2], list(names))
+        self.bodies.resolve(self.poses[:, :2])
         self.cmd = np.zeros((len(names), 2))
         self.cmd_time = [None] * len(names)
         self.rng = np.random.default_rng(p['seed'])
@@ -109,11 +116,9 @@ class MockVicon(Node):
             if t is None or (now.nanoseconds - t) * 1e-9 > self.p['cmd_timeout']:
                 self.cmd[k] = 0.0
             self.poses[k] = unicycle_step(self.poses[k], self.cmd[k, 0], self.cmd[k, 1], self.dt)
-        if self.arena is not None:
-            xmin, xmax, ymin, ymax = self.arena
-            r = self.p['robot_radius']
-            np.clip(self.poses[:, :2], [xmin + r, ymin + r], [xmax - r, ymax - r],
-                    out=self.poses[:, :2])
+        centres = self.poses[:, :2].copy()
+        self.bodies.resolve(centres)                   # no overlap, no robot through a wall
+        self.poses[:, :2] = centres
         release = now.nanoseconds + int(self.p['latency'] * 1e9)
         for k, name in enumerate(self.p['robot_names']):
             if self.rng.uniform() < self.p['drop_probability']:

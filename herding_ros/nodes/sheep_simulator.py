@@ -30,7 +30,7 @@ from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 from herding_ros.core.limits import cap_speed
 from herding_ros.sim.arena import sheep_rk4_capped
-from herding_ros.core.unicycle import offset_point_command, offset_points
+from herding_ros.core.unicycle import bumper, offset_point_command, offset_points
 
 
 class SheepSimulator(Node):
@@ -50,7 +50,12 @@ class SheepSimulator(Node):
         p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel',
                                      'Twist topic template (robot mode)')
         p['frame_id'] = declare(self, 'frame_id', 'world', 'frame of published poses')
-        p.update(declare_spec(self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed')))
+        p.update(declare_spec(self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed',
+                                     'robot_radius')))
+        p['sheep_reach_margin'] = declare(
+            self, 'sheep_reach_margin', 0.05, 'robot mode: a sheep robot does not drive towards '
+            'a body whose centre is within 2 x robot_radius + this [m] (what two robots close '
+            'over the loop latency and one tick)', 0.0, 1.0)
         p['sim_rate'] = declare(self, 'sim_rate', 100.0, 'integration / publish rate [Hz]',
                                 0.1, 5000.0)
         p['substeps'] = declare(self, 'substeps', 5, 'RK4 sub-steps per period', 1, 1000)
@@ -125,8 +130,10 @@ class SheepSimulator(Node):
             return
         poses = self.sheep.poses()
         pts = offset_points(poses, self.p['offset_distance'])
+        reach = 2.0 * self.p['robot_radius'] + self.p['sheep_reach_margin']
         try:
             u = cap_speed(self.model.velocity(pts, xd), self.p['sheep_max_speed'])
+            u = bumper(u, poses, np.r_[poses[:, :2], self.dogs.poses()[:, :2]], reach)
         except ValueError as exc:
             self.errors += 1
             self.get_logger().error(f'sheep robots stopped: {exc}', throttle_duration_sec=2.0)

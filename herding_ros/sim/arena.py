@@ -13,15 +13,18 @@
    dogs, turned into (v, omega) by the offset-point map and the differential-
    drive limit (``wheel_max_speed``: v and omega saturate together).  Sheep
    robots do the same with ``sheepdynamics`` at their offset points, from the
-   same frames, capped at ``sheep_max_speed``.  The controller is told where the
+   same frames, capped at ``sheep_max_speed``, and stop short of a body within
+   ``sheep_reach`` ahead of them (``unicycle.bumper``: they still turn).  The controller is told where the
    robots' bodies are (``HerdingController.set_bodies``, from the seen headings).
    Commands reach the wheels ``cmd_latency`` later; one is lost with probability
    ``cmd_drop`` (the robot keeps the previous one).
 3. Physics over the tick in ``substeps``: wheel speeds follow their commands
    within ``max_acceleration``; unicycles move on exact arcs; virtual sheep follow
-   the (capped) model by RK4 from the true dog offset points; nothing leaves the
-   arena (a robot's body, radius ``robot_radius``, is stopped at the wall and the
-   contact counted).
+   the (capped) model by RK4 from the true dog offset points.  Robots are bodies
+   (discs of ``robot_radius``, sim/contact.py): after every sub-step no two overlap
+   and none crosses a wall; they push each other, stall against each other and
+   slide along walls, and every contact is counted per pair class.  Point agents
+   have no body and only stop at the walls.
 
 The trajectory holds the *true* positions (robot centres, virtual sheep points),
 so margins, distances and speeds are measured, not estimated from noisy frames.
@@ -35,8 +38,9 @@ import numpy as np
 
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import CoincidentAgentsError
-from herding_ros.core.unicycle import (accelerate_wheels, body_offsets, diff_drive_limit,
-                                       offset_points, wheel_speeds)
+from herding_ros.core.unicycle import (accelerate_wheels, body_offsets, bumper,
+                                       diff_drive_limit, offset_points, wheel_speeds)
+from herding_ros.sim.contact import Bodies, class_counts
 from herding_ros.sim.outcome import Trajectory, finish
 
 
@@ -159,6 +163,54 @@ def _clamp(xy: np.ndarray, bounds, radius: float) -> int:
     return int(outside.any(axis=1).sum())
 
 
+class RobotBodies:
+    """The run's robot bodies (dogs, then sheep robots) and the point agents' walls.
+
+    Robots are discs of ``robot_radius`` (sim/contact.py); point agents (the paper's
+    dogs, virtual sheep) have no body and only stop at the walls.
+    """
+
+    def __init__(self, scenario, dogs: np.ndarray, sheep: np.ndarray) -> None:
+        self.bounds = scenario.arena
+        self.dog_robot = scenario.dog_mode == 'robot'
+        self.sheep_robot = scenario.sheep_mode == 'robot'
+        self.m, self.n = len(dogs), len(sheep)
+        count = self.m * self.dog_robot + self.n * self.sheep_robot
+        self.discs = Bodies(count, scenario.robot_radius, self.bounds)
+        names = ([f'dog{k + 1}' for k in range(self.m)] if self.dog_robot else []) + \
+            ([f'sheep{i + 1}' for i in range(self.n)] if self.sheep_robot else [])
+        self.discs.check_apart(self._centres(dogs, sheep), names)
+        self.resolve(dogs, sheep)
+
+    def _centres(self, dogs: np.ndarray, sheep: np.ndarray) -> np.ndarray:
+        parts = ([dogs[:, :2]] if self.dog_robot else []) + \
+            ([sheep[:, :2]] if self.sheep_robot else [])
+        return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+    def resolve(self, dogs: np.ndarray, sheep: np.ndarray) -> None:
+        """Robots pushed apart and inside the walls, point agents inside the walls (in
+        place)."""
+        centres = self._centres(dogs, sheep)
+        self.discs.resolve(centres)
+        k = 0
+        if self.dog_robot:
+            dogs[:, :2] = centres[:self.m]
+            k = self.m
+        else:
+            _clamp(dogs[:, :2], self.bounds, 0.0)
+        if self.sheep_robot:
+            sheep[:, :2] = centres[k:]
+        else:
+            _clamp(sheep[:, :2], self.bounds, 0.0)
+
+    def counts(self) -> dict:
+        """Contacts per pair class (robots only; point agents never touch)."""
+        dogs = np.arange(self.m) if self.dog_robot else []
+        start = self.m if self.dog_robot else 0
+        sheep = start + np.arange(self.n) if self.sheep_robot else []
+        return class_counts(self.discs, dogs, sheep)
+
+
 def simulate_arena(scenario, policy):
     """Run ``policy`` on a non-ideal scenario; returns a Trajectory with its metrics."""
     rng = np.random.default_rng(scenario.seed)
@@ -175,9 +227,8 @@ def simulate_arena(scenario, policy):
         dogs[:, 2] = 0.0
     if not sheep_robot:
         sheep[:, 2] = 0.0
-    bounds, radius = scenario.arena, scenario.robot_radius
-    contacts = {'dogs': _clamp(dogs[:, :2], bounds, radius if dog_robot else 0.0),
-                'sheep': _clamp(sheep[:, :2], bounds, radius if sheep_robot else 0.0)}
+    bounds = scenario.arena
+    bodies = RobotBodies(scenario, dogs, sheep)
     truth = np.r_[dogs, sheep]
     mocap = MotionCapture(scenario, rng, truth)
     link = CommandLink(m + n, scenario.cmd_latency, scenario.cmd_drop, rng)
@@ -217,6 +268,8 @@ def simulate_arena(scenario, policy):
                 cmd[:m] = u                          # a point dog's "wheels" are its velocity
             if sheep_robot:
                 u_s = cap_speed(model.velocity(sheep_pts, dog_pts), scenario.sheep_max_speed)
+                u_s = bumper(u_s, seen_sheep, np.r_[seen_sheep[:, :2], seen_dogs[:, :2]],
+                             scenario.sheep_reach)
                 cmd[m:] = wheel_commands(u_s, seen_sheep[:, 2], d, scenario.wheel_base,
                                          scenario.wheel_max_speed)
             link.send(t, cmd)
@@ -236,9 +289,7 @@ def simulate_arena(scenario, policy):
                 else:
                     sheep[:, :2] = sheep_rk4_capped(model, sheep[:, :2], dog_now, h,
                                               scenario.sheep_max_speed)
-                contacts['dogs'] += _clamp(dogs[:, :2], bounds, radius if dog_robot else 0.0)
-                contacts['sheep'] += _clamp(sheep[:, :2], bounds,
-                                            radius if sheep_robot else 0.0)
+                bodies.resolve(dogs, sheep)
                 mocap.capture(ts + h, np.r_[dogs, sheep])
             if not np.isfinite(sheep).all():
                 raise CoincidentAgentsError('sheep state became non-finite')
@@ -252,11 +303,9 @@ def simulate_arena(scenario, policy):
         top_sheep = max(top_sheep, float(np.linalg.norm(sheep[:, :2] - sheep_rec[k],
                                                         axis=1).max()) / dt)
         sheep_rec[k + 1], dog_rec[k + 1] = sheep[:, :2], dogs[:, :2]
+    traj.contacts = bodies.counts()
     finish(scenario, traj, done)
-    traj.metrics.update(wall_contacts_dogs=contacts['dogs'],
-                        wall_contacts_sheep=contacts['sheep'],
-                        max_sheep_speed=top_sheep,
-                        off_table=_off_table(traj, bounds))
+    traj.metrics.update(max_sheep_speed=top_sheep, off_table=_off_table(traj, bounds))
     return traj
 
 

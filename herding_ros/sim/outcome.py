@@ -20,6 +20,7 @@ class Trajectory:
     metrics: dict = field(default_factory=dict)
     qp_failures: int = 0         # ticks whose controller gave no certified answer
     max_slack: float = 0.0       # largest herding-row slack of any tick
+    contacts: dict | None = None  # contacts per pair class (robot bodies; sim/contact.py)
 
     def record(self, out) -> None:
         """Book one tick's ControlResult (the same in every loop that runs a policy)."""
@@ -50,11 +51,18 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
     else:
         breached, breach_time, closest = np.zeros(len(t), bool), None, []
     d_sd = np.linalg.norm(xs[:, :, None, :] - xd[:, None, :, :], axis=-1)
-    # Robots collide when their bodies' centres come within R_S (two Khepera bodies touch at
-    # 0.14 m), whatever radius the controller keeps between offset points; point agents
-    # collide within the controller's collision radius, as the paper defines it.
-    radius = (scenario.r_s if scenario.drives_robots
-              else scenario.collision_radius or scenario.r_s)
+    bodies = body_metrics(scenario, xs, xd, traj.contacts)
+    if scenario.drives_robots:
+        # Robot bodies touch when the physics had to push them (sim/contact.py): any such
+        # contact of a dog (with a dog, a sheep robot or a wall) is a collision.  Where a
+        # dog or a sheep is a point (no body), a dog within R_S of a sheep has collided,
+        # as the paper defines it.
+        collided = (bodies['contacts_dog_dog'] + bodies['contacts_dog_sheep']
+                    + bodies['contacts_dog_wall'] > 0)
+        if not (scenario.dog_mode == 'robot' and scenario.sheep_mode == 'robot'):
+            collided = collided or bool(d_sd.min() < scenario.r_s)
+    else:         # point agents collide within the controller's collision radius (the paper)
+        collided = bool(d_sd.min() < (scenario.collision_radius or scenario.r_s))
     speeds = np.linalg.norm(traj.dog_velocity, axis=-1)
     return {
         'success': bool(not breached.any() and traj.error is None),
@@ -62,7 +70,8 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
         'closest_zone_margin': min(closest) if closest else None,
         'closest_per_zone': closest,
         'closest_dog_sheep': float(d_sd.min()),
-        'collided': bool(d_sd.min() < radius),
+        'collided': bool(collided),
+        **bodies,
         'qp_failures': int(qp_failures),
         'max_slack': float(max_slack),
         'max_dog_speed': float(speeds.max(initial=0.0)),
@@ -70,6 +79,37 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
         if speeds.size else 0.0,
         'error': traj.error,
     }
+
+
+#: Contact counters per pair class, as results.csv names them.
+CONTACT_KEYS = ('contacts_dog_dog', 'contacts_dog_sheep', 'contacts_sheep_sheep',
+                'contacts_dog_wall', 'contacts_sheep_wall')
+
+
+def _closest_pair(points: np.ndarray) -> float | None:
+    """Smallest distance between two of the (T, k, 2) points over time (None if k < 2)."""
+    k = points.shape[1]
+    if k < 2:
+        return None
+    d = np.linalg.norm(points[:, :, None, :] - points[:, None, :, :], axis=-1)
+    iu = np.triu_indices(k, 1)
+    return float(d[:, iu[0], iu[1]].min())
+
+
+def body_metrics(scenario, xs: np.ndarray, xd: np.ndarray, contacts: dict | None) -> dict:
+    """Closest distances (between centres; to a wall: a centre's distance to the
+    nearest edge) and contact counts per pair class of one run."""
+    bounds = getattr(scenario, 'arena', None)
+    wall = None
+    if bounds is not None:
+        xmin, xmax, ymin, ymax = bounds
+        pts = np.concatenate([xs.reshape(-1, 2), xd.reshape(-1, 2)])
+        wall = float(np.min([pts[:, 0] - xmin, xmax - pts[:, 0],
+                             pts[:, 1] - ymin, ymax - pts[:, 1]]))
+    out = {'closest_dog_dog': _closest_pair(xd), 'closest_sheep_sheep': _closest_pair(xs),
+           'closest_wall': wall}
+    out.update({k: int((contacts or {}).get(k, 0)) for k in CONTACT_KEYS})
+    return out
 
 
 def finish(scenario, traj: Trajectory, done: int) -> Trajectory:

@@ -48,8 +48,6 @@ class Scenario(ControlSpec):
                                     'm/s', 1e-3, 100.0)
     max_acceleration: float | None = _field(None, "each wheel's acceleration limit (None: "
                                             'instant)', 'm/s^2', 0.0, 1e3)
-    robot_radius: float = _field(0.07, "a robot body's radius, kept inside the arena "
-                                 '(Khepera IV: 140 mm across)', 'm', 0.0, 1.0)
     mocap_rate: float = _field(100.0, 'motion-capture frame rate', 'Hz', 1.0, 10000.0)
     mocap_noise: float = _field(0.0, 'motion-capture position noise (std per axis)', 'm',
                                 0.0, 1.0)
@@ -98,6 +96,18 @@ class Scenario(ControlSpec):
     def drives_robots(self) -> bool:
         """Robot dogs or robot sheep: bodies and delays are real (``ideal`` agents are points)."""
         return self.dog_mode == 'robot' or self.sheep_mode == 'robot'
+
+    @property
+    def robot_dogs(self) -> bool:
+        return self.dog_mode == 'robot'
+
+    @property
+    def sheep_reach(self) -> float:
+        """Centre distance within which a sheep robot does not drive towards another body:
+        two bodies, plus what the sheep and what it meets (each at the sheep cap) can
+        close over the loop's latency and one held tick."""
+        closing = 2.0 * (self.sheep_max_speed or 0.0)
+        return 2.0 * self.robot_radius + (self.loop_latency + 1.0 / self.control_rate) * closing
 
     @property
     def loop_latency(self) -> float:

@@ -28,8 +28,8 @@ ARENA_GEOMETRY = {
     'placement_margin': 'nonnegative', 'zone_radius': 'interval', 'zone_count': 'count',
     'goal_in_zone': 'probability', 'goal_beyond': 'nonnegative', 'flock_radius': 'positive',
     'min_flock_zone_distance': 'nonnegative', 'min_sheep_separation': 'nonnegative',
-    'min_dog_sheep_distance': 'nonnegative', 'min_dog_zone_clearance': 'nonnegative',
-    'speed_ratio': 'positive',
+    'min_dog_separation': 'nonnegative', 'min_dog_sheep_distance': 'nonnegative',
+    'min_dog_zone_clearance': 'nonnegative', 'speed_ratio': 'positive',
 }
 #: Study keys every family has, with their defaults (here and nowhere else).
 COMMON_KEYS = {'model_error': 0.0}

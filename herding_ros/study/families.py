@@ -175,7 +175,8 @@ def _arena(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: 
     def dog_ok(p, placed):
         return (np.linalg.norm(sheep - p, axis=1).min() >= clear_s
                 and outside_zones(p, float(config['min_dog_zone_clearance']))
-                and all(np.linalg.norm(p - q) >= sep for q in placed))
+                and all(np.linalg.norm(p - q) >= sep_d for q in placed))
+    sep_d = float(config['min_dog_separation'])
     dogs = _place(rng, n_dogs, lambda: rng.uniform(box_lo, box_hi), dog_ok)
     target = zones[int(rng.integers(len(zones)))]
     if rng.uniform() < float(config['goal_in_zone']):

@@ -13,7 +13,10 @@ from typing import Iterable, Iterator
 
 COLUMNS = ['scenario', 'controller', 'model', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed',
            'success', 'collided', 'breach_time', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
-           'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'head_start', 'error']
+           'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'head_start',
+           'closest_dog_dog', 'closest_sheep_sheep', 'closest_wall', 'contacts_dog_dog',
+           'contacts_dog_sheep', 'contacts_sheep_sheep', 'contacts_dog_wall',
+           'contacts_sheep_wall', 'error']
 #: Breaches shallower than this (1 mm) are counted separately as grazes in summary.json:
 #: still failures, but they show where h -> 0 meets the sampling period.
 GRAZE = 1e-3
@@ -26,7 +29,8 @@ PAPER_TABLES = {
     True: {2: [72, 99, 99, 100, 100], 4: [62, 74, 90, 97, 100], 6: [28, 83, 99, 99, 100],
            8: [63, 82, 100, 100, 100], 10: [70, 79, 90, 91, 94]},
 }
-_INT = ('n_sheep', 'n_dogs', 'run', 'seed', 'qp_failures', 'index')
+_INT = ('n_sheep', 'n_dogs', 'run', 'seed', 'qp_failures', 'index', 'contacts_dog_dog',
+        'contacts_dog_sheep', 'contacts_sheep_sheep', 'contacts_dog_wall', 'contacts_sheep_wall')
 _BOOL = ('success', 'collided', 'collision')
 _TEXT = ('scenario', 'controller', 'model', 'error')
 

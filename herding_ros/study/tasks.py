@@ -64,7 +64,7 @@ class CompiledCache:
         """The scenario's HerdingController (None for kinds without a QP), per size."""
         key = ('ctrl', scenario.controller, len(scenario.sheep), len(scenario.dogs),
                scenario.collision, len(scenario.zones), len(scenario.pens),
-               scenario.dog_max_speed, scenario.models_sheep_cap)
+               scenario.dog_max_speed, scenario.models_sheep_cap, scenario.separation_radius)
         return self.get(key, scenario.build_controller)
 
 
