@@ -25,10 +25,16 @@ def _ignore_sigint() -> None:
 
 
 @pytest.mark.parametrize('sig, parent_ignores_sigint', [
-    (signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGINT, True)])
+    (signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGINT, True),
+    (signal.SIGHUP, False), (signal.SIGQUIT, False), (signal.SIGUSR1, False),
+    (signal.SIGUSR2, False), ('twice', False)])
 def test_stop_signals_send_final_zero_twist_and_exit_zero(monkeypatch, sig,
                                                           parent_ignores_sigint):
-    """SIGINT and SIGTERM both stop the robots (zero Twist acknowledged) and exit 0."""
+    """Every catchable ending (SIGINT, SIGTERM, SIGHUP from a closed terminal, SIGQUIT,
+    SIGUSR1/2, and SIGTERM twice) stops the robots (zero Twist acknowledged), exits 0,
+    with no FATAL and no traceback, and says which dogs got their final zero."""
+    twice = sig == 'twice'
+    sig = signal.SIGTERM if twice else sig
     # Two processes: discovery must reach localhost, on a domain of this test's own.
     domain = str(60 + (os.getpid() + int(sig) + 7 * parent_ignores_sigint) % 40)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -54,6 +60,8 @@ def test_stop_signals_send_final_zero_twist_and_exit_zero(monkeypatch, sig,
         assert ros.spin(60.0, until=moving, every=publish), \
             'controller never commanded a non-zero velocity'
         proc.send_signal(sig)
+        if twice:
+            proc.send_signal(sig)
         deadline = time.monotonic() + 15
         while proc.poll() is None and time.monotonic() < deadline:
             ros.spin(0.05)
@@ -61,8 +69,11 @@ def test_stop_signals_send_final_zero_twist_and_exit_zero(monkeypatch, sig,
         code = proc.poll()
         if code is None:
             proc.kill()
-        assert code == 0, proc.communicate(timeout=30)[0]
+        out = proc.communicate(timeout=30)[0]
+        assert code == 0, out
         assert cmds[-1].linear.x == 0.0 and cmds[-1].angular.z == 0.0
+        assert 'FATAL' not in out and 'Traceback' not in out, out
+        assert f'stopped ({signal.Signals(sig).name}): final zero Twist sent to d1' in out, out
     finally:
         if proc.poll() is None:
             proc.kill()

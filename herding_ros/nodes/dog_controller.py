@@ -418,8 +418,16 @@ class DogController(Node):
         can die with the publisher and a robot keeps its last non-zero command.
         """
         self.publish_zero()
-        for pub in self.cmd_pubs:
-            pub.wait_for_all_acked(Duration(seconds=0.5))
+        self._acked = [pub.wait_for_all_acked(Duration(seconds=0.5)) for pub in self.cmd_pubs]
+
+    def stop_summary(self) -> str:
+        """Which dogs got their final zero (acknowledged by their subscribers)."""
+        names = self.params['dog_names']
+        acked = getattr(self, '_acked', [False] * len(names))
+        missed = [n for n, ok in zip(names, acked) if not ok]
+        return (f"final zero Twist sent to {', '.join(names)}"
+                + (f' (not acknowledged by {", ".join(missed)}: no subscriber)' if missed
+                   else ', every one acknowledged'))
 
 
 def main(args=None) -> int:

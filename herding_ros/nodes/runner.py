@@ -5,10 +5,16 @@ KeyboardInterrupt`` runs, so a last zero Twist could not be published.  We
 initialise with ``SignalHandlerOptions.NO``, catch the interrupt ourselves, let
 the node publish its final commands (``on_shutdown``), then shut down.
 
-SIGTERM (kill, systemd, docker stop, a launch system's escalation) takes the same
-path as SIGINT, and SIGINT is handled even when the parent started the node with
-it ignored (a script's background job): a robot must stop however its node ends.
-Exit codes: 0 on a normal stop, Ctrl-C or SIGTERM, 2 on an invalid parameter.
+Every signal that ends a process and can be caught takes that path: SIGINT,
+SIGTERM (kill, systemd, a launch system's escalation), SIGHUP (an ssh session or a
+terminal closed), SIGQUIT, SIGUSR1 and SIGUSR2; SIGINT is handled even when the
+parent started the node with it ignored (a script's background job).  While the
+node spins, a signal only asks the spin loop to stop (no exception is thrown into
+a running callback, which rclpy would report as FATAL); later signals are ignored,
+so a second Ctrl-C or SIGTERM cannot interrupt the final zero commands.  SIGKILL
+and a power cut cannot be caught: the robot side must stop on its own when its
+commands stop (docs/hardware.md).
+Exit codes: 0 on a normal stop or any of those signals, 2 on an invalid parameter.
 """
 
 from __future__ import annotations
@@ -25,14 +31,36 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+#: The signals that stop a node the way Ctrl-C does.
+STOP_SIGNALS = tuple(getattr(signal, name) for name in
+                     ('SIGINT', 'SIGTERM', 'SIGHUP', 'SIGQUIT', 'SIGUSR1', 'SIGUSR2')
+                     if hasattr(signal, name))
+
+
+class StopRequest:
+    """The first stop signal's name; while the node spins it only sets this, before
+    (construction) it raises KeyboardInterrupt so a long start can be cut short."""
+
+    def __init__(self) -> None:
+        self.signal: str | None = None
+        self.spinning = False
+
+    def __call__(self, signum, frame) -> None:
+        if self.signal is not None:              # a second signal: already stopping
+            return
+        self.signal = signal.Signals(signum).name
+        if not self.spinning:
+            raise KeyboardInterrupt(self.signal)
+
+
+STOP = StopRequest()
 
 
 def install_stop_signals() -> None:
-    """SIGINT and SIGTERM raise KeyboardInterrupt in the main thread (the shutdown path)."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _interrupt)
+    """Every signal of STOP_SIGNALS takes the shutdown path (see the module docstring)."""
+    STOP.signal, STOP.spinning = None, False
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, STOP)
 
 
 def make_executor(context):
@@ -58,7 +86,8 @@ def spin_until_stopped(node: Node, warn_after: float = 2.0) -> None:
     executor.add_node(node)
     start, warned = time.monotonic(), False
     sim_time = node.get_parameter('use_sim_time').value
-    while rclpy.ok(context=node.context):
+    STOP.spinning = STOP.signal is None
+    while rclpy.ok(context=node.context) and STOP.signal is None:
         executor.spin_once(timeout_sec=0.1)
         if (sim_time and not warned and time.monotonic() - start > warn_after
                 and node.get_clock().now().nanoseconds == 0):
@@ -91,9 +120,15 @@ def run_node(factory: Callable[[], Node], name: str, args=None) -> int:
         print(f'{name}: invalid configuration: {_first_line(exc)}', file=sys.stderr)
         code = 2
     finally:
+        STOP.spinning = True                  # from here on, signals are ignored
+        STOP.signal = STOP.signal or 'shutdown'
         if node is not None:
             if rclpy.ok() and hasattr(node, 'on_shutdown'):
                 node.on_shutdown()
+                if code == 0:
+                    node.get_logger().info(f'stopped ({STOP.signal}): {node.stop_summary()}'
+                                           if hasattr(node, 'stop_summary')
+                                           else f'stopped ({STOP.signal})')
             node.destroy_node()
         rclpy.try_shutdown()
     return code
