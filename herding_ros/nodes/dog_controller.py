@@ -29,7 +29,8 @@ from herding_ros.core.unicycle import body_offsets, offset_point_command, offset
 from herding_ros.nodes.messages import (LogThrottle, MarkerBoard, check_range, check_templates,
                                         declare, diagnostic, diagnostic_values, refuse_unknown,
                                         topic_for, twist)
-from herding_ros.nodes.parameters import NESTED, PARAMETER_NAMES, declare_spec, field_value
+from herding_ros.nodes.parameters import (NESTED, PARAMETER_NAMES, declare_spec, field_value,
+                                          parameter_name)
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 
@@ -72,6 +73,9 @@ class DogController(Node):
             raise ValueError('give at least one keep-out zone (zones) or keep-in pen (pens)')
         self.zones, self.pens = spec.zones, spec.pens
         self.controller = build_controller(spec, len(p['sheep_names']), len(p['dog_names']))
+        mismatch = speed_cap_mismatch(p['max_linear_speed'], spec.dog_max_speed)
+        if mismatch:
+            self.get_logger().warning(mismatch)
         self.policy = None             # made at the first full set of poses ('auto' gains)
         # Sheep robots are seen at the point they steer (their offset point): need headings.
         self.sheep_robots = spec.sheep_mode == 'robot'
@@ -432,7 +436,27 @@ class DogController(Node):
 
 def main(args=None) -> int:
     """Run the node; Ctrl-C sends every dog a zero Twist and exits 0."""
-    return run_node(DogController, 'dog_controller', args)
+    return run_node(DogController, 'dog_controller', args, parameter_table)
+
+
+def speed_cap_mismatch(max_linear_speed: float, dog_max_speed: float | None) -> str | None:
+    """The warning for a robot limit below the controller's cap, or None."""
+    if dog_max_speed is None or max_linear_speed >= dog_max_speed:
+        return None
+    return (f'max_linear_speed {max_linear_speed:g} m/s is below dog_max_speed '
+            f'{dog_max_speed:g} m/s: the robots cannot drive what the controller plans with '
+            '(its rows assume the cap is reachable); lower dog_max_speed to match')
+
+
+def parameter_table() -> list:
+    """(name, default, meaning) of the controller's parameters, for ``--help``."""
+    rows = []
+    for f in spec_fields():
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        unit = f.metadata.get('unit')
+        rows.append((parameter_name(f.name), default,
+                     f.metadata.get('doc', '') + (f' [{unit}]' if unit else '')))
+    return rows
 
 
 if __name__ == '__main__':  # pragma: no cover

@@ -25,6 +25,7 @@ import time
 from typing import Callable
 
 import rclpy
+import yaml
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -101,8 +102,66 @@ def _first_line(exc: BaseException) -> str:
     return text[:300]
 
 
-def run_node(factory: Callable[[], Node], name: str, args=None) -> int:
-    """Build the node with ``factory`` and spin it until Ctrl-C, SIGTERM or shutdown."""
+def _params_files(argv: list[str]) -> list[str]:
+    """The files given with ``--params-file`` after ``--ros-args``."""
+    return [argv[k + 1] for k, a in enumerate(argv[:-1]) if a == '--params-file']
+
+
+def _node_name(argv: list[str], name: str) -> str:
+    """The node's name, as ``-r __node:=NAME`` may have remapped it."""
+    for a in argv:
+        if a.startswith('__node:=') or a.startswith('__name:='):
+            return a.split(':=', 1)[1]
+    return name
+
+
+def check_params_files(argv: list[str], name: str) -> str | None:
+    """None, or why a params file cannot be meant for this node: none of its sections is
+    this node's (``/**``, ``name``, ``/name``, ``/ns/name``, ``/*/name``).  A misspelled
+    section is otherwise ignored by ROS, and the node would drive on its defaults."""
+    own = _node_name(argv, name)
+    for path in _params_files(argv):
+        try:
+            with open(path) as fh:
+                sections = yaml.safe_load(fh)
+        except (OSError, yaml.YAMLError):
+            continue                                   # rclpy reports it in its own words
+        if not isinstance(sections, dict):
+            return f'--params-file {path}: not a mapping of node sections'
+        keys = [str(k) for k in sections]
+        if not any(k.strip('/') == '**' or k.rstrip('/').split('/')[-1] in (own, '*')
+                   for k in keys):
+            return (f'--params-file {path} has no section for this node (found: '
+                    f'{", ".join(keys) or "none"}; expected {own}, /{own} or /**)')
+    return None
+
+
+def print_help(name: str, doc: str, parameters: Callable[[], list] | None) -> None:
+    """``--help``: what the node does and its parameters, without starting it."""
+    print(f'usage: ros2 run herding_ros {name} [--ros-args -p NAME:=VALUE '
+          '--params-file FILE ...]\n')
+    print((doc or '').strip() + '\n')
+    if parameters is not None:
+        print('parameters (docs/nodes.md, docs/vocabulary.md):')
+        for pname, default, meaning in parameters():
+            print(f'  {pname} (default {default!r}): {meaning}')
+
+
+def run_node(factory: Callable[[], Node], name: str, args=None,
+             parameters: Callable[[], list] | None = None) -> int:
+    """Build the node with ``factory`` and spin it until a stop signal or shutdown.
+
+    ``--help`` / ``-h`` print the node's parameters and exit 0 before anything starts;
+    a params file without a section for this node exits 2 naming what it holds.
+    """
+    argv = list(sys.argv[1:] if args is None else args)
+    if '--help' in argv or '-h' in argv:
+        print_help(name, sys.modules[factory.__module__].__doc__, parameters)
+        return 0
+    problem = check_params_files(argv, name)
+    if problem:
+        print(f'{name}: invalid arguments: {problem}', file=sys.stderr)
+        return 2
     install_stop_signals()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
