@@ -254,6 +254,8 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
     import sys                                                  # noqa: PLC0415
     import time                                                 # noqa: PLC0415
     from pathlib import Path                                    # noqa: PLC0415
+
+    from herding_ros.study.store import recorded_runs           # noqa: PLC0415
     args = ['--sheep', '2,4,6', '--dogs', '2', '--runs', '500', '--collision', 'on',
             '--controller', 'parked', '--no-progress', '--workers', '2', '--set', 'duration=2']
     out = tmp_path / 'cut'
@@ -264,7 +266,7 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     deadline = time.monotonic() + 300             # generous: only a bound on a hang
     while time.monotonic() < deadline and proc.poll() is None:
-        if _recorded(out) >= 3:
+        if recorded_runs(out) >= 3:
             break
         time.sleep(0.05)
     assert proc.poll() is None, 'the study ended before it could be interrupted'
@@ -273,25 +275,12 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
     assert proc.returncode == 130, err[-2000:]
     assert 'herding_montecarlo --resume' in err
     kept = len(_rows(out / 'results.csv'))          # exported at the interruption
-    assert kept == _recorded(out)
+    assert kept == recorded_runs(out)
     assert 3 <= kept < 1500
     assert main(['--resume', str(out)]) == 0
     whole = tmp_path / 'whole'
     assert main(args + ['--out', str(whole)]) == 0
     assert (out / 'results.csv').read_text() == (whole / 'results.csv').read_text()
-
-
-def _recorded(folder):
-    """Runs recorded in a study folder's database so far (0 before it exists)."""
-    import sqlite3                                              # noqa: PLC0415
-    try:
-        db = sqlite3.connect(f'file:{folder / "study.db"}?mode=ro', uri=True)
-        try:
-            return db.execute('SELECT COUNT(*) FROM runs').fetchone()[0]
-        finally:
-            db.close()
-    except sqlite3.Error:
-        return 0
 
 
 def test_a_study_leaves_the_callers_signal_handlers_as_they_were(tmp_path):

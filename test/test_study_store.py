@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from herding_ros.study.montecarlo import main
-from herding_ros.study.store import FolderLock, StoreError, StudyStore
+from herding_ros.study.store import FolderLock, StoreError, StudyStore, recorded_runs
 
 SMALL = ['--sheep', '2', '--dogs', '2,3', '--runs', '4', '--collision', 'on', '--seed', '5',
          '--controller', 'paper,parked', '--no-progress']
@@ -74,7 +74,7 @@ def test_kill_9_at_random_moments_then_resume_gives_the_same_csv(whole, tmp_path
         first = not (part / 'study.db').exists()
         proc = subprocess.Popen(cmd if first else [*cmd[:3], '--resume', str(part)],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        while proc.poll() is None and _recorded(part) < target:
+        while proc.poll() is None and recorded_runs(part) < target:
             time.sleep(0.01)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
@@ -83,17 +83,6 @@ def test_kill_9_at_random_moments_then_resume_gives_the_same_csv(whole, tmp_path
     runs = [(r['controller'], r['n_dogs'], r['run']) for r in csv.DictReader(
         open(part / 'results.csv'))]
     assert len(runs) == len(set(runs)) == 16
-
-
-def _recorded(folder: Path) -> int:
-    try:
-        db = sqlite3.connect(f'file:{folder / "study.db"}?mode=ro', uri=True)
-        try:
-            return db.execute('SELECT COUNT(*) FROM runs').fetchone()[0]
-        finally:
-            db.close()
-    except sqlite3.Error:
-        return 0
 
 
 def test_resume_refuses_a_changed_flag_by_name(whole, tmp_path, monkeypatch, capsys):
@@ -278,7 +267,7 @@ def test_ray_processes_die_with_a_killed_driver(tmp_path):
                              '--runs', '200', '--backend', 'ray', '--workers', '1',
                              '--out', str(out)], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
-    while proc.poll() is None and _recorded(out) < 2:      # Ray and a worker are running
+    while proc.poll() is None and recorded_runs(out) < 2:      # Ray and a worker are running
         time.sleep(0.05)
     ray_processes = _descendants(proc.pid)
     assert ray_processes and proc.poll() is None

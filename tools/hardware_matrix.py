@@ -3,6 +3,9 @@
     .venv/bin/python tools/hardware_matrix.py                 # the core loop
     .venv/bin/python tools/hardware_matrix.py --ros           # herding_sim over ROS topics
 
+A run is held when no sheep entered a zone and no dog touched anything (a dog, a sheep
+robot, a wall: sim/contact.py).
+
 Every agent is a Khepera robot capped like the dogs (sheep_max_speed = dog_max_speed),
 with 2 mm motion-capture noise, 50 ms latency and 10 % dropped frames together.
 """
@@ -22,6 +25,10 @@ ROOT = Path(__file__).resolve().parents[1]
 STRESS = dict(mocap_noise=0.002, mocap_latency=0.05, mocap_drop=0.1)
 
 
+def _metre(value) -> str:
+    return '-' if value is None else f'{value:.3f}'
+
+
 def main(argv=None) -> int:
     p = OneLineParser(prog='hardware_matrix', description=__doc__.split('\n')[0])
     p.add_argument('--files', default='arena,fig4_1v1,fig5_1v2')
@@ -33,8 +40,9 @@ def main(argv=None) -> int:
         from herding_ros.nodes.herding_sim import isolate, run_arena  # noqa: PLC0415
         isolate()
     print('| scenario | dog cap [m/s] | rate [Hz] | held | closest to a zone [m] | '
-          'closest dog-sheep [m] |')
-    print('|---|---|---|---|---|---|')
+          'closest dog-sheep [m] | closest dog-dog [m] | closest sheep-sheep [m] | '
+          'contacts (dog / sheep only) |')
+    print('|---|---|---|---|---|---|---|---|---|')
     held = total = 0
     for name, cap, rate in itertools.product(args.files.split(','),
                                              map(float, args.caps.split(',')),
@@ -45,8 +53,12 @@ def main(argv=None) -> int:
         ok = m['success'] and not m['collided']
         held += ok
         total += 1
+        dog = m['contacts_dog_dog'] + m['contacts_dog_sheep'] + m['contacts_dog_wall']
+        sheep = m['contacts_sheep_sheep'] + m['contacts_sheep_wall']
         print(f"| {name} | {cap:g} | {rate:g} | {'yes' if ok else 'NO'} | "
-              f"{m['closest_zone_margin']:+.3f} | {m['closest_dog_sheep']:.3f} |", flush=True)
+              f"{m['closest_zone_margin']:+.3f} | {m['closest_dog_sheep']:.3f} | "
+              f"{_metre(m['closest_dog_dog'])} | {_metre(m['closest_sheep_sheep'])} | "
+              f'{dog} / {sheep} |', flush=True)
     print(f'\nheld {held} of {total}')
     return 0 if held == total else 1
 

@@ -25,7 +25,6 @@ import filecmp
 import resource
 import shutil
 import signal
-import sqlite3
 import subprocess
 import sys
 import time
@@ -33,23 +32,14 @@ from pathlib import Path
 
 import numpy as np
 
+from herding_ros.study.store import recorded_runs
+
 STUDY = ['-m', 'herding_ros.study.montecarlo', '--no-progress']
 
 
 def _grid(runs: int) -> list[str]:
     return ['--sheep', '2,4', '--dogs', '2', '--runs', str(runs), '--collision', 'both',
             '--controller', 'paper,parked', '--seed', '7']
-
-
-def _recorded(folder: Path) -> int:
-    try:
-        db = sqlite3.connect(f'file:{folder / "study.db"}?mode=ro', uri=True)
-        try:
-            return db.execute('SELECT COUNT(*) FROM runs').fetchone()[0]
-        finally:
-            db.close()
-    except sqlite3.Error:
-        return 0
 
 
 def _study(args: list[str], **kw) -> subprocess.CompletedProcess:
@@ -73,7 +63,7 @@ def kills(out: Path, runs: int, count: int, seed: int, reference: Path) -> bool:
         argv = cmd if not (folder / 'study.db').exists() else \
             [sys.executable, *STUDY, '--resume', str(folder)]
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        while proc.poll() is None and _recorded(folder) < target:
+        while proc.poll() is None and recorded_runs(folder) < target:
             time.sleep(0.005)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
@@ -96,7 +86,7 @@ def full_disk(out: Path, runs: int, reference: Path) -> bool:
     folder, total = out / 'full', 8 * runs
     first = _study(_grid(runs) + ['--out', str(folder)], preexec_fn=_limit(48 * 1024))
     line = (first.stderr.strip().splitlines() or [''])[-1]
-    kept = _recorded(folder)
+    kept = recorded_runs(folder)
     done = _study(['--resume', str(folder)])
     verdict = _same(folder / 'results.csv', reference, total)
     print(f'full disk (48 KB per file): exit {first.returncode} after {kept} runs '

@@ -46,19 +46,36 @@ class StoreError(ValueError):
     """A study folder that cannot be used as asked (held, damaged, another study)."""
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Replace ``path`` by ``text`` all at once: a temporary file in the same folder,
-    flushed to disk, then renamed over it.  On any error the old file stays."""
+def write_atomic(path: Path, write) -> None:
+    """Replace ``path`` all at once by what ``write(file)`` writes (or by ``write`` if it
+    is a string): a temporary file in the same folder, flushed to disk, then renamed
+    over it.  On any error the old file stays."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.')
     try:
         with os.fdopen(fd, 'w', newline='') as fh:
-            fh.write(text)
+            if isinstance(write, str):
+                fh.write(write)
+            else:
+                write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def recorded_runs(folder: Path) -> int:
+    """How many runs the study in ``folder`` has recorded, read-only (another process may
+    be running it); 0 where there is no readable study yet."""
+    try:
+        db = sqlite3.connect(f'file:{Path(folder) / DATABASE}?mode=ro', uri=True)
+        try:
+            return db.execute('SELECT COUNT(*) FROM runs').fetchone()[0]
+        finally:
+            db.close()
+    except sqlite3.Error:
+        return 0
 
 
 class FolderLock:
@@ -191,19 +208,12 @@ class StudyStore:
     def export_results(self) -> Path:
         """results.csv: every recorded row in task order, replaced atomically."""
         path = self.folder / 'results.csv'
-        fd, tmp = tempfile.mkstemp(dir=self.folder, prefix='.results.csv.')
-        try:
-            with os.fdopen(fd, 'w', newline='') as fh:
-                writer = csv.DictWriter(fh, fieldnames=COLUMNS)
-                writer.writeheader()
-                for row in self.rows():
-                    writer.writerow(row)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+
+        def write(fh) -> None:
+            writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows(self.rows())
+        write_atomic(path, write)
         return path
 
     def export_fingerprint(self) -> None:
