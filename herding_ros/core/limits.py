@@ -34,3 +34,33 @@ def cap_speed_symbolic(f: ca.SX, max_speed) -> ca.SX:
     """
     speed = ca.sqrt(ca.sum2(f ** 2) + 1e-12)
     return f * ca.repmat(max_speed / ca.fmax(max_speed, speed), 1, 2)
+
+
+def geofence(u: np.ndarray, points: np.ndarray, poses: np.ndarray, arena, margin: float,
+             body: float) -> tuple[np.ndarray, np.ndarray]:
+    """The last check before the wheels: no dog drives off the table.
+
+    ``u`` (m, 2) moves the offset points ``points``; ``poses`` (m, 3) are the robots'
+    centres and headings.  An offset point within ``margin`` of an edge loses its
+    velocity component across that edge outwards; a centre within ``body`` of an edge
+    whose motion along its heading (v = e . u) would carry it outwards loses that part
+    (v = 0, the turn kept: a body turning in place moves nowhere).  Returns the new
+    velocities and which dogs were changed.  Nothing else is touched, so a QP's answer
+    that keeps off the walls passes unchanged.
+    """
+    out = np.array(u, dtype=float, copy=True)
+    if arena is None:
+        return out, np.zeros(len(out), dtype=bool)
+    xmin, xmax, ymin, ymax = arena
+    lo, hi = np.array([xmin, ymin]), np.array([xmax, ymax])
+    before = out.copy()
+    near_lo, near_hi = points - lo < margin, hi - points < margin
+    out[near_lo & (out < 0)] = 0.0
+    out[near_hi & (out > 0)] = 0.0
+    e = np.c_[np.cos(poses[:, 2]), np.sin(poses[:, 2])]
+    v = np.einsum('ka,ka->k', e, out)
+    centre_step = v[:, None] * e                    # the centre's velocity
+    outward = (((poses[:, :2] - lo < body) & (centre_step < 0))
+               | ((hi - poses[:, :2] < body) & (centre_step > 0))).any(axis=1)
+    out[outward] -= v[outward, None] * e[outward]
+    return out, (out != before).any(axis=1)

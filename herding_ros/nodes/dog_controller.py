@@ -25,6 +25,7 @@ from visualization_msgs.msg import MarkerArray
 from herding_ros.control.registry import ControlSpec, build_controller, make_policy, spec_fields
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.design import check_design
+from herding_ros.core.limits import geofence
 from herding_ros.core.unicycle import body_offsets, offset_point_command, offset_points
 from herding_ros.nodes.messages import (LogThrottle, MarkerBoard, check_range, check_templates,
                                         declare, diagnostic, diagnostic_values, refuse_unknown,
@@ -46,7 +47,9 @@ SPEC_NAMES = {f.name for f in spec_fields()} - set(PARAMETER_NAMES)
 #: ControlSpec fields that shape the compiled controller: read-only while running.
 READ_ONLY_SPEC = ('controller', 'collision', 'collision_radius', 'dog_separation',
                   'dog_max_speed', 'sheep_mode', 'capped_model', 'arena', 'walls',
-                  'wall_margin', 'adaptive_window')
+                  'wall_margin', 'adaptive_window', 'robot_radius')
+#: The geofence stops a body centre this far beyond touching a wall from going on (m).
+GEOFENCE_CLEARANCE = 0.02
 #: PracticalSettings fields compiled into the QP.
 COMPILED_PRACTICAL = ('collision_form', 'slack_penalty')
 
@@ -98,6 +101,7 @@ class DogController(Node):
         self._rate = 0.0
         self._last_level: int | None = None
         self.stale_ticks = 0
+        self.geofenced = 0             # dog commands the geofence changed (diagnostics)
         self.last_result = None
         self._estimator = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -304,6 +308,10 @@ class DogController(Node):
         elif out.status in ('relaxed', 'collision_only'):
             self.log('warning', f'QP {out.status}: the hard rows could not all hold',
                      'qp_relaxed')
+        # The last check: no dog is sent off the table, whatever the controller said.
+        u, fenced = geofence(u, dog_xy, dog_poses, self.spec.arena, self.spec.wall_margin,
+                             self.spec.robot_radius + GEOFENCE_CLEARANCE)
+        self.geofenced += int(fenced.sum())
         for k, pub in enumerate(self.cmd_pubs):
             v, w = offset_point_command(u[k], dog_poses[k, 2], self.spec.offset_distance,
                                         p['max_linear_speed'], p['max_angular_speed'])
@@ -315,7 +323,7 @@ class DogController(Node):
         self._diagnose_due(level, out.status, lambda: {
             'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
             'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
-            'qp_failures': self.failures,
+            'qp_failures': self.failures, 'geofenced_commands': self.geofenced,
             'dropped_poses': self.sheep.dropped + self.dogs.dropped,
             'implausible_poses': self.sheep.implausible + self.dogs.implausible,
             **({'plan_status': out.plan_status,
