@@ -17,6 +17,9 @@ COLUMNS = ['scenario', 'controller', 'model', 'n_sheep', 'n_dogs', 'collision', 
            'closest_dog_dog', 'closest_sheep_sheep', 'closest_wall', 'contacts_dog_dog',
            'contacts_dog_sheep', 'contacts_sheep_sheep', 'contacts_dog_wall',
            'contacts_sheep_wall', 'error']
+#: The contact counters a summary counts runs of (the robots' bodies, sim/contact.py).
+CONTACT_RUNS = ('contacts_dog_dog', 'contacts_dog_sheep', 'contacts_sheep_sheep',
+                'contacts_dog_wall', 'contacts_sheep_wall')
 #: Breaches shallower than this (1 mm) are counted separately as grazes in summary.json:
 #: still failures, but they show where h -> 0 meets the sampling period.
 GRAZE = 1e-3
@@ -87,6 +90,7 @@ def summarise(rows: Iterable[dict]) -> dict:
         key = (r['controller'], r.get('model') or 'known', bool(r['collision']),
                int(r['n_sheep']), int(r['n_dogs']))
         c = cells.setdefault(key, {'runs': 0, 'success': 0, 'collided': 0, 'qp_failure_runs': 0,
+                                   **{k: 0 for k in CONTACT_RUNS},
                                    'distance_sum': 0.0, 'distance_runs': 0, 'graze': 0,
                                    'ahead': 0, 'ahead_success': 0, 'behind': 0,
                                    'behind_success': 0})
@@ -100,6 +104,8 @@ def summarise(rows: Iterable[dict]) -> dict:
         c['graze'] += (not r['success'] and not r.get('error') and margin is not None
                        and float(margin) > -GRAZE)
         c['collided'] += bool(r['collided'])
+        for k in CONTACT_RUNS:                 # runs with at least one contact of the class
+            c[k] += bool(r.get(k))
         c['qp_failure_runs'] += bool(r.get('qp_failures'))
         if r.get('dog_distance') is not None:
             c['distance_sum'] += float(r['dog_distance'])
@@ -110,6 +116,7 @@ def summarise(rows: Iterable[dict]) -> dict:
                     'runs': c['runs'], 'success_rate': 100.0 * c['success'] / c['runs'],
                     'collision_rate': 100.0 * c['collided'] / c['runs'],
                     'qp_failure_runs': c['qp_failure_runs'],
+                    **{f'{k}_runs': c[k] for k in CONTACT_RUNS},
                     'graze_rate': 100.0 * c['graze'] / c['runs'],
                     'mean_dog_distance': c['distance_sum'] / c['distance_runs']
                     if c['distance_runs'] else None,

@@ -6,7 +6,7 @@ import numpy as np
 
 from herding_ros.control.registry import CONTROLLERS
 from herding_ros.study.families import MODELS
-from herding_ros.study.results import GRAZE, paper_value, variant
+from herding_ros.study.results import CONTACT_RUNS, GRAZE, paper_value, variant
 
 
 def _comparison_lines(cells: dict, controllers: list[str], col: bool) -> list[str]:
@@ -84,6 +84,19 @@ def grid(sheep, dogs, entry) -> list[str]:
     return lines
 
 
+def _contact_lines(summary: dict, controllers, col: bool) -> list[str]:
+    """Runs with at least one contact per pair class and variant (robot bodies only)."""
+    out = []
+    for ctrl in controllers:
+        sel = [c for c in summary['cells'] if c['collision'] == col and variant(c) == ctrl]
+        counts = {k: sum(c.get(f'{k}_runs', 0) for c in sel) for k in CONTACT_RUNS}
+        if any(counts.values()):
+            runs = sum(c['runs'] for c in sel)
+            out.append(f'{ctrl}: runs with a body contact, of {runs}: ' + ', '.join(
+                f"{k[9:].replace('_', '-')} {v}" for k, v in counts.items()) + '.')
+    return out + [''] if out else out
+
+
 def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> str:
     """The paper's table layout: one table per collision setting, controllers side by side.
 
@@ -118,8 +131,10 @@ def tables_markdown(summary: dict, sheep, dogs, family: str, command: str) -> st
         lines.extend(_head_start_lines(cells, controllers, col, sheep, dogs))
         collided = [c for c in summary['cells'] if c['collision'] == col and c['collision_rate'] > 0]
         if collided:
-            lines.append('Cells with dog-sheep collisions (% of runs): ' + ', '.join(
-                f"{variant(c)} {c['n_sheep']}v{c['n_dogs']}: {c['collision_rate']:.0f}"
-                for c in collided))
+            lines.append('Cells with collisions (% of runs; robots: a dog touched a dog, a sheep '
+                         'or a wall; points: a dog within R_S of a sheep): ' + ', '.join(
+                             f"{variant(c)} {c['n_sheep']}v{c['n_dogs']}: "
+                             f"{c['collision_rate']:.0f}" for c in collided))
             lines.append('')
+        lines.extend(_contact_lines(summary, controllers, col))
     return '\n'.join(lines)
