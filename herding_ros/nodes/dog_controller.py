@@ -264,6 +264,10 @@ class DogController(Node):
                 self._diagnose(DiagnosticStatus.WARN, 'disabled: every dog stopped',
                                {'enabled': False})
             return
+        self.sheep.max_age = self.dogs.max_age = p['pose_timeout']
+        if self.ticks % max(1, int(self.spec.control_rate)) == 1:     # once a second
+            self.sheep.refresh_publishers()
+            self.dogs.refresh_publishers()
         stale = self.sheep.stale(p['pose_timeout']) + self.dogs.stale(p['pose_timeout'])
         if stale:
             self.stale_ticks += 1

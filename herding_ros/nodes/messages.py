@@ -24,19 +24,35 @@ POSE_TYPES = {'PoseStamped': PoseStamped, 'TransformStamped': TransformStamped}
 
 @dataclass
 class Pose2D:
-    """A planar pose from motion capture; ``theta`` is None when orientation was NaN."""
+    """A planar pose from motion capture; ``theta`` is None when orientation was NaN.
+
+    ``stamp_ns`` is the header stamp (0 when the sender left it empty)."""
 
     x: float
     y: float
     theta: float | None
+    stamp_ns: int = 0
+
+
+#: A quaternion whose norm is further than this from 1 is not an orientation (a bad
+#: frame, or a sender that does not normalize): its heading is unusable.
+QUATERNION_TOLERANCE = 0.05
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float | None:
-    """Heading about z, or None when the quaternion is not finite or has zero norm."""
+    """Heading about z, or None when the quaternion is not finite or not of unit norm.
+
+    The formula is the one for the normalized quaternion (numerator and denominator
+    both scale with the squared norm), so a quaternion a little off unit norm gives
+    its true heading, and one far from it is refused rather than misread.
+    """
     q = (x, y, z, w)
-    if not all(math.isfinite(v) for v in q) or sum(v * v for v in q) < 1e-12:
+    if not all(math.isfinite(v) for v in q):
         return None
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    norm2 = sum(v * v for v in q)
+    if abs(math.sqrt(norm2) - 1.0) > QUATERNION_TOLERANCE:
+        return None
+    return math.atan2(2.0 * (w * z + x * y), w * w + x * x - y * y - z * z)
 
 
 def pose_from_msg(msg) -> Pose2D | None:
@@ -47,11 +63,12 @@ def pose_from_msg(msg) -> Pose2D | None:
         else:
             p, q = msg.pose.position, msg.pose.orientation
         x, y = float(p.x), float(p.y)
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
     except (AttributeError, TypeError, ValueError):
         return None
     if not (math.isfinite(x) and math.isfinite(y)):
         return None
-    return Pose2D(x, y, yaw_from_quaternion(q.x, q.y, q.z, q.w))
+    return Pose2D(x, y, yaw_from_quaternion(q.x, q.y, q.z, q.w), max(int(stamp), 0))
 
 
 def _cdr_string_end(data: bytes, offset: int, order: str) -> int:
@@ -70,6 +87,7 @@ def pose_from_cdr(data: bytes, transform: bool = False) -> Pose2D | None:
     """
     try:
         order = '<' if data[1] == 1 else '>'          # CDR encapsulation: 1 little endian
+        sec, nanosec = struct.unpack_from(order + 'iI', data, 4)      # header stamp
         end = _cdr_string_end(data, 8, order)          # header: stamp (8 bytes), frame_id
         if transform:
             end = _cdr_string_end(data, end, order)    # child_frame_id
@@ -79,7 +97,7 @@ def pose_from_cdr(data: bytes, transform: bool = False) -> Pose2D | None:
         return None
     if not (math.isfinite(x) and math.isfinite(y)):
         return None
-    return Pose2D(x, y, yaw_from_quaternion(qx, qy, qz, qw))
+    return Pose2D(x, y, yaw_from_quaternion(qx, qy, qz, qw), max(sec * 1_000_000_000 + nanosec, 0))
 
 
 def pose_msg(pose_type: str, x: float, y: float, theta: float, stamp, frame_id: str,
