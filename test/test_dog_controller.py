@@ -369,6 +369,24 @@ def test_live_parameter_changes_apply_or_are_refused_never_ignored(ros):
     assert node.params['pose_timeout'] == 0.5 and node.spec.k_d == 0.08
 
 
+def test_live_changes_may_only_tighten_the_safety_limits(ros):
+    """Anyone on the domain can set parameters: raising a limit above its start-up value
+    (Vicon silent for a minute, 10 m/s) is refused; lowering it, and raising it back up
+    to the start-up value, is accepted."""
+    from rclpy.parameter import Parameter                              # noqa: PLC0415
+    node = ros.add(DogController, **PARAMS)
+    for name, looser in (('pose_timeout', 60.0), ('max_linear_speed', 10.0),
+                         ('max_angular_speed', 50.0)):
+        start = node.params[name]
+        [res] = node.set_parameters([Parameter(name, value=looser)])
+        assert not res.successful and 'loosen' in res.reason and name in res.reason
+        assert node.params[name] == start
+        [res] = node.set_parameters([Parameter(name, value=start / 2)])
+        assert res.successful and node.params[name] == start / 2
+        [res] = node.set_parameters([Parameter(name, value=start)])
+        assert res.successful
+
+
 @pytest.mark.parametrize('cls_name', ['DogController', 'SheepSimulator', 'MockVicon'])
 def test_misspelled_parameters_are_refused_by_name(ros, cls_name):
     from herding_ros.nodes.mock_vicon import MockVicon                # noqa: PLC0415

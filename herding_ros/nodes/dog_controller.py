@@ -41,6 +41,9 @@ MARKER_RATE = 5.0
 #: Node parameters that may change while the node runs, with their admissible ranges.
 LIVE = {'max_linear_speed': (1e-3, 10.0), 'max_angular_speed': (1e-3, 100.0),
         'pose_timeout': (1e-3, 60.0), 'max_pose_speed': (1e-3, 1e3)}
+#: Safety limits a live change may only tighten (lower than at start-up): anyone on the
+#: domain can set parameters, and loosening one must need someone at the robot's side.
+TIGHTEN_ONLY = ('max_linear_speed', 'max_angular_speed', 'pose_timeout')
 #: ControlSpec fields that may change live under their own name (``adaptive`` is the
 #: read-only ``estimate_model``: nodes/parameters.py).
 SPEC_NAMES = {f.name for f in spec_fields()} - set(PARAMETER_NAMES)
@@ -104,6 +107,7 @@ class DogController(Node):
         self.geofenced = 0             # dog commands the geofence changed (diagnostics)
         self.last_result = None
         self._estimator = None
+        self._startup_limits = {name: p[name] for name in TIGHTEN_ONLY}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.enabled = p['start_enabled']
         self.enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
@@ -179,6 +183,11 @@ class DogController(Node):
                     if isinstance(value, bool) or not isinstance(value, (int, float)):
                         raise ValueError(f'parameter {name} must be a number, got {value!r}')
                     live[name] = check_range(name, float(value), lo, hi)
+                    start = self._startup_limits.get(name)
+                    if start is not None and live[name] > start:
+                        raise ValueError(f'{name} {live[name]:g} would loosen the limit set at '
+                                         f'start-up ({start:g}); live changes may only tighten '
+                                         'it: restart the node to raise it')
                 elif name.split('.', 1)[0] in NESTED and '.' in name:
                     group, key = name.split('.', 1)
                     spec_changes.setdefault(group, {})[key] = value
