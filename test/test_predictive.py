@@ -289,21 +289,19 @@ def test_adaptive_predictive_gives_the_planner_the_estimate():
 
 
 @pytest.mark.slow
-def test_on_the_table_the_five_second_horizon_wins_a_run_both_others_lose():
+def test_with_bodies_the_five_second_example_is_held_by_every_variant():
     """Arena 1 sheep v 2 dogs, seed-0 study run 6 (head start +1.05 s), dogs guarding the
-    goal's zone: the practical controller and the predictive one with a 1 s horizon are
-    breached about 10 cm deep; with the arena family's 5 s horizon the flock is held."""
+    goal's zone.  Before robots had bodies the practical controller and the 1 s horizon
+    were breached about 10 cm deep and only the arena family's 5 s horizon held it; with
+    bodies (dogs kept apart, sheep robots that stop short of each other) all three hold
+    it (docs/predictive.md), and none touches anything."""
     from herding_ros.study.tasks import Task, simulate_task  # noqa: PLC0415
     config = load_config(None, ['practical.core_zone=goal'], family='arena')
     assert config['predictive']['block_time'] == 0.5
     seed = run_seed(0, 1, 2, 6)
-    outcome = {}
     for name, sets in (('practical', {}), ('short', {'block_time': 0.1}), ('five', {})):
         cfg = {**config, 'predictive': {**config['predictive'], **sets}}
         kind = 'practical' if name == 'practical' else 'predictive'
         _, traj, _ = simulate_task(Task('arena', kind, 1, 2, True, 6, seed), cfg)
-        outcome[name] = traj.metrics
-    assert outcome['practical']['closest_zone_margin'] < -0.05
-    assert outcome['short']['closest_zone_margin'] < -0.05
-    assert outcome['five']['success'] and not outcome['five']['collided']
-    assert outcome['five']['closest_zone_margin'] > 0.05
+        assert traj.metrics['success'] and not traj.metrics['collided'], name
+        assert traj.metrics['closest_zone_margin'] > 0.0, name

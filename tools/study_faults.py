@@ -10,8 +10,8 @@
 3. The same study on a "full disk": the process may not write past a file size
    (RLIMIT_FSIZE, the kernel's EFBIG, as a full disk's ENOSPC), then resumed without
    the limit.
-4. ``--workers 1``, ``--workers 2`` and ``--backend ray`` for every controller kind
-   (``--kinds``) on a short transit study.
+4. ``--workers 1``, ``--workers 2``, ``--backend ray`` and a kill -9 + resume for every
+   controller kind (``--kinds``) on a short transit study.
 
 Prints one line per check and exits 1 if any results.csv differs from its reference
 or holds a duplicate or missing run.
@@ -113,6 +113,17 @@ def workers(out: Path, kinds: list[str], ray: bool) -> bool:
                 print(f'{kind} {name}: exit {result.returncode}: {result.stderr[-300:]}')
                 ok = False
             folders[name] = folder / 'results.csv'
+        # Killed after a few runs, then resumed (with another worker count).
+        folder = out / f'{kind}_killed'
+        proc = subprocess.Popen([sys.executable, *STUDY, *base, '--controller', kind, '--out',
+                                 str(folder)], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        while proc.poll() is None and recorded_runs(folder) < 3:
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        _study(['--resume', str(folder), '--workers', '2'])
+        folders['kill + resume'] = folder / 'results.csv'
         first = folders['1 worker']
         same = [name for name, p in folders.items()
                 if p.exists() and first.exists() and filecmp.cmp(p, first, shallow=False)]
