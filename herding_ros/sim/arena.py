@@ -14,8 +14,9 @@
    drive limit (``wheel_max_speed``: v and omega saturate together).  Sheep
    robots do the same with ``sheepdynamics`` at their offset points, from the
    same frames, capped at ``sheep_max_speed``, and stop short of a body within
-   ``sheep_reach`` ahead of them (``unicycle.bumper``: they still turn).  The controller is told where the
-   robots' bodies are (``HerdingController.set_bodies``, from the seen headings).
+   ``sheep_reach`` ahead of them (``unicycle.bumper``: they still turn).  The
+   controller is told where the robots' bodies are (``HerdingController.set_bodies``,
+   from the seen headings).
    Commands reach the wheels ``cmd_latency`` later; one is lost with probability
    ``cmd_drop`` (the robot keeps the previous one).
 3. Physics over the tick in ``substeps``: wheel speeds follow their commands
