@@ -15,7 +15,6 @@ from herding_ros.sim.contact import Bodies, class_counts
 from herding_ros.sim.outcome import Trajectory, outcome_metrics
 from herding_ros.sim.scenario import Scenario, default_arena
 from herding_ros.sim.simulation import simulate
-from ros_helpers import RosHarness
 
 R = 0.07
 
@@ -148,13 +147,6 @@ def test_bodies_that_overlap_or_leave_the_table_at_the_start_exit_2(dogs, named,
     with pytest.raises(ValueError, match=named):
         sc = default_arena().with_(dogs=dogs)
         simulate(sc, sc.policy())
-
-
-@pytest.fixture
-def ros():
-    h = RosHarness()
-    yield h
-    h.close()
 
 
 def test_the_nodes_default_keeps_two_dogs_apart_in_a_mock_arena(ros):

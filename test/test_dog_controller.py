@@ -12,18 +12,10 @@ from visualization_msgs.msg import MarkerArray
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import MarkerBoard, pose_msg
 from herding_ros.core.controller import ControlResult
-from ros_helpers import RosHarness
 
 PARAMS = dict(sheep_names=['s1', 's2'], dog_names=['d1'], zones=[0.0, 0.0, 0.3],
               goal=[0.0, 0.0], control_rate=50.0, max_linear_speed=0.4, max_angular_speed=3.0,
               p1=3.0, p2=3.0)
-
-
-@pytest.fixture
-def ros():
-    h = RosHarness()
-    yield h
-    h.close()
 
 
 def feed(ros, sheep=((0.6, 0.05), (0.65, -0.1)), dog=(1.2, 0.5, math.pi)):

@@ -10,7 +10,6 @@ from geometry_msgs.msg import Twist
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.mock_vicon import MockVicon
 from herding_ros.nodes.sheep_simulator import SheepSimulator
-from ros_helpers import RosHarness
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = {'dog_controller': DogController, 'mock_vicon': MockVicon,
@@ -33,13 +32,6 @@ def _flat(values: dict, prefix: str = '') -> dict:
         else:
             out[prefix + key] = value
     return out
-
-
-@pytest.fixture
-def ros():
-    h = RosHarness()
-    yield h
-    h.close()
 
 
 @pytest.mark.parametrize('path', sorted((ROOT / 'launch').glob('*.launch.yaml')),

@@ -12,17 +12,9 @@ from herding_ros import SheepModel
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.sheep_estimator import SheepEstimator
 from herding_ros.sim.simulation import sheep_step
-from ros_helpers import RosHarness
 
 TRUE = SheepModel(k_s=0.3, k_g=1.3, k_d=0.09, r_s=0.15, goal=(0.0, 0.0))
 STEP = 0.01
-
-
-@pytest.fixture
-def ros():
-    h = RosHarness()
-    yield h
-    h.close()
 
 
 class Flock:

@@ -10,14 +10,6 @@ from rclpy.node import Node
 
 from herding_ros.nodes.messages import pose_msg, yaw_from_quaternion
 from herding_ros.nodes.pose_tracker import REANCHOR, PoseTracker
-from ros_helpers import RosHarness
-
-
-@pytest.fixture
-def ros():
-    h = RosHarness()
-    yield h
-    h.close()
 
 
 def _stamp(ns: int) -> Time:

@@ -10,14 +10,6 @@ from geometry_msgs.msg import PoseStamped, TransformStamped, Twist
 from herding_ros.nodes.messages import pose_from_msg, twist
 from herding_ros.nodes.mock_vicon import MockVicon
 from herding_ros.nodes.sheep_simulator import SheepSimulator
-from ros_helpers import RosHarness
-
-
-@pytest.fixture
-def ros():
-    h = RosHarness()
-    yield h
-    h.close()
 
 
 def test_mock_vicon_integrates_unicycle_from_cmd_vel(ros):
