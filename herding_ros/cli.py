@@ -8,6 +8,7 @@ still prints the usage.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Callable
 
 
@@ -25,3 +26,15 @@ def exit_code(run: Callable[[list[str] | None], int], argv: list[str] | None) ->
         return run(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
+
+
+def require_writable(parser: argparse.ArgumentParser, flag: str, folder: Path) -> None:
+    """Make ``folder`` and prove it writable now (exit 2 naming it), before any work whose
+    outcome would otherwise be lost when it is written at the end."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / '.write_test'
+        probe.write_text('ok')
+        probe.unlink()
+    except OSError as exc:
+        parser.error(f'{flag} {folder}: not writable ({exc.strerror or exc})')

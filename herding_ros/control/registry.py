@@ -270,6 +270,12 @@ class ControlSpec:
         controller alone does not know it (0); a simulated Scenario does."""
         return 0.0
 
+    def closing_distance(self, speed: float) -> float:
+        """How far two robots closing at ``speed`` (m/s, together) come nearer between a
+        pose's capture and the end of the tick its command is held: the margin each
+        distance kept between bodies adds."""
+        return (self.loop_latency + 1.0 / self.control_rate) * speed
+
     @property
     def latency_margin(self) -> float:
         """The clearance the collision rows keep beyond the collision radius (m).
@@ -284,7 +290,7 @@ class ControlSpec:
         if not (self.uses_bodies and self.drives_robots) or self.dog_max_speed is None:
             return 0.0
         speed = self.dog_max_speed + (self.sheep_max_speed or 0.0)
-        return (self.loop_latency + 1.0 / self.control_rate) * speed
+        return self.closing_distance(speed)
 
     @property
     def robot_dogs(self) -> bool:
@@ -306,9 +312,8 @@ class ControlSpec:
             return self.dog_separation
         if not (self.robot_dogs and kind(self.controller).keeps_dogs_apart):
             return None
-        closing = 2.0 * (self.dog_max_speed or 0.0)
         return (2.0 * (self.robot_radius + self.offset_distance)
-                + (self.loop_latency + 1.0 / self.control_rate) * closing)
+                + self.closing_distance(2.0 * (self.dog_max_speed or 0.0)))
 
     @property
     def collision_clearance(self) -> float:

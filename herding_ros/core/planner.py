@@ -302,8 +302,7 @@ class RecedingHorizonPlanner:
         nxt = np.concatenate([prev[1:], prev[-1:]], axis=0)
         return (1.0 - a) * prev + a * nxt
 
-    def plan(self, sheep: np.ndarray, dogs: np.ndarray, u_ref: np.ndarray, dt: float,
-             start: float | None = None) -> Plan:
+    def plan(self, sheep: np.ndarray, dogs: np.ndarray, u_ref: np.ndarray, dt: float) -> Plan:
         """One tick: up to ``iterations`` linearise-and-QP steps, within ``budget`` seconds
         of ``clock`` when the planner has one.
 
@@ -315,8 +314,7 @@ class RecedingHorizonPlanner:
         s = self.settings
         began = time.perf_counter()
         clock = self.clock
-        if clock is not None and start is None:
-            start = clock()
+        start = None if clock is None else clock()
 
         def time_left() -> bool:
             return clock is None or clock() - start <= s.budget

@@ -383,7 +383,7 @@ class BarrierQP:
         retried = False
         # With only soft rows (each with its slack) and a box around 0 no subset can be
         # infeasible, whatever the solver says after its few inner iterations.
-        feasible = self.penalty is not None and bool(self.soft[keep].all())
+        feasible = status != 'solved' and self.penalty is not None and bool(self.soft[keep].all())
         if status != 'solved' and (warm or status == 'max_iter' or feasible):
             # A warm start carried over from a hard tick can stall or even report a feasible
             # problem infeasible: once more, cold, with more iterations.

@@ -31,7 +31,7 @@ from herding_ros.nodes.messages import (LogThrottle, MarkerBoard, check_range, c
                                         declare, diagnostic, diagnostic_values, refuse_unknown,
                                         topic_for, twist)
 from herding_ros.nodes.parameters import (NESTED, PARAMETER_NAMES, declare_spec, field_value,
-                                          parameter_name)
+                                          parameter_table)
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 
@@ -87,9 +87,10 @@ class DogController(Node):
         self.sheep_robots = spec.sheep_mode == 'robot'
         bounds = plausible_bounds(p['arena_bounds'], spec.arena)
         self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'],
-                                 self.sheep_robots, p['max_pose_speed'], bounds)
+                                 self.sheep_robots, p['max_pose_speed'], bounds,
+                                 p['pose_timeout'])
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True,
-                                p['max_pose_speed'], bounds)
+                                p['max_pose_speed'], bounds, p['pose_timeout'])
         self.cmd_pubs = [self.create_publisher(Twist, topic_for(p['cmd_vel_topic'], n), 10)
                          for n in p['dog_names']]
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -204,6 +205,8 @@ class DogController(Node):
         self.params.update(live)
         if 'max_pose_speed' in live:
             self.sheep.max_speed = self.dogs.max_speed = live['max_pose_speed']
+        if 'pose_timeout' in live:
+            self.sheep.max_age = self.dogs.max_age = live['pose_timeout']
         if spec is not None:
             rate_changed = spec.control_rate != self.spec.control_rate
             self.spec, self.zones, self.pens = spec, spec.zones, spec.pens
@@ -273,7 +276,6 @@ class DogController(Node):
                 self._diagnose(DiagnosticStatus.WARN, 'disabled: every dog stopped',
                                {'enabled': False})
             return
-        self.sheep.max_age = self.dogs.max_age = p['pose_timeout']
         if self.ticks % max(1, int(self.spec.control_rate)) == 1:     # once a second
             self.sheep.refresh_publishers()
             self.dogs.refresh_publishers()
@@ -467,17 +469,6 @@ def speed_cap_mismatch(max_linear_speed: float, dog_max_speed: float | None) -> 
     return (f'max_linear_speed {max_linear_speed:g} m/s is below dog_max_speed '
             f'{dog_max_speed:g} m/s: the robots cannot drive what the controller plans with '
             '(its rows assume the cap is reachable); lower dog_max_speed to match')
-
-
-def parameter_table() -> list:
-    """(name, default, meaning) of the controller's parameters, for ``--help``."""
-    rows = []
-    for f in spec_fields():
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        unit = f.metadata.get('unit')
-        rows.append((parameter_name(f.name), default,
-                     f.metadata.get('doc', '') + (f' [{unit}]' if unit else '')))
-    return rows
 
 
 if __name__ == '__main__':  # pragma: no cover

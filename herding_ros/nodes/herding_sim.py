@@ -37,7 +37,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from herding_ros.cli import OneLineParser
+from herding_ros.cli import OneLineParser, require_writable
 from herding_ros.nodes.bag import BagRecorder
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import topic_for
@@ -364,13 +364,7 @@ def main(argv=None) -> int:
                      f'possible), got {args.realtime_factor!r}')
     scenario = scenario_from_args(parser, args)
     out = Path(args.out)
-    try:                               # before the run, so its outcome is never lost
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f'.{scenario.name}.write_test'
-        probe.write_text('ok')
-        probe.unlink()
-    except OSError as exc:
-        parser.error(f'--out {out}: not writable ({exc.strerror or exc})')
+    require_writable(parser, '--out', out)     # before the run, so its outcome is never lost
     if args.bag and Path(args.bag).exists():
         parser.error(f'--bag {args.bag}: already exists (rosbag2 writes a new folder)')
     if not args.visible:

@@ -116,9 +116,7 @@ class MockVicon(Node):
             if t is None or (now.nanoseconds - t) * 1e-9 > self.p['cmd_timeout']:
                 self.cmd[k] = 0.0
             self.poses[k] = unicycle_step(self.poses[k], self.cmd[k, 0], self.cmd[k, 1], self.dt)
-        centres = self.poses[:, :2].copy()
-        self.bodies.resolve(centres)                   # no overlap, no robot through a wall
-        self.poses[:, :2] = centres
+        self.bodies.resolve(self.poses[:, :2])      # in place: no overlap, none through a wall
         release = now.nanoseconds + int(self.p['latency'] * 1e9)
         for k, name in enumerate(self.p['robot_names']):
             if self.rng.uniform() < self.p['drop_probability']:

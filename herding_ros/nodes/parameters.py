@@ -137,6 +137,11 @@ def declare_nested(node: Node, field_name: str) -> dict:
     return values
 
 
+def parameter_table() -> list:
+    """(ROS name, default, meaning) of every ControlSpec parameter, for a node's ``--help``."""
+    return [(parameter_name(f.name), _default(f), _description(f)) for f in spec_fields()]
+
+
 def declare_spec(node: Node, names: Iterable[str] | None = None) -> dict:
     """Declare the parameters of ControlSpec fields ``names`` (default: all); their values."""
     wanted = None if names is None else set(names)

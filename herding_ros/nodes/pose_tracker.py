@@ -40,7 +40,8 @@ class PoseTracker:
     """Subscribes to ``topic_template`` for every name and keeps the newest valid pose."""
 
     def __init__(self, node: Node, names: list[str], topic_template: str, pose_type: str,
-                 need_heading: bool, max_speed: float | None = None, bounds=None) -> None:
+                 need_heading: bool, max_speed: float | None = None, bounds=None,
+                 max_age: float | None = None) -> None:
         if pose_type not in POSE_TYPES:
             raise ValueError(f'pose_type must be one of {sorted(POSE_TYPES)}, got {pose_type!r}')
         self.node, self.names, self.need_heading = node, list(names), need_heading
@@ -48,7 +49,7 @@ class PoseTracker:
         self.latest: dict[str, tuple[Pose2D, int]] = {}      # pose, its time [ns]
         self._rejected_run = {n: deque(maxlen=REANCHOR) for n in self.names}
         self.contested: dict[str, list[str]] = {}            # name -> its publishers
-        self.max_age: float | None = None   # stamps older than this [s]: stale on arrival
+        self.max_age = max_age              # stamps older than this [s]: stale on arrival
         self.dropped = 0
         self.implausible = 0
         self.rejected = {n: 0 for n in self.names}      # dropped + implausible, per robot
@@ -72,11 +73,13 @@ class PoseTracker:
             return
         now = self.node.get_clock().now().nanoseconds
         when = self._time(name, pose, now)
-        reason = self._off_arena(pose) or (self._jump(self.latest[name], pose, when)
-                                           if name in self.latest else None)
+        off = self._off_arena(pose)
+        jump = None if off or name not in self.latest else self._jump(self.latest[name], pose,
+                                                                       when)
+        if jump and self._reanchored(name, pose, when):
+            return
+        reason = off or jump
         if reason:
-            if self._reanchored(name, pose, when, reason):
-                return
             self.implausible += 1
             self.rejected[name] += 1
             self.log('warning', f'dropped an implausible pose of {name}: {reason}',
@@ -116,11 +119,9 @@ class PoseTracker:
             return f'it moved at {step / dt:.3g} m/s (limit {self.max_speed:g})'
         return None
 
-    def _reanchored(self, name: str, pose: Pose2D, when: int, reason: str) -> bool:
+    def _reanchored(self, name: str, pose: Pose2D, when: int) -> bool:
         """Frames that fail the jump test but agree with each other, ``REANCHOR`` in a
         row, replace the anchor (the old one was the absurd pose)."""
-        if reason.endswith('off the arena'):
-            return False
         run = self._rejected_run[name]
         if run and self._jump(run[-1], pose, when):
             run.clear()

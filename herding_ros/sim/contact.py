@@ -53,13 +53,6 @@ class Bodies:
             self._lo = np.array([xmin + self.radius, ymin + self.radius])
             self._hi = np.array([xmax - self.radius, ymax - self.radius])
 
-    @property
-    def events(self) -> np.ndarray:
-        """Contacts per pair as a (count, count) matrix (upper triangle)."""
-        out = np.zeros((self.count, self.count), dtype=int)
-        out[self._i, self._j] = self.pair_events
-        return out
-
     def check_apart(self, centres: np.ndarray, names: list[str]) -> None:
         """Raise a ValueError naming the first two bodies that overlap, or a body that is
         not inside the walls: a run must not start in a state the physics forbids."""

@@ -106,8 +106,7 @@ class Scenario(ControlSpec):
         """Centre distance within which a sheep robot does not drive towards another body:
         two bodies, plus what the sheep and what it meets (each at the sheep cap) can
         close over the loop's latency and one held tick."""
-        closing = 2.0 * (self.sheep_max_speed or 0.0)
-        return 2.0 * self.robot_radius + (self.loop_latency + 1.0 / self.control_rate) * closing
+        return 2.0 * self.robot_radius + self.closing_distance(2.0 * (self.sheep_max_speed or 0.0))
 
     @property
     def loop_latency(self) -> float:

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from herding_ros.cli import OneLineParser
+from herding_ros.cli import OneLineParser, require_writable
 from herding_ros.control.registry import CONTROLLERS
 from herding_ros.study.backends import BACKENDS, BackendError, WorkerDied, make_backend
 from herding_ros.study.config import MAX_MODEL_ERROR, load_config
@@ -211,17 +211,6 @@ def check_runnable(parser, args, config: dict, collisions) -> None:
                     parser.error(f'--controller {ctrl} --model {model}: {exc}')
 
 
-def _prepare_out(parser, out: Path) -> None:
-    """Make ``out`` and prove it writable before any run (not after the whole study)."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / '.write_test'
-        probe.write_text('ok')
-        probe.unlink()
-    except OSError as exc:
-        parser.error(f'--out {out}: not writable ({exc.strerror or exc})')
-
-
 def _stop_on_signals() -> dict:
     """Ctrl-C and SIGTERM interrupt the study (finished runs are on disk), even when the
     parent started it with SIGINT ignored.  Returns the handlers to restore afterwards."""
@@ -379,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
             return replay(parser, args, config, _collisions(args), Path(args.out))
         check_runnable(parser, args, config, _collisions(args))
         out = Path(args.out)
-        _prepare_out(parser, out)
+        require_writable(parser, '--out', out)
         lock = _lock(parser, out, f'--out {out}')
     store = None
     try:                                  # the lock is released however this ends
