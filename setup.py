@@ -32,6 +32,7 @@ setup(
             f'mock_vicon = {PACKAGE}.nodes.mock_vicon:main',
             f'sheep_estimator = {PACKAGE}.nodes.sheep_estimator:main',
             f'herding_sim = {PACKAGE}.nodes.herding_sim:main',
+            f'herding_ctl = {PACKAGE}.nodes.herding_ctl:main',
             f'herding_montecarlo = {PACKAGE}.study.montecarlo:main',
             f'herding_oracle = {PACKAGE}.study.oracle:main',
             f'herding_compare = {PACKAGE}.study.paired:main',

@@ -35,10 +35,14 @@ def test_violations_name_the_condition():
     assert any('eq:condition_on_p2' in v for v in report.violations)
 
 
-def test_sheep_inside_zone_cannot_be_designed_for():
+def test_sheep_inside_zone_is_left_to_recovery():
+    """A row at h <= 0 admits no p1; the others decide the gains and the report names it."""
     ctrl = _ctrl()
-    with pytest.raises(ValueError, match='h <= 0'):
-        choose_p1_p2(ctrl, np.array([[0.1, 0.0], [1.0, 0.0]]), XD)
+    inside = np.array([[0.1, 0.0], [1.0, 0.0]])
+    p1, p2 = choose_p1_p2(ctrl, inside, XD)
+    report = check_design(ctrl, inside, XD, p1, p2)
+    assert report.recovering == [0]
+    assert report.ok and np.isfinite([p1, p2]).all()
 
 
 def test_margin_must_exceed_one():

@@ -51,7 +51,8 @@ def test_zones_are_drawn_before_any_pose(ros):
     ros.add(DogController, **PARAMS)
     marks = ros.collect(MarkerArray, '/herding/markers')
     assert ros.advance(1.0, until=lambda: marks)                # no pose published at all
-    assert {m.ns for m in marks[0].markers} == {'zones'}
+    assert {m.ns for m in marks[0].markers} == {'zones', 'state'}
+    assert [m.text for m in marks[0].markers if m.ns == 'state'][0].startswith('STALE POSES')
 
 
 @pytest.mark.parametrize('parts', [1, 3, 10, 60])

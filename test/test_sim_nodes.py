@@ -18,7 +18,7 @@ def test_mock_vicon_integrates_unicycle_from_cmd_vel(ros):
     poses = ros.collect(PoseStamped, '/vicon/r1/r1', sensor=True)
     ros.advance(1.0, every=lambda: ros.publish(Twist, '/r1/cmd_vel', twist(0.2, 0.0), sensor=False))
     last = pose_from_msg(poses[-1])
-    assert poses[-1].header.frame_id == 'world'
+    assert poses[-1].header.frame_id == 'map'
     assert abs(last.x) < 1e-6 and 0.1 < last.y < 0.25          # moved along +y at ~0.2 m/s
     assert last.theta == pytest.approx(math.pi / 2)
     assert len(poses) > 50

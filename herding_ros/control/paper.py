@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from herding_ros.control.recovery import Recovery
 from herding_ros.core.barriers import Pen, ProtectedZone
 from herding_ros.core.controller import ControlResult, HerdingController
 
@@ -26,10 +27,18 @@ def paper_controller(model, n_sheep: int, n_dogs: int, zones, pens, dog_max_spee
 
 
 class PaperPolicy:
-    """min |u|^2 subject to the paper's rows; the QP's result is the tick's result."""
+    """min |u|^2 subject to the paper's rows; the QP's result is the tick's result.
 
-    def __init__(self, controller: HerdingController) -> None:
+    While a sheep is on the wrong side of a disc the QP is min |u - u_rec|^2 with
+    ``Recovery``'s nominal, the only state in which this differs from the paper's.
+    """
+
+    def __init__(self, controller: HerdingController, dog_max_speed: float | None = None,
+                 recovery: Recovery = Recovery()) -> None:
         self.controller = controller
+        self.dog_max_speed = dog_max_speed
+        self.recovery = recovery
 
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
-        return self.controller.solve(sheep_xy, dog_xy)
+        u_rec = self.recovery.nominal(self.controller, sheep_xy, dog_xy, self.dog_max_speed)
+        return self.controller.solve(sheep_xy, dog_xy, u_rec)

@@ -378,7 +378,7 @@ class ControllerKind:
 KINDS: dict[str, ControllerKind] = {
     'paper': ControllerKind(
         'paper', "the paper's QP as printed: min |u|^2, no limits",
-        policy=lambda ctrl, spec: PaperPolicy(ctrl), build=paper_controller,
+        policy=lambda ctrl, spec: PaperPolicy(ctrl, spec.dog_max_speed), build=paper_controller,
         geometry=paper_geometry, keeps_dogs_apart=False),
     'practical': ControllerKind(
         'practical', 'speed-limited: nominal pre-positioning, octagon speed rows, soft '

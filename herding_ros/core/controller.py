@@ -37,6 +37,14 @@ PER_SHEEP_ABOVE = 400
 FALLBACK = 'zero velocity'
 
 
+#: How far beyond a zone's edge (inside a pen's) the rows of a sheep that is on the
+#: wrong side aim it [m].  The paper's rows at h < 0 only ask h to approach 0 from
+#: below (the bound e^(-p t) h(0) never crosses it); aiming at this clearance
+#: instead brings the sheep across the edge in finite time, after which its row is
+#: the paper's again (see ``_recovery_rows``).
+RECOVERY_CLEARANCE = 0.1
+
+
 #: Apothem of the regular octagon inscribed in the unit circle: cos(22.5 deg).
 OCTAGON_APOTHEM = float(np.cos(np.pi / 8))
 
@@ -466,7 +474,37 @@ class HerdingController:
             self._tighten_collision(b, xs.reshape(-1, 2), xd.reshape(-1, 2))
         if self.zone_margins is not None:
             self._tighten_zones(b)
+        self._recovery_rows(b, h)
         return A, b, h
+
+    def _recovery_rows(self, b: np.ndarray, h: np.ndarray) -> None:
+        """Rows of sheep on the wrong side of a disc (h < 0).
+
+        With soft herding rows (``slack_penalty``) a row is aimed at RECOVERY_CLEARANCE beyond the edge: b drops by
+        beta ((R + c)^2 - R^2) / 2 as for a zone margin.  A hard row is left out
+        (b = INF): near a zone's centre dh/dx vanishes and a min |u|^2 QP would meet
+        it only with an unbounded command; its sheep is already inside, so the
+        policy's nominal brings it out (control/recovery.py) while every other row
+        keeps its guarantee.  Rows with h >= 0, i.e. every row of a run that never
+        breaches, are untouched.
+        """
+        beta = self.p1 * self.p2
+        for k, disc in enumerate(self.zones + self.pens):
+            label = f'zone{k}' if k < len(self.zones) else f'pen{k - len(self.zones)}'
+            sl = self.rows.slices[label]
+            inside = h[sl] < 0
+            if not inside.any():
+                continue
+            r = disc.radius
+            if k < len(self.zones):
+                lost = (r + RECOVERY_CLEARANCE) ** 2 - r ** 2
+            else:
+                lost = r ** 2 - max(r - RECOVERY_CLEARANCE, 0.5 * r) ** 2
+            rows = b[sl]
+            if self.slack_penalty is None:       # the QP holds these rows hard
+                rows[inside] = INF
+            else:
+                rows[inside] -= 0.5 * beta * lost
 
     def set_bodies(self, sheep_offsets, dog_offsets) -> None:
         """Where each robot's body centre is, from its controlled point (used when

@@ -9,27 +9,26 @@ shutdown (SIGINT) every dog gets a final zero Twist.
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 import time
 from collections import Counter
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist
 from rcl_interfaces.msg import SetParametersResult
-from std_srvs.srv import SetBool
-from rclpy.duration import Duration
+from std_srvs.srv import SetBool, Trigger
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from herding_ros.control.registry import ControlSpec, build_controller, make_policy, spec_fields
 from herding_ros.core.barriers import check_bounds
-from herding_ros.core.design import check_design
+from herding_ros.core.design import check_design, intrusions
 from herding_ros.core.limits import geofence
 from herding_ros.core.unicycle import body_offsets, offset_point_command, offset_points
-from herding_ros.nodes.messages import (LogThrottle, MarkerBoard, check_range, check_templates,
-                                        declare, diagnostic, diagnostic_values, refuse_unknown,
-                                        topic_for, twist)
+from herding_ros.nodes.messages import (Commands, LogThrottle, MarkerBoard, check_range,
+                                        check_templates, declare, diagnostic, diagnostic_values,
+                                        refuse_unknown)
 from herding_ros.nodes.parameters import (NESTED, PARAMETER_NAMES, declare_spec, field_value,
                                           parameter_table)
 from herding_ros.nodes.pose_tracker import PoseTracker
@@ -91,8 +90,8 @@ class DogController(Node):
                                  p['pose_timeout'])
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True,
                                 p['max_pose_speed'], bounds, p['pose_timeout'])
-        self.cmd_pubs = [self.create_publisher(Twist, topic_for(p['cmd_vel_topic'], n), 10)
-                         for n in p['dog_names']]
+        self.commands = Commands(self, p['cmd_vel_topic'], p['dog_names'], p['cmd_vel_type'],
+                                 p['cmd_vel_frame_id'])
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.marker_pub = self.create_publisher(MarkerArray, 'herding/markers', 10)
         self.board = self._board()
@@ -107,11 +106,16 @@ class DogController(Node):
         self.stale_ticks = 0
         self.geofenced = 0             # dog commands the geofence changed (diagnostics)
         self.last_result = None
+        self.state = 'waiting for poses'       # what the markers and status say
+        self._intruders: set = set()
+        self._poses_seen = None                # the last full set, for markers when stopped
         self._estimator = None
         self._startup_limits = {name: p[name] for name in TIGHTEN_ONLY}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.enabled = p['start_enabled']
         self.enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
+        self.status_srv = self.create_service(Trigger, '~/status', self._on_status)
+        self._last_diagnostic = ('', '')
         self.timer = self.create_timer(1.0 / spec.control_rate, self.tick)
         compiled = getattr(self.controller, 'compiled', None)
         self.get_logger().info(
@@ -130,7 +134,13 @@ class DogController(Node):
                                  'PoseStamped (ros2-vicon-receiver) or TransformStamped '
                                  '(vicon_bridge)')
         d['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel',
-                                     'Twist topic template for each dog')
+                                     'velocity command topic template for each dog')
+        d['cmd_vel_type'] = declare(self, 'cmd_vel_type', 'Twist',
+                                    "Twist, or TwistStamped (Jazzy's diff_drive_controller)")
+        d['cmd_vel_frame_id'] = declare(self, 'cmd_vel_frame_id', 'base_link',
+                                        "a TwistStamped command's header.frame_id")
+        d['frame_id'] = declare(self, 'frame_id', 'map',
+                                'frame of the poses and markers (ros2-vicon-receiver: map)')
         d['max_linear_speed'] = declare(self, 'max_linear_speed', 0.5,
                                         "the dog robot's cap on |v| [m/s]", 1e-3, 10.0)
         d['max_angular_speed'] = declare(self, 'max_angular_speed', 4.0,
@@ -264,6 +274,25 @@ class DogController(Node):
                            response.message, {'enabled': self.enabled})
         return response
 
+    def status(self) -> dict:
+        """What ``herding_ctl status`` prints: state, controller, rate, poses, diagnostic."""
+        stale = self.sheep.stale(self.params['pose_timeout']) + \
+            self.dogs.stale(self.params['pose_timeout'])
+        return {'node': self.get_fully_qualified_name(), 'kind': 'dog_controller',
+                'enabled': self.enabled, 'state': self.state,
+                'controller': self.spec.controller, 'control_rate_hz': self.spec.control_rate,
+                'loop_rate_hz': round(self._rate, 1), 'overruns': self.overruns,
+                'stale_poses': stale,
+                'rejected_poses': {**self.sheep.rejected, **self.dogs.rejected},
+                'qp_failures': self.failures, 'geofenced_commands': self.geofenced,
+                'last_diagnostic': ' '.join(self._last_diagnostic).strip()}
+
+    def _on_status(self, request, response):
+        """``~/status`` (std_srvs/Trigger): ``status()`` as JSON in the message."""
+        response.success = True
+        response.message = json.dumps(self.status())
+        return response
+
     # -- control loop ------------------------------------------------------------------
     def tick(self) -> None:
         """One control period; always publishes one Twist per dog."""
@@ -272,9 +301,13 @@ class DogController(Node):
         self._measure_loop()
         if not self.enabled:
             self.publish_zero()
+            self.state = 'DISABLED: every dog stopped'
+            if not self.sheep.stale(p['pose_timeout']) + self.dogs.stale(p['pose_timeout']):
+                self._read_poses()                  # drawn while stopped
             if self.ticks % max(1, int(self.spec.control_rate)) == 0:
                 self._diagnose(DiagnosticStatus.WARN, 'disabled: every dog stopped',
                                {'enabled': False})
+            self._publish_markers()
             return
         if self.ticks % max(1, int(self.spec.control_rate)) == 1:     # once a second
             self.sheep.refresh_publishers()
@@ -286,13 +319,11 @@ class DogController(Node):
             self.log('warning', f'stale or missing poses {stale}: dogs stopped', 'stale')
             self.publish_zero()
             self._diagnose_due(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
+            self.state = f'STALE POSES {stale}: dogs stopped'
             self._publish_markers()                   # the zones, before any pose
             return
-        sheep_poses = self.sheep.poses()
-        sheep_xy = (offset_points(sheep_poses, self.spec.offset_distance) if self.sheep_robots
-                    else sheep_poses[:, :2])
-        dog_poses = self.dogs.poses()
-        dog_xy = offset_points(dog_poses, self.spec.offset_distance)
+        sheep_poses, sheep_xy, dog_poses, dog_xy = self._read_poses()
+        self._report_intrusions(sheep_xy)
         try:
             if self.policy is None:
                 self._start_policy(sheep_xy, dog_xy)
@@ -308,6 +339,8 @@ class DogController(Node):
             self.log('error', f'no command this tick: {exc}', 'no_command')
             self.publish_zero()
             self._diagnose_due(DiagnosticStatus.ERROR, str(exc), {})
+            self.state = f'NO COMMAND: {exc}'
+            self._publish_markers()
             return
         self.status_counts[out.status] += 1
         if out.plan_status:
@@ -327,10 +360,10 @@ class DogController(Node):
         u, fenced = geofence(u, dog_xy, dog_poses, self.spec.arena, self.spec.wall_margin,
                              self.spec.robot_radius + GEOFENCE_CLEARANCE)
         self.geofenced += int(fenced.sum())
-        for k, pub in enumerate(self.cmd_pubs):
+        for k in range(len(p['dog_names'])):
             v, w = offset_point_command(u[k], dog_poses[k, 2], self.spec.offset_distance,
                                         p['max_linear_speed'], p['max_angular_speed'])
-            pub.publish(twist(v, w))
+            self.commands.send(k, v, w)
         self.last_result = out
         level = (DiagnosticStatus.ERROR if not out.ok else
                  DiagnosticStatus.WARN if out.status in ('relaxed', 'collision_only')
@@ -344,8 +377,10 @@ class DogController(Node):
             **({'plan_status': out.plan_status,
                 'plan_status_counts': dict(self.plan_counts),
                 'collision_gain': f'{out.collision_gain:.3g}'} if out.plan_status else {}),
-            **self._estimate_values()})
-        self._publish_markers(sheep_poses, sheep_xy, dog_poses, dog_xy)
+            'intruding_sheep': len(self._intruders), **self._estimate_values()})
+        self.state = (f'{self.spec.controller}: {out.status}'
+                      + (f', expelling {len(self._intruders)} sheep' if self._intruders else ''))
+        self._publish_markers()
 
     def _estimate_values(self) -> dict:
         """The sheep-model estimate, its uncertainty and margin (estimate_model only)."""
@@ -356,13 +391,39 @@ class DogController(Node):
         values['estimate.margin_m'] = f'{self.policy.margin:.4f}'
         return values
 
+    def _read_poses(self) -> tuple:
+        """(sheep poses, sheep points, dog poses, dog points) now, kept for the markers."""
+        sheep_poses = self.sheep.poses()
+        sheep_xy = (offset_points(sheep_poses, self.spec.offset_distance) if self.sheep_robots
+                    else sheep_poses[:, :2])
+        dog_poses = self.dogs.poses()
+        dog_xy = offset_points(dog_poses, self.spec.offset_distance)
+        self._poses_seen = (sheep_poses, sheep_xy, dog_poses, dog_xy)
+        return self._poses_seen
+
+    def _report_intrusions(self, sheep_xy) -> None:
+        """Say which sheep are on the wrong side of which disc when that changes: the
+        dogs then drive them out first (a late enable, a breach, a start inside)."""
+        found = intrusions(self.zones, self.pens, sheep_xy)
+        now = {(i, disc) for i, disc, _ in found}
+        names = self.params['sheep_names']
+        for i, disc, depth in found:
+            if (i, disc) not in self._intruders:
+                side = 'inside' if disc.startswith('zone') else 'outside'
+                self.get_logger().warning(f'{names[i]} is {depth:.2f} m {side} {disc}: the '
+                                          'dogs drive it out')
+        if self._intruders and not now:
+            self.get_logger().info('every sheep is on the right side again')
+        self._intruders = now
+
     def _board(self) -> MarkerBoard:
         return MarkerBoard(self.zones, self.pens, {'sheep': self.params['sheep_names'],
-                                                   'dog': self.params['dog_names']})
+                                                   'dog': self.params['dog_names']},
+                           self.params['frame_id'])
 
-    def _publish_markers(self, sheep_poses=None, sheep_xy=None, dog_poses=None,
-                         dog_xy=None) -> None:
-        """Zones and pens always (from the start, before any pose); robots when known.
+    def _publish_markers(self) -> None:
+        """Zones, pens and the state always (from the start, before any pose); robots
+        at their last full set of poses, also while stopped.
 
         One frame every 1 / MARKER_RATE s, spread over the ticks in between (the name
         labels in parts), so that drawing never delays a tick by a burst.
@@ -370,12 +431,14 @@ class DogController(Node):
         period = max(1, int(self.spec.control_rate / MARKER_RATE))
         part = self.ticks % period
         poses = None
-        if sheep_poses is not None:
+        if self._poses_seen is not None:
+            sheep_poses, sheep_xy, dog_poses, dog_xy = self._poses_seen
             sheep = np.array(sheep_poses, dtype=float)
             if not self.sheep_robots:
                 sheep[:, 2] = np.nan                    # virtual sheep have no heading
             poses = {'sheep': (sheep, sheep_xy), 'dog': (dog_poses, dog_xy)}
-        frame = self.board.frame(self.get_clock().now().to_msg(), poses, (part, period))
+        frame = self.board.frame(self.get_clock().now().to_msg(), poses, (part, period),
+                                 self.state)
         if frame.markers:
             self.marker_pub.publish(frame)
 
@@ -420,6 +483,9 @@ class DogController(Node):
     def _diagnose(self, level: int, message: str, values: dict) -> None:
         """One status of this node: the tick's values plus the node's state, every time."""
         self._last_level = level
+        number = level[0] if isinstance(level, bytes) else int(level)   # a byte in the message
+        self._last_diagnostic = ({0: 'OK', 1: 'WARN', 2: 'ERROR'}.get(number, str(number)),
+                                 message)
         values = dict(values)
         values.update(enabled=self.enabled, loop_rate_hz=f'{self._rate:.1f}',
                       overruns=self.overruns,
@@ -433,9 +499,8 @@ class DogController(Node):
                                          self.get_clock().now().to_msg()))
 
     def publish_zero(self) -> None:
-        """Zero Twist to every dog."""
-        for pub in self.cmd_pubs:
-            pub.publish(twist())
+        """Zero command to every dog."""
+        self.commands.zero()
 
     def on_shutdown(self) -> None:
         """Final commands before the process exits: stop every dog.
@@ -445,7 +510,7 @@ class DogController(Node):
         can die with the publisher and a robot keeps its last non-zero command.
         """
         self.publish_zero()
-        self._acked = [pub.wait_for_all_acked(Duration(seconds=0.5)) for pub in self.cmd_pubs]
+        self._acked = self.commands.wait_acked(0.5)
 
     def stop_summary(self) -> str:
         """Which dogs got their final zero (acknowledged by their subscribers)."""

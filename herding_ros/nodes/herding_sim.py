@@ -380,6 +380,10 @@ def main(argv=None) -> int:
     m = result.metrics
     print(f"scenario {scenario.name}: {len(scenario.sheep)} sheep, {len(scenario.dogs)} dogs, "
           f"{scenario.duration:g} s simulated in {result.wall_time:.1f} s wall")
+    if m['recovered_at'] != 0.0:
+        print('  sheep started on the wrong side: ' + (
+            f"all out at t = {m['recovered_at']:.2f} s" if m['recovered_at'] is not None
+            else 'NOT all out by the end') + f' (limit {scenario.recovery_limit:g} s)')
     print(f"  breach: {'NO' if m['success'] else 'YES'}"
           + (f" (first at t = {m['breach_time']:.2f} s)" if m['breach_time'] is not None else ''))
     for i, c in enumerate(m['closest_per_zone']):

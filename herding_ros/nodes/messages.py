@@ -13,8 +13,9 @@ import time
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PoseStamped, TransformStamped, Twist
+from geometry_msgs.msg import Point, PoseStamped, TransformStamped, Twist, TwistStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from visualization_msgs.msg import Marker, MarkerArray
@@ -123,6 +124,48 @@ def twist(v: float = 0.0, w: float = 0.0) -> Twist:
     msg = Twist()
     msg.linear.x, msg.angular.z = float(v), float(w)
     return msg
+
+
+#: What a robot's velocity command may be: Twist (most drivers) or TwistStamped (Jazzy's
+#: diff_drive_controller, whose use_stamped_vel defaults to true).
+CMD_VEL_TYPES = {'Twist': Twist, 'TwistStamped': TwistStamped}
+
+
+class Commands:
+    """One velocity-command publisher per robot, of type Twist or TwistStamped.
+
+    A stamped command carries the node's clock and ``frame_id`` (the robot's base
+    frame, as diff_drive_controller expects).  Zero is one call, so every way a node
+    stops sends the same message.
+    """
+
+    def __init__(self, node: Node, template: str, names, kind: str = 'Twist',
+                 frame_id: str = 'base_link') -> None:
+        if kind not in CMD_VEL_TYPES:
+            raise ValueError(f'parameter cmd_vel_type must be Twist or TwistStamped, '
+                             f'got {kind!r}')
+        self.node, self.stamped, self.frame_id = node, kind == 'TwistStamped', frame_id
+        self.pubs = [node.create_publisher(CMD_VEL_TYPES[kind], topic_for(template, n), 10)
+                     for n in names]
+
+    def send(self, k: int, v: float = 0.0, w: float = 0.0) -> None:
+        msg = twist(v, w)
+        if self.stamped:
+            stamped = TwistStamped()
+            stamped.header.stamp = self.node.get_clock().now().to_msg()
+            stamped.header.frame_id = self.frame_id
+            stamped.twist = msg
+            msg = stamped
+        self.pubs[k].publish(msg)
+
+    def zero(self) -> None:
+        """A zero command to every robot."""
+        for k in range(len(self.pubs)):
+            self.send(k)
+
+    def wait_acked(self, seconds: float) -> list[bool]:
+        """Whether each robot's reliable subscribers acknowledged what was sent."""
+        return [pub.wait_for_all_acked(Duration(seconds=seconds)) for pub in self.pubs]
 
 
 def check_templates(params: dict, n_pose: int, n_cmd: int) -> None:
@@ -299,12 +342,14 @@ class MarkerBoard:
 
     Zones (green discs) and pens (green rings) always; per kind of robot one list of
     bodies at their centres, one of heading arrows (line segments), one of the
-    controlled offset points, and a name label per robot.
+    controlled offset points, and a name label per robot; a text with the node's
+    state (``DISABLED``, ``STALE POSES``, ...) above the first disc, so an operator
+    looking at RViz sees why the dogs stand still.
     """
 
     COLOURS = {'sheep': (0.9, 0.1, 0.1, 1.0), 'dog': (0.1, 0.2, 0.9, 1.0)}
 
-    def __init__(self, zones, pens, names: dict[str, list[str]], frame_id: str = 'world') -> None:
+    def __init__(self, zones, pens, names: dict[str, list[str]], frame_id: str = 'map') -> None:
         self.static, mid = [], 0
         for ns, discs, alpha in (('zones', zones, 0.4), ('pens', pens, 0.15)):
             for x, y, r in discs:
@@ -314,6 +359,13 @@ class MarkerBoard:
                 m.scale.z = 0.01
                 self.static.append(m)
                 mid += 1
+        self.state = _marker('state', mid, Marker.TEXT_VIEW_FACING, (1.0, 1.0, 0.2, 1.0),
+                             frame_id)
+        x, y, r = next(iter([*zones, *pens]), (0.0, 0.0, 0.0))
+        self.state.pose.position.x, self.state.pose.position.y = float(x), float(y) + r + 0.15
+        self.state.pose.position.z = 0.3
+        self.state.scale.z = 0.08
+        mid += 1
         self.robots = {}
         for kind, robot_names in names.items():
             rgba = self.COLOURS[kind]
@@ -336,8 +388,8 @@ class MarkerBoard:
             mid += 3 + len(robot_names)
             self.robots[kind] = (body, heading, point, labels)
 
-    def frame(self, stamp, poses: dict | None = None, share: tuple[int, int] = (0, 1)
-              ) -> MarkerArray:
+    def frame(self, stamp, poses: dict | None = None, share: tuple[int, int] = (0, 1),
+              state: str = '') -> MarkerArray:
         """The markers at ``stamp``; ``poses[kind] = (centres (k, 3) with theta or NaN,
         points (k, 2))``, or None before any pose (then only zones and pens).
 
@@ -352,6 +404,9 @@ class MarkerBoard:
             for m in self.static:
                 m.header.stamp = stamp
             out.markers = list(self.static)
+            if state:
+                self.state.text, self.state.header.stamp = state, stamp
+                out.markers.append(self.state)
         for kind, (centres, points) in (poses or {}).items():
             body, heading, point, labels = self.robots[kind]
             if j == 0:

@@ -42,7 +42,8 @@ class MockVicon(Node):
         p['pose_topic'] = declare(self, 'pose_topic', '/vicon/{name}/{name}', 'pose topic template')
         p['pose_type'] = declare(self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped')
         p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel', 'Twist topic template')
-        p['frame_id'] = declare(self, 'frame_id', 'world', 'frame of published poses')
+        p['frame_id'] = declare(self, 'frame_id', 'map', 'frame of published poses '
+                                '(ros2-vicon-receiver: map)')
         p['noise_std'] = declare(self, 'noise_std', 0.0, 'position noise std [m]', 0.0, 1.0)
         p['drop_probability'] = declare(self, 'drop_probability', 0.0,
                                         'probability a frame is not published', 0.0, 1.0)

@@ -10,21 +10,26 @@ into the zone before the dogs are tracked).
 sheepdynamics at each sheep robot's offset point, from Vicon poses of sheep and
 dogs, sent as cmd_vel through the offset-point map; zero Twist on stale poses
 and at shutdown.
+
+``~/enable`` (std_srvs/SetBool) and ``start_enabled`` are the same switch as
+dog_controller's: while disabled, virtual sheep hold still (their poses are still
+published) and sheep robots get zero commands, so the start order of the nodes
+cannot decide a run: start everything disabled, then enable the dogs, then the sheep.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 
 import numpy as np
-from geometry_msgs.msg import Twist
+from std_srvs.srv import SetBool, Trigger
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
 from herding_ros.core.model import SheepModel
-from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg,
-                                        check_templates, refuse_unknown, topic_for,
-                                        twist)
+from herding_ros.nodes.messages import (POSE_TYPES, Commands, check_templates, declare,
+                                        flat_points, pose_msg, refuse_unknown, topic_for)
 from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
@@ -48,8 +53,16 @@ class SheepSimulator(Node):
         p['pose_type'] = declare(self, 'pose_type', 'PoseStamped',
                                  'PoseStamped or TransformStamped')
         p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel',
-                                     'Twist topic template (robot mode)')
-        p['frame_id'] = declare(self, 'frame_id', 'world', 'frame of published poses')
+                                     'velocity command topic template (robot mode)')
+        p['cmd_vel_type'] = declare(self, 'cmd_vel_type', 'Twist',
+                                    "Twist, or TwistStamped (Jazzy's diff_drive_controller)")
+        p['cmd_vel_frame_id'] = declare(self, 'cmd_vel_frame_id', 'base_link',
+                                        "a TwistStamped command's header.frame_id")
+        p['frame_id'] = declare(self, 'frame_id', 'map', 'frame of published poses '
+                                '(ros2-vicon-receiver: map)')
+        p['start_enabled'] = declare(self, 'start_enabled', True,
+                                     'move the sheep from the start (false: hold still until '
+                                     '~/enable is called with true)')
         p.update(declare_spec(self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed',
                                      'robot_radius')))
         p['sheep_reach_margin'] = declare(
@@ -89,9 +102,12 @@ class SheepSimulator(Node):
                               for n in p['sheep_names']]
         else:
             self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'], True)
-            self.cmd_pubs = [self.create_publisher(Twist, topic_for(p['cmd_vel_topic'], n), 10)
-                             for n in p['sheep_names']]
+            self.commands = Commands(self, p['cmd_vel_topic'], p['sheep_names'],
+                                     p['cmd_vel_type'], p['cmd_vel_frame_id'])
         self.errors = 0
+        self.enabled = p['start_enabled']
+        self.enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
+        self.status_srv = self.create_service(Trigger, '~/status', self._on_status)
         self.timer = self.create_timer(self.dt, self.tick)
 
     def _dog_points(self) -> np.ndarray | None:
@@ -102,6 +118,36 @@ class SheepSimulator(Node):
             return offset_points(poses, self.p['dog_offset_distance'])
         return poses[:, :2]
 
+    def _on_enable(self, request, response):
+        """``~/enable``: false holds every sheep still (robots: zero now) until true."""
+        changed = bool(request.data) != self.enabled
+        self.enabled = bool(request.data)
+        if not self.enabled:
+            self.on_shutdown()
+        response.success = True
+        response.message = 'enabled' if self.enabled else 'disabled: every sheep held still'
+        if changed:
+            self.get_logger().warning(f'sheep_simulator {response.message} (~/enable)')
+        return response
+
+    def status(self) -> dict:
+        """What ``herding_ctl status`` prints."""
+        trackers = [self.dogs] + ([self.sheep] if self.p['mode'] == 'robot' else [])
+        stale = [n for t in trackers for n in t.stale(self.p['pose_timeout'])]
+        rejected = {n: c for t in trackers for n, c in t.rejected.items()}
+        state = ('DISABLED: every sheep held still' if not self.enabled else
+                 f'waiting for poses {stale}' if stale else f"{self.p['mode']} sheep moving")
+        return {'node': self.get_fully_qualified_name(), 'kind': 'sheep_simulator',
+                'enabled': self.enabled, 'state': state, 'mode': self.p['mode'],
+                'sim_rate_hz': self.p['sim_rate'], 'stale_poses': stale,
+                'rejected_poses': rejected, 'errors': self.errors}
+
+    def _on_status(self, request, response):
+        """``~/status`` (std_srvs/Trigger): ``status()`` as JSON in the message."""
+        response.success = True
+        response.message = json.dumps(self.status())
+        return response
+
     def tick(self) -> None:
         if self.p['mode'] == 'virtual':
             self._tick_virtual()
@@ -110,7 +156,7 @@ class SheepSimulator(Node):
 
     def _tick_virtual(self) -> None:
         xd = self._dog_points()
-        if xd is not None:
+        if xd is not None and self.enabled:
             h = self.dt / self.p['substeps']
             try:
                 for _ in range(self.p['substeps']):
@@ -125,7 +171,7 @@ class SheepSimulator(Node):
 
     def _tick_robot(self) -> None:
         xd = self._dog_points()
-        if xd is None or self.sheep.stale(self.p['pose_timeout']):
+        if not self.enabled or xd is None or self.sheep.stale(self.p['pose_timeout']):
             self.on_shutdown()
             return
         poses = self.sheep.poses()
@@ -139,15 +185,15 @@ class SheepSimulator(Node):
             self.get_logger().error(f'sheep robots stopped: {exc}', throttle_duration_sec=2.0)
             self.on_shutdown()
             return
-        for k, pub in enumerate(self.cmd_pubs):
+        for k in range(len(poses)):
             v, w = offset_point_command(u[k], poses[k, 2], self.p['offset_distance'],
                                         self.p['max_linear_speed'], self.p['max_angular_speed'])
-            pub.publish(twist(v, w))
+            self.commands.send(k, v, w)
 
     def on_shutdown(self) -> None:
         """Robot mode: stop every sheep robot."""
-        for pub in getattr(self, 'cmd_pubs', []):
-            pub.publish(twist())
+        if hasattr(self, 'commands'):
+            self.commands.zero()
 
 
 def main(args=None) -> int:

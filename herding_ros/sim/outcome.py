@@ -43,11 +43,20 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
     """Success, breach time, closest approaches, collisions, effort: one run's numbers."""
     xs, xd, t = traj.sheep, traj.dogs, traj.times
     margins = boundary_margins(scenario, xs)
+    recovered_at, recovered = 0.0, True
     if margins:
         worst = np.min(np.stack(margins), axis=0).min(axis=1)    # per sample
+        # Sheep that start on the wrong side must first be brought out (recovery); a
+        # breach is a sample on the wrong side after that.  From a clean start: t = 0.
+        out = np.flatnonzero(worst >= 0)
+        first = int(out[0]) if out.size else len(t)
+        recovered_at = float(t[first]) if out.size else None
+        recovered = out.size > 0 and recovered_at <= scenario.recovery_limit
         breached = worst < 0
+        breached[:first] = False
         breach_time = float(t[np.argmax(breached)]) if breached.any() else None
-        closest = [float(mg.min()) for mg in margins]
+        closest = [float(mg[first:].min()) if first < len(t) else float(mg.min())
+                   for mg in margins]
     else:
         breached, breach_time, closest = np.zeros(len(t), bool), None, []
     d_sd = np.linalg.norm(xs[:, :, None, :] - xd[:, None, :, :], axis=-1)
@@ -65,8 +74,9 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
         collided = bool(d_sd.min() < (scenario.collision_radius or scenario.r_s))
     speeds = np.linalg.norm(traj.dog_velocity, axis=-1)
     return {
-        'success': bool(not breached.any() and traj.error is None),
+        'success': bool(recovered and not breached.any() and traj.error is None),
         'breach_time': breach_time,
+        'recovered_at': recovered_at,
         'closest_zone_margin': min(closest) if closest else None,
         'closest_per_zone': closest,
         'closest_dog_sheep': float(d_sd.min()),

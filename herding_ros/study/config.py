@@ -31,6 +31,13 @@ ARENA_GEOMETRY = {
     'min_dog_separation': 'nonnegative', 'min_dog_sheep_distance': 'nonnegative',
     'min_dog_zone_clearance': 'nonnegative', 'speed_ratio': 'positive',
 }
+RECOVERY_GEOMETRY = {
+    'placement_margin': 'nonnegative', 'zone_radius': 'interval', 'inside_margin': 'nonnegative',
+    'goal_in_zone': 'probability', 'goal_beyond': 'nonnegative',
+    'min_sheep_separation': 'nonnegative', 'dog_distance': 'interval',
+    'min_dog_separation': 'nonnegative', 'min_dog_zone_clearance': 'nonnegative',
+    'speed_ratio': 'positive',
+}
 #: Study keys every family has, with their defaults (here and nowhere else).
 COMMON_KEYS = {'model_error': 0.0}
 #: Largest model error F: R_S is drawn within +-F/2 of its value, so F < 2 keeps it > 0.
@@ -39,7 +46,8 @@ MAX_MODEL_ERROR = 1.5
 FAMILY_CONFIG = {'adversarial': ('montecarlo.yaml', PAPER_GEOMETRY),
                  'transit': ('montecarlo.yaml', PAPER_GEOMETRY),
                  'two-zones': ('montecarlo.yaml', PAPER_GEOMETRY),
-                 'arena': ('montecarlo_arena.yaml', ARENA_GEOMETRY)}
+                 'arena': ('montecarlo_arena.yaml', ARENA_GEOMETRY),
+                 'recovery': ('montecarlo_recovery.yaml', RECOVERY_GEOMETRY)}
 #: Scenario fields a study sets per run, not from its config.
 PER_RUN = {'name', 'sheep', 'dogs', 'zones', 'pens', 'goal', 'controller', 'collision'}
 SCENARIO_KEYS = {f.name for f in fields(Scenario)} - PER_RUN

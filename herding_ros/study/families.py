@@ -6,6 +6,9 @@
 * ``arena``: the real table: flock, dogs and zones anywhere on it, the goal in a
   zone or beyond one, every agent a speed-capped Khepera robot, motion capture
   with noise and latency, walls (config/montecarlo_arena.yaml).
+* ``recovery``: the table and its robots, one zone with every sheep inside it and
+  the dogs 1-2 m away: they must bring the flock out within ``recovery_limit``
+  and hold it (config/montecarlo_recovery.yaml).
 
 Every number comes from the study config (config/montecarlo.yaml); the random
 stream comes only from ``seed``, so any single run can be rebuilt alone.
@@ -18,13 +21,13 @@ import numpy as np
 from herding_ros.sim.scenario import Scenario
 from herding_ros.study.config import scenario_keys
 
-FAMILIES = ('adversarial', 'transit', 'two-zones', 'arena')
+FAMILIES = ('adversarial', 'transit', 'two-zones', 'arena', 'recovery')
 #: What the controller knows of the sheep (results.csv column ``model``).
 MODELS = ('known', 'nominal', 'adaptive')
 _MAX_TRIES = 10_000
 #: The cells (sheep counts, dog counts) a family's study runs unless told: the paper's
 #: Tables I-II for the open-plane families, the group's hardware scale on the table.
-DEFAULT_CELLS = {'arena': ((1, 2, 3, 4, 5), (1, 2, 3))}
+DEFAULT_CELLS = {'arena': ((1, 2, 3, 4, 5), (1, 2, 3)), 'recovery': ((1, 2), (1, 2))}
 PAPER_CELLS = ((2, 4, 6, 8, 10), (2, 4, 6, 8, 10))
 
 
@@ -82,6 +85,11 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
         if 'placement_margin' not in config:
             raise ValueError("the arena family needs its own config: load_config(family='arena')")
         return _arena(rng, n_sheep, n_dogs, seed, config, controller, collision)
+    if family == 'recovery':
+        if 'inside_margin' not in config:
+            raise ValueError("the recovery family needs its own config: "
+                             "load_config(family='recovery')")
+        return _recovery(rng, n_sheep, n_dogs, seed, config, controller, collision)
     rp = float(config['zone_radius'])
     phi = rng.uniform(0.0, 2.0 * np.pi)
     way = np.array([np.cos(phi), np.sin(phi)])    # from the protected zone towards the flock
@@ -125,6 +133,60 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
     return Scenario(**scenario_keys(config), name=f'{family}_{n_sheep}v{n_dogs}_{seed}',
                     goal=goal, zones=zones, sheep=sheep, dogs=dogs, collision=collision,
                     controller=controller)
+
+
+def _robot_keys(config: dict, seed: int) -> dict:
+    """The Scenario keys of a table family: dogs at ``speed_ratio`` x the sheep's cap."""
+    keys = scenario_keys(config)
+    sheep_cap = keys.get('sheep_max_speed')
+    if sheep_cap is not None and config.get('speed_ratio') is not None:
+        keys['dog_max_speed'] = float(config['speed_ratio']) * float(sheep_cap)
+    return {**keys, 'seed': int(seed) % (2 ** 63)}
+
+
+def _recovery(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str,
+              collision: bool) -> Scenario:
+    """One zone on the table with every sheep inside it, dogs ``dog_distance`` away.
+
+    The goal is the zone's centre (probability ``goal_in_zone``: the flock wants back
+    in) or a point ``goal_beyond`` past the zone's edge on the far side from the dogs.
+    """
+    xmin, xmax, ymin, ymax = config['arena']
+    inset = float(config['placement_margin'])
+    box_lo, box_hi = np.array([xmin + inset, ymin + inset]), np.array([xmax - inset, ymax - inset])
+    r = rng.uniform(*config['zone_radius'])
+    centre = rng.uniform(box_lo + r, box_hi - r)
+    inner = r - float(config['inside_margin'])
+    if inner <= 0:
+        raise ValueError('inside_margin leaves no room inside the zone; shrink it')
+    sep = float(config['min_sheep_separation'])
+
+    def in_zone():
+        rho, ang = inner * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+        return centre + rho * np.array([np.cos(ang), np.sin(ang)])
+    sheep = _place(rng, n_sheep, in_zone,
+                   lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl))
+    flock = sheep.mean(axis=0)
+    lo_d, hi_d = config['dog_distance']
+    clear_z, sep_d = float(config['min_dog_zone_clearance']), float(config['min_dog_separation'])
+
+    def around():
+        rho, ang = rng.uniform(lo_d, hi_d), rng.uniform(0, 2 * np.pi)
+        return flock + rho * np.array([np.cos(ang), np.sin(ang)])
+
+    def dog_ok(p, placed):
+        return (np.all(p >= box_lo) and np.all(p <= box_hi)
+                and np.hypot(*(p - centre)) > r + clear_z
+                and all(np.linalg.norm(p - q) >= sep_d for q in placed))
+    dogs = _place(rng, n_dogs, around, dog_ok)
+    goal = centre
+    if rng.uniform() >= float(config['goal_in_zone']):
+        way = centre - dogs.mean(axis=0)
+        way /= max(np.linalg.norm(way), 1e-9)
+        goal = np.clip(centre + way * (r + float(config['goal_beyond'])), box_lo, box_hi)
+    return Scenario(**_robot_keys(config, seed), name=f'recovery_{n_sheep}v{n_dogs}_{seed}',
+                    goal=tuple(map(float, goal)), zones=[(*map(float, centre), float(r))],
+                    sheep=sheep, dogs=dogs, collision=collision, controller=controller)
 
 
 def _arena(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str,
@@ -186,11 +248,7 @@ def _arena(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: 
         way /= max(np.linalg.norm(way), 1e-9)
         goal = np.clip(target[:2] + way * (target[2] + float(config['goal_beyond'])),
                        box_lo, box_hi)
-    keys = scenario_keys(config)
-    sheep_cap = keys.get('sheep_max_speed')
-    if sheep_cap is not None and config.get('speed_ratio') is not None:
-        keys['dog_max_speed'] = float(config['speed_ratio']) * float(sheep_cap)
-    return Scenario(**{**keys, 'seed': int(seed) % (2 ** 63)},
+    return Scenario(**_robot_keys(config, seed),
                     name=f'arena_{n_sheep}v{n_dogs}_{seed}', goal=tuple(goal),
                     zones=[tuple(map(float, z)) for z in zones], sheep=sheep, dogs=dogs,
                     collision=collision, controller=controller)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Iterable, Iterator
 
 COLUMNS = ['scenario', 'controller', 'model', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed',
-           'success', 'collided', 'breach_time', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
+           'success', 'collided', 'breach_time', 'recovered_at', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
            'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'head_start',
            'closest_dog_dog', 'closest_sheep_sheep', 'closest_wall', 'contacts_dog_dog',
            'contacts_dog_sheep', 'contacts_sheep_sheep', 'contacts_dog_wall',
