@@ -5,9 +5,11 @@
   ros__parameters:
     sheep_names: [sheep1, sheep2, sheep3]
     dog_names: [dog1, dog2]
-    pose_topic: /vicon/{name}/{name}      # relative (vicon/{name}/{name}) to follow a namespace
+    pose_topic: "/vicon/{name}/{name}"    # relative ("vicon/{name}/{name}") to follow a namespace
     pose_type: PoseStamped
-    cmd_vel_topic: /{name}/cmd_vel
+    cmd_vel_topic: "/{name}/cmd_vel"      # quoted: a template that starts with { is YAML's mapping
+    cmd_vel_type: Twist                   # TwistStamped for Jazzy's diff_drive_controller
+    frame_id: map                         # the poses' and markers' frame (ros2-vicon-receiver)
     controller: practical
     dog_max_speed: 0.3                    # m/s, the controller's cap on each dog
     max_linear_speed: 0.3                 # m/s, the robot's cap on v

@@ -9,3 +9,4 @@
     max_linear_speed: 0.3
     robot_radius: 0.07
     sheep_reach_margin: 0.06         # m: a sheep robot does not drive into a body within 2 x 0.07 + this
+    start_enabled: false             # hold the sheep robots still until herding_ctl enable

@@ -172,3 +172,42 @@ def test_herding_ctl_with_no_node_exits_2_with_one_line(graph, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'no herding node answers' in err[0]
     assert _ctl(graph, '--timeout', '0', 'status') == 2
+
+
+# -- ranges that are physical ----------------------------------------------------------------
+
+@pytest.mark.parametrize('changes, word', [
+    (dict(zones=[[5.0, 0.0, 0.3]], arena=[-1.0, 1.0, -1.0, 1.0]), 'zones[0] centre'),
+    (dict(pens=[[0.0, 3.0, 0.3]], zones=[], arena=[-1.0, 1.0, -1.0, 1.0]), 'pens[0] centre'),
+    (dict(zones=[1e308, 1e308, 1e308]), 'zones values'),
+    (dict(zones=[0.0, 0.0, 0.3] * 65), 'at most 64'),
+    (dict(zones=[0.0] * 300_000), 'at most 64'),
+    (dict(goal=[1e5, 0.0]), 'goal'),
+])
+def test_off_table_and_absurd_geometry_is_refused_by_name(changes, word):
+    from herding_ros.control.registry import ControlSpec                 # noqa: PLC0415
+    with pytest.raises(ValueError, match=word.replace('[', r'\[').replace(']', r'\]')):
+        ControlSpec(**{'zones': [[0.0, 0.0, 0.3]], **changes})
+
+
+def test_a_huge_zone_array_is_refused_live_without_a_lost_tick(ros):
+    from rclpy.parameter import Parameter                              # noqa: PLC0415
+    node = ros.add(DogController, **PARAMS)
+    [res] = node.set_parameters([Parameter('zones', value=[0.5] * 300_000)])
+    assert not res.successful and 'at most 64' in res.reason
+    assert node.spec.zones == [(0.0, 0.0, 0.3)]
+
+
+def test_a_control_rate_the_loop_cannot_hold_is_refused(ros):
+    from rclpy.parameter import Parameter                              # noqa: PLC0415
+    node = ros.add(DogController, **PARAMS)
+    node._tick_cost = 0.004                     # as if a tick took 4 ms on this machine
+    [res] = node.set_parameters([Parameter('control_rate', value=1000.0)])
+    assert not res.successful and 'at most 125 Hz' in res.reason
+    [res] = node.set_parameters([Parameter('control_rate', value=100.0)])
+    assert res.successful and node.spec.control_rate == 100.0
+
+
+def test_too_many_robot_names_exit_at_start(ros):
+    with pytest.raises(ValueError, match='at most 100'):
+        ros.add(DogController, **{**PARAMS, 'sheep_names': [f's{i}' for i in range(101)]})

@@ -49,8 +49,18 @@ def _field(default, doc: str, unit: str = '', lo: float | None = None, hi: float
     return field(default=default, metadata=meta)
 
 
+#: At most this many zones (and as many pens): a table holds a handful, and the rows,
+#: the QP and a ROS parameter array stay small enough that a change never stalls a tick.
+MAX_DISCS = 64
+#: No coordinate or radius beyond this [m]: a value past it is a unit slip (mm for m) or
+#: garbage (1e308 overflows h = |x - c|^2 - R^2), not a place on a herding table.
+MAX_COORDINATE = 1e4
+
+
 def discs(name: str, value) -> list[tuple[float, float, float]]:
     """(x, y, r) discs from nested [[x, y, r], ...] or flat [x, y, r, ...], checked."""
+    if value is not None and hasattr(value, '__len__') and len(value) > 3 * MAX_DISCS:
+        raise ValueError(f'{name} holds {len(value)} values: at most {MAX_DISCS} discs')
     arr = np.asarray(value if value is not None else [], dtype=float)
     if arr.size == 0:
         return []
@@ -62,6 +72,11 @@ def discs(name: str, value) -> list[tuple[float, float, float]]:
         raise ValueError(f'{name} must be a list of finite [x, y, r], got {value!r}')
     if (arr[:, 2] <= 0).any():
         raise ValueError(f'{name} radii must be > 0, got {arr[:, 2].tolist()}')
+    if len(arr) > MAX_DISCS:
+        raise ValueError(f'{name} holds {len(arr)} discs: at most {MAX_DISCS}')
+    if (np.abs(arr) > MAX_COORDINATE).any():
+        raise ValueError(f'{name} values must be within +-{MAX_COORDINATE:g} m, '
+                         f'got {arr[np.abs(arr).max(axis=1) > MAX_COORDINATE][0].tolist()}')
     return [tuple(map(float, row)) for row in arr]
 
 
@@ -196,6 +211,9 @@ class ControlSpec:
         self.zones = discs('zones', self.zones)
         self.pens = discs('pens', self.pens)
         self.goal = tuple(check_points('goal', self.goal, 1)[0].tolist())
+        if max(map(abs, self.goal)) > MAX_COORDINATE:
+            raise ValueError(f'goal must be within +-{MAX_COORDINATE:g} m, got {self.goal}')
+        self._check_on_table()
         for name in ('collision', 'capped_model', 'adaptive'):
             value = getattr(self, name)
             if not isinstance(value, (bool, np.bool_)):
@@ -210,6 +228,18 @@ class ControlSpec:
         if not isinstance(self.predictive, dict):
             raise ValueError(f'predictive must be a mapping of settings, got {self.predictive!r}')
         kind(self.controller).check(self)
+
+    def _check_on_table(self) -> None:
+        """With an arena, every zone's and pen's centre lies on the table: a disc off it
+        is a typo (its sheep could never reach it; its rows would never bind)."""
+        if self.arena is None:
+            return
+        xmin, xmax, ymin, ymax = self.arena
+        for name in ('zones', 'pens'):
+            for k, (x, y, _) in enumerate(getattr(self, name)):
+                if not (xmin <= x <= xmax and ymin <= y <= ymax):
+                    raise ValueError(f'{name}[{k}] centre ({x:g}, {y:g}) is off the arena '
+                                     f'[{xmin:g}, {xmax:g}] x [{ymin:g}, {ymax:g}]')
 
     def _check_declared_ranges(self) -> None:
         """Every field that declares a range holds a number in it (None and 'auto' are the

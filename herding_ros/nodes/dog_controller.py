@@ -52,6 +52,11 @@ READ_ONLY_SPEC = ('controller', 'collision', 'collision_radius', 'dog_separation
                   'wall_margin', 'adaptive_window', 'robot_radius')
 #: The geofence stops a body centre this far beyond touching a wall from going on (m).
 GEOFENCE_CLEARANCE = 0.02
+#: At most this many robots of each kind (names are read once, at start-up).
+MAX_ROBOTS = 100
+#: A live control_rate is refused when a tick's measured compute time would fill more
+#: than this share of the new period (the rest is for the executor, poses, markers).
+MAX_LOAD = 0.5
 #: PracticalSettings fields compiled into the QP.
 COMPILED_PRACTICAL = ('collision_form', 'slack_penalty')
 
@@ -116,6 +121,7 @@ class DogController(Node):
         self.enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
         self.status_srv = self.create_service(Trigger, '~/status', self._on_status)
         self._last_diagnostic = ('', '')
+        self._tick_cost = 0.0                  # smoothed compute time of a tick [s]
         self.timer = self.create_timer(1.0 / spec.control_rate, self.tick)
         compiled = getattr(self.controller, 'compiled', None)
         self.get_logger().info(
@@ -163,6 +169,9 @@ class DogController(Node):
         for key in ('sheep_names', 'dog_names'):
             if not d[key] or len(set(d[key])) != len(d[key]) or not all(d[key]):
                 raise ValueError(f'parameter {key} must be non-empty, unique names')
+            if len(d[key]) > MAX_ROBOTS:
+                raise ValueError(f'parameter {key} holds {len(d[key])} names: at most '
+                                 f'{MAX_ROBOTS}')
         if set(d['sheep_names']) & set(d['dog_names']):
             raise ValueError('a robot cannot be both a sheep and a dog')
         check_templates(d, len(d['sheep_names']) + len(d['dog_names']), len(d['dog_names']))
@@ -208,6 +217,8 @@ class DogController(Node):
                     raise ValueError(f'{name} is read-only while the node runs (names, topics '
                                      'and counts are fixed); restart the node to change it')
             spec = self._changed_spec(spec_changes) if spec_changes else None
+            if spec is not None:
+                self._check_rate(spec.control_rate)
         except ValueError as exc:
             result.successful = False
             result.reason = str(exc)
@@ -229,6 +240,14 @@ class DogController(Node):
         for param in params:
             self.get_logger().info(f'{param.name} is now {param.value!r}')
         return result
+
+    def _check_rate(self, rate: float) -> None:
+        """A faster control_rate only if a tick, as measured here, leaves the loop room."""
+        load = rate * self._tick_cost
+        if rate > self.spec.control_rate and load > MAX_LOAD:
+            raise ValueError(f'control_rate {rate:g} Hz: a tick takes {self._tick_cost * 1e3:.1f}'
+                             f' ms here, {100 * load:.0f} % of that period (at most '
+                             f'{100 * MAX_LOAD:.0f} %); at most {MAX_LOAD / self._tick_cost:.0f} Hz')
 
     def _changed_spec(self, changes: dict) -> ControlSpec:
         """The ControlSpec with ``changes``; ValueError when invalid or not changeable live."""
@@ -295,7 +314,15 @@ class DogController(Node):
 
     # -- control loop ------------------------------------------------------------------
     def tick(self) -> None:
-        """One control period; always publishes one Twist per dog."""
+        """One control period; always publishes one command per dog."""
+        start = time.perf_counter()                # the CPU's time, whatever the clock
+        try:
+            self._tick()
+        finally:
+            cost = time.perf_counter() - start
+            self._tick_cost = cost if not self._tick_cost else 0.95 * self._tick_cost + 0.05 * cost
+
+    def _tick(self) -> None:
         self.ticks += 1
         p = self.params
         self._measure_loop()

@@ -53,10 +53,11 @@ class Client:
         self.node.destroy_node()
 
 
-def herding_nodes(ctl: Client, namespace: str, wait: float, settle: float) -> list[str]:
+def herding_nodes(ctl: Client, namespace: str, wait: float, settle: float,
+                  on_found=None) -> list[str]:
     """Fully qualified names of the herding nodes under ``namespace``, sorted: found by
     their ``enable`` and ``status`` services within ``wait`` s, or once the list has not
-    grown for ``settle`` s."""
+    grown for ``settle`` s.  ``on_found(name)`` runs as soon as each one is seen."""
     prefix = '/' + namespace.strip('/') if namespace.strip('/') else ''
     end, found, steady_since = time.monotonic() + wait, set(), time.monotonic()
     while time.monotonic() < end:
@@ -66,8 +67,11 @@ def herding_nodes(ctl: Client, namespace: str, wait: float, settle: float) -> li
                if name.endswith('/enable') and SET_BOOL in kinds
                and TRIGGER in types.get(name[:-len('/enable')] + '/status', [])
                and name.startswith(prefix + '/')}
-        if now != found:
-            found, steady_since = now, time.monotonic()
+        if now - found:
+            for name in sorted(now - found):
+                if on_found is not None:
+                    on_found(name)
+            found, steady_since = found | now, time.monotonic()
         elif found and time.monotonic() - steady_since > settle:
             break
     return sorted(found)
@@ -106,17 +110,11 @@ def _parameter(key: str, text: str) -> Parameter:
     return Parameter(key, value=value)
 
 
-def _switch(ctl: Client, names, on: bool, timeout: float) -> int:
-    code = 0
-    for name in names:
-        reply = _call(ctl, SetBool, f'{name}/enable', SetBool.Request(data=on), timeout)
-        if reply is None:
-            print(f'{name}: no answer within {timeout:g} s')
-            code = 1
-        else:
-            print(f'{name}: {reply.message}')
-            code = code if reply.success else 1
-    return code
+def _switch(ctl: Client, name: str, on: bool, timeout: float) -> bool:
+    """Enable or disable one node; whether it said yes."""
+    reply = _call(ctl, SetBool, f'{name}/enable', SetBool.Request(data=on), timeout)
+    print(f'{name}: ' + (f'no answer within {timeout:g} s' if reply is None else reply.message))
+    return reply is not None and reply.success
 
 
 def _status(ctl: Client, names, timeout: float) -> int:
@@ -191,26 +189,41 @@ def main(argv=None) -> int:
     rclpy.init(args=[], context=context)
     ctl = Client(context)
     try:
-        if args.command == 'set':
-            try:
-                return _set(ctl, args.node, args.key, args.value, args.timeout,
-                            args.namespace)
-            except ValueError as exc:
-                print(f'herding_ctl: {exc}', file=sys.stderr)
-                return 2
-        # disable waits out discovery: a node seen late must not keep driving its robots.
-        settle = args.timeout if args.command == 'disable' else 1.0
-        names = herding_nodes(ctl, args.namespace, args.timeout, settle)
-        if not names:
-            print(f'herding_ctl: no herding node answers under {args.namespace!r} '
-                  f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')})", file=sys.stderr)
-            return 2
-        if args.command == 'status':
-            return _status(ctl, names, args.timeout)
-        return _switch(ctl, names, args.command == 'enable', args.timeout)
+        return _run(ctl, args)
+    except BrokenPipeError:         # the reader went away (| head): nothing left to say
+        return 0
     finally:
         ctl.close()
         rclpy.try_shutdown(context=context)
+
+
+def _run(ctl: Client, args) -> int:
+    """The command of ``args``: its exit code."""
+    if args.command == 'set':
+        try:
+            return _set(ctl, args.node, args.key, args.value, args.timeout,
+                        args.namespace)
+        except ValueError as exc:
+            print(f'herding_ctl: {exc}', file=sys.stderr)
+            return 2
+    answers = []
+    if args.command == 'disable':
+        # Each node is stopped the moment it is seen, and discovery runs its whole time:
+        # a node that shows up late must not keep driving its robots.
+        names = herding_nodes(ctl, args.namespace, args.timeout, args.timeout,
+                              lambda name: answers.append(_switch(ctl, name, False,
+                                                                  args.timeout)))
+    else:
+        names = herding_nodes(ctl, args.namespace, args.timeout, 1.0)
+    if not names:
+        print(f'herding_ctl: no herding node answers under {args.namespace!r} '
+              f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')})", file=sys.stderr)
+        return 2
+    if args.command == 'status':
+        return _status(ctl, names, args.timeout)
+    if args.command == 'enable':
+        answers = [_switch(ctl, name, True, args.timeout) for name in names]
+    return 0 if all(answers) else 1
 
 
 if __name__ == '__main__':  # pragma: no cover
