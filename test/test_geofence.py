@@ -34,3 +34,22 @@ def test_no_arena_no_change():
     out, fenced = geofence(u, u, np.array([[0.0, 0.0, 0.0]]), None, 0.15, 0.09)
     np.testing.assert_allclose(out, u)
     assert not fenced.any()
+
+
+def test_the_arena_loop_fences_its_robot_dogs_as_the_node_does():
+    """A policy that drives a dog straight at a wall: in the core loop it stops short of
+    touching (the same geofence as dog_controller), and a sheep robot is unaffected."""
+    from herding_ros.core.controller import ControlResult                # noqa: PLC0415
+    from herding_ros.sim.scenario import default_arena                   # noqa: PLC0415
+    from herding_ros.sim.simulation import simulate                      # noqa: PLC0415
+    base = default_arena()
+    xmin = base.arena[0]
+    sc = base.with_(sheep=[[2.0, 0.6]], dogs=[[xmin + 0.5, 0.0]], duration=6.0,
+                    controller='parked')
+
+    def west(sheep_xy, dog_xy):
+        return ControlResult(np.array([[-0.3, 0.0]]), status='test')
+    traj = simulate(sc, west)
+    assert traj.metrics['contacts_dog_wall'] == 0
+    gap = traj.dogs[:, 0, 0].min() - xmin
+    assert base.robot_radius <= gap < base.robot_radius + 0.1      # it went to the wall

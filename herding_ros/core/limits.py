@@ -36,6 +36,10 @@ def cap_speed_symbolic(f: ca.SX, max_speed) -> ca.SX:
     return f * ca.repmat(max_speed / ca.fmax(max_speed, speed), 1, 2)
 
 
+#: The geofence stops a body centre this far beyond touching a wall from going on [m].
+GEOFENCE_CLEARANCE = 0.02
+
+
 def geofence(u: np.ndarray, points: np.ndarray, poses: np.ndarray, arena, margin: float,
              body: float) -> tuple[np.ndarray, np.ndarray]:
     """The last check before the wheels: no dog drives off the table.

@@ -24,7 +24,7 @@ from visualization_msgs.msg import MarkerArray
 from herding_ros.control.registry import ControlSpec, build_controller, make_policy, spec_fields
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.design import check_design, intrusions
-from herding_ros.core.limits import geofence
+from herding_ros.core.limits import GEOFENCE_CLEARANCE, geofence
 from herding_ros.core.unicycle import body_offsets, offset_point_command, offset_points
 from herding_ros.nodes.messages import (Commands, LogThrottle, MarkerBoard, check_range,
                                         check_templates, declare, diagnostic, diagnostic_values,
@@ -50,8 +50,6 @@ SPEC_NAMES = {f.name for f in spec_fields()} - set(PARAMETER_NAMES)
 READ_ONLY_SPEC = ('controller', 'collision', 'collision_radius', 'dog_separation',
                   'dog_max_speed', 'sheep_mode', 'capped_model', 'arena', 'walls',
                   'wall_margin', 'adaptive_window', 'robot_radius')
-#: The geofence stops a body centre this far beyond touching a wall from going on (m).
-GEOFENCE_CLEARANCE = 0.02
 #: At most this many robots of each kind (names are read once, at start-up).
 MAX_ROBOTS = 100
 #: A live control_rate is refused when a tick's measured compute time would fill more

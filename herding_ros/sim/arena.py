@@ -16,7 +16,8 @@
    same frames, capped at ``sheep_max_speed``, and stop short of a body within
    ``sheep_reach`` ahead of them (``unicycle.bumper``: they still turn).  The
    controller is told where the robots' bodies are (``HerdingController.set_bodies``,
-   from the seen headings).
+   from the seen headings).  Robot dogs' velocities then pass dog_controller's last
+   check, the geofence (``core.limits.geofence``): no command drives a dog off the table.
    Commands reach the wheels ``cmd_latency`` later; one is lost with probability
    ``cmd_drop`` (the robot keeps the previous one).
 3. Physics over the tick in ``substeps``: wheel speeds follow their commands
@@ -37,7 +38,7 @@ from collections import deque
 
 import numpy as np
 
-from herding_ros.core.limits import cap_speed
+from herding_ros.core.limits import GEOFENCE_CLEARANCE, cap_speed, geofence
 from herding_ros.core.model import CoincidentAgentsError
 from herding_ros.core.unicycle import (accelerate_wheels, body_offsets, bumper,
                                        diff_drive_limit, offset_points, wheel_speeds)
@@ -261,6 +262,9 @@ def simulate_arena(scenario, policy):
             u = cap_speed(np.asarray(out.u, dtype=float).reshape(m, 2), scenario.dog_max_speed)
             if not np.isfinite(u).all():
                 u = np.zeros((m, 2))
+            if dog_robot:                   # dog_controller's last check, as on the table
+                u = geofence(u, dog_pts, seen_dogs, bounds, scenario.wall_margin,
+                             scenario.robot_radius + GEOFENCE_CLEARANCE)[0]
             cmd = np.zeros((m + n, 2))
             if dog_robot:
                 cmd[:m] = wheel_commands(u, seen_dogs[:, 2], d, scenario.wheel_base,
