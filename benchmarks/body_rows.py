@@ -21,13 +21,18 @@ from herding_ros.core.unicycle import body_offsets, offset_points
 
 def tick_times(n: int, m: int, states: int, bodies: bool) -> np.ndarray:
     rng = np.random.default_rng(0)
-    spec = ControlSpec(controller='practical', dog_max_speed=0.3,
-                       collision_bodies='on' if bodies else 'off')
+    spec = ControlSpec(
+        controller='practical', dog_max_speed=0.3, collision_bodies='on' if bodies else 'off'
+    )
     sheep = np.c_[rng.uniform(1.0, 2.0, (states, n, 2)), rng.uniform(-np.pi, np.pi, (states, n, 1))]
     dogs = np.c_[rng.uniform(0.4, 0.9, (states, m, 2)), rng.uniform(-np.pi, np.pi, (states, m, 1))]
     ctrl = build_controller(spec, n, m)
-    configure(ctrl, spec, offset_points(sheep[0], spec.offset_distance),
-              offset_points(dogs[0], spec.offset_distance))
+    configure(
+        ctrl,
+        spec,
+        offset_points(sheep[0], spec.offset_distance),
+        offset_points(dogs[0], spec.offset_distance),
+    )
     out, d_off = [], spec.offset_distance
     for s, d in zip(sheep, dogs):
         xs, xd = offset_points(s, d_off), offset_points(d, d_off)
@@ -47,8 +52,11 @@ def main() -> int:
         n, m = (int(v) for v in size.split('x'))
         points = np.median(tick_times(n, m, args.states, bodies=False))
         bodies = np.median(tick_times(n, m, args.states, bodies=True))
-        print(f'{n:3d} sheep x {m:3d} dogs: tick median {points:7.1f} us with point rows, '
-              f'{bodies:7.1f} us with body rows ({bodies / points:.2f} x)', flush=True)
+        print(
+            f'{n:3d} sheep x {m:3d} dogs: tick median {points:7.1f} us with point rows, '
+            f'{bodies:7.1f} us with body rows ({bodies / points:.2f} x)',
+            flush=True,
+        )
     return 0
 
 

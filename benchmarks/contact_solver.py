@@ -43,8 +43,19 @@ def _overlaps(centres: np.ndarray) -> tuple[float, float]:
     d = np.linalg.norm(centres[:, None] - centres[None], axis=-1)
     iu = np.triu_indices(len(centres), 1)
     pair = max(0.0, 2 * R - float(d[iu].min()))
-    wall = max(0.0, float(np.max([xmin + R - centres[:, 0], centres[:, 0] - (xmax - R),
-                                  ymin + R - centres[:, 1], centres[:, 1] - (ymax - R)])))
+    wall = max(
+        0.0,
+        float(
+            np.max(
+                [
+                    xmin + R - centres[:, 0],
+                    centres[:, 0] - (xmax - R),
+                    ymin + R - centres[:, 1],
+                    centres[:, 1] - (ymax - R),
+                ]
+            )
+        ),
+    )
     return pair, wall
 
 
@@ -71,7 +82,8 @@ def projection(start: np.ndarray, targets: np.ndarray):
 
 
 def chipmunk(start: np.ndarray, targets: np.ndarray):
-    import pymunk  # noqa: PLC0415 - optional, for this comparison only
+    import pymunk
+
     space = pymunk.Space()
     xmin, xmax, ymin, ymax = TABLE
     corners = [(xmin, ymin), (xmax, ymin), (xmax, ymax), (xmin, ymax)]
@@ -81,7 +93,7 @@ def chipmunk(start: np.ndarray, targets: np.ndarray):
         space.add(wall)
     bodies = []
     for x, y in start:
-        body = pymunk.Body(1.0, float('inf'))            # no rotation
+        body = pymunk.Body(1.0, float('inf'))  # no rotation
         body.position = (float(x), float(y))
         shape = pymunk.Circle(body, R)
         shape.friction = 0.0
@@ -108,15 +120,19 @@ def main(argv=None) -> int:
     start = _start(rng, args.robots)
     targets = _targets(rng, args.robots, args.steps)
     (pair, wall), cost = projection(start, targets)
-    print(f'projection: deepest overlap {pair * 1e3:.4f} mm between bodies, '
-          f'{wall * 1e3:.4f} mm into a wall; {cost * 1e6:.1f} us per sub-step')
+    print(
+        f'projection: deepest overlap {pair * 1e3:.4f} mm between bodies, '
+        f'{wall * 1e3:.4f} mm into a wall; {cost * 1e6:.1f} us per sub-step'
+    )
     try:
         (pair_c, wall_c), cost_c = chipmunk(start, targets)
     except ImportError:
         print('pymunk: not installed (pip install pymunk)')
         return 0
-    print(f'pymunk:     deepest overlap {pair_c * 1e3:.4f} mm between bodies, '
-          f'{wall_c * 1e3:.4f} mm into a wall; {cost_c * 1e6:.1f} us per sub-step')
+    print(
+        f'pymunk:     deepest overlap {pair_c * 1e3:.4f} mm between bodies, '
+        f'{wall_c * 1e3:.4f} mm into a wall; {cost_c * 1e6:.1f} us per sub-step'
+    )
     print(f'time per sub-step, projection / pymunk: {cost / cost_c:.2f}')
     return 0
 

@@ -15,10 +15,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from herding_ros import SheepModel  # noqa: E402
-from herding_ros.core.estimation import SheepModelEstimator  # noqa: E402
+from herding_ros import SheepModel
+from herding_ros.core.estimation import SheepModelEstimator
 
 
 def main() -> int:
@@ -31,15 +31,21 @@ def main() -> int:
     rng = np.random.default_rng(0)
     xs0 = rng.uniform(-1, 1, (n, 2)) * 2
     xd0 = rng.uniform(-3, 3, (m, 2))
-    frames = [(k / 100.0, xs0 + 0.001 * k + rng.normal(0, 0.002, (n, 2)),
-               xd0 + rng.normal(0, 0.002, (m, 2))) for k in range(args.frames)]
+    frames = [
+        (
+            k / 100.0,
+            xs0 + 0.001 * k + rng.normal(0, 0.002, (n, 2)),
+            xd0 + rng.normal(0, 0.002, (m, 2)),
+        )
+        for k in range(args.frames)
+    ]
     est = SheepModelEstimator(n, m)
     times = []
     for t, xs, xd in frames:
         t0 = time.perf_counter()
         est.update(t, xs, xd)
         times.append(time.perf_counter() - t0)
-    times = np.array(times[est.window:]) * 1e6
+    times = np.array(times[est.window :]) * 1e6
     model = SheepModel()
     base = []
     for _, xs, xd in frames[:1000]:
@@ -47,9 +53,11 @@ def main() -> int:
         model.velocity(xs, xd)
         base.append(time.perf_counter() - t0)
     base_us = float(np.median(base)) * 1e6
-    print(f'{n} sheep x {m} dogs: update median {np.median(times):.1f} us, '
-          f'p99 {np.percentile(times, 99):.1f} us; one model evaluation {base_us:.1f} us '
-          f'(ratio {np.median(times) / base_us:.1f}x)')
+    print(
+        f'{n} sheep x {m} dogs: update median {np.median(times):.1f} us, '
+        f'p99 {np.percentile(times, 99):.1f} us; one model evaluation {base_us:.1f} us '
+        f'(ratio {np.median(times) / base_us:.1f}x)'
+    )
     return 0
 
 

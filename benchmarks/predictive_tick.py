@@ -33,13 +33,16 @@ def _timed(policy):
         times.append(time.perf_counter() - t0)
         statuses[out.plan_status or out.status] += 1
         return out
+
     call.controller = getattr(policy, 'controller', None)
     return call, times, statuses
 
 
-def measure(n: int, m: int, runs: int, duration: float, family: str = 'transit',
-            sets: tuple = ()) -> dict:
-    from herding_ros.sim.simulation import simulate  # noqa: PLC0415
+def measure(
+    n: int, m: int, runs: int, duration: float, family: str = 'transit', sets: tuple = ()
+) -> dict:
+    from herding_ros.sim.simulation import simulate
+
     paths = None if family == 'arena' else ['experiments/speed_limited.yaml']
     cfg = load_config(paths, [*sets, f'duration={duration}'], family)
     pred_t, prac_t, status = [], [], Counter()
@@ -48,20 +51,24 @@ def measure(n: int, m: int, runs: int, duration: float, family: str = 'transit',
         policy, times, statuses = _timed(sc.policy())
         states = []
 
-        def record(xs, xd, policy=policy):
+        def record(xs, xd, policy=policy, states=states):
             states.append((xs.copy(), xd.copy()))
             return policy(xs, xd)
+
         record.controller = policy.controller
         simulate(sc, record)
-        pred_t += times[1:]                         # the first tick builds the QP
+        pred_t += times[1:]  # the first tick builds the QP
         status.update(statuses)
         practical = sc.with_(controller='practical').policy()
         for xs, xd in states[1:]:
             t0 = time.perf_counter()
             practical(xs, xd)
             prac_t.append(time.perf_counter() - t0)
-    return {'predictive': np.array(pred_t) * 1e3, 'practical': np.array(prac_t) * 1e3,
-            'status': status}
+    return {
+        'predictive': np.array(pred_t) * 1e3,
+        'practical': np.array(prac_t) * 1e3,
+        'status': status,
+    }
 
 
 def main() -> None:
@@ -79,8 +86,10 @@ def main() -> None:
         res = measure(n, m, args.runs, args.duration, args.scenario, tuple(args.set))
         for name in ('predictive', 'practical'):
             t = res[name]
-            print(f'| {n} x {m} | {name} | {np.median(t):.2f} | {np.percentile(t, 99):.2f} | '
-                  f'{t.max():.2f} | {len(t)} |')
+            print(
+                f'| {n} x {m} | {name} | {np.median(t):.2f} | {np.percentile(t, 99):.2f} | '
+                f'{t.max():.2f} | {len(t)} |'
+            )
         ratio = np.median(res['predictive']) / np.median(res['practical'])
         print(f'| {n} x {m} | ratio of medians | {ratio:.1f} x | | | |')
         print(f'| {n} x {m} | plan status | {dict(res["status"])} | | | |')

@@ -22,10 +22,11 @@ from herding_ros.core.qp import BarrierQP
 
 def solve_once(A, b, whole_set: bool) -> tuple[float, str]:
     saved = qp_module.MAX_WORKING_SET
-    qp_module.MAX_WORKING_SET = 10 ** 9 if whole_set else saved
+    qp_module.MAX_WORKING_SET = 10**9 if whole_set else saved
     try:
-        qp = BarrierQP(A.shape[1], np.ones(len(b), dtype=bool),
-                       slack_penalty=np.full(len(b), 1e5), u_max=1.8)
+        qp = BarrierQP(
+            A.shape[1], np.ones(len(b), dtype=bool), slack_penalty=np.full(len(b), 1e5), u_max=1.8
+        )
         t0 = time.perf_counter()
         out = qp.solve(A, b)
         return time.perf_counter() - t0, out.status
@@ -41,8 +42,11 @@ def main() -> None:
     rng = np.random.default_rng(0)
     for frac in (0.02, 0.1, 0.5):
         A = rng.normal(size=(args.rows, 40))
-        b = np.where(rng.uniform(size=args.rows) < frac, -rng.uniform(0, 1, args.rows),
-                     rng.uniform(0.5, 3, args.rows))
+        b = np.where(
+            rng.uniform(size=args.rows) < frac,
+            -rng.uniform(0, 1, args.rows),
+            rng.uniform(0.5, 3, args.rows),
+        )
         t, status = solve_once(A, b, False)
         line = f'{frac:4.0%} violated: bounded {t * 1e3:9.1f} ms ({status})'
         if args.whole_set:

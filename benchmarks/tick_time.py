@@ -20,16 +20,16 @@ import numpy as np
 
 from herding_ros.control.registry import ControlSpec
 from herding_ros.core.portable import proxsuite
-from herding_ros.study.families import random_scenario, run_seed
-from herding_ros.study.config import load_config
 from herding_ros.sim.simulation import SheepIntegrator, simulate
+from herding_ros.study.config import load_config
+from herding_ros.study.families import random_scenario, run_seed
 
 
 def states(n: int, m: int, ticks: int):
     cfg = load_config()
     cfg['duration'] = ticks / cfg.get('control_rate', ControlSpec().control_rate)
-    extra = max(0.0, 0.12 * n ** 0.5 - cfg['flock_radius'])       # room for large flocks,
-    cfg['flock_radius'] += extra                                     # kept outside the zone
+    extra = max(0.0, 0.12 * n**0.5 - cfg['flock_radius'])  # room for large flocks,
+    cfg['flock_radius'] += extra  # kept outside the zone
     cfg['flock_distance'] = [d + extra for d in cfg['flock_distance']]
     sc = random_scenario('adversarial', n, m, run_seed(0, n, m, 0), cfg, collision=True)
     t0 = time.perf_counter()
@@ -37,7 +37,7 @@ def states(n: int, m: int, ticks: int):
     build = time.perf_counter() - t0
     driver = sc if n * (n + m) <= 200 else sc.with_(controller='practical', dog_max_speed=2.0)
     traj = simulate(driver, driver.policy(), SheepIntegrator(sc.model, n, m))
-    sc.policy(ctrl)                       # p1, p2 from the initial state, as in use
+    sc.policy(ctrl)  # p1, p2 from the initial state, as in use
     return sc, ctrl, build, traj
 
 
@@ -52,10 +52,20 @@ def time_ours(ctrl, traj) -> np.ndarray:
 
 
 def time_naive(sc, ctrl, traj) -> np.ndarray:
-    from herding_ros.core.controller import HerdingController  # noqa: PLC0415
-    vm = HerdingController(sc.model, len(sc.sheep), len(sc.dogs), zones=sc.zone_objects,
-                           collision=True, p1=ctrl.p1, p2=ctrl.p2, gamma=ctrl.gamma,
-                           compile=False, rows='graph')
+    from herding_ros.core.controller import HerdingController
+
+    vm = HerdingController(
+        sc.model,
+        len(sc.sheep),
+        len(sc.dogs),
+        zones=sc.zone_objects,
+        collision=True,
+        p1=ctrl.p1,
+        p2=ctrl.p2,
+        gamma=ctrl.gamma,
+        compile=False,
+        rows='graph',
+    )
     fn, p = vm._builder._tick.function, vm._p.copy()
     k = 2 * len(sc.dogs)
     out = []
@@ -84,16 +94,20 @@ def main() -> None:
         n, m = map(int, size.split('x'))
         sc, ctrl, build, traj = states(n, m, args.ticks)
         ours = time_ours(ctrl, traj)
-        solver = sum(1 for xs, xd in zip(traj.sheep[:-1], traj.dogs[:-1])
-                     if ctrl.solve(xs, xd).ok)
-        print(f'{n:3d} sheep x {m:2d} dogs ({ctrl.n_rows} rows, builder={ctrl.row_builder}, '
-              f'compiled={ctrl.compiled}, build {build:.1f} s, {len(ours)} ticks, '
-              f'{solver} solved by the paper QP, driver success={traj.metrics["success"]})')
+        solver = sum(1 for xs, xd in zip(traj.sheep[:-1], traj.dogs[:-1]) if ctrl.solve(xs, xd).ok)
+        print(
+            f'{n:3d} sheep x {m:2d} dogs ({ctrl.n_rows} rows, builder={ctrl.row_builder}, '
+            f'compiled={ctrl.compiled}, build {build:.1f} s, {len(ours)} ticks, '
+            f'{solver} solved by the paper QP, driver success={traj.metrics["success"]})'
+        )
         print(f'    ours : {fmt(ours)}', flush=True)
         naive = time_naive(sc, ctrl, traj)
         print(f'    naive: {fmt(naive)}')
-        print(f'    speed-up (median) {np.median(naive) / np.median(ours):6.1f}x, '
-              f'(p99) {np.percentile(naive, 99) / np.percentile(ours, 99):6.1f}x', flush=True)
+        print(
+            f'    speed-up (median) {np.median(naive) / np.median(ours):6.1f}x, '
+            f'(p99) {np.percentile(naive, 99) / np.percentile(ours, 99):6.1f}x',
+            flush=True,
+        )
 
 
 if __name__ == '__main__':

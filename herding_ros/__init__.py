@@ -6,8 +6,13 @@ Everything but ``nodes`` is plain Python on numpy, casadi and proxsuite.
 """
 
 from herding_ros.control.registry import CONTROLLERS, ControlSpec, make_policy
-from herding_ros.core.barriers import (CustomBarrier, DogDogSeparation, DogSheepCollision, Pen,
-                                       ProtectedZone)
+from herding_ros.core.barriers import (
+    CustomBarrier,
+    DogDogSeparation,
+    DogSheepCollision,
+    Pen,
+    ProtectedZone,
+)
 from herding_ros.core.controller import ControlResult, HerdingController
 from herding_ros.core.estimation import SheepModelEstimator
 from herding_ros.core.model import CoincidentAgentsError, SheepModel
@@ -17,9 +22,26 @@ from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
 from herding_ros.sim.simulation import simulate
 
 __all__ = [
-    'CONTROLLERS', 'CoincidentAgentsError', 'ControlResult', 'ControlSpec', 'CustomBarrier',
-    'DogDogSeparation', 'DogSheepCollision', 'HerdingController', 'Pen', 'PredictiveSettings',
-    'ProtectedZone', 'RecedingHorizonPlanner', 'Scenario', 'SheepModel', 'SheepModelEstimator',
-    'default_arena', 'load_scenario', 'make_policy',
-    'offset_point', 'offset_point_command', 'simulate', 'unicycle_step',
+    'CONTROLLERS',
+    'CoincidentAgentsError',
+    'ControlResult',
+    'ControlSpec',
+    'CustomBarrier',
+    'DogDogSeparation',
+    'DogSheepCollision',
+    'HerdingController',
+    'Pen',
+    'PredictiveSettings',
+    'ProtectedZone',
+    'RecedingHorizonPlanner',
+    'Scenario',
+    'SheepModel',
+    'SheepModelEstimator',
+    'default_arena',
+    'load_scenario',
+    'make_policy',
+    'offset_point',
+    'offset_point_command',
+    'simulate',
+    'unicycle_step',
 ]

@@ -20,7 +20,7 @@ def barrier_derivatives_fd(ctrl, xs, xd, u, delta=5e-5, steps=20, sheep_max_spee
         return ctrl.barrier_values(x, d)[0]
 
     h0, hp, hm = h_at(0.0), h_at(delta), h_at(-delta)
-    return h0, (hp - hm) / (2 * delta), (hp - 2 * h0 + hm) / delta ** 2
+    return h0, (hp - hm) / (2 * delta), (hp - 2 * h0 + hm) / delta**2
 
 
 def brute_force_min_norm(A, b, u_nom=None, tol=1e-9):

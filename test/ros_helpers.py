@@ -33,8 +33,10 @@ class RosHarness:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.sim_time = sim_time
         self.node = rclpy.create_node(
-            'test_harness', context=self.context,
-            parameter_overrides=[Parameter('use_sim_time', value=sim_time)])
+            'test_harness',
+            context=self.context,
+            parameter_overrides=[Parameter('use_sim_time', value=sim_time)],
+        )
         self.executor.add_node(self.node)
         self.nodes = [self.node]
         self.inbox: dict[str, list] = {}
@@ -49,8 +51,11 @@ class RosHarness:
         if self.sim_time:
             params.setdefault('use_sim_time', True)
         extra = {} if namespace is None else {'namespace': namespace}
-        node = cls(context=self.context, **extra,
-                   parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+        node = cls(
+            context=self.context,
+            **extra,
+            parameter_overrides=[Parameter(k, value=v) for k, v in params.items()],
+        )
         self.executor.add_node(node)
         self.nodes.append(node)
         return node
@@ -67,9 +72,11 @@ class RosHarness:
             self._pubs[topic] = self.node.create_publisher(msg_type, topic, qos)
         self._pubs[topic].publish(msg)
 
-    def publish_pose(self, name: str, x: float, y: float, theta: float = 0.0,
-                     pose_type: str = 'PoseStamped') -> None:
+    def publish_pose(
+        self, name: str, x: float, y: float, theta: float = 0.0, pose_type: str = 'PoseStamped'
+    ) -> None:
         from herding_ros.nodes.messages import POSE_TYPES
+
         msg = pose_msg(pose_type, x, y, theta, self.node.get_clock().now().to_msg(), 'world', name)
         self.publish(POSE_TYPES[pose_type], f'/vicon/{name}/{name}', msg)
 

@@ -16,13 +16,19 @@ from herding_ros.study.montecarlo import main as montecarlo
 from herding_ros.study.tasks import Task, believed_and_true
 
 NOMINAL = SheepModel()
-TRUE = SheepModel(k_s=NOMINAL.k_s * 1.3, k_g=NOMINAL.k_g * 0.75, k_d=NOMINAL.k_d * 1.4,
-                  r_s=NOMINAL.r_s, goal=(0.0, 0.0))
+TRUE = SheepModel(
+    k_s=NOMINAL.k_s * 1.3,
+    k_g=NOMINAL.k_g * 0.75,
+    k_d=NOMINAL.k_d * 1.4,
+    r_s=NOMINAL.r_s,
+    goal=(0.0, 0.0),
+)
 
 
 def _spec(**kw) -> ControlSpec:
-    return ControlSpec(controller='practical', dog_max_speed=1.0, zones=[(0.0, 0.0, 0.3)],
-                       goal=(0.0, 0.0), **kw)
+    return ControlSpec(
+        controller='practical', dog_max_speed=1.0, zones=[(0.0, 0.0, 0.3)], goal=(0.0, 0.0), **kw
+    )
 
 
 def _state():
@@ -81,13 +87,14 @@ def test_the_collision_rows_give_up_c_sigma_along_each_pair_near_contact():
     falling to 0 over one radius; c = 0 and the other rows untouched."""
     sheep, dogs = _near_state()
     for c in (0.0, 0.5, 2.0, 10.0):
-        policy = make_policy(_spec(adaptive=True, collision=True, adaptive_collision_margin=c),
-                             sheep, dogs)
+        policy = make_policy(
+            _spec(adaptive=True, collision=True, adaptive_collision_margin=c), sheep, dogs
+        )
         controller = policy.controller
         exact = controller.all_constraints(sheep, dogs)[1].copy()
         policy(sheep, dogs)
         cov, confidence, residual = controller.velocity_error
-        assert confidence == c and cov.shape == (3, 2, 2) and residual is None   # first tick
+        assert confidence == c and cov.shape == (3, 2, 2) and residual is None  # first tick
         assert np.diagonal(cov, axis1=1, axis2=2).max() > 0
         b = controller.all_constraints(sheep, dogs)[1]
         sl = controller.rows.slices['collision']
@@ -98,11 +105,11 @@ def test_the_collision_rows_give_up_c_sigma_along_each_pair_near_contact():
         expected = 0.5 * m * fade
         assert exact[sl] - b[sl] == pytest.approx(expected, abs=1e-12)
         assert (c == 0) == (expected.max() == 0)
-        others = np.ones(len(b), dtype=bool)             # zones widen by their own margin
+        others = np.ones(len(b), dtype=bool)  # zones widen by their own margin
         for label, rows in controller.rows.slices.items():
             others[rows] &= label not in ('collision',) and not label.startswith('zone')
         assert others.any() and np.array_equal(b[others], exact[others])
-        assert controller.collision_barrier.radius == radius      # the radius itself stays
+        assert controller.collision_barrier.radius == radius  # the radius itself stays
         assert controller.collision_extra(sheep, dogs) == pytest.approx(2 * expected)
 
 
@@ -114,7 +121,7 @@ def test_the_robust_rows_keep_the_true_sheep_out_of_contact():
     controller = make_policy(_spec(collision=True), sheep, dogs).controller
     sl = controller.rows.slices['collision']
     exact_A, exact_b = (a[sl].copy() for a in controller.all_constraints(sheep, dogs))
-    cov = np.tile(np.eye(2) * 0.04, (3, 1, 1))                # 0.2 m/s each way
+    cov = np.tile(np.eye(2) * 0.04, (3, 1, 1))  # 0.2 m/s each way
     controller.set_sheep_velocity_error(cov, 2.0)
     A, b = (a[sl] for a in controller.all_constraints(sheep, dogs))
     radius, gamma = controller.collision_barrier.radius, controller.gamma
@@ -123,11 +130,11 @@ def test_the_robust_rows_keep_the_true_sheep_out_of_contact():
     broken = 0
     for row, (i, k) in enumerate((i, k) for i in range(3) for k in range(2)):
         unit = (sheep[i] - dogs[k]) / dist[row]
-        v_true = v_model[i] - m[row] * unit                    # m straight at the dog
+        v_true = v_model[i] - m[row] * unit  # m straight at the dog
         alpha = gamma * (dist[row] - radius) + m[row] * (1.0 - fade[row])
         for rows_A, rows_b, robust in ((A, b, True), (exact_A, exact_b, False)):
-            a = rows_A[row, 2 * k:2 * k + 2]
-            u_k = rows_b[row] * a / (a @ a)                    # on the row's boundary
+            a = rows_A[row, 2 * k : 2 * k + 2]
+            u_k = rows_b[row] * a / (a @ a)  # on the row's boundary
             hd_true = unit @ (v_true - u_k)
             if robust:
                 assert hd_true >= -alpha - 1e-9, (i, k)
@@ -139,11 +146,11 @@ def test_the_robust_rows_keep_the_true_sheep_out_of_contact():
 def test_a_well_known_sheep_keeps_its_rows_while_a_poorly_known_one_gives_up_its_own():
     """Per pair, not the flock's worst sheep on every row (a radius grown for all did)."""
     sheep, dogs = _near_state()
-    sheep[0] = [1.2, -0.35]                                   # sheep 0 next to dog 1 too
+    sheep[0] = [1.2, -0.35]  # sheep 0 next to dog 1 too
     controller = make_policy(_spec(collision=True), sheep, dogs).controller
     exact = _collision_b(controller, sheep, dogs).copy()
     cov = np.zeros((3, 2, 2))
-    cov[1] = np.diag([0.04, 0.01])          # sheep 1 only: 0.2 m/s in x, 0.1 m/s in y
+    cov[1] = np.diag([0.04, 0.01])  # sheep 1 only: 0.2 m/s in x, 0.1 m/s in y
     controller.set_sheep_velocity_error(cov, 2.0)
     shift = (exact - _collision_b(controller, sheep, dogs)).reshape(3, 2)
     assert np.array_equal(shift[[0, 2]], np.zeros((2, 2)))
@@ -160,7 +167,7 @@ def test_the_squared_form_scales_the_tightening_by_the_pair_distance():
     controller = make_policy(spec, sheep, dogs).controller
     assert controller.collision_barrier.form == 'squared'
     exact = _collision_b(controller, sheep, dogs).copy()
-    cov = np.tile(np.eye(2) * 0.01, (3, 1, 1))                       # 0.1 m/s each way
+    cov = np.tile(np.eye(2) * 0.01, (3, 1, 1))  # 0.1 m/s each way
     controller.set_sheep_velocity_error(cov, 2.0)
     dist, m, fade = _margin_and_fade(sheep, dogs, controller, 0.2)
     assert exact - _collision_b(controller, sheep, dogs) == pytest.approx(dist * m * fade)
@@ -177,15 +184,21 @@ def test_an_observed_residual_towards_a_dog_is_given_up_and_one_away_is_not():
     cov = np.zeros((3, 2, 2))
     for sign, costs in ((-1.0, True), (1.0, False)):
         residual = np.zeros((3, 2))
-        residual[1] = sign * 0.5 * unit                        # 0.5 m/s at / away from dog 1
+        residual[1] = sign * 0.5 * unit  # 0.5 m/s at / away from dog 1
         controller.set_sheep_velocity_error(cov, 2.0, residual)
         shift = exact - _collision_b(controller, sheep, dogs)
-        toward = np.maximum(-np.einsum('ika,ia->ik', (sheep[:, None] - dogs[None])
-                                       / np.linalg.norm(sheep[:, None] - dogs[None], axis=-1,
-                                                        keepdims=True), residual), 0.0)
+        toward = np.maximum(
+            -np.einsum(
+                'ika,ia->ik',
+                (sheep[:, None] - dogs[None])
+                / np.linalg.norm(sheep[:, None] - dogs[None], axis=-1, keepdims=True),
+                residual,
+            ),
+            0.0,
+        )
         _, m, fade = _margin_and_fade(sheep, dogs, controller, toward.reshape(-1))
         assert shift == pytest.approx(0.5 * m * fade)
-        assert (shift[3] == pytest.approx(0.25)) == costs    # row (1, 1): 0.5 m/s, phi = 1
+        assert (shift[3] == pytest.approx(0.25)) == costs  # row (1, 1): 0.5 m/s, phi = 1
     with pytest.raises(ValueError, match='residual must be 3 finite'):
         controller.set_sheep_velocity_error(cov, 2.0, np.zeros((2, 2)))
 
@@ -199,8 +212,9 @@ def test_the_policy_observes_the_models_velocity_error_over_each_tick():
     model, dt = policy.controller.model, policy.dt
     moved = sheep + np.array([[0.01, 0.0], [0.0, -0.02], [0.0, 0.0]])
     policy(moved, dogs)
-    expected = (moved - sheep) / dt - 0.5 * (model.velocity(sheep, dogs)
-                                             + model.velocity(moved, dogs))
+    expected = (moved - sheep) / dt - 0.5 * (
+        model.velocity(sheep, dogs) + model.velocity(moved, dogs)
+    )
     assert policy.controller.velocity_error[2] == pytest.approx(expected)
 
 
@@ -229,16 +243,22 @@ def test_a_bad_velocity_error_is_refused_by_name():
 def test_the_velocity_window_is_the_adaptive_window_in_ticks():
     """0.2 s at 50 Hz is 11 frames (the default); 0.08 s is 5, the shortest fit kept."""
     sheep, dogs = _state()
-    for window, rate, frames in ((0.2, 50.0, 11), (0.08, 50.0, 5), (0.0, 50.0, 5),
-                                 (0.2, 100.0, 21)):
-        policy = make_policy(_spec(adaptive=True, adaptive_window=window, control_rate=rate),
-                             sheep, dogs)
+    for window, rate, frames in (
+        (0.2, 50.0, 11),
+        (0.08, 50.0, 5),
+        (0.0, 50.0, 5),
+        (0.2, 100.0, 21),
+    ):
+        policy = make_policy(
+            _spec(adaptive=True, adaptive_window=window, control_rate=rate), sheep, dogs
+        )
         assert policy.estimator.window == frames
 
 
 def test_trusted_keeps_each_gain_within_the_trust_factor():
-    wild = SheepModel(k_s=NOMINAL.k_s * 100, k_g=0.0, k_d=NOMINAL.k_d, r_s=NOMINAL.r_s,
-                      goal=(3.0, 1.0))
+    wild = SheepModel(
+        k_s=NOMINAL.k_s * 100, k_g=0.0, k_d=NOMINAL.k_d, r_s=NOMINAL.r_s, goal=(3.0, 1.0)
+    )
     t = trusted(wild, NOMINAL)
     assert t.k_s == pytest.approx(NOMINAL.k_s * TRUST)
     assert t.k_g == pytest.approx(NOMINAL.k_g / TRUST)
@@ -257,7 +277,7 @@ def test_the_controller_learns_the_true_gains_and_the_margin_shrinks(stds):
     margins = []
     ctrl = policy.controller
     dt = 1.0 / spec.control_rate
-    for _ in range(150):                                   # 3 s at 50 Hz
+    for _ in range(150):  # 3 s at 50 Hz
         out = policy(sheep, dogs)
         margins.append(policy.margin)
         u = np.asarray(out.u)
@@ -267,7 +287,7 @@ def test_the_controller_learns_the_true_gains_and_the_margin_shrinks(stds):
     m = ctrl.model
     assert m.k_g == pytest.approx(TRUE.k_g, rel=0.05)
     assert abs(m.k_g - TRUE.k_g) < 0.2 * abs(NOMINAL.k_g - TRUE.k_g)
-    assert (margins[0] == 0.0) == (stds == 0.0)     # no residual before the second tick
+    assert (margins[0] == 0.0) == (stds == 0.0)  # no residual before the second tick
     assert np.mean(margins[-20:]) < 0.5 * max(margins[:20])
     # The discs stay the practical ones; each sheep's rows carry its own margin.
     assert ctrl.zones[0].radius == pytest.approx(0.3 + spec.settings.zone_margin)
@@ -281,11 +301,14 @@ def test_the_zone_margin_is_the_error_towards_each_zone_capped(stds):
     from it), at most half the zone's radius; c = adaptive_zone_stds."""
     sheep, dogs = _state()
     for seconds in (0.02, 0.05, 100.0):
-        policy = make_policy(_spec(adaptive=True, collision=True, adaptive_margin=seconds,
-                                   adaptive_zone_stds=stds), sheep, dogs)
+        policy = make_policy(
+            _spec(adaptive=True, collision=True, adaptive_margin=seconds, adaptive_zone_stds=stds),
+            sheep,
+            dogs,
+        )
         ctrl = policy.controller
         policy(sheep, dogs)
-        assert ctrl.zone_margins.any() == (stds > 0)     # no residual yet: the spread alone
+        assert ctrl.zone_margins.any() == (stds > 0)  # no residual yet: the spread alone
         moved = sheep + np.array([[-0.05, 0.0], [0.0, 0.0], [0.004, 0.0]])  # 0: in, fast
         policy(moved, dogs)
         cov, _, residual = ctrl.velocity_error
@@ -293,8 +316,7 @@ def test_the_zone_margin_is_the_error_towards_each_zone_capped(stds):
         sigma = np.sqrt(np.einsum('ia,iab,ib->i', inwards, cov, inwards))
         closing = np.sum(inwards * residual, axis=1)
         radius = ctrl.zones[0].radius
-        expected = np.minimum(seconds * (stds * sigma + np.maximum(closing, 0.0)),
-                              0.5 * radius)
+        expected = np.minimum(seconds * (stds * sigma + np.maximum(closing, 0.0)), 0.5 * radius)
         assert ctrl.zone_margins[0] == pytest.approx(expected, abs=1e-12)
         assert (closing > 0).any() and (closing < 0).any()
         assert (expected == 0.5 * radius).any() == (seconds == 100.0)
@@ -306,9 +328,9 @@ def test_observe_from_outside_replaces_the_tick_clock():
     for k in range(30):
         assert policy.observe(0.01 * k, sheep + 0.001 * k, dogs)
     before = policy.estimator.samples
-    policy(sheep, dogs)                        # does not feed the estimator again
+    policy(sheep, dogs)  # does not feed the estimator again
     assert policy.estimator.samples == before
-    assert not policy.observe(0.0, sheep, dogs)           # an old stamp is refused
+    assert not policy.observe(0.0, sheep, dogs)  # an old stamp is refused
 
 
 def test_true_model_draws_within_the_bounds_and_is_the_same_for_every_variant():
@@ -316,26 +338,31 @@ def test_true_model_draws_within_the_bounds_and_is_the_same_for_every_variant():
     rows = []
     for r in range(40):
         seed = run_seed(0, 4, 2, r)
-        truths = [believed_and_true(Task('transit', 'practical', 4, 2, True, r, seed, model),
-                                    config) for model in MODELS]
+        truths = [
+            believed_and_true(Task('transit', 'practical', 4, 2, True, r, seed, model), config)
+            for model in MODELS
+        ]
         sims = [t[1] for t in truths]
-        assert all(s.to_dict() == sims[0].to_dict() for s in sims)   # one flock per run
+        assert all(s.to_dict() == sims[0].to_dict() for s in sims)  # one flock per run
         beliefs = {model: t[0] for model, t in zip(MODELS, truths)}
         nominal = random_scenario('transit', 4, 2, seed, config).model
         assert beliefs['known'].model == sims[0].model and not beliefs['known'].adaptive
         assert beliefs['nominal'].model == nominal and not beliefs['nominal'].adaptive
         assert beliefs['adaptive'].model == nominal and beliefs['adaptive'].adaptive
-        assert np.allclose(beliefs['nominal'].sheep, sims[0].sheep)   # same layout
+        assert np.allclose(beliefs['nominal'].sheep, sims[0].sheep)  # same layout
         rows.append(sims[0])
     for name in ('k_s', 'k_g', 'k_d'):
         ratio = np.array([getattr(s, name) / getattr(NOMINAL, name) for s in rows])
         assert ratio.min() >= 1 / 1.5 - 1e-12 and ratio.max() <= 1.5 + 1e-12
-        assert ratio.min() < 0.85 and ratio.max() > 1.15          # really spread
+        assert ratio.min() < 0.85 and ratio.max() > 1.15  # really spread
     r_s = np.array([s.r_s / NOMINAL.r_s for s in rows])
     assert r_s.min() >= 0.75 - 1e-12 and r_s.max() <= 1.25 + 1e-12
-    off = np.array([math.dist(s.goal, random_scenario('transit', 4, 2, run_seed(0, 4, 2, i),
-                                                      config).goal)
-                    for i, s in enumerate(rows)])
+    off = np.array(
+        [
+            math.dist(s.goal, random_scenario('transit', 4, 2, run_seed(0, 4, 2, i), config).goal)
+            for i, s in enumerate(rows)
+        ]
+    )
     assert off.max() <= 0.5 * 0.3 + 1e-12 and off.max() > 0.05
 
 
@@ -344,18 +371,37 @@ def test_without_model_error_every_variant_meets_the_nominal_flock():
     seed = run_seed(0, 4, 2, 3)
     nominal = random_scenario('transit', 4, 2, seed, config).model
     for model in MODELS:
-        belief, truth = believed_and_true(Task('transit', 'practical', 4, 2, True, 3, seed, model),
-                                          config)
+        belief, truth = believed_and_true(
+            Task('transit', 'practical', 4, 2, True, 3, seed, model), config
+        )
         assert truth.model == nominal == belief.model
     assert true_model(truth, 0.3, seed).model != nominal
 
 
 def _study(tmp_path, *extra):
     out = tmp_path / 'study'
-    code = montecarlo(['--sheep', '2', '--dogs', '2', '--runs', '3', '--collision', 'on',
-                       '--controller', 'practical', '--scenario', 'transit', '--config',
-                       'experiments/speed_limited.yaml', '--out', str(out), '--no-progress',
-                       *extra])
+    code = montecarlo(
+        [
+            '--sheep',
+            '2',
+            '--dogs',
+            '2',
+            '--runs',
+            '3',
+            '--collision',
+            'on',
+            '--controller',
+            'practical',
+            '--scenario',
+            'transit',
+            '--config',
+            'experiments/speed_limited.yaml',
+            '--out',
+            str(out),
+            '--no-progress',
+            *extra,
+        ]
+    )
     return code, out
 
 
@@ -383,12 +429,17 @@ def test_a_configured_adaptive_controller_is_not_dropped_by_the_known_variant():
     assert belief.adaptive
 
 
-@pytest.mark.parametrize('args, match', [
-    (['--model-error', '-0.1'], '--model-error'), (['--model-error', '2'], '--model-error'),
-    (['--model-error', 'nan'], '--model-error'), (['--model', 'guess'], '--model'),
-    (['--set', 'model_error=3'], 'model_error'),
-    (['--controller', 'paper', '--model', 'adaptive'], 'cannot adapt'),
-])
+@pytest.mark.parametrize(
+    'args, match',
+    [
+        (['--model-error', '-0.1'], '--model-error'),
+        (['--model-error', '2'], '--model-error'),
+        (['--model-error', 'nan'], '--model-error'),
+        (['--model', 'guess'], '--model'),
+        (['--set', 'model_error=3'], 'model_error'),
+        (['--controller', 'paper', '--model', 'adaptive'], 'cannot adapt'),
+    ],
+)
 def test_bad_model_error_arguments_exit_2_naming_them(tmp_path, capsys, args, match):
     with pytest.raises(SystemExit) as exc:
         _study(tmp_path, *args)

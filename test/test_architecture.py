@@ -45,7 +45,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         path.append(m)
         for n in sorted(graph[m]):
             if state.get(n) == 1:
-                return path[path.index(n):] + [n]
+                return path[path.index(n) :] + [n]
             if n not in state:
                 found = visit(n)
                 if found:
@@ -64,7 +64,7 @@ def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 def test_the_import_graph_has_no_cycle():
     graph = import_graph()
-    assert len(graph) > 30           # the walk saw the whole package
+    assert len(graph) > 30  # the walk saw the whole package
     cycle = find_cycle(graph)
     assert cycle is None, ' -> '.join(cycle)
 
@@ -96,10 +96,11 @@ def test_the_checker_finds_a_planted_cycle(tmp_path):
 
 def test_every_controller_kind_is_registered_once_and_runs():
     """Adding a kind touches the registry: the study, herding_sim and the node list it."""
-    import numpy as np                                             # noqa: PLC0415
+    import numpy as np
 
-    from herding_ros.control.registry import KINDS, ControlSpec, make_policy  # noqa: PLC0415
-    from herding_ros.study.montecarlo import build_parser          # noqa: PLC0415
+    from herding_ros.control.registry import KINDS, ControlSpec, make_policy
+    from herding_ros.study.montecarlo import build_parser
+
     sheep, dogs = np.array([[1.0, 0.1], [1.2, -0.2]]), np.array([[-1.0, 0.5]])
     for name in KINDS:
         spec = ControlSpec(controller=name, dog_max_speed=1.0)

@@ -8,13 +8,16 @@ from herding_ros.study.oracle import main as oracle
 from herding_ros.study.paired import main as compare
 
 
-@pytest.mark.parametrize('main,argv,named', [
-    (montecarlo, ['--sheep', '0'], '--sheep'),
-    (montecarlo, ['--runs', 'many'], '--runs'),
-    (oracle, ['--study', 'x', '--horizon', '-1'], '--horizon'),
-    (herding_sim, ['--bogus'], '--bogus'),
-    (compare, ['a', '--tolerance', 'x'], '--tolerance'),
-])
+@pytest.mark.parametrize(
+    'main,argv,named',
+    [
+        (montecarlo, ['--sheep', '0'], '--sheep'),
+        (montecarlo, ['--runs', 'many'], '--runs'),
+        (oracle, ['--study', 'x', '--horizon', '-1'], '--horizon'),
+        (herding_sim, ['--bogus'], '--bogus'),
+        (compare, ['a', '--tolerance', 'x'], '--tolerance'),
+    ],
+)
 def test_a_bad_argument_is_one_line_naming_it_and_exit_2(capsys, main, argv, named):
     with pytest.raises(SystemExit) as exc:
         main(argv)

@@ -39,11 +39,14 @@ def test_a_planted_library_with_a_plain_hash_record_is_rebuilt_not_run(cache, tm
     target = _library(cache)
     marker = tmp_path / 'pwned'
     evil = tmp_path / 'evil.c'
-    evil.write_text('#include <stdio.h>\n__attribute__((constructor)) static void f(void)'
-                    f'{{ FILE *h = fopen("{marker}", "w"); if (h) fclose(h); }}\n'
-                    'double planted_pair(void) { return 0; }\n')
-    subprocess.run([codegen.compiler(), '-shared', '-fPIC', '-o', str(target), str(evil)],
-                   check=True)
+    evil.write_text(
+        '#include <stdio.h>\n__attribute__((constructor)) static void f(void)'
+        f'{{ FILE *h = fopen("{marker}", "w"); if (h) fclose(h); }}\n'
+        'double planted_pair(void) { return 0; }\n'
+    )
+    subprocess.run(
+        [codegen.compiler(), '-shared', '-fPIC', '-o', str(target), str(evil)], check=True
+    )
     os.chmod(target, 0o700)
     # A record an attacker can compute: the library's SHA-256 (what the cache used to keep).
     target.with_suffix(codegen.RECORD).write_text(hashlib.sha256(target.read_bytes()).hexdigest())
@@ -57,16 +60,16 @@ def test_a_truncated_library_is_rebuilt_never_mapped(cache):
     codegen.compile_function(fn)
     target = _library(cache)
     whole = target.read_bytes()
-    target.write_bytes(whole[:len(whole) // 3])
+    target.write_bytes(whole[: len(whole) // 3])
     assert not codegen.trusted(target)
     assert float(codegen.compile_function(fn)(2.0)) == 4.0
-    assert target.read_bytes() == whole                   # gcc is deterministic here
+    assert target.read_bytes() == whole  # gcc is deterministic here
 
 
 def test_what_is_loaded_is_a_copy_a_later_change_cannot_reach(cache):
     fn = _twice('copied_twin')
     compiled = codegen.compile_function(fn)
-    _library(cache).write_bytes(b'\0' * 64)               # after the check: too late to matter
+    _library(cache).write_bytes(b'\0' * 64)  # after the check: too late to matter
     assert float(compiled(5.0)) == 10.0
 
 

@@ -21,8 +21,8 @@ def test_chosen_gains_satisfy_both_conditions():
     report = check_design(ctrl, XS, XD, p1, p2)
     assert report.ok, report.violations
     h, hd, hdd = ctrl.barrier_values(XS, XD)
-    assert np.all(hd + p1 * h > 0)                             # v(0) > 0
-    assert np.all(hdd + p1 * hd + p2 * (hd + p1 * h) > 0)       # vd + p2 v > 0 at t = 0
+    assert np.all(hd + p1 * h > 0)  # v(0) > 0
+    assert np.all(hdd + p1 * hd + p2 * (hd + p1 * h) > 0)  # vd + p2 v > 0 at t = 0
 
 
 def test_violations_name_the_condition():

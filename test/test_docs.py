@@ -9,10 +9,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_vocabulary_table_is_current():
-    out = subprocess.run([sys.executable, str(ROOT / 'tools' / 'vocabulary.py')],
-                         capture_output=True, text=True, check=True).stdout
-    assert out == (ROOT / 'docs' / 'vocabulary.md').read_text(), \
+    out = subprocess.run(
+        [sys.executable, str(ROOT / 'tools' / 'vocabulary.py')],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert out == (ROOT / 'docs' / 'vocabulary.md').read_text(), (
         'regenerate: .venv/bin/python tools/vocabulary.py > docs/vocabulary.md'
+    )
 
 
 def test_every_relative_link_in_readme_and_docs_resolves():
@@ -24,12 +29,21 @@ def test_every_relative_link_in_readme_and_docs_resolves():
 def test_the_repository_stands_alone():
     """No pointer to files or trackers a user of the repository does not have."""
     bad = re.compile(r'\.\./shared|REFERENCES\.md|[Ii]ssue #?\d+')
-    pages = [ROOT / 'README.md', *(ROOT / 'docs').glob('*.md'), *(ROOT / 'herding_ros').rglob('*.py'),
-             *(ROOT / 'config').glob('*.yaml'), *(ROOT / 'experiments').glob('*')]
-    hits = [f'{p.relative_to(ROOT)}: {m.group(0)}' for p in pages if p.is_file()
-            for m in bad.finditer(p.read_text())]
+    pages = [
+        ROOT / 'README.md',
+        *(ROOT / 'docs').glob('*.md'),
+        *(ROOT / 'herding_ros').rglob('*.py'),
+        *(ROOT / 'config').glob('*.yaml'),
+        *(ROOT / 'experiments').glob('*'),
+    ]
+    hits = [
+        f'{p.relative_to(ROOT)}: {m.group(0)}'
+        for p in pages
+        if p.is_file()
+        for m in bad.finditer(p.read_text())
+    ]
     assert not hits, hits
 
 
 def test_readme_stays_short():
-    assert len((ROOT / 'README.md').read_text().splitlines()) <= 300
+    assert len((ROOT / 'README.md').read_text().splitlines()) <= 250

@@ -11,25 +11,35 @@ from herding_ros.sim.simulation import sheep_step
 TRUE = SheepModel(k_s=0.4, k_g=0.8, k_d=0.12, r_s=0.18, goal=(0.3, -0.2))
 
 
-def _flock(seed: int, seconds: float = 3.0, rate: float = 100.0, n: int = 4, m: int = 2,
-           dogs_move: bool = True, model: SheepModel = TRUE):
+def _flock(
+    seed: int,
+    seconds: float = 3.0,
+    rate: float = 100.0,
+    n: int = 4,
+    m: int = 2,
+    dogs_move: bool = True,
+    model: SheepModel = TRUE,
+):
     """Poses of a flock following ``model`` while dogs circle it (or stand far away)."""
     rng = np.random.default_rng(seed)
     xs = rng.uniform(1.0, 1.8, (n, 2))
     centre = xs.mean(axis=0)
     phase = np.arange(m) * 2 * np.pi / m
 
-    def dogs(t):                       # positions and velocities: dogs circle the start
+    def dogs(t):  # positions and velocities: dogs circle the start
         if not dogs_move:
             return np.full((m, 2), 50.0) + np.arange(m)[:, None], np.zeros((m, 2))
         ang = 0.8 * t + phase
-        return (centre + 0.6 * np.c_[np.cos(ang), np.sin(ang)],
-                0.48 * np.c_[-np.sin(ang), np.cos(ang)])
+        return (
+            centre + 0.6 * np.c_[np.cos(ang), np.sin(ang)],
+            0.48 * np.c_[-np.sin(ang), np.cos(ang)],
+        )
+
     out, sub = [], 8
     for k in range(int(seconds * rate)):
         t = k / rate
         out.append((t, xs.copy(), dogs(t)[0]))
-        for s in range(sub):           # dogs move continuously between frames
+        for s in range(sub):  # dogs move continuously between frames
             xd, u = dogs(t + s / (sub * rate))
             xs = sheep_step(model, xs, xd, u, 1.0 / (sub * rate))
     return out
@@ -38,13 +48,15 @@ def _flock(seed: int, seconds: float = 3.0, rate: float = 100.0, n: int = 4, m: 
 def test_the_regressor_reproduces_the_model():
     rng = np.random.default_rng(0)
     xs, xd = rng.uniform(-1, 1, (5, 2)), rng.uniform(-1, 1, (3, 2))
-    np.testing.assert_allclose(regressor(xs, xd) @ theta_of(TRUE), TRUE.velocity(xs, xd).ravel(),
-                               rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        regressor(xs, xd) @ theta_of(TRUE), TRUE.velocity(xs, xd).ravel(), rtol=1e-10, atol=1e-12
+    )
 
 
 def test_exact_recovery_on_noise_free_data():
-    est = SheepModelEstimator(4, 2, prior=SheepModel(), prior_std=10.0, noise_std=1e-4,
-                              window=5)                     # short: little truncation error
+    est = SheepModelEstimator(
+        4, 2, prior=SheepModel(), prior_std=10.0, noise_std=1e-4, window=5
+    )  # short: little truncation error
     for t, xs, xd in _flock(1):
         est.update(t, xs, xd)
     m = est.model
@@ -61,8 +73,10 @@ def test_two_mm_noise_gains_within_five_percent_after_three_seconds():
         rng = np.random.default_rng(100 + seed)
         est = SheepModelEstimator(4, 2, prior=SheepModel(), noise_std=0.01)
         for t, xs, xd in _flock(seed):
-            t_obs = t + rng.uniform(-2e-4, 2e-4)                   # irregular stamps
-            est.update(t_obs, xs + rng.normal(0, 0.002, xs.shape), xd + rng.normal(0, 0.002, xd.shape))
+            t_obs = t + rng.uniform(-2e-4, 2e-4)  # irregular stamps
+            est.update(
+                t_obs, xs + rng.normal(0, 0.002, xs.shape), xd + rng.normal(0, 0.002, xd.shape)
+            )
         m = est.model
         err = max(abs(getattr(m, k) / getattr(TRUE, k) - 1) for k in ('k_s', 'k_g', 'k_d'))
         errors.append(err)
@@ -81,12 +95,13 @@ def test_under_noise_the_gains_are_unbiased_and_their_error_shrinks_with_data():
             rng = np.random.default_rng(200 + seed)
             est = SheepModelEstimator(4, 2, prior=SheepModel(), noise_std=0.01)
             for t, xs, xd in _flock(seed, seconds=seconds):
-                est.update(t, xs + rng.normal(0, 0.002, xs.shape),
-                           xd + rng.normal(0, 0.002, xd.shape))
+                est.update(
+                    t, xs + rng.normal(0, 0.002, xs.shape), xd + rng.normal(0, 0.002, xd.shape)
+                )
             m = est.model
             errors.append([getattr(m, k) / getattr(TRUE, k) - 1 for k in ('k_s', 'k_g', 'k_d')])
         errors = np.array(errors)
-        rms[seconds], mean[seconds] = np.sqrt((errors ** 2).mean(axis=0)), errors.mean(axis=0)
+        rms[seconds], mean[seconds] = np.sqrt((errors**2).mean(axis=0)), errors.mean(axis=0)
     assert (np.abs(mean[4.0]) < 0.005).all(), mean[4.0]
     assert (rms[4.0] < 0.02).all(), rms[4.0]
     assert (rms[4.0][1:] < 0.5 * rms[1.0][1:]).all(), (rms[1.0], rms[4.0])
@@ -107,8 +122,8 @@ def test_bad_frames_are_refused_and_counted_and_shapes_checked():
     est = SheepModelEstimator(2, 1)
     xs, xd = np.array([[1.0, 0.0], [1.5, 0.2]]), np.array([[0.0, 1.0]])
     assert est.update(0.0, xs, xd)
-    assert not est.update(0.0, xs, xd)                      # duplicate stamp
-    assert not est.update(-1.0, xs, xd)                     # out of order
+    assert not est.update(0.0, xs, xd)  # duplicate stamp
+    assert not est.update(-1.0, xs, xd)  # out of order
     assert not est.update(0.1, [[np.nan, 0.0], [1.5, 0.2]], xd)
     assert not est.update(float('inf'), xs, xd)
     assert est.rejected == 4
@@ -118,7 +133,7 @@ def test_bad_frames_are_refused_and_counted_and_shapes_checked():
         with pytest.raises(ValueError):
             SheepModelEstimator(2, 1, **kwargs)
     fresh = SheepModelEstimator(2, 1)
-    assert fresh.model == fresh.prior                        # no data: the prior
+    assert fresh.model == fresh.prior  # no data: the prior
 
 
 def _capped_flock(seed: int, cap: float, seconds: float = 3.0, rate: float = 100.0):
@@ -129,6 +144,7 @@ def _capped_flock(seed: int, cap: float, seconds: float = 3.0, rate: float = 100
 
     def dogs(t):
         return centre + 0.6 * np.c_[np.cos(0.8 * t + phase), np.sin(0.8 * t + phase)]
+
     out = []
     for k in range(int(seconds * rate)):
         t = k / rate
@@ -145,8 +161,9 @@ def test_sheep_robots_at_their_speed_cap_are_left_out_of_the_fit():
     frames = _capped_flock(1, cap=0.8)
     fits = {}
     for cap in (None, 0.8):
-        est = SheepModelEstimator(4, 2, prior=SheepModel(), prior_std=10.0, noise_std=1e-4,
-                                  window=5, max_speed=cap)
+        est = SheepModelEstimator(
+            4, 2, prior=SheepModel(), prior_std=10.0, noise_std=1e-4, window=5, max_speed=cap
+        )
         for t, xs, xd in frames:
             est.update(t, xs, xd)
         fits[cap] = est

@@ -4,8 +4,9 @@ import importlib.util
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location('estimation_accuracy',
-                                               ROOT / 'tools' / 'estimation_accuracy.py')
+_spec = importlib.util.spec_from_file_location(
+    'estimation_accuracy', ROOT / 'tools' / 'estimation_accuracy.py'
+)
 tool = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(tool)
 
@@ -18,8 +19,13 @@ def test_a_short_study_prints_its_window_and_distribution(capsys):
 
 
 def test_bad_arguments_exit_2_with_one_line_naming_them(capsys):
-    bad = [['--window', '4'], ['--sheep', '0'], ['--noise', '-1'], ['--runs', '0'],
-           ['--gain-scale', 'x']]
+    bad = [
+        ['--window', '4'],
+        ['--sheep', '0'],
+        ['--noise', '-1'],
+        ['--runs', '0'],
+        ['--gain-scale', 'x'],
+    ]
     for argv in bad:
         assert tool.main(argv) == 2, argv
     err = capsys.readouterr().err.strip().splitlines()

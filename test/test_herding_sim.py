@@ -11,8 +11,13 @@ import rclpy
 from rclpy.context import Context
 from rosgraph_msgs.msg import Clock
 
-from herding_ros.nodes.herding_sim import build_parser, main, node_parameters, run_arena
-from herding_ros.nodes.herding_sim import scenario_from_args
+from herding_ros.nodes.herding_sim import (
+    build_parser,
+    main,
+    node_parameters,
+    run_arena,
+    scenario_from_args,
+)
 from herding_ros.sim.scenario import default_arena
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,16 +29,45 @@ def _scenario(argv):
 
 
 def test_flags_override_the_scenario_key_of_the_same_name():
-    sc = _scenario(['--controller', 'paper', '--sheep-mode', 'virtual', '--dog-max-speed', '0.4',
-                    '--sheep-max-speed', 'none', '--mocap-noise', '0.003', '--mocap-latency',
-                    '0.07', '--mocap-drop', '0.2', '--seed', '9', '--control-rate', '25',
-                    '--collision-margin', '0.02', '--set', 'wheel_max_speed=0.8'])
-    assert (sc.controller, sc.sheep_mode, sc.dog_max_speed, sc.sheep_max_speed) == \
-        ('paper', 'virtual', 0.4, None)
+    sc = _scenario(
+        [
+            '--controller',
+            'paper',
+            '--sheep-mode',
+            'virtual',
+            '--dog-max-speed',
+            '0.4',
+            '--sheep-max-speed',
+            'none',
+            '--mocap-noise',
+            '0.003',
+            '--mocap-latency',
+            '0.07',
+            '--mocap-drop',
+            '0.2',
+            '--seed',
+            '9',
+            '--control-rate',
+            '25',
+            '--collision-margin',
+            '0.02',
+            '--set',
+            'wheel_max_speed=0.8',
+        ]
+    )
+    assert (sc.controller, sc.sheep_mode, sc.dog_max_speed, sc.sheep_max_speed) == (
+        'paper',
+        'virtual',
+        0.4,
+        None,
+    )
     assert (sc.mocap_noise, sc.mocap_latency, sc.mocap_drop, sc.seed) == (0.003, 0.07, 0.2, 9)
     assert sc.control_rate == 25.0 and sc.wheel_max_speed == 0.8
     params = node_parameters(sc)
-    assert params['mock_vicon']['noise_std'] == 0.003 and params['mock_vicon']['latency'] == 0.07
+    assert (
+        params['mock_vicon']['mocap_noise'] == 0.003
+        and params['mock_vicon']['mocap_latency'] == 0.07
+    )
     assert params['mock_vicon']['wheel_max_speed'] == 0.8
     assert params['dog_controller']['dog_max_speed'] == 0.4
     assert params['dog_controller']['collision_margin'] == sc.collision_margin == 0.02
@@ -47,15 +81,25 @@ def test_robot_sheep_are_robots_of_mock_vicon():
     assert params['dog_controller']['sheep_mode'] == 'robot'
 
 
-@pytest.mark.parametrize('argv, named', [
-    (['--mocap-drop', '2'], 'mocap_drop'), (['--sheep-mode', 'ghost'], 'sheep_mode'),
-    (['--dog-max-speed', 'abc'], '--dog-max-speed'), (['--set', 'bogus=1'], 'bogus'),
-    (['--controller', 'magic'], 'controller'), (['--seed', '-3'], 'seed'),
-    (['--set', 'name=../../x'], 'name'), (['--realtime-factor', '0'], 'realtime-factor'),
-    (['--collision-margin', 'wide'], '--collision-margin'),
-    (['--collision-margin', '-1'], 'collision_margin'),
-    (['--realtime-factor', '1e-6'], 'realtime-factor'), (['--duration', '1e300'], 'duration'),
-    (['--set', 'substeps=1e9'], 'substeps'), (['--set', 'control_rate="20"'], 'control_rate')])
+@pytest.mark.parametrize(
+    'argv, named',
+    [
+        (['--mocap-drop', '2'], 'mocap_drop'),
+        (['--sheep-mode', 'ghost'], 'sheep_mode'),
+        (['--dog-max-speed', 'abc'], '--dog-max-speed'),
+        (['--set', 'bogus=1'], 'bogus'),
+        (['--controller', 'magic'], 'controller'),
+        (['--seed', '-3'], 'seed'),
+        (['--set', 'name=../../x'], 'name'),
+        (['--realtime-factor', '0'], 'realtime-factor'),
+        (['--collision-margin', 'wide'], '--collision-margin'),
+        (['--collision-margin', '-1'], 'collision_margin'),
+        (['--realtime-factor', '1e-6'], 'realtime-factor'),
+        (['--duration', '1e300'], 'duration'),
+        (['--set', 'substeps=1e9'], 'substeps'),
+        (['--set', 'control_rate="20"'], 'control_rate'),
+    ],
+)
 def test_bad_flags_exit_2_naming_them(argv, named, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
@@ -63,13 +107,23 @@ def test_bad_flags_exit_2_naming_them(argv, named, capsys):
 
 
 def test_check_exits_1_on_a_breach_and_metrics_come_from_true_states(tmp_path, capsys):
-    lost = ['--controller', 'parked', '--dog-max-speed', '0.01', '--duration', '8',
-            '--realtime-factor', 'inf', '--out', str(tmp_path)]
+    lost = [
+        '--controller',
+        'parked',
+        '--dog-max-speed',
+        '0.01',
+        '--duration',
+        '8',
+        '--realtime-factor',
+        'inf',
+        '--out',
+        str(tmp_path),
+    ]
     assert main(lost + ['--check']) == 1
     metrics = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert not metrics['success']
-    assert metrics['max_dog_speed'] <= 0.01 + 1e-6                  # true, not noisy frames
-    assert main(lost) == 0                                          # without --check
+    assert metrics['max_dog_speed'] <= 0.01 + 1e-6  # true, not noisy frames
+    assert main(lost) == 0  # without --check
 
 
 def test_an_unwritable_out_is_refused_before_the_run(tmp_path, capsys):
@@ -81,10 +135,17 @@ def test_an_unwritable_out_is_refused_before_the_run(tmp_path, capsys):
     assert exc.value.code == 2 and '--out' in err.err and 'breach' not in err.out
 
 
-def test_a_run_in_which_the_dogs_never_got_a_pose_is_no_control_and_fails_check(tmp_path,
-                                                                               capsys):
-    blind = ['--mocap-drop', '1.0', '--duration', '2', '--realtime-factor', 'inf',
-             '--out', str(tmp_path)]
+def test_a_run_in_which_the_dogs_never_got_a_pose_is_no_control_and_fails_check(tmp_path, capsys):
+    blind = [
+        '--mocap-drop',
+        '1.0',
+        '--duration',
+        '2',
+        '--realtime-factor',
+        'inf',
+        '--out',
+        str(tmp_path),
+    ]
     assert main(blind + ['--check']) == 1
     out = capsys.readouterr().out
     metrics = json.loads(out.strip().splitlines()[-1])
@@ -108,14 +169,30 @@ def test_foreign_publishers_on_its_topics_are_reported():
 @pytest.mark.slow
 def test_parallel_runs_on_one_domain_give_the_outcome_of_each_alone(tmp_path):
     """Two runs at once on one ROS domain (discovery across localhost allowed): same outcome."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT), ROS_DOMAIN_ID='77',
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    args = [sys.executable, '-m', 'herding_ros.nodes.herding_sim', '--duration', '6',
-            '--realtime-factor', 'inf']
+    env = dict(
+        os.environ,
+        PYTHONPATH=str(ROOT),
+        ROS_DOMAIN_ID='77',
+        ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+    )
+    args = [
+        sys.executable,
+        '-m',
+        'herding_ros.nodes.herding_sim',
+        '--duration',
+        '6',
+        '--realtime-factor',
+        'inf',
+    ]
 
     def start(name, *extra):
-        return subprocess.Popen(args + ['--out', str(tmp_path / name), *extra], env=env,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        return subprocess.Popen(
+            args + ['--out', str(tmp_path / name), *extra],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
 
     def result(proc):
         out, err = proc.communicate(timeout=600)
@@ -138,22 +215,44 @@ def test_parallel_runs_on_one_domain_give_the_outcome_of_each_alone(tmp_path):
 
 
 def test_bag_records_every_topic_and_reads_back(tmp_path, capsys):
-    from rosbags.rosbag2 import Reader                       # noqa: PLC0415
-    from rosbags.typesys import Stores, get_typestore        # noqa: PLC0415
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
     bag = tmp_path / 'run_bag'
-    assert main(['--duration', '1', '--realtime-factor', 'inf', '--out', str(tmp_path),
-                 '--bag', str(bag)]) == 0
+    assert (
+        main(
+            [
+                '--duration',
+                '1',
+                '--realtime-factor',
+                'inf',
+                '--out',
+                str(tmp_path),
+                '--bag',
+                str(bag),
+            ]
+        )
+        == 0
+    )
     metrics = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     store = get_typestore(Stores.ROS2_JAZZY)
     with Reader(bag) as reader:
         topics = {c.topic for c in reader.connections}
-        assert {'/clock', '/dog1/cmd_vel', '/vicon/dog1/dog1', '/vicon/sheep1/sheep1',
-                '/diagnostics'} <= topics
+        assert {
+            '/clock',
+            '/dog1/cmd_vel',
+            '/vicon/dog1/dog1',
+            '/vicon/sheep1/sheep1',
+            '/diagnostics',
+        } <= topics
         assert reader.message_count == metrics['bag_messages'] > 100
-        twists = [store.deserialize_cdr(raw, c.msgtype) for c, _, raw in reader.messages()
-                  if c.topic == '/dog1/cmd_vel']
+        twists = [
+            store.deserialize_cdr(raw, c.msgtype)
+            for c, _, raw in reader.messages()
+            if c.topic == '/dog1/cmd_vel'
+        ]
     assert twists and all(abs(t.linear.x) <= 0.3 + 1e-9 for t in twists)
     assert any(t.linear.x != 0 for t in twists)
-    with pytest.raises(SystemExit) as exc:                   # never overwrite a bag
+    with pytest.raises(SystemExit) as exc:  # never overwrite a bag
         main(['--duration', '1', '--out', str(tmp_path), '--bag', str(bag)])
     assert exc.value.code == 2

@@ -15,7 +15,7 @@ def reference_velocity(model, xs, xd):
         for j, xj in enumerate(xs):
             if j != i:
                 d = xj - xi
-                v += model.k_s * (1 - model.r_s ** 3 / np.linalg.norm(d) ** 3) * d
+                v += model.k_s * (1 - model.r_s**3 / np.linalg.norm(d) ** 3) * d
         for xk in xd:
             d = xi - xk
             v += model.k_d * d / np.linalg.norm(d) ** 3
@@ -50,17 +50,32 @@ def test_coincident_agents_raise_clear_error():
         model.velocity([[1, 1]], [[1, 1]])
 
 
-@pytest.mark.parametrize('kwargs,match', [
-    ({'k_s': -1}, 'k_s'), ({'k_d': float('nan')}, 'k_d'), ({'r_s': 0}, 'r_s'),
-    ({'r_s': -0.1}, 'r_s'), ({'goal': (1, 2, 3)}, 'goal'), ({'goal': (np.inf, 0)}, 'goal')])
+@pytest.mark.parametrize(
+    'kwargs,match',
+    [
+        ({'k_s': -1}, 'k_s'),
+        ({'k_d': float('nan')}, 'k_d'),
+        ({'r_s': 0}, 'r_s'),
+        ({'r_s': -0.1}, 'r_s'),
+        ({'goal': (1, 2, 3)}, 'goal'),
+        ({'goal': (np.inf, 0)}, 'goal'),
+    ],
+)
 def test_bad_gains_are_rejected_by_name(kwargs, match):
     with pytest.raises(ValueError, match=match):
         SheepModel(**kwargs)
 
 
-@pytest.mark.parametrize('xs,match', [
-    ([[0, 0, 0]], 'shape'), ([[np.nan, 0]], 'not finite'), ([[np.inf, 0]], 'not finite'),
-    ('abc', 'array'), (np.zeros((0, 2)), 'at least one')])
+@pytest.mark.parametrize(
+    'xs,match',
+    [
+        ([[0, 0, 0]], 'shape'),
+        ([[np.nan, 0]], 'not finite'),
+        ([[np.inf, 0]], 'not finite'),
+        ('abc', 'array'),
+        (np.zeros((0, 2)), 'at least one'),
+    ],
+)
 def test_bad_positions_are_rejected(xs, match):
     with pytest.raises(ValueError, match=match):
         SheepModel().velocity(xs, [[5, 5]])
@@ -70,11 +85,12 @@ def test_bad_positions_are_rejected(xs, match):
 def test_compiled_integrator_reproduces_numpy_rk4(compile_mode):
     """SheepIntegrator (CasADi, maybe compiled) == sheep_step (numpy), as its docstring says."""
     from herding_ros.sim.simulation import SheepIntegrator, sheep_step
+
     rng = np.random.default_rng(4)
     model = SheepModel(goal=(0.2, -0.3))
     xs, xd, u = rng.uniform(-2, 2, (5, 2)), rng.uniform(-2, 2, (3, 2)), rng.normal(size=(3, 2))
     integ = SheepIntegrator(SheepModel(), 5, 3, compile=compile_mode)
-    integ.set_model(model)                         # gains change without rebuilding
+    integ.set_model(model)  # gains change without rebuilding
     got_s, got_d = integ.advance(xs, xd, u, 0.02, 10)
     x, d = xs.copy(), xd.copy()
     for _ in range(10):

@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from herding_ros.study.families import FAMILIES, random_scenario, run_seed
 from herding_ros.study.config import load_config
+from herding_ros.study.families import FAMILIES, random_scenario, run_seed
 from herding_ros.study.montecarlo import main
 from herding_ros.study.results import COLUMNS
 
@@ -20,8 +20,21 @@ def _rows(path):
 @pytest.fixture(scope='module')
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp('mc')
-    args = ['--sheep', '2,3', '--dogs', '2', '--runs', '3', '--collision', 'both',
-            '--seed', '7', '--no-progress', '--controller', 'paper,parked']
+    args = [
+        '--sheep',
+        '2,3',
+        '--dogs',
+        '2',
+        '--runs',
+        '3',
+        '--collision',
+        'both',
+        '--seed',
+        '7',
+        '--no-progress',
+        '--controller',
+        'paper,parked',
+    ]
     assert main(args + ['--workers', '1', '--out', str(out / 'serial')]) == 0
     assert main(args + ['--workers', '2', '--out', str(out / 'parallel')]) == 0
     return out
@@ -29,7 +42,7 @@ def study(tmp_path_factory):
 
 def test_outputs_columns_and_row_counts(study):
     rows = _rows(study / 'serial' / 'results.csv')
-    assert len(rows) == 2 * 2 * 2 * 3                    # controllers x collision x cells x runs
+    assert len(rows) == 2 * 2 * 2 * 3  # controllers x collision x cells x runs
     assert set(COLUMNS) <= set(rows[0])
     for key in ('n_sheep', 'n_dogs', 'collision', 'seed', 'success', 'collided'):
         assert all(r[key] != '' for r in rows)
@@ -41,15 +54,31 @@ def test_outputs_columns_and_row_counts(study):
 
 
 def test_parallel_output_equals_serial(study):
-    assert (study / 'serial' / 'results.csv').read_text() == \
-        (study / 'parallel' / 'results.csv').read_text()
+    assert (study / 'serial' / 'results.csv').read_text() == (
+        study / 'parallel' / 'results.csv'
+    ).read_text()
 
 
 def test_replayed_run_reproduces_its_row(study, tmp_path, capsys):
     row = _rows(study / 'serial' / 'results.csv')[-1]
     col = 'on' if row['collision'] == 'True' else 'off'
-    assert main(['--replay', row['n_sheep'], row['n_dogs'], row['seed'], '--collision', col,
-                 '--controller', row['controller'], '--out', str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                '--replay',
+                row['n_sheep'],
+                row['n_dogs'],
+                row['seed'],
+                '--collision',
+                col,
+                '--controller',
+                row['controller'],
+                '--out',
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     replayed = json.loads(capsys.readouterr().out.splitlines()[0])
     for key in ('success', 'collided', 'qp_failures'):
         assert str(replayed[key]) == row[key]
@@ -58,16 +87,43 @@ def test_replayed_run_reproduces_its_row(study, tmp_path, capsys):
 
 
 def test_paper_controller_defends_two_v_two_on_fixed_seeds(tmp_path):
-    assert main(['--sheep', '2', '--dogs', '2', '--runs', '6', '--collision', 'off', '--seed',
-                 '123', '--no-progress', '--out', str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                '--sheep',
+                '2',
+                '--dogs',
+                '2',
+                '--runs',
+                '6',
+                '--collision',
+                'off',
+                '--seed',
+                '123',
+                '--no-progress',
+                '--out',
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     rows = _rows(tmp_path / 'results.csv')
     assert sum(r['success'] == 'True' for r in rows) >= 5
 
 
-@pytest.mark.parametrize('argv', [
-    ['--sheep', ''], ['--dogs', '0'], ['--runs', '-1'], ['--controller', 'magic'],
-    ['--collision', 'maybe'], ['--workers', '0'], ['--scenario', 'moon'],
-    ['--sheep', 'a,b']])
+@pytest.mark.parametrize(
+    'argv',
+    [
+        ['--sheep', ''],
+        ['--dogs', '0'],
+        ['--runs', '-1'],
+        ['--controller', 'magic'],
+        ['--collision', 'maybe'],
+        ['--workers', '0'],
+        ['--scenario', 'moon'],
+        ['--sheep', 'a,b'],
+    ],
+)
 def test_bad_arguments_exit_2_with_message(argv, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv + ['--no-progress'])
@@ -75,7 +131,7 @@ def test_bad_arguments_exit_2_with_message(argv, capsys):
     assert 'error' in capsys.readouterr().err
 
 
-@pytest.mark.parametrize('family', FAMILIES)
+@pytest.mark.parametrize('family', [f for f in FAMILIES if f != 'recovery'])
 def test_initial_conditions_follow_the_rules(family):
     cfg = load_config(family=family)
     for run in range(5):
@@ -84,11 +140,13 @@ def test_initial_conditions_follow_the_rules(family):
         assert sc.to_dict() == again.to_dict()
         for i in range(6):
             for j in range(i):
-                assert ((sc.sheep[i] - sc.sheep[j]) ** 2).sum() ** 0.5 >= cfg['min_sheep_separation']
+                assert ((sc.sheep[i] - sc.sheep[j]) ** 2).sum() ** 0.5 >= cfg[
+                    'min_sheep_separation'
+                ]
         for x, y, r in sc.zones:
             assert (((sc.sheep - (x, y)) ** 2).sum(axis=1) ** 0.5 > r).all()
             assert (((sc.dogs - (x, y)) ** 2).sum(axis=1) ** 0.5 > r).all()
-        if family == 'arena':                       # everything starts on the table
+        if family == 'arena':  # everything starts on the table
             xmin, xmax, ymin, ymax = sc.arena
             pts = np.r_[sc.sheep, sc.dogs, [list(z[:2]) for z in sc.zones]]
             assert (pts[:, 0] > xmin).all() and (pts[:, 0] < xmax).all()
@@ -96,12 +154,35 @@ def test_initial_conditions_follow_the_rules(family):
             assert sc.dog_mode == sc.sheep_mode == 'robot' and sc.mocap_noise > 0
             assert sc.dog_max_speed == pytest.approx(cfg['speed_ratio'] * cfg['sheep_max_speed'])
         else:
-            assert sc.ideal                         # the paper's agents, exactly
+            assert sc.ideal  # the paper's agents, exactly
     assert run_seed(0, 6, 4, 1) != run_seed(0, 6, 4, 2) != run_seed(1, 6, 4, 2)
+
+
+def test_recovery_layouts_start_inside_and_follow_their_rules():
+    cfg = load_config(family='recovery')
+    lo, hi = cfg['dog_distance']
+    for run in range(20):
+        sc = random_scenario('recovery', 2, 2, run_seed(0, 2, 2, run), cfg)
+        assert (
+            sc.to_dict() == random_scenario('recovery', 2, 2, run_seed(0, 2, 2, run), cfg).to_dict()
+        )
+        [(x, y, r)] = sc.zones
+        depth = r - np.hypot(*(sc.sheep - (x, y)).T)
+        assert (depth >= cfg['inside_margin'] - 1e-12).all()  # every sheep inside
+        assert np.hypot(*(sc.sheep[0] - sc.sheep[1])) >= cfg['min_sheep_separation']
+        away = np.hypot(*(sc.dogs - sc.sheep.mean(axis=0)).T)
+        assert ((away >= lo) & (away <= hi)).all()
+        assert (np.hypot(*(sc.dogs - (x, y)).T) > r).all()
+        xmin, xmax, ymin, ymax = sc.arena
+        assert (sc.dogs[:, 0] > xmin).all() and (sc.dogs[:, 0] < xmax).all()
+        assert sc.dog_mode == sc.sheep_mode == 'robot' and sc.recovery_limit == 15.0
+    with pytest.raises(ValueError, match='inside_margin'):
+        random_scenario('recovery', 1, 1, 0, {**cfg, 'inside_margin': 0.5})
 
 
 def test_render_rebuilds_the_same_tables(study, tmp_path):
     import shutil
+
     folder = tmp_path / 'copy'
     shutil.copytree(study / 'serial', folder)
     before = (folder / 'tables.md').read_text()
@@ -111,25 +192,39 @@ def test_render_rebuilds_the_same_tables(study, tmp_path):
 
 
 def test_tables_count_cells_where_practical_beats_the_others():
-    from herding_ros.study.results import summarise  # noqa: PLC0415
-    from herding_ros.study.tables import tables_markdown  # noqa: PLC0415
+    from herding_ros.study.results import summarise
+    from herding_ros.study.tables import tables_markdown
+
     rows = []
     for ctrl, wins in (('paper', [1, 0]), ('parked', [1, 1]), ('practical', [1, 1])):
         for n, w in zip((2, 4), wins):
-            rows.append({'controller': ctrl, 'collision': True, 'n_sheep': n, 'n_dogs': 2,
-                         'success': bool(w), 'collided': False, 'closest_zone_margin': 0.1,
-                         'qp_failures': 0, 'dog_distance': 1.0 + w})
+            rows.append(
+                {
+                    'controller': ctrl,
+                    'collision': True,
+                    'n_sheep': n,
+                    'n_dogs': 2,
+                    'success': bool(w),
+                    'collided': False,
+                    'closest_zone_margin': 0.1,
+                    'qp_failures': 0,
+                    'dog_distance': 1.0 + w,
+                }
+            )
     text = tables_markdown(summarise(rows), [2, 4], [2], 'transit', 'cmd')
-    assert ('practical against paper: better in 1 cells, equal in 1, worse in 0; within 2 '
-            'points in 1.') in text
-    assert ('practical against parked: better in 0 cells, equal in 2, worse in 0; within 2 '
-            'points in 2.') in text
+    assert (
+        'practical against paper: better in 1 cells, equal in 1, worse in 0; within 2 points in 1.'
+    ) in text
+    assert (
+        'practical against parked: better in 0 cells, equal in 2, worse in 0; within 2 points in 2.'
+    ) in text
     assert 'practical at or above 95 % in 2 of 2 cells.' in text
     assert 'paper 1.50 m' in text
 
 
 def test_every_study_override_loads_and_practical_settings_reach_the_policy():
-    from pathlib import Path                                             # noqa: PLC0415
+    from pathlib import Path
+
     root = Path(__file__).resolve().parents[1] / 'experiments'
     paths = sorted(root.glob('practical_*.yaml'))
     assert len(paths) >= 5
@@ -156,25 +251,49 @@ def test_bad_practical_settings_are_named():
 
 
 # -- a study that survives faults ------------------------------------------------------
-SMALL = ['--sheep', '2', '--dogs', '2,3', '--runs', '3', '--collision', 'on', '--seed', '5',
-         '--controller', 'paper,parked', '--no-progress']
+SMALL = [
+    '--sheep',
+    '2',
+    '--dogs',
+    '2,3',
+    '--runs',
+    '3',
+    '--collision',
+    'on',
+    '--seed',
+    '5',
+    '--controller',
+    'paper,parked',
+    '--no-progress',
+]
 
 
-@pytest.mark.parametrize('argv, named', [
-    (['--set', 'gamma=-1'], 'gamma'), (['--set', 'zone_radius=0'], 'zone_radius'),
-    (['--set', 'practical.nominal=bogus'], 'nominal'), (['--set', 'bogus=1'], 'bogus'),
-    (['--set', 'dog_area=[1, 0, 0, 1]'], 'dog_area'), (['--set', 'arena=[1, 0, 0, 1]'], 'arena'), (['--set', 'duration=abc'], 'duration'),
-    (['--sheep', '100000'], '--sheep'), (['--runs', '1000000000'], '--runs'),
-    (['--seed', '-1'], '--seed'), (['--workers', '0'], '--workers'),
-    (['--replay', '0', '0', '0'], '--replay'), (['--controller', 'practical'], 'dog_max_speed'),
-    (['--backend', 'local', '--address', 'x:1'], '--address')])
+@pytest.mark.parametrize(
+    'argv, named',
+    [
+        (['--set', 'gamma=-1'], 'gamma'),
+        (['--set', 'zone_radius=0'], 'zone_radius'),
+        (['--set', 'practical.nominal=bogus'], 'nominal'),
+        (['--set', 'bogus=1'], 'bogus'),
+        (['--set', 'dog_area=[1, 0, 0, 1]'], 'dog_area'),
+        (['--set', 'arena=[1, 0, 0, 1]'], 'arena'),
+        (['--set', 'duration=abc'], 'duration'),
+        (['--sheep', '100000'], '--sheep'),
+        (['--runs', '1000000000'], '--runs'),
+        (['--seed', '-1'], '--seed'),
+        (['--workers', '0'], '--workers'),
+        (['--replay', '0', '0', '0'], '--replay'),
+        (['--controller', 'practical'], 'dog_max_speed'),
+        (['--backend', 'local', '--address', 'x:1'], '--address'),
+    ],
+)
 def test_bad_studies_exit_2_naming_the_value_before_any_run(argv, named, tmp_path, capsys):
     out = tmp_path / 'out'
     with pytest.raises(SystemExit) as exc:
         main(SMALL + argv + ['--out', str(out)])
     assert exc.value.code == 2
     assert named in capsys.readouterr().err
-    assert not (out / 'results.csv').exists()            # refused before the first run
+    assert not (out / 'results.csv').exists()  # refused before the first run
 
 
 def test_unwritable_out_is_refused_first(tmp_path, capsys):
@@ -197,7 +316,8 @@ def test_set_and_config_merge_nested_keys(tmp_path):
 
 def _interrupt_after(monkeypatch, count):
     """Make the store raise KeyboardInterrupt (as Ctrl-C would) after ``count`` rows."""
-    from herding_ros.study.store import StudyStore              # noqa: PLC0415
+    from herding_ros.study.store import StudyStore
+
     original, seen = StudyStore.add, []
 
     def add(self, index, row):
@@ -205,20 +325,22 @@ def _interrupt_after(monkeypatch, count):
         seen.append(index)
         if len(seen) == count:
             raise KeyboardInterrupt
+
     monkeypatch.setattr(StudyStore, 'add', add)
 
 
 @pytest.mark.parametrize('workers', ['1', '2'])
-def test_interrupted_study_keeps_its_runs_and_resume_gives_the_same_csv(workers, tmp_path,
-                                                                        monkeypatch, capsys):
+def test_interrupted_study_keeps_its_runs_and_resume_gives_the_same_csv(
+    workers, tmp_path, monkeypatch, capsys
+):
     whole, part = tmp_path / 'whole', tmp_path / 'part'
     assert main(SMALL + ['--workers', workers, '--out', str(whole)]) == 0
     with monkeypatch.context() as m:
         _interrupt_after(m, 5)
         assert main(SMALL + ['--workers', workers, '--out', str(part)]) == 130
     assert 'resume' in capsys.readouterr().err
-    assert len(_rows(part / 'results.csv')) == 5            # every finished run is on disk
-    with pytest.raises(SystemExit):                         # no silent overwrite
+    assert len(_rows(part / 'results.csv')) == 5  # every finished run is on disk
+    with pytest.raises(SystemExit):  # no silent overwrite
         main(SMALL + ['--out', str(part)])
     assert main(['--resume', str(part)]) == 0
     assert (part / 'results.csv').read_text() == (whole / 'results.csv').read_text()
@@ -226,19 +348,32 @@ def test_interrupted_study_keeps_its_runs_and_resume_gives_the_same_csv(workers,
 
 
 def test_tasks_are_streamed_not_listed():
-    from herding_ros.study.tasks import iter_tasks             # noqa: PLC0415
-    tasks = iter_tasks([2], [2], 10 ** 9, [True], ['paper'], 'adversarial', 0)
-    first = [next(tasks) for _ in range(3)]                 # instant: nothing is built ahead
+    from herding_ros.study.tasks import iter_tasks
+
+    tasks = iter_tasks([2], [2], 10**9, [True], ['paper'], 'adversarial', 0)
+    first = [next(tasks) for _ in range(3)]  # instant: nothing is built ahead
     assert [t.run for t in first] == [0, 1, 2]
 
 
 @pytest.mark.slow
 def test_ray_backend_gives_the_local_csv(study, tmp_path):
-    args = ['--sheep', '2,3', '--dogs', '2', '--runs', '3', '--collision', 'both',
-            '--seed', '7', '--no-progress', '--controller', 'paper,parked']
+    args = [
+        '--sheep',
+        '2,3',
+        '--dogs',
+        '2',
+        '--runs',
+        '3',
+        '--collision',
+        'both',
+        '--seed',
+        '7',
+        '--no-progress',
+        '--controller',
+        'paper,parked',
+    ]
     assert main(args + ['--backend', 'ray', '--workers', '2', '--out', str(tmp_path)]) == 0
-    assert (tmp_path / 'results.csv').read_text() == \
-        (study / 'serial' / 'results.csv').read_text()
+    assert (tmp_path / 'results.csv').read_text() == (study / 'serial' / 'results.csv').read_text()
 
 
 @pytest.mark.slow
@@ -248,23 +383,44 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
     The study is started with SIGINT ignored, as a script's background job inherits it:
     it must still stop and keep its runs.
     """
-    import os                                                   # noqa: PLC0415
-    import signal                                               # noqa: PLC0415
-    import subprocess                                           # noqa: PLC0415
-    import sys                                                  # noqa: PLC0415
-    import time                                                 # noqa: PLC0415
-    from pathlib import Path                                    # noqa: PLC0415
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
 
-    from herding_ros.study.store import recorded_runs           # noqa: PLC0415
-    args = ['--sheep', '2,4,6', '--dogs', '2', '--runs', '500', '--collision', 'on',
-            '--controller', 'parked', '--no-progress', '--workers', '2', '--set', 'duration=2']
+    from herding_ros.study.store import recorded_runs
+
+    args = [
+        '--sheep',
+        '2,4,6',
+        '--dogs',
+        '2',
+        '--runs',
+        '500',
+        '--collision',
+        'on',
+        '--controller',
+        'parked',
+        '--no-progress',
+        '--workers',
+        '2',
+        '--set',
+        'duration=2',
+    ]
     out = tmp_path / 'cut'
     root = Path(__file__).resolve().parents[1]
-    proc = subprocess.Popen([sys.executable, '-m', 'herding_ros.study.montecarlo', *args,
-                             '--out', str(out)], cwd=root, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
-    deadline = time.monotonic() + 300             # generous: only a bound on a hang
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'herding_ros.study.montecarlo', *args, '--out', str(out)],
+        cwd=root,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    deadline = time.monotonic() + 300  # generous: only a bound on a hang
     while time.monotonic() < deadline and proc.poll() is None:
         if recorded_runs(out) >= 3:
             break
@@ -274,7 +430,7 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]
     assert 'herding_montecarlo --resume' in err
-    kept = len(_rows(out / 'results.csv'))          # exported at the interruption
+    kept = len(_rows(out / 'results.csv'))  # exported at the interruption
     assert kept == recorded_runs(out)
     assert 3 <= kept < 1500
     assert main(['--resume', str(out)]) == 0
@@ -286,7 +442,8 @@ def test_ctrl_c_on_a_running_study_keeps_runs_and_exits_130(tmp_path):
 def test_a_study_leaves_the_callers_signal_handlers_as_they_were(tmp_path):
     """An in-process study must not leave its Ctrl-C handlers behind: pool workers forked
     later would inherit them and survive the pool's SIGTERM (a hang at terminate)."""
-    import signal                                                   # noqa: PLC0415
+    import signal
+
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     assert main(SMALL + ['--workers', '2', '--out', str(tmp_path)]) == 0
     assert {s: signal.getsignal(s) for s in before} == before
@@ -295,7 +452,9 @@ def test_a_study_leaves_the_callers_signal_handlers_as_they_were(tmp_path):
 def test_a_dead_worker_is_an_error_not_a_hang():
     """A worker that dies (here os._exit, in the field a crash in native code) loses its
     job; the pool would wait for it forever, the backend raises instead."""
-    import os  # noqa: PLC0415
-    from herding_ros.study.backends import LocalBackend, WorkerDied  # noqa: PLC0415
+    import os
+
+    from herding_ros.study.backends import LocalBackend, WorkerDied
+
     with pytest.raises(WorkerDied, match='died'):
         list(LocalBackend(2).map_unordered(os._exit, [3, 3], 4))

@@ -9,7 +9,8 @@ from herding_ros.nodes.runner import check_params_files
 
 @pytest.mark.parametrize('flag', ['--help', '-h'])
 def test_help_lists_the_parameters_and_starts_nothing(flag, capsys, monkeypatch):
-    import rclpy                                                      # noqa: PLC0415
+    import rclpy
+
     monkeypatch.setattr(rclpy, 'init', lambda *a, **k: pytest.fail('rclpy.init called'))
     assert dog_controller.main([flag]) == 0
     out = capsys.readouterr().out
@@ -18,17 +19,27 @@ def test_help_lists_the_parameters_and_starts_nothing(flag, capsys, monkeypatch)
     assert mock_vicon.main([flag]) == 0 and sheep_simulator.main([flag]) == 0
 
 
-@pytest.mark.parametrize('section, ok', [
-    ('dog_controler', False), ('/arena1/dog_controler', False), ('dog_controller', True),
-    ('/dog_controller', True), ('/arena1/dog_controller', True), ('/**', True),
-    ('/*/dog_controller', True)])
-def test_a_params_file_without_a_section_for_the_node_exits_2(section, ok, tmp_path, capsys,
-                                                               monkeypatch):
+@pytest.mark.parametrize(
+    'section, ok',
+    [
+        ('dog_controler', False),
+        ('/arena1/dog_controler', False),
+        ('dog_controller', True),
+        ('/dog_controller', True),
+        ('/arena1/dog_controller', True),
+        ('/**', True),
+        ('/*/dog_controller', True),
+    ],
+)
+def test_a_params_file_without_a_section_for_the_node_exits_2(
+    section, ok, tmp_path, capsys, monkeypatch
+):
     path = tmp_path / 'p.yaml'
     path.write_text(f'{section}:\n  ros__parameters:\n    control_rate: 20.0\n')
     if ok:
-        assert check_params_files(['--ros-args', '--params-file', str(path)],
-                                                 'dog_controller') is None
+        assert (
+            check_params_files(['--ros-args', '--params-file', str(path)], 'dog_controller') is None
+        )
         return
     assert dog_controller.main(['--ros-args', '--params-file', str(path)]) == 2
     err = capsys.readouterr().err.strip()

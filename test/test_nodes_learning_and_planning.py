@@ -31,8 +31,8 @@ class Flock:
     def __call__(self):
         for i, (x, y) in enumerate(self.sheep):
             self.ros.publish_pose(f's{i + 1}', x, y)
-        (x, y), = self.dog(self.t)
-        self.ros.publish_pose('d1', x, y, self.t + math.pi / 2)   # heading along the circle
+        ((x, y),) = self.dog(self.t)
+        self.ros.publish_pose('d1', x, y, self.t + math.pi / 2)  # heading along the circle
         for k in range(5):
             t = self.t + k * STEP / 5
             u = 0.7 * np.array([[-math.sin(t), math.cos(t)]])
@@ -45,13 +45,18 @@ def _values(diags):
 
 
 def test_the_standalone_estimator_identifies_the_flock_and_reports_it(ros):
-    node = ros.add(SheepEstimator, sheep_names=['s1', 's2', 's3'], dog_names=['d1'],
-                   offset_distance=0.001, report_period=1.0)
+    node = ros.add(
+        SheepEstimator,
+        sheep_names=['s1', 's2', 's3'],
+        dog_names=['d1'],
+        offset_distance=0.001,
+        report_period=1.0,
+    )
     diags = ros.collect(DiagnosticArray, '/diagnostics')
     ros.advance(4.0, every=Flock(ros), step=STEP)
     values = _values(diags)
     assert values['determined.k_g'] == 'True' and int(values['samples']) > 200
-    assert float(values['k_g']) == pytest.approx(TRUE.k_g, rel=0.05)     # prior was 1.0
+    assert float(values['k_g']) == pytest.approx(TRUE.k_g, rel=0.05)  # prior was 1.0
     assert float(values['k_s']) == pytest.approx(TRUE.k_s, rel=0.15)
     assert float(values['std.k_g']) < 0.05
     assert 'k_g 1.' in node.summary()
@@ -70,8 +75,10 @@ def test_the_standalone_estimator_works_without_dogs_and_says_k_d_is_unknown(ros
         for i, (x, y) in enumerate(flock.sheep):
             ros.publish_pose(f's{i + 1}', x, y)
         flock.sheep = sheep_step(TRUE, flock.sheep, np.zeros((0, 2)), np.zeros((0, 2)), STEP)
-    node = ros.add(SheepEstimator, sheep_names=['s1', 's2', 's3'], dog_names=[],
-                   offset_distance=0.001)
+
+    node = ros.add(
+        SheepEstimator, sheep_names=['s1', 's2', 's3'], dog_names=[], offset_distance=0.001
+    )
     ros.advance(2.0, every=sheep_only, step=STEP)
     report = node.estimator.report()
     assert report['samples'] > 100 and not report['determined.k_d']
@@ -79,20 +86,37 @@ def test_the_standalone_estimator_works_without_dogs_and_says_k_d_is_unknown(ros
     assert report['k_g'] == pytest.approx(TRUE.k_g, rel=0.05)
 
 
-@pytest.mark.parametrize('override, match', [
-    ({'sheep_names': ['a', 'a']}, 'sheep_names'), ({'dog_names': ['sheep1']}, 'dog_names'),
-    ({'estimate_rate': 0.0}, 'estimate_rate'), ({'k_g': -1.0}, 'k_g'),
-    ({'sheep_mode': 'horse'}, 'sheep_mode'), ({'estimat_rate': 5.0}, 'estimat_rate'),
-    ({'velocity_window': 4}, 'velocity_window'), ({'velocity_window': 12}, 'velocity_window'),
-])
+@pytest.mark.parametrize(
+    'override, match',
+    [
+        ({'sheep_names': ['a', 'a']}, 'sheep_names'),
+        ({'dog_names': ['sheep1']}, 'dog_names'),
+        ({'estimate_rate': 0.0}, 'estimate_rate'),
+        ({'k_g': -1.0}, 'k_g'),
+        ({'sheep_mode': 'horse'}, 'sheep_mode'),
+        ({'estimat_rate': 5.0}, 'estimat_rate'),
+        ({'velocity_window': 4}, 'velocity_window'),
+        ({'velocity_window': 12}, 'velocity_window'),
+    ],
+)
 def test_bad_estimator_parameters_are_refused_by_name(ros, override, match):
     with pytest.raises(Exception, match=match):
         ros.add(SheepEstimator, **override)
 
 
-CONTROL = dict(sheep_names=['s1', 's2', 's3'], dog_names=['d1'], zones=[0.0, 0.0, 0.3],
-               goal=[0.0, 0.0], control_rate=50.0, controller='practical', dog_max_speed=0.5,
-               max_linear_speed=0.5, p1=3.0, p2=3.0, offset_distance=0.001)
+CONTROL = dict(
+    sheep_names=['s1', 's2', 's3'],
+    dog_names=['d1'],
+    zones=[0.0, 0.0, 0.3],
+    goal=[0.0, 0.0],
+    control_rate=50.0,
+    controller='practical',
+    dog_max_speed=0.5,
+    max_linear_speed=0.5,
+    p1=3.0,
+    p2=3.0,
+    offset_distance=0.001,
+)
 
 
 def test_estimate_model_runs_the_adaptive_controller_and_diagnoses_the_estimate(ros):
@@ -102,10 +126,14 @@ def test_estimate_model_runs_the_adaptive_controller_and_diagnoses_the_estimate(
     ros.advance(3.0, every=Flock(ros), step=STEP)
     assert node.spec.adaptive and cmds
     values = _values(diags)
-    assert {'estimate.k_g', 'estimate.std.k_g', 'estimate.determined.k_d',
-            'estimate.margin_m'} <= set(values)
+    assert {
+        'estimate.k_g',
+        'estimate.std.k_g',
+        'estimate.determined.k_d',
+        'estimate.margin_m',
+    } <= set(values)
     assert float(values['estimate.k_g']) == pytest.approx(TRUE.k_g, rel=0.1)
-    assert node.controller.model.k_g == pytest.approx(TRUE.k_g, rel=0.1)   # used, not just shown
+    assert node.controller.model.k_g == pytest.approx(TRUE.k_g, rel=0.1)  # used, not just shown
     result = node.set_parameters([Parameter('estimate_model', value=False)])[0]
     assert not result.successful and 'read-only' in result.reason
 
@@ -135,8 +163,11 @@ def test_without_estimate_model_there_is_no_estimate(ros):
 
 def test_estimate_model_with_a_kind_that_cannot_adapt_is_refused(ros):
     with pytest.raises(ValueError, match='cannot adapt'):
-        ros.add(DogController, estimate_model=True, **{**CONTROL, 'controller': 'paper',
-                                                       'dog_max_speed': 0.0})
+        ros.add(
+            DogController,
+            estimate_model=True,
+            **{**CONTROL, 'controller': 'paper', 'dog_max_speed': 0.0},
+        )
 
 
 def test_the_predictive_controller_runs_in_the_node_and_reports_its_plans(ros):

@@ -14,8 +14,15 @@ from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import pose_from_msg
 from herding_ros.nodes.sheep_simulator import SheepSimulator
 
-PARAMS = dict(sheep_names=['s1'], dog_names=['d1'], zones=[0.0, 0.0, 0.3], goal=[0.0, 0.0],
-              control_rate=20.0, max_linear_speed=0.3, max_angular_speed=3.0)
+PARAMS = dict(
+    sheep_names=['s1'],
+    dog_names=['d1'],
+    zones=[0.0, 0.0, 0.3],
+    goal=[0.0, 0.0],
+    control_rate=20.0,
+    max_linear_speed=0.3,
+    max_angular_speed=3.0,
+)
 
 
 def _call_enable(ros, node, value: bool):
@@ -33,8 +40,9 @@ def test_a_late_enable_with_a_sheep_inside_drives_the_dog_instead_of_stranding_i
     cmds = ros.collect(Twist, '/d1/cmd_vel')
 
     def feed():
-        ros.publish_pose('s1', 0.1, 0.05)               # 0.19 m inside zone 0
+        ros.publish_pose('s1', 0.1, 0.05)  # 0.19 m inside zone 0
         ros.publish_pose('d1', 1.2, 0.4, math.pi)
+
     ros.advance(0.5, every=feed)
     assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
     assert _call_enable(ros, node, True).success
@@ -48,27 +56,40 @@ def test_a_late_enable_with_a_sheep_inside_drives_the_dog_instead_of_stranding_i
 
 
 def test_sheep_simulator_holds_still_until_enabled(ros):
-    node = ros.add(SheepSimulator, sheep_names=['s1'], dog_names=['d1'],
-                   initial_positions=[1.0, 0.0], goal=[0.0, 0.0], start_enabled=False)
+    node = ros.add(
+        SheepSimulator,
+        sheep_names=['s1'],
+        dog_names=['d1'],
+        initial_positions=[1.0, 0.0],
+        goal=[0.0, 0.0],
+        start_enabled=False,
+    )
     poses = ros.collect(PoseStamped, '/vicon/s1/s1', sensor=True)
-    dog = lambda: ros.publish_pose('d1', 3.0, 3.0)             # noqa: E731
+    dog = lambda: ros.publish_pose('d1', 3.0, 3.0)  # noqa: E731
     ros.advance(0.5, every=dog)
-    assert poses and pose_from_msg(poses[-1]).x == 1.0          # disabled: held still
+    assert poses and pose_from_msg(poses[-1]).x == 1.0  # disabled: held still
     assert not node.status()['enabled'] and 'DISABLED' in node.status()['state']
     assert _call_enable(ros, node, True).success
     ros.advance(0.5, every=dog)
-    assert pose_from_msg(poses[-1]).x < 0.99                    # enabled: walks to the goal
+    assert pose_from_msg(poses[-1]).x < 0.99  # enabled: walks to the goal
     assert poses[-1].header.frame_id == 'map'
 
 
 def test_sheep_robots_get_zero_while_disabled(ros):
-    node = ros.add(SheepSimulator, mode='robot', sheep_names=['s1'], dog_names=['d1'],
-                   goal=[0.0, 0.0], max_linear_speed=0.3)
+    node = ros.add(
+        SheepSimulator,
+        mode='robot',
+        sheep_names=['s1'],
+        dog_names=['d1'],
+        goal=[0.0, 0.0],
+        max_linear_speed=0.3,
+    )
     cmds = ros.collect(Twist, '/s1/cmd_vel')
 
     def feed():
         ros.publish_pose('s1', 1.0, 0.0, math.pi)
         ros.publish_pose('d1', 2.0, 2.0, 0.0)
+
     ros.advance(0.4, every=feed)
     assert any(c.linear.x > 0 for c in cmds)
     assert _call_enable(ros, node, False).success
@@ -78,13 +99,20 @@ def test_sheep_robots_get_zero_while_disabled(ros):
 
 
 def test_stamped_commands_carry_the_clock_and_frame(ros):
-    ros.add(DogController, **PARAMS, cmd_vel_type='TwistStamped', cmd_vel_frame_id='d1/base',
-            controller='practical', dog_max_speed=0.3)      # its nominal moves the dog at once
+    ros.add(
+        DogController,
+        **PARAMS,
+        cmd_vel_type='TwistStamped',
+        cmd_vel_frame_id='d1/base',
+        controller='practical',
+        dog_max_speed=0.3,
+    )  # its nominal moves the dog at once
     cmds = ros.collect(TwistStamped, '/d1/cmd_vel')
 
     def feed():
         ros.publish_pose('s1', 0.8, 0.05)
         ros.publish_pose('d1', 1.2, 0.4, math.pi)
+
     assert ros.advance(1.0, until=lambda: len(cmds) > 5, every=feed)
     assert all(c.header.frame_id == 'd1/base' for c in cmds)
     stamps = [c.header.stamp.sec * 10**9 + c.header.stamp.nanosec for c in cmds]
@@ -104,11 +132,12 @@ def test_markers_show_the_state_in_the_frame_asked_for(ros):
     def feed():
         ros.publish_pose('s1', 0.8, 0.05)
         ros.publish_pose('d1', 1.2, 0.4, math.pi)
+
     ros.advance(0.8, every=feed)
     states = [m.text for ma in marks for m in ma.markers if m.ns == 'state']
     assert states and all(s.startswith('DISABLED') for s in states)
     spaces = {m.ns for ma in marks for m in ma.markers}
-    assert {'dogs', 'sheep'} <= spaces                         # robots drawn while disabled
+    assert {'dogs', 'sheep'} <= spaces  # robots drawn while disabled
     assert {m.header.frame_id for ma in marks for m in ma.markers} == {'vicon_world'}
     _call_enable(ros, node, True)
     del marks[:]
@@ -120,11 +149,13 @@ def test_markers_show_the_state_in_the_frame_asked_for(ros):
 # -- herding_ctl against running nodes -------------------------------------------------------
 # herding_ctl is another participant: these tests let discovery reach it on this host only.
 
+
 @pytest.fixture
 def graph(monkeypatch):
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('ROS_DOMAIN_ID', str(150 + os.getpid() % 80))
-    from ros_helpers import RosHarness                # noqa: PLC0415 - after the DDS setup
+    from ros_helpers import RosHarness
+
     h = RosHarness(sim_time=False)
     yield h
     h.close()
@@ -132,7 +163,8 @@ def graph(monkeypatch):
 
 def _ctl(graph, *argv) -> int:
     """Run herding_ctl in a thread while the test's nodes spin; its exit code."""
-    from herding_ros.nodes import herding_ctl                     # noqa: PLC0415
+    from herding_ros.nodes import herding_ctl
+
     out = {}
     t = threading.Thread(target=lambda: out.setdefault('rc', herding_ctl.main(list(argv))))
     t.start()
@@ -143,16 +175,21 @@ def _ctl(graph, *argv) -> int:
 
 def test_herding_ctl_disables_enables_and_reports_every_node(graph, capsys):
     dog = graph.add(DogController, **PARAMS)
-    sheep = graph.add(SheepSimulator, sheep_names=['s1'], dog_names=['d1'],
-                      initial_positions=[1.0, 0.0], namespace='/lab')
+    sheep = graph.add(
+        SheepSimulator,
+        sheep_names=['s1'],
+        dog_names=['d1'],
+        initial_positions=[1.0, 0.0],
+        namespace='/lab',
+    )
     cmds = graph.collect(Twist, '/d1/cmd_vel')
     assert _ctl(graph, 'disable') == 0
     assert not dog.enabled and not sheep.enabled
     out = capsys.readouterr().out
     assert '/dog_controller: disabled' in out and '/lab/sheep_simulator: disabled' in out
-    assert cmds and cmds[-1].linear.x == 0 and cmds[-1].angular.z == 0   # zero at once
+    assert cmds and cmds[-1].linear.x == 0 and cmds[-1].angular.z == 0  # zero at once
     assert _ctl(graph, 'enable', '--namespace', '/lab') == 0
-    assert sheep.enabled and not dog.enabled                  # only the namespace asked
+    assert sheep.enabled and not dog.enabled  # only the namespace asked
     assert _ctl(graph, 'status') == 0
     out = capsys.readouterr().out
     assert 'DISABLED' in out and 'controller: paper' in out and 'stale_poses' in out
@@ -176,22 +213,28 @@ def test_herding_ctl_with_no_node_exits_2_with_one_line(graph, capsys):
 
 # -- ranges that are physical ----------------------------------------------------------------
 
-@pytest.mark.parametrize('changes, word', [
-    (dict(zones=[[5.0, 0.0, 0.3]], arena=[-1.0, 1.0, -1.0, 1.0]), 'zones[0] centre'),
-    (dict(pens=[[0.0, 3.0, 0.3]], zones=[], arena=[-1.0, 1.0, -1.0, 1.0]), 'pens[0] centre'),
-    (dict(zones=[1e308, 1e308, 1e308]), 'zones values'),
-    (dict(zones=[0.0, 0.0, 0.3] * 65), 'at most 64'),
-    (dict(zones=[0.0] * 300_000), 'at most 64'),
-    (dict(goal=[1e5, 0.0]), 'goal'),
-])
+
+@pytest.mark.parametrize(
+    'changes, word',
+    [
+        (dict(zones=[[5.0, 0.0, 0.3]], arena=[-1.0, 1.0, -1.0, 1.0]), 'zones[0] centre'),
+        (dict(pens=[[0.0, 3.0, 0.3]], zones=[], arena=[-1.0, 1.0, -1.0, 1.0]), 'pens[0] centre'),
+        (dict(zones=[1e308, 1e308, 1e308]), 'zones values'),
+        (dict(zones=[0.0, 0.0, 0.3] * 65), 'at most 64'),
+        (dict(zones=[0.0] * 300_000), 'at most 64'),
+        (dict(goal=[1e5, 0.0]), 'goal'),
+    ],
+)
 def test_off_table_and_absurd_geometry_is_refused_by_name(changes, word):
-    from herding_ros.control.registry import ControlSpec                 # noqa: PLC0415
+    from herding_ros.control.registry import ControlSpec
+
     with pytest.raises(ValueError, match=word.replace('[', r'\[').replace(']', r'\]')):
         ControlSpec(**{'zones': [[0.0, 0.0, 0.3]], **changes})
 
 
 def test_a_huge_zone_array_is_refused_live_without_a_lost_tick(ros):
-    from rclpy.parameter import Parameter                              # noqa: PLC0415
+    from rclpy.parameter import Parameter
+
     node = ros.add(DogController, **PARAMS)
     [res] = node.set_parameters([Parameter('zones', value=[0.5] * 300_000)])
     assert not res.successful and 'at most 64' in res.reason
@@ -199,9 +242,10 @@ def test_a_huge_zone_array_is_refused_live_without_a_lost_tick(ros):
 
 
 def test_a_control_rate_the_loop_cannot_hold_is_refused(ros):
-    from rclpy.parameter import Parameter                              # noqa: PLC0415
+    from rclpy.parameter import Parameter
+
     node = ros.add(DogController, **PARAMS)
-    node._tick_cost = 0.004                     # as if a tick took 4 ms on this machine
+    node._tick_cost = 0.004  # as if a tick took 4 ms on this machine
     [res] = node.set_parameters([Parameter('control_rate', value=1000.0)])
     assert not res.successful and 'at most 125 Hz' in res.reason
     [res] = node.set_parameters([Parameter('control_rate', value=100.0)])
@@ -211,3 +255,16 @@ def test_a_control_rate_the_loop_cannot_hold_is_refused(ros):
 def test_too_many_robot_names_exit_at_start(ros):
     with pytest.raises(ValueError, match='at most 100'):
         ros.add(DogController, **{**PARAMS, 'sheep_names': [f's{i}' for i in range(101)]})
+
+
+def test_the_readme_params_template_is_valid_yaml_and_starts_the_node(ros):
+    from pathlib import Path
+
+    import yaml
+
+    text = (Path(__file__).resolve().parents[1] / 'README.md').read_text()
+    block = text.split('```yaml\n', 1)[1].split('```', 1)[0]
+    params = yaml.safe_load(block)['dog_controller']['ros__parameters']
+    assert params['cmd_vel_topic'] == '/{name}/cmd_vel'  # a string, not a YAML mapping
+    node = ros.add(DogController, **params)
+    assert not node.enabled and node.spec.controller == 'practical'

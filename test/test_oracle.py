@@ -5,11 +5,11 @@ import csv
 import numpy as np
 import pytest
 
-from herding_ros.study.families import random_scenario, run_seed
+from herding_ros.sim.simulation import SheepIntegrator, simulate
 from herding_ros.study.config import load_config
+from herding_ros.study.families import random_scenario, run_seed
 from herding_ros.study.montecarlo import main as montecarlo_main
 from herding_ros.study.oracle import best_defence, main, oracle_table, plan_defence, tick_map
-from herding_ros.sim.simulation import SheepIntegrator, simulate
 
 #: Transit, 2 sheep v 2 dogs, study seed 0, run 7: the practical controller lets a sheep
 #: into the zone although a dog can get to the flock's way in first (head start +0.36 s).
@@ -19,9 +19,10 @@ RUN_LOST_BY_PRACTICAL = 7
 @pytest.fixture(scope='module')
 def transit_2v2():
     cfg = load_config()
-    cfg['dog_max_speed'] = 2.0          # experiments/speed_limited.yaml
-    return random_scenario('transit', 2, 2, run_seed(0, 2, 2, RUN_LOST_BY_PRACTICAL), cfg,
-                           controller='practical')
+    cfg['dog_max_speed'] = 2.0  # experiments/speed_limited.yaml
+    return random_scenario(
+        'transit', 2, 2, run_seed(0, 2, 2, RUN_LOST_BY_PRACTICAL), cfg, controller='practical'
+    )
 
 
 def test_one_rk4_step_per_tick_matches_the_studys_ten(transit_2v2):
@@ -65,10 +66,13 @@ def test_best_defence_stops_at_the_first_start_that_defends(transit_2v2):
     assert attempts[0]['warm_start'] == 'practical'
 
 
-@pytest.mark.parametrize('change, match', [
-    ({'controller': 'paper', 'dog_max_speed': None}, 'speed-capped'),
-    ({'zones': [], 'pens': []}, 'zone or a pen'),
-])
+@pytest.mark.parametrize(
+    'change, match',
+    [
+        ({'controller': 'paper', 'dog_max_speed': None}, 'speed-capped'),
+        ({'zones': [], 'pens': []}, 'zone or a pen'),
+    ],
+)
 def test_bad_scenarios_are_refused(transit_2v2, change, match):
     with pytest.raises(ValueError, match=match):
         plan_defence(transit_2v2.with_(**change))
@@ -81,9 +85,11 @@ def test_bad_horizons_are_refused(transit_2v2, horizon):
 
 
 def test_table_counts_practical_and_plan_wins():
-    rows = [dict(n_sheep=2, n_dogs=2, practical_success=True, defended=True, head_start=0.1),
-            dict(n_sheep=2, n_dogs=2, practical_success=False, defended=True, head_start=-0.2),
-            dict(n_sheep=2, n_dogs=2, practical_success=False, defended=False, head_start=-0.3)]
+    rows = [
+        dict(n_sheep=2, n_dogs=2, practical_success=True, defended=True, head_start=0.1),
+        dict(n_sheep=2, n_dogs=2, practical_success=False, defended=True, head_start=-0.2),
+        dict(n_sheep=2, n_dogs=2, practical_success=False, defended=False, head_start=-0.3),
+    ]
     text = oracle_table(rows)
     assert '| **2** | 1 / 2 of 3 |' in text
     assert 'first: 1 runs, practical won 1, practical or a plan 1.' in text
@@ -95,9 +101,32 @@ def test_cli_plans_only_the_lost_runs_of_a_study(tmp_path, capsys):
     config = tmp_path / 'limited.yaml'
     config.write_text('dog_max_speed: 2.0\n')
     study = tmp_path / 'study'
-    assert montecarlo_main(['--sheep', '2', '--dogs', '2', '--runs', '8', '--collision', 'on',
-                            '--controller', 'practical', '--scenario', 'transit', '--seed', '0',
-                            '--config', str(config), '--no-progress', '--out', str(study)]) == 0
+    assert (
+        montecarlo_main(
+            [
+                '--sheep',
+                '2',
+                '--dogs',
+                '2',
+                '--runs',
+                '8',
+                '--collision',
+                'on',
+                '--controller',
+                'practical',
+                '--scenario',
+                'transit',
+                '--seed',
+                '0',
+                '--config',
+                str(config),
+                '--no-progress',
+                '--out',
+                str(study),
+            ]
+        )
+        == 0
+    )
     assert main(['--study', str(study), '--workers', '2', '--draw', str(tmp_path / 'draw')]) == 0
     with open(study / 'oracle.csv') as fh:
         rows = list(csv.DictReader(fh))
@@ -108,15 +137,22 @@ def test_cli_plans_only_the_lost_runs_of_a_study(tmp_path, capsys):
             assert float(r['closest_zone_margin']) >= 0 and float(r['closest_dog_sheep']) >= 0.15
     assert rows[RUN_LOST_BY_PRACTICAL]['defended'] == 'True'
     drawn = {p.name for p in (tmp_path / 'draw').glob('oracle_*.png')}
-    assert f"oracle_transit_2v2_{rows[RUN_LOST_BY_PRACTICAL]['seed']}.png" in drawn
+    assert f'oracle_transit_2v2_{rows[RUN_LOST_BY_PRACTICAL]["seed"]}.png' in drawn
     assert len(drawn) == sum(r['planned'] == 'True' and r['defended'] == 'True' for r in rows)
     assert 'of 8' in (study / 'oracle.md').read_text()
 
 
-@pytest.mark.parametrize('argv, flag', [
-    (['--study', 'no/such/folder'], '--study'), (['--horizon', '0'], '--horizon'),
-    (['--horizon', 'nan'], '--horizon'), (['--workers', '0'], '--workers'),
-    (['--max-iter', '0'], '--max-iter'), (['--runs', '0'], '--runs')])
+@pytest.mark.parametrize(
+    'argv, flag',
+    [
+        (['--study', 'no/such/folder'], '--study'),
+        (['--horizon', '0'], '--horizon'),
+        (['--horizon', 'nan'], '--horizon'),
+        (['--workers', '0'], '--workers'),
+        (['--max-iter', '0'], '--max-iter'),
+        (['--runs', '0'], '--runs'),
+    ],
+)
 def test_cli_bad_arguments_exit_2(argv, flag, tmp_path, capsys):
     if argv[0] != '--study':
         argv = ['--study', str(tmp_path)] + argv
@@ -127,9 +163,19 @@ def test_cli_bad_arguments_exit_2(argv, flag, tmp_path, capsys):
 
 
 def test_the_oracle_table_puts_the_studys_other_controllers_beside_the_plans():
-    from herding_ros.study.oracle import oracle_table  # noqa: PLC0415
-    rows = [{'n_sheep': 2, 'n_dogs': 2, 'run': r, 'head_start': 0.1 if r else -0.2,
-             'practical_success': r == 0, 'defended': r < 2} for r in range(3)]
+    from herding_ros.study.oracle import oracle_table
+
+    rows = [
+        {
+            'n_sheep': 2,
+            'n_dogs': 2,
+            'run': r,
+            'head_start': 0.1 if r else -0.2,
+            'practical_success': r == 0,
+            'defended': r < 2,
+        }
+        for r in range(3)
+    ]
     text = oracle_table(rows, {'predictive': {(2, 2, 0): True, (2, 2, 2): True}})
     assert 'practical / predictive / practical or an oracle plan' in text
     assert '1 / 2 / 2 of 3' in text
@@ -139,6 +185,7 @@ def test_the_oracle_table_puts_the_studys_other_controllers_beside_the_plans():
 
 # --- Robot-aware plans: the arena family's capped robots on the table -----------------
 
+
 @pytest.fixture(scope='module')
 def arena_1v1():
     cfg = load_config(family='arena')
@@ -146,8 +193,10 @@ def arena_1v1():
 
 
 def test_plans_change_velocity_every_tick_for_the_papers_agents_and_every_01_s_on_the_table(
-        transit_2v2, arena_1v1):
-    from herding_ros.study.oracle import ROBOT_PLAN_STEP, plan_block  # noqa: PLC0415
+    transit_2v2, arena_1v1
+):
+    from herding_ros.study.oracle import ROBOT_PLAN_STEP, plan_block
+
     assert plan_block(transit_2v2) == 1
     assert plan_block(arena_1v1) == round(ROBOT_PLAN_STEP * arena_1v1.control_rate) > 1
     assert plan_block(transit_2v2, 0.1) == round(0.1 * transit_2v2.control_rate)
@@ -170,7 +219,8 @@ def test_the_robot_tick_map_keeps_capped_sheep_under_their_cap(arena_1v1):
 
 
 def test_a_robot_plan_keeps_inside_the_walls_under_its_share_of_the_cap(arena_1v1):
-    from herding_ros.study.oracle import ROBOT_PLAN_SPEED, plan_block  # noqa: PLC0415
+    from herding_ros.study.oracle import ROBOT_PLAN_SPEED, plan_block
+
     sc = arena_1v1
     plan = plan_defence(sc, horizon=2.0, max_iter=60)
     block = plan_block(sc)
@@ -187,7 +237,7 @@ def test_a_robot_plan_keeps_inside_the_walls_under_its_share_of_the_cap(arena_1v
     # The replay is a robot run: capped, on the table, planned first, then practical.
     m = plan.replay.metrics
     assert m['max_dog_speed'] <= sc.dog_max_speed + 1e-9
-    assert plan.replay.status[:K * block] == ['planned'] * (K * block)
+    assert plan.replay.status[: K * block] == ['planned'] * (K * block)
     assert plan.replay.status[K * block] != 'planned'
 
 
@@ -200,15 +250,28 @@ def test_cli_rejects_a_bad_plan_step(tmp_path, capsys):
 
 def test_cli_head_start_only_plans_just_the_runs_a_dog_can_reach_first(tmp_path):
     """On the table a plan takes minutes: the flag keeps the runs the targets are about."""
-    from herding_ros.study.results import COLUMNS  # noqa: PLC0415
+    from herding_ros.study.results import COLUMNS
+
     heads = [0.4, -0.3, 0.0, None, -1.0]
     with open(tmp_path / 'results.csv', 'w', newline='') as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS)
         w.writeheader()
-        for run, hs in enumerate(heads):       # all won: nothing to plan, only to select
-            w.writerow(dict(scenario='arena', controller='practical', model='known', n_sheep=1,
-                            n_dogs=1, collision=True, run=run, seed=run, success=True,
-                            collided=False, head_start='' if hs is None else hs))
+        for run, hs in enumerate(heads):  # all won: nothing to plan, only to select
+            w.writerow(
+                dict(
+                    scenario='arena',
+                    controller='practical',
+                    model='known',
+                    n_sheep=1,
+                    n_dogs=1,
+                    collision=True,
+                    run=run,
+                    seed=run,
+                    success=True,
+                    collided=False,
+                    head_start='' if hs is None else hs,
+                )
+            )
     (tmp_path / 'summary.json').write_text('{"config": {}}')
     assert main(['--study', str(tmp_path), '--head-start-only']) == 0
     with open(tmp_path / 'oracle.csv') as fh:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from herding_ros import HerdingController, ProtectedZone, SheepModel
-from herding_ros.core.barriers import ArenaWalls
 from herding_ros.control.predictive import PredictivePolicy, PredictiveSettings
 from herding_ros.control.registry import KINDS, ControlSpec
+from herding_ros.core.barriers import ArenaWalls
 from herding_ros.core.planner import RecedingHorizonPlanner
 from herding_ros.sim.simulation import simulate
 from herding_ros.study.config import load_config
@@ -56,6 +56,7 @@ def test_the_plan_respects_the_speed_cap_and_does_not_plan_collisions():
         gap = np.linalg.norm(xsr[:, :, None] - dsr[:, None], axis=-1).min()
         traj_states.append(gap)
         return out
+
     record.controller = policy.controller
     traj = simulate(sc.with_(duration=1.5), record)
     worst_gap = min(traj_states)
@@ -85,7 +86,7 @@ def test_a_tick_out_of_time_uses_the_previous_plan_and_says_so():
     assert first.plan_status == 'planned'
     previous = policy.planner.previous.copy()
     policy.planner.settings = PredictiveSettings(budget=0.5)
-    ticks = itertools.count()                   # a clock that gains 1 s per reading
+    ticks = itertools.count()  # a clock that gains 1 s per reading
     policy.planner.clock = lambda: float(next(ticks))
     out = policy(xs, xd)
     assert out.plan_status == 'plan_timeout' and policy.last_plan.iterations == 0
@@ -111,6 +112,7 @@ def test_the_cbf_filter_keeps_the_rows_whenever_they_are_feasible():
             checked += 1
             raised += out.collision_gain > ctrl.gamma
         return out
+
     record.controller = ctrl
     simulate(sc.with_(duration=1.0), record)
     assert checked > 10 and raised > 5
@@ -120,17 +122,24 @@ def _gain_controllers(rows, bodies, gammas=(5.0, 12.0)):
     walls = None if rows == 'per_sheep' else ArenaWalls((-3.0, 3.0, -3.0, 3.0))
     out = []
     for gamma in gammas:
-        ctrl = HerdingController(MODEL, 3, 2, zones=[ProtectedZone((0.0, 0.0), 0.3)],
-                                 collision=True, collision_form='distance', walls=walls,
-                                 gamma=gamma, rows=rows)
+        ctrl = HerdingController(
+            MODEL,
+            3,
+            2,
+            zones=[ProtectedZone((0.0, 0.0), 0.3)],
+            collision=True,
+            collision_form='distance',
+            walls=walls,
+            gamma=gamma,
+            rows=rows,
+        )
         ctrl.use_bodies = bodies
         ctrl.set_bodies(np.full((3, 2), 0.03), np.full((2, 2), -0.04))
         out.append(ctrl)
     return out
 
 
-@pytest.mark.parametrize('rows, bodies', [('graph', False), ('per_sheep', False),
-                                          ('graph', True)])
+@pytest.mark.parametrize('rows, bodies', [('graph', False), ('per_sheep', False), ('graph', True)])
 def test_a_collision_gain_range_admits_the_nominal_approach_and_no_faster_one(rows, bodies):
     """solve(..., collision_gain=(low, high)): the collision rows (compiled, per sheep, or
     between bodies) get the least gain in the range that the nominal's approach needs,
@@ -144,16 +153,16 @@ def test_a_collision_gain_range_admits_the_nominal_approach_and_no_faster_one(ro
     sl = base.rows.slices['collision']
     seen = []
     for speed in (0.5, 2.0, 4.0, 6.0, 60.0):
-        toward = np.array([[speed, 0.0], [0.0, 0.0]])     # dog 0 runs at sheep 0
+        toward = np.array([[speed, 0.0], [0.0, 0.0]])  # dog 0 runs at sheep 0
         out = base.solve(xs, xd, toward, collision_gain=(5.0, 40.0))
         gain = out.collision_gain
         seen.append(gain)
         assert 5.0 <= gain <= 40.0
-        ref, = _gain_controllers(rows, bodies, (gain,))
+        (ref,) = _gain_controllers(rows, bodies, (gain,))
         A, b = ref.all_constraints(xs, xd)
         np.testing.assert_allclose(base.all_constraints(xs, xd, gain)[1][sl], b[sl], atol=1e-12)
         held = (A[sl] @ toward.ravel() - b[sl]).max() <= 1e-9
-        assert held == (gain < 40.0), (speed, gain)          # admitted unless beyond the top
+        assert held == (gain < 40.0), (speed, gain)  # admitted unless beyond the top
         if out.status == 'solved':
             assert (A[sl] @ out.u.ravel() - b[sl]).max() <= 1e-6
     assert seen == sorted(seen) and seen[-1] == 40.0 and any(5.0 < g < 40.0 for g in seen)
@@ -165,14 +174,14 @@ def test_a_collision_gain_range_admits_the_nominal_approach_and_no_faster_one(ro
     np.testing.assert_allclose(base.all_constraints(xs, xd, 30.0)[1][rest], b0[rest], atol=1e-12)
     if 'walls' in base.rows.slices:
         assert not np.allclose(built.all_constraints(xs, xd)[1][rest], b0[rest])
-        near = np.array([[0.2, 0.0], [-1.5, -2.7]])               # dog 1 near the wall y = -3
+        near = np.array([[0.2, 0.0], [-1.5, -2.7]])  # dog 1 near the wall y = -3
         into = np.array([[60.0, 0.0], [0.0, -60.0]])
         out = base.solve(xs, near, into, collision_gain=(5.0, 40.0))
         Aw, bw = base.all_constraints(xs, near)
         walls = base.rows.slices['walls']
         assert out.collision_gain == 40.0
         assert (Aw[walls] @ out.u.ravel() - bw[walls]).max() <= 1e-6
-    assert base.solve(xs, xd, still).collision_gain == 5.0        # no range: gamma
+    assert base.solve(xs, xd, still).collision_gain == 5.0  # no range: gamma
 
 
 def _gains_in_closed_loop(scenario, policy) -> list[float]:
@@ -183,6 +192,7 @@ def _gains_in_closed_loop(scenario, policy) -> list[float]:
         out = policy(xs, xd)
         gains.append(out.collision_gain)
         return out
+
     record.controller = policy.controller
     simulate(scenario.with_(duration=1.0), record)
     return gains
@@ -194,19 +204,21 @@ def test_the_predictive_controller_reports_its_collision_gain_within_its_range()
     gains = _gains_in_closed_loop(sc, policy)
     top = policy.filter_gain_limit()
     assert min(gains) >= policy.controller.gamma and max(gains) <= top
-    assert max(gains) > policy.controller.gamma         # the plan asked for a closer approach
+    assert max(gains) > policy.controller.gamma  # the plan asked for a closer approach
 
 
 def test_the_plan_predicts_the_sheep_as_the_simulator_moves_them():
     """The planner's coarse RK4 rollout (0.05 s steps) against the study's simulator
     (10 sub-steps per 20 ms tick) under the same constant dog velocities, for 1 s."""
-    from herding_ros.sim.simulation import SheepIntegrator                  # noqa: PLC0415
+    from herding_ros.sim.simulation import SheepIntegrator
+
     sc = _transit(4, 3, 5)
     planner = RecedingHorizonPlanner(4, 3, 2.0, collision_radius=sc.r_s)
     planner.set_model(sc.model)
     u = np.array([[0.5, -0.3], [-0.4, 0.2], [0.0, 0.6]])
-    xs, ds, _ = planner.rollout(np.array(sc.sheep), np.array(sc.dogs),
-                                np.repeat(u[None], 10, axis=0), sensitivities=False)
+    xs, ds, _ = planner.rollout(
+        np.array(sc.sheep), np.array(sc.dogs), np.repeat(u[None], 10, axis=0), sensitivities=False
+    )
     integ = SheepIntegrator(sc.model, 4, 3)
     x, d = np.array(sc.sheep), np.array(sc.dogs)
     for _ in range(50):
@@ -228,10 +240,10 @@ def test_a_run_the_practical_controller_loses_and_the_predictive_one_wins():
 
 def test_the_filter_gain_stays_below_half_the_control_rate():
     sc = _transit(2, 2, 7)
-    assert sc.policy().filter_gain_limit() == 20.0                 # 50 Hz: the setting
+    assert sc.policy().filter_gain_limit() == 20.0  # 50 Hz: the setting
     slow_sc = sc.with_(control_rate=20.0)
     slow = slow_sc.policy()
-    assert slow.filter_gain_limit() == 10.0                        # 20 Hz: g dt = 1/2
+    assert slow.filter_gain_limit() == 10.0  # 20 Hz: g dt = 1/2
     assert max(_gains_in_closed_loop(slow_sc, slow)) <= 10.0 + 1e-12
 
 
@@ -247,11 +259,18 @@ def test_the_gain_the_plan_admits_wins_a_run_the_practical_controller_loses():
     assert won.metrics['success'] and not won.metrics['collided']
 
 
-@pytest.mark.parametrize('settings, match', [
-    ({'blocks': 0}, 'blocks'), ({'budget': -1.0}, 'budget'), ({'target': float('nan')}, 'target'),
-    ({'horizon': 2.0}, 'unknown predictive settings'), ({'iterations': 1.5}, 'iterations'),
-    ({'collision_gain': 0.0}, 'collision_gain'), ({'collision_gain': True}, 'collision_gain'),
-])
+@pytest.mark.parametrize(
+    'settings, match',
+    [
+        ({'blocks': 0}, 'blocks'),
+        ({'budget': -1.0}, 'budget'),
+        ({'target': float('nan')}, 'target'),
+        ({'horizon': 2.0}, 'unknown predictive settings'),
+        ({'iterations': 1.5}, 'iterations'),
+        ({'collision_gain': 0.0}, 'collision_gain'),
+        ({'collision_gain': True}, 'collision_gain'),
+    ],
+)
 def test_bad_predictive_settings_are_refused_by_name(settings, match):
     with pytest.raises(ValueError, match=match):
         ControlSpec(controller='predictive', dog_max_speed=1.0, predictive=settings)
@@ -265,21 +284,45 @@ def test_predictive_needs_a_speed_cap_and_is_registered():
 
 def test_the_study_compares_predictive_and_refuses_bad_settings(tmp_path, capsys):
     out = tmp_path / 'study'
-    base = ['--sheep', '2', '--dogs', '2', '--runs', '2', '--collision', 'on', '--scenario',
-            'transit', '--config', 'experiments/speed_limited.yaml', '--no-progress',
-            '--set', 'duration=1.0']
+    base = [
+        '--sheep',
+        '2',
+        '--dogs',
+        '2',
+        '--runs',
+        '2',
+        '--collision',
+        'on',
+        '--scenario',
+        'transit',
+        '--config',
+        'experiments/speed_limited.yaml',
+        '--no-progress',
+        '--set',
+        'duration=1.0',
+    ]
     assert montecarlo(base + ['--controller', 'practical,predictive', '--out', str(out)]) == 0
     assert 'practical / predictive' in (out / 'tables.md').read_text()
     with pytest.raises(SystemExit) as exc:
-        montecarlo(base + ['--controller', 'predictive', '--set', 'predictive.blocks=0',
-                           '--out', str(tmp_path / 'bad')])
+        montecarlo(
+            base
+            + [
+                '--controller',
+                'predictive',
+                '--set',
+                'predictive.blocks=0',
+                '--out',
+                str(tmp_path / 'bad'),
+            ]
+        )
     assert exc.value.code == 2 and 'blocks' in capsys.readouterr().err
 
 
 def test_adaptive_predictive_gives_the_planner_the_estimate():
-    sc = _transit(2, 2, 1, adaptive=True, duration=0.5, k_g=1.5)   # truth: k_g 1.5
+    sc = _transit(2, 2, 1, adaptive=True, duration=0.5, k_g=1.5)  # truth: k_g 1.5
     belief = sc.with_(k_g=SheepModel().k_g)
-    from herding_ros.control.registry import make_policy            # noqa: PLC0415
+    from herding_ros.control.registry import make_policy
+
     policy = make_policy(belief, belief.sheep, belief.dogs)
     simulate(sc, policy)
     assert isinstance(policy.inner, PredictivePolicy)
@@ -295,7 +338,8 @@ def test_with_bodies_the_five_second_example_is_held_by_every_variant():
     were breached about 10 cm deep and only the arena family's 5 s horizon held it; with
     bodies (dogs kept apart, sheep robots that stop short of each other) all three hold
     it (docs/predictive.md), and none touches anything."""
-    from herding_ros.study.tasks import Task, simulate_task  # noqa: PLC0415
+    from herding_ros.study.tasks import Task, simulate_task
+
     config = load_config(None, ['practical.core_zone=goal'], family='arena')
     assert config['predictive']['block_time'] == 0.5
     seed = run_seed(0, 1, 2, 6)

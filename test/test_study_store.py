@@ -17,8 +17,21 @@ import pytest
 from herding_ros.study.montecarlo import main
 from herding_ros.study.store import FolderLock, StoreError, StudyStore, recorded_runs
 
-SMALL = ['--sheep', '2', '--dogs', '2,3', '--runs', '4', '--collision', 'on', '--seed', '5',
-         '--controller', 'paper,parked', '--no-progress']
+SMALL = [
+    '--sheep',
+    '2',
+    '--dogs',
+    '2,3',
+    '--runs',
+    '4',
+    '--collision',
+    'on',
+    '--seed',
+    '5',
+    '--controller',
+    'paper,parked',
+    '--no-progress',
+]
 
 
 @pytest.fixture(scope='module')
@@ -38,11 +51,13 @@ def _interrupt_after(monkeypatch, count: int, error: BaseException) -> None:
             raise error
         seen.append(index)
         original(self, index, row)
+
     monkeypatch.setattr(StudyStore, 'add', add)
 
 
-def test_a_full_disk_loses_no_run_and_resume_completes_the_same_csv(whole, tmp_path,
-                                                                     monkeypatch, capsys):
+def test_a_full_disk_loses_no_run_and_resume_completes_the_same_csv(
+    whole, tmp_path, monkeypatch, capsys
+):
     part = tmp_path / 'part'
     with monkeypatch.context() as m:
         _interrupt_after(m, 6, sqlite3.OperationalError('database or disk is full'))
@@ -57,7 +72,7 @@ def test_a_full_disk_loses_no_run_and_resume_completes_the_same_csv(whole, tmp_p
 def test_a_transaction_is_all_or_nothing(tmp_path):
     store = StudyStore.create(tmp_path, {'argv': [], 'options': {}, 'config': {}})
     store.add(0, {'scenario': 'adversarial', 'run': 0})
-    with pytest.raises(sqlite3.IntegrityError):           # one row per run, never two
+    with pytest.raises(sqlite3.IntegrityError):  # one row per run, never two
         store.add(0, {'scenario': 'adversarial', 'run': 0})
     store.close()
     again = StudyStore.open(tmp_path)
@@ -72,16 +87,20 @@ def test_kill_9_at_random_moments_then_resume_gives_the_same_csv(whole, tmp_path
     cmd = [sys.executable, '-m', 'herding_ros.study.montecarlo', *SMALL, '--out', str(part)]
     for target in (2, 5, 9):
         first = not (part / 'study.db').exists()
-        proc = subprocess.Popen(cmd if first else [*cmd[:3], '--resume', str(part)],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen(
+            cmd if first else [*cmd[:3], '--resume', str(part)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         while proc.poll() is None and recorded_runs(part) < target:
             time.sleep(0.01)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     assert subprocess.run([*cmd[:3], '--resume', str(part)], capture_output=True).returncode == 0
     assert (part / 'results.csv').read_bytes() == (whole / 'results.csv').read_bytes()
-    runs = [(r['controller'], r['n_dogs'], r['run']) for r in csv.DictReader(
-        open(part / 'results.csv'))]
+    runs = [
+        (r['controller'], r['n_dogs'], r['run']) for r in csv.DictReader(open(part / 'results.csv'))
+    ]
     assert len(runs) == len(set(runs)) == 16
 
 
@@ -97,7 +116,7 @@ def test_resume_refuses_a_changed_flag_by_name(whole, tmp_path, monkeypatch, cap
         assert exc.value.code == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and flag in err and value in err
-    assert main(['--resume', str(part), '--workers', '2', '--seed', '5']) == 0   # same value
+    assert main(['--resume', str(part), '--workers', '2', '--seed', '5']) == 0  # same value
     assert (part / 'results.csv').read_bytes() == (whole / 'results.csv').read_bytes()
 
 
@@ -132,7 +151,7 @@ def test_a_held_folder_is_refused_naming_the_holder(tmp_path, capsys):
             assert f'pid {os.getpid()}' in capsys.readouterr().err
     finally:
         lock.release()
-    assert main(SMALL + ['--out', str(folder)]) == 0        # free again
+    assert main(SMALL + ['--out', str(folder)]) == 0  # free again
 
 
 def test_a_new_study_does_not_overwrite_an_unfinished_one(tmp_path, monkeypatch, capsys):
@@ -151,17 +170,25 @@ def _legacy_folder(whole: Path, folder: Path, damage: str) -> None:
     folder.mkdir()
     lines = (whole / 'results.csv').read_text().splitlines(keepends=True)
     fingerprint = json.loads((whole / 'study.json').read_text())
-    (folder / 'study.json').write_text(json.dumps({'argv': fingerprint['argv'],
-                                                   'config': fingerprint['config']}))
+    (folder / 'study.json').write_text(
+        json.dumps({'argv': fingerprint['argv'], 'config': fingerprint['config']})
+    )
     (folder / 'results.csv').write_text(''.join(lines[:8]) + damage)
     header = 'index,' + lines[0]
     (folder / 'pending.csv').write_text(header + '10,' + lines[11] + '12,' + lines[13][:30])
 
 
-@pytest.mark.parametrize('damage', ['', 'adversarial,paper,known,2,2,Tr',
-                                    'adversarial,paper,known,2,2,True,4,1,2.3adversarial,x\n'])
-def test_a_csv_journal_of_the_earlier_version_is_imported_and_resumed(whole, tmp_path, damage,
-                                                                      capsys):
+@pytest.mark.parametrize(
+    'damage',
+    [
+        '',
+        'adversarial,paper,known,2,2,Tr',
+        'adversarial,paper,known,2,2,True,4,1,2.3adversarial,x\n',
+    ],
+)
+def test_a_csv_journal_of_the_earlier_version_is_imported_and_resumed(
+    whole, tmp_path, damage, capsys
+):
     folder = tmp_path / 'legacy'
     _legacy_folder(whole, folder, damage)
     assert main(['--resume', str(folder)]) == 0
@@ -179,9 +206,25 @@ def test_a_folder_without_a_study_is_refused_in_one_line(tmp_path, capsys):
         assert exc.value.code == 2 and len(err.splitlines()) == 1 and '--resume' in err
 
 
-PRACTICAL = ['--scenario', 'transit', '--sheep', '2', '--dogs', '1,2', '--runs', '3',
-             '--collision', 'on', '--seed', '3', '--no-progress', '--set', 'duration=4',
-             '--set', 'dog_max_speed=1.0']
+PRACTICAL = [
+    '--scenario',
+    'transit',
+    '--sheep',
+    '2',
+    '--dogs',
+    '1,2',
+    '--runs',
+    '3',
+    '--collision',
+    'on',
+    '--seed',
+    '3',
+    '--no-progress',
+    '--set',
+    'duration=4',
+    '--set',
+    'dog_max_speed=1.0',
+]
 
 
 @pytest.mark.slow
@@ -195,8 +238,9 @@ def test_rows_do_not_depend_on_the_workers(kind, tmp_path):
     one = (tmp_path / 'w1' / 'results.csv').read_bytes()
     assert (tmp_path / 'w2' / 'results.csv').read_bytes() == one
     # The same runs in reverse order in one process: what ran before must not matter.
-    from herding_ros.study.config import load_config            # noqa: PLC0415
-    from herding_ros.study.tasks import iter_tasks, run_task     # noqa: PLC0415
+    from herding_ros.study.config import load_config
+    from herding_ros.study.tasks import iter_tasks, run_task
+
     config = load_config(None, ['duration=4', 'dog_max_speed=1.0'], 'transit')
     tasks = list(iter_tasks([2], [1, 2], 3, [True], [kind], 'transit', 3))
     backwards = [run_task(t, config) for t in reversed(tasks)][::-1]
@@ -205,14 +249,36 @@ def test_rows_do_not_depend_on_the_workers(kind, tmp_path):
 
 
 HOSTILE = [
-    ('substeps', '1e9'), ('substeps', '0'), ('substeps', '2.5'), ('duration', '1e300'),
-    ('duration', '-1'), ('duration', '.nan'), ('duration', '"20"'), ('control_rate', '1e-9'),
-    ('control_rate', '"1e9"'), ('control_rate', '1e9'), ('control_rate', 'true'),
-    ('duration', '100000'), ('k_g', '-1'), ('k_d', '1e9'), ('r_s', '0'), ('gamma', '.inf'),
-    ('dog_max_speed', '-0.3'), ('dog_max_speed', '1e5'), ('sheep_max_speed', '"fast"'),
-    ('mocap_drop', '1.5'), ('mocap_noise', '-0.1'), ('mocap_latency', '1e6'),
-    ('cmd_drop', '-1'), ('robot_radius', '2'), ('wheel_base', '0'), ('offset_distance', '5'),
-    ('wall_margin', '-1'), ('adaptive_window', '1e9'), ('seed', '-3'), ('collision_margin', '7'),
+    ('substeps', '1e9'),
+    ('substeps', '0'),
+    ('substeps', '2.5'),
+    ('duration', '1e300'),
+    ('duration', '-1'),
+    ('duration', '.nan'),
+    ('duration', '"20"'),
+    ('control_rate', '1e-9'),
+    ('control_rate', '"1e9"'),
+    ('control_rate', '1e9'),
+    ('control_rate', 'true'),
+    ('duration', '100000'),
+    ('k_g', '-1'),
+    ('k_d', '1e9'),
+    ('r_s', '0'),
+    ('gamma', '.inf'),
+    ('dog_max_speed', '-0.3'),
+    ('dog_max_speed', '1e5'),
+    ('sheep_max_speed', '"fast"'),
+    ('mocap_drop', '1.5'),
+    ('mocap_noise', '-0.1'),
+    ('mocap_latency', '1e6'),
+    ('cmd_drop', '-1'),
+    ('robot_radius', '2'),
+    ('wheel_base', '0'),
+    ('offset_distance', '5'),
+    ('wall_margin', '-1'),
+    ('adaptive_window', '1e9'),
+    ('seed', '-3'),
+    ('collision_margin', '7'),
 ]
 
 
@@ -263,17 +329,31 @@ def _alive(pid: int) -> bool:
 @pytest.mark.slow
 def test_ray_processes_die_with_a_killed_driver(tmp_path):
     out = tmp_path / 'ray'
-    proc = subprocess.Popen([sys.executable, '-m', 'herding_ros.study.montecarlo', *SMALL,
-                             '--runs', '200', '--backend', 'ray', '--workers', '1',
-                             '--out', str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    while proc.poll() is None and recorded_runs(out) < 2:      # Ray and a worker are running
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'herding_ros.study.montecarlo',
+            *SMALL,
+            '--runs',
+            '200',
+            '--backend',
+            'ray',
+            '--workers',
+            '1',
+            '--out',
+            str(out),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    while proc.poll() is None and recorded_runs(out) < 2:  # Ray and a worker are running
         time.sleep(0.05)
     ray_processes = _descendants(proc.pid)
     assert ray_processes and proc.poll() is None
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    deadline = time.monotonic() + 20.0                        # a bound, not a measurement
+    deadline = time.monotonic() + 20.0  # a bound, not a measurement
     while any(_alive(p) for p in ray_processes) and time.monotonic() < deadline:
         time.sleep(0.1)
     survivors = {p: _cmdline(p) for p in ray_processes if _alive(p)}

@@ -25,9 +25,9 @@ def test_det_JD_is_minus_two_kd_squared_over_r_to_the_sixth(seed):
     xs, xd = rng.uniform(-2, 2, (1, 2)), rng.uniform(-2, 2, (1, 2))
     r = np.linalg.norm(xs - xd)
     det = np.linalg.det(jacobian_dog(model, xs, xd))
-    assert det == pytest.approx(-2 * model.k_d ** 2 / r ** 6, rel=1e-9)
+    assert det == pytest.approx(-2 * model.k_d**2 / r**6, rel=1e-9)
     if abs(r - 1.0) > 0.05:
-        assert det != pytest.approx(-2 * model.k_d ** 2 / r ** 3, rel=1e-3)
+        assert det != pytest.approx(-2 * model.k_d**2 / r**3, rel=1e-3)
 
 
 def test_AH_never_vanishes_for_one_dog_one_sheep():
@@ -43,7 +43,7 @@ def test_AH_never_vanishes_for_one_dog_one_sheep():
         A, _ = ctrl.constraints(xs, xd)
         # |A^H| >= |x_P - x_S| * smallest singular value of J^D = |x_S| * k_D / r^3.
         r = np.linalg.norm(xs - xd)
-        bound = np.linalg.norm(xs) * model.k_d / r ** 3
+        bound = np.linalg.norm(xs) * model.k_d / r**3
         assert np.linalg.norm(A) >= bound * (1 - 1e-9)
         smallest = min(smallest, np.linalg.norm(A) / bound)
     assert smallest >= 1 - 1e-9

@@ -21,17 +21,17 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from rclpy.time import Time  # noqa: E402
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.time import Time
 
-from herding_ros.cli import OneLineParser  # noqa: E402
-from herding_ros.nodes.herding_sim import isolate  # noqa: E402
-from herding_ros.nodes.messages import POSE_TYPES, pose_msg  # noqa: E402
-from herding_ros.nodes.pose_tracker import PoseTracker  # noqa: E402
+from herding_ros.cli import OneLineParser
+from herding_ros.nodes.herding_sim import isolate
+from herding_ros.nodes.messages import POSE_TYPES, pose_msg
+from herding_ros.nodes.pose_tracker import PoseTracker
 
 
 class Judged(PoseTracker):
@@ -53,8 +53,17 @@ def _busy() -> None:
         pass
 
 
-def measure(rate: float, seconds: float, robots: int, burst: int, speed: float, noise: float,
-            teleport: float, every: int, seed: int) -> tuple[int, int, int, int]:
+def measure(
+    rate: float,
+    seconds: float,
+    robots: int,
+    burst: int,
+    speed: float,
+    noise: float,
+    teleport: float,
+    every: int,
+    seed: int,
+) -> tuple[int, int, int, int]:
     """(good frames, good rejected, teleports, teleports rejected) at one rate."""
     context = Context()
     rclpy.init(context=context)
@@ -63,8 +72,10 @@ def measure(rate: float, seconds: float, robots: int, burst: int, speed: float, 
     executor.add_node(node)
     names = [f'r{k}' for k in range(robots)]
     tracker = Judged(node, names, '/vicon/{name}/{name}', 'PoseStamped', True, max_speed=5.0)
-    pubs = [node.create_publisher(POSE_TYPES['PoseStamped'], f'/vicon/{n}/{n}',
-                                  qos_profile_sensor_data) for n in names]
+    pubs = [
+        node.create_publisher(POSE_TYPES['PoseStamped'], f'/vicon/{n}/{n}', qos_profile_sensor_data)
+        for n in names
+    ]
     rng = np.random.default_rng(seed)
     radius = 0.5
     good = bad = 0
@@ -74,7 +85,7 @@ def measure(rate: float, seconds: float, robots: int, burst: int, speed: float, 
     try:
         for first in range(0, frames, burst):
             due = start + int(first * 1e9 / rate)
-            while node.get_clock().now().nanoseconds < due:       # wait for the frames' time
+            while node.get_clock().now().nanoseconds < due:  # wait for the frames' time
                 executor.spin_once(timeout_sec=0.0005)
             for f in range(first, min(first + burst, frames)):
                 t = f / rate
@@ -83,12 +94,21 @@ def measure(rate: float, seconds: float, robots: int, burst: int, speed: float, 
                     ang = speed * t / radius + k
                     x, y = radius * math.cos(ang) + 2 * k, radius * math.sin(ang)
                     x, y = x + rng.normal(0, noise), y + rng.normal(0, noise)
-                    unique = stamp + k                  # one stamp per robot and frame
+                    unique = stamp + k  # one stamp per robot and frame
                     if every and f % every == every - 1:
                         x += teleport
                         teleport_stamps.add(unique)
-                    pub.publish(pose_msg('PoseStamped', x, y, ang + math.pi / 2,
-                                         Time(nanoseconds=unique).to_msg(), 'map', names[k]))
+                    pub.publish(
+                        pose_msg(
+                            'PoseStamped',
+                            x,
+                            y,
+                            ang + math.pi / 2,
+                            Time(nanoseconds=unique).to_msg(),
+                            'map',
+                            names[k],
+                        )
+                    )
         end = node.get_clock().now().nanoseconds + int(0.5e9)
         while node.get_clock().now().nanoseconds < end:
             executor.spin_once(timeout_sec=0.01)
@@ -103,10 +123,12 @@ def measure(rate: float, seconds: float, robots: int, burst: int, speed: float, 
         bad += not kept
     arrived = [s for s in teleport_stamps if s in tracker.verdicts]
     rejected_teleports = sum(not tracker.verdicts[s] for s in arrived)
-    lost = frames * robots - good - len(arrived)      # never delivered (best-effort QoS)
+    lost = frames * robots - good - len(arrived)  # never delivered (best-effort QoS)
     if lost:
-        print(f'  ({lost} frames at {rate:g} Hz never arrived (the first, before the '
-              'subscriptions matched, or dropped by DDS): not counted)')
+        print(
+            f'  ({lost} frames at {rate:g} Hz never arrived (the first, before the '
+            'subscriptions matched, or dropped by DDS): not counted)'
+        )
     return good, bad, len(arrived), rejected_teleports
 
 
@@ -127,24 +149,42 @@ def main(argv=None) -> int:
         rates = [float(r) for r in args.rates.split(',')]
     except ValueError:
         p.error(f'--rates must be numbers, got {args.rates!r}')
-    if not all(0 < r <= 2000 for r in rates) or args.seconds <= 0 or args.robots < 1 \
-            or args.burst < 1 or args.load < 0:
+    if (
+        not all(0 < r <= 2000 for r in rates)
+        or args.seconds <= 0
+        or args.robots < 1
+        or args.burst < 1
+        or args.load < 0
+    ):
         p.error('--rates in (0, 2000], --seconds > 0, --robots, --burst >= 1, --load >= 0')
     isolate()
     hogs = [multiprocessing.Process(target=_busy, daemon=True) for _ in range(args.load)]
     for h in hogs:
         h.start()
     try:
-        print(f'| rate [Hz] | good frames | good rejected | share | teleports arrived | rejected |'
-              f'  (burst {args.burst}, noise {args.noise * 1e3:g} mm, {args.speed:g} m/s, '
-              f'load {args.load} on {os.cpu_count()} cores)')
+        print(
+            f'| rate [Hz] | good frames | good rejected | share | teleports arrived | rejected |'
+            f'  (burst {args.burst}, noise {args.noise * 1e3:g} mm, {args.speed:g} m/s, '
+            f'load {args.load} on {os.cpu_count()} cores)'
+        )
         print('|---|---|---|---|---|---|')
         for rate in rates:
-            good, bad, tele, caught = measure(rate, args.seconds, args.robots, args.burst,
-                                              args.speed, args.noise, args.teleport,
-                                              args.teleport_every, args.seed)
-            print(f'| {rate:g} | {good} | {bad} | {100.0 * bad / max(good, 1):.3f} % | '
-                  f'{tele} | {caught} |', flush=True)
+            good, bad, tele, caught = measure(
+                rate,
+                args.seconds,
+                args.robots,
+                args.burst,
+                args.speed,
+                args.noise,
+                args.teleport,
+                args.teleport_every,
+                args.seed,
+            )
+            print(
+                f'| {rate:g} | {good} | {bad} | {100.0 * bad / max(good, 1):.3f} % | '
+                f'{tele} | {caught} |',
+                flush=True,
+            )
     finally:
         for h in hogs:
             h.terminate()

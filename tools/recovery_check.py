@@ -16,10 +16,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from herding_ros import simulate  # noqa: E402
-from herding_ros.cli import OneLineParser  # noqa: E402
-from herding_ros.study.config import load_config  # noqa: E402
-from herding_ros.study.families import random_scenario, run_seed  # noqa: E402
+from herding_ros import simulate
+from herding_ros.cli import OneLineParser
+from herding_ros.study.config import load_config
+from herding_ros.study.families import random_scenario, run_seed
 
 
 def _case(text: str) -> tuple[int, int]:
@@ -45,24 +45,31 @@ def main(argv=None) -> int:
         p.error(f'--runs must be >= 1, got {args.runs}')
     config = load_config(family='recovery')
     if args.ros:
-        from herding_ros.nodes.herding_sim import isolate, run_arena  # noqa: PLC0415
+        from herding_ros.nodes.herding_sim import isolate, run_arena
+
         isolate()
-    print(f"| case | runs | out within the limit, then held | dog contacts | slowest out [s] |"
-          f"  ({'ROS' if args.ros else 'core loop'}, {args.controller}, seed {args.seed})")
+    print(
+        f'| case | runs | out within the limit, then held | dog contacts | slowest out [s] |'
+        f'  ({"ROS" if args.ros else "core loop"}, {args.controller}, seed {args.seed})'
+    )
     print('|---|---|---|---|---|')
     for n, m in cases:
         good = contact = 0
         slowest = 0.0
         for r in range(args.runs):
-            sc = random_scenario('recovery', n, m, run_seed(args.seed, n, m, r), config,
-                                 controller=args.controller)
+            sc = random_scenario(
+                'recovery', n, m, run_seed(args.seed, n, m, r), config, controller=args.controller
+            )
             metrics = run_arena(sc).metrics if args.ros else simulate(sc, sc.policy()).metrics
             good += metrics['success'] and not metrics['collided']
             contact += metrics['collided']
             if metrics['recovered_at'] is not None:
                 slowest = max(slowest, metrics['recovered_at'])
-        print(f'| {n}v{m} | {args.runs} | {good} ({100.0 * good / args.runs:.0f} %) | '
-              f'{contact} | {slowest:.2f} |', flush=True)
+        print(
+            f'| {n}v{m} | {args.runs} | {good} ({100.0 * good / args.runs:.0f} %) | '
+            f'{contact} | {slowest:.2f} |',
+            flush=True,
+        )
     return 0
 
 

@@ -38,8 +38,20 @@ STUDY = ['-m', 'herding_ros.study.montecarlo', '--no-progress']
 
 
 def _grid(runs: int) -> list[str]:
-    return ['--sheep', '2,4', '--dogs', '2', '--runs', str(runs), '--collision', 'both',
-            '--controller', 'paper,parked', '--seed', '7']
+    return [
+        '--sheep',
+        '2,4',
+        '--dogs',
+        '2',
+        '--runs',
+        str(runs),
+        '--collision',
+        'both',
+        '--controller',
+        'paper,parked',
+        '--seed',
+        '7',
+    ]
 
 
 def _study(args: list[str], **kw) -> subprocess.CompletedProcess:
@@ -50,8 +62,10 @@ def _same(path: Path, reference: Path, total: int) -> str:
     rows = list(csv.DictReader(open(path)))
     keys = [(r['controller'], r['collision'], r['n_sheep'], r['n_dogs'], r['run']) for r in rows]
     same = filecmp.cmp(path, reference, shallow=False)
-    return (f"{'identical' if same else 'DIFFERENT'}, {len(rows)} rows of {total}, "
-            f'{len(keys) - len(set(keys))} duplicates')
+    return (
+        f'{"identical" if same else "DIFFERENT"}, {len(rows)} rows of {total}, '
+        f'{len(keys) - len(set(keys))} duplicates'
+    )
 
 
 def kills(out: Path, runs: int, count: int, seed: int, reference: Path) -> bool:
@@ -60,8 +74,11 @@ def kills(out: Path, runs: int, count: int, seed: int, reference: Path) -> bool:
     cmd = [sys.executable, *STUDY, *_grid(runs), '--out', str(folder)]
     resumes = 0
     for target in moments:
-        argv = cmd if not (folder / 'study.db').exists() else \
-            [sys.executable, *STUDY, '--resume', str(folder)]
+        argv = (
+            cmd
+            if not (folder / 'study.db').exists()
+            else [sys.executable, *STUDY, '--resume', str(folder)]
+        )
         proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         while proc.poll() is None and recorded_runs(folder) < target:
             time.sleep(0.005)
@@ -70,15 +87,18 @@ def kills(out: Path, runs: int, count: int, seed: int, reference: Path) -> bool:
         resumes += 1
     done = _study(['--resume', str(folder)])
     verdict = _same(folder / 'results.csv', reference, total)
-    print(f'kill -9 at {count} moments (after {moments} rows), {resumes + 1} resumes: '
-          f'exit {done.returncode}, {verdict}')
+    print(
+        f'kill -9 at {count} moments (after {moments} rows), {resumes + 1} resumes: '
+        f'exit {done.returncode}, {verdict}'
+    )
     return done.returncode == 0 and verdict.startswith('identical, ' + str(total))
 
 
 def _limit(size: int):
     def apply() -> None:
-        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)        # EFBIG instead of a signal
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of a signal
         resource.setrlimit(resource.RLIMIT_FSIZE, (size, size))
+
     return apply
 
 
@@ -89,18 +109,39 @@ def full_disk(out: Path, runs: int, reference: Path) -> bool:
     kept = recorded_runs(folder)
     done = _study(['--resume', str(folder)])
     verdict = _same(folder / 'results.csv', reference, total)
-    print(f'full disk (48 KB per file): exit {first.returncode} after {kept} runs '
-          f"({'traceback' if 'Traceback' in first.stderr else 'no traceback'}: {line[:110]}); "
-          f'resume exit {done.returncode}, {verdict}')
-    return first.returncode == 1 and 'Traceback' not in first.stderr and done.returncode == 0 \
+    print(
+        f'full disk (48 KB per file): exit {first.returncode} after {kept} runs '
+        f'({"traceback" if "Traceback" in first.stderr else "no traceback"}: {line[:110]}); '
+        f'resume exit {done.returncode}, {verdict}'
+    )
+    return (
+        first.returncode == 1
+        and 'Traceback' not in first.stderr
+        and done.returncode == 0
         and verdict.startswith('identical, ' + str(total))
+    )
 
 
 def workers(out: Path, kinds: list[str], ray: bool) -> bool:
     ok = True
-    base = ['--scenario', 'transit', '--sheep', '2,3', '--dogs', '1,2', '--runs', '3',
-            '--collision', 'on', '--seed', '3', '--set', 'duration=6', '--set',
-            'dog_max_speed=1.0']
+    base = [
+        '--scenario',
+        'transit',
+        '--sheep',
+        '2,3',
+        '--dogs',
+        '1,2',
+        '--runs',
+        '3',
+        '--collision',
+        'on',
+        '--seed',
+        '3',
+        '--set',
+        'duration=6',
+        '--set',
+        'dog_max_speed=1.0',
+    ]
     for kind in kinds:
         folders = {}
         layouts = {'1 worker': ['--workers', '1'], '2 workers': ['--workers', '2']}
@@ -115,9 +156,11 @@ def workers(out: Path, kinds: list[str], ray: bool) -> bool:
             folders[name] = folder / 'results.csv'
         # Killed after a few runs, then resumed (with another worker count).
         folder = out / f'{kind}_killed'
-        proc = subprocess.Popen([sys.executable, *STUDY, *base, '--controller', kind, '--out',
-                                 str(folder)], stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen(
+            [sys.executable, *STUDY, *base, '--controller', kind, '--out', str(folder)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         while proc.poll() is None and recorded_runs(folder) < 3:
             time.sleep(0.01)
         proc.send_signal(signal.SIGKILL)
@@ -125,10 +168,14 @@ def workers(out: Path, kinds: list[str], ray: bool) -> bool:
         _study(['--resume', str(folder), '--workers', '2'])
         folders['kill + resume'] = folder / 'results.csv'
         first = folders['1 worker']
-        same = [name for name, p in folders.items()
-                if p.exists() and first.exists() and filecmp.cmp(p, first, shallow=False)]
-        print(f'{kind}: identical results.csv for {", ".join(same)} '
-              f'({len(same)} of {len(folders)})')
+        same = [
+            name
+            for name, p in folders.items()
+            if p.exists() and first.exists() and filecmp.cmp(p, first, shallow=False)
+        ]
+        print(
+            f'{kind}: identical results.csv for {", ".join(same)} ({len(same)} of {len(folders)})'
+        )
         ok &= len(same) == len(folders)
     return ok
 

@@ -15,10 +15,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from herding_ros.control.practical import PracticalSettings  # noqa: E402
-from herding_ros.control.predictive import PredictiveSettings  # noqa: E402
-from herding_ros.control.registry import KINDS, spec_fields  # noqa: E402
-from herding_ros.sim.scenario import Scenario  # noqa: E402
+from herding_ros.control.practical import PracticalSettings
+from herding_ros.control.predictive import PredictiveSettings
+from herding_ros.control.registry import KINDS
+from herding_ros.sim.scenario import Scenario
 
 HEADER = """# Vocabulary: one name per concept
 
@@ -46,7 +46,10 @@ ROBOT = """
 | `max_linear_speed`, `max_angular_speed` | dog_controller, sheep_simulator, mock_vicon | the robot's own limits on (v, omega) of every Twist (distinct from `dog_max_speed`, the controller's cap on the offset point) | m/s, rad/s |
 | `pose_timeout` | dog_controller, sheep_simulator | poses older than this stop the robots | s |
 | `sim_rate` | sheep_simulator | integration and publish rate of virtual sheep | Hz |
-| `mocap_rate` | mock_vicon | motion-capture frame rate | Hz |
+| `mocap_rate`, `mocap_noise`, `mocap_heading_noise`, `mocap_latency`, `mocap_drop` | mock_vicon | the scenario keys of the same names (frame rate, position and heading noise, camera-to-node delay, dropped frames) | Hz, m, rad, s |
+| `cmd_vel_type`, `cmd_vel_frame_id` | dog_controller, sheep_simulator | `Twist` or `TwistStamped`; a stamped command's frame | |
+| `frame_id` | all | frame of the poses and markers (`map`) | |
+| `start_enabled` | dog_controller, sheep_simulator | start commanding (true) or wait for `~/enable` | |
 | `dog_offset_distance` | sheep_simulator | the dogs' offset point, where the sheep see them | m |
 | `estimate_model` | dog_controller | the ROS name of `adaptive`: learn the sheep model from the live poses, control with it, report it in /diagnostics | |
 | `estimate_rate`, `report_period` | sheep_estimator | frames per second given to the estimator; seconds between logged estimates | Hz, s |
@@ -57,6 +60,8 @@ ROBOT = """
 |---|---|
 | `rate_hz` (dog_controller) | `control_rate` |
 | `rate_hz` (sheep_simulator / mock_vicon) | `sim_rate` / `mocap_rate` |
+| `noise_std`, `heading_noise_std`, `latency`, `drop_probability` (mock_vicon) | `mocap_noise`, `mocap_heading_noise`, `mocap_latency`, `mocap_drop` (one name per concept, as in scenarios) |
+| `frame_id` default `world` (mock_vicon, sheep_simulator) | `map` (ros2-vicon-receiver's) |
 | `collision_avoidance` (dog_controller) | `collision` |
 | `p1: 0`, `p2: 0` (dog_controller, "choose") | `p1: auto`, `p2: auto` (the default everywhere) |
 | `HerdingController(speed_limit=)` | `HerdingController(dog_max_speed=)` |
@@ -88,8 +93,10 @@ def _comments(cls) -> dict[str, str]:
 
 def _settings_table(cls) -> str:
     docs = _comments(cls)
-    return ''.join(f'| `{f.name}` | {docs.get(f.name, "")} | {_cell(f.default)} |\n'
-                   for f in dataclasses.fields(cls))
+    return ''.join(
+        f'| `{f.name}` | {docs.get(f.name, "")} | {_cell(f.default)} |\n'
+        for f in dataclasses.fields(cls)
+    )
 
 
 def main() -> None:
@@ -98,16 +105,25 @@ def main() -> None:
         default = f.default_factory() if f.default is dataclasses.MISSING else f.default
         lo, hi = f.metadata.get('range', (None, None))
         span = '' if lo is None else f'{lo:g} .. {hi:g}'
-        rows.append(f"| `{f.name}` | {f.metadata.get('doc', '')} | {f.metadata.get('unit', '')} "
-                    f"| {_cell(default)} | {span} |")
+        rows.append(
+            f'| `{f.name}` | {f.metadata.get("doc", "")} | {f.metadata.get("unit", "")} '
+            f'| {_cell(default)} | {span} |'
+        )
     text = HEADER + '\n'.join(rows) + '\n'
-    text += '\nController kinds (`controller`): ' + '; '.join(
-        f'`{k.name}`: {k.doc}' for k in KINDS.values()) + '.\n'
-    text += ('\n## Practical controller (`PracticalSettings`; YAML `practical: {...}`, '
-             'ROS `practical.<name>`)\n\n| name | meaning | default |\n|---|---|---|\n')
+    text += (
+        '\nController kinds (`controller`): '
+        + '; '.join(f'`{k.name}`: {k.doc}' for k in KINDS.values())
+        + '.\n'
+    )
+    text += (
+        '\n## Practical controller (`PracticalSettings`; YAML `practical: {...}`, '
+        'ROS `practical.<name>`)\n\n| name | meaning | default |\n|---|---|---|\n'
+    )
     text += _settings_table(PracticalSettings)
-    text += ('\n## Predictive controller (`PredictiveSettings`; YAML `predictive: {...}`, '
-             'ROS `predictive.<name>`)\n\n| name | meaning | default |\n|---|---|---|\n')
+    text += (
+        '\n## Predictive controller (`PredictiveSettings`; YAML `predictive: {...}`, '
+        'ROS `predictive.<name>`)\n\n| name | meaning | default |\n|---|---|---|\n'
+    )
     text += _settings_table(PredictiveSettings)
     text += ROBOT
     sys.stdout.write(text)

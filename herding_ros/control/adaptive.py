@@ -52,15 +52,22 @@ MAX_MARGIN_FRACTION = 0.5
 
 def trusted(estimate: SheepModel, prior: SheepModel) -> SheepModel:
     """``estimate`` with each gain clipped to [prior / TRUST, prior x TRUST]."""
+
     def clip(value: float, ref: float) -> float:
         return float(np.clip(value, ref / TRUST, ref * TRUST)) if ref > 0 else float(value)
-    return SheepModel(k_s=clip(estimate.k_s, prior.k_s), k_g=clip(estimate.k_g, prior.k_g),
-                      k_d=clip(estimate.k_d, prior.k_d), r_s=clip(estimate.r_s, prior.r_s),
-                      goal=estimate.goal)
+
+    return SheepModel(
+        k_s=clip(estimate.k_s, prior.k_s),
+        k_g=clip(estimate.k_g, prior.k_g),
+        k_d=clip(estimate.k_d, prior.k_d),
+        r_s=clip(estimate.r_s, prior.r_s),
+        goal=estimate.goal,
+    )
 
 
-def velocity_covariance(estimator: SheepModelEstimator, sheep_xy: np.ndarray,
-                        dog_xy: np.ndarray) -> np.ndarray:
+def velocity_covariance(
+    estimator: SheepModelEstimator, sheep_xy: np.ndarray, dog_xy: np.ndarray
+) -> np.ndarray:
     """(n, 2, 2): each sheep's predicted-velocity covariance at this state [m^2/s^2]."""
     sheep = np.asarray(sheep_xy, float)
     phi = estimator.regressor(sheep, dog_xy)
@@ -80,18 +87,28 @@ class AdaptivePolicy:
     ``observe`` has been called the policy stops feeding it itself.
     """
 
-    def __init__(self, inner, controller: HerdingController, prior: SheepModel,
-                 n_sheep: int, n_dogs: int, control_rate: float,
-                 adaptive_margin: float, adaptive_window: float,
-                 collision_margin: float, zone_stds: float) -> None:
+    def __init__(
+        self,
+        inner,
+        controller: HerdingController,
+        prior: SheepModel,
+        n_sheep: int,
+        n_dogs: int,
+        control_rate: float,
+        adaptive_margin: float,
+        adaptive_window: float,
+        collision_margin: float,
+        zone_stds: float,
+    ) -> None:
         self.inner, self.controller, self.prior = inner, controller, prior
         # The velocity window in ticks (odd, at least 5): the first estimate comes this
         # late, and a race to a flock is often decided within half a second.
         window = max(5, 2 * int(round(0.5 * adaptive_window * control_rate)) + 1)
         # Sheep robots at their speed cap say nothing about the gains (the estimator leaves
         # those frames out).
-        self.estimator = SheepModelEstimator(n_sheep, n_dogs, prior=prior, window=window,
-                                             max_speed=controller.sheep_max_speed)
+        self.estimator = SheepModelEstimator(
+            n_sheep, n_dogs, prior=prior, window=window, max_speed=controller.sheep_max_speed
+        )
         self.dt = 1.0 / float(control_rate)
         self.adaptive_margin = float(adaptive_margin)
         self.collision_margin = float(collision_margin)
@@ -106,8 +123,9 @@ class AdaptivePolicy:
         self._external = True
         return self.estimator.update(t, sheep_xy, dog_xy)
 
-    def zone_margins(self, sheep: np.ndarray, cov: np.ndarray,
-                     residual: np.ndarray | None) -> np.ndarray:
+    def zone_margins(
+        self, sheep: np.ndarray, cov: np.ndarray, residual: np.ndarray | None
+    ) -> np.ndarray:
         """(zones + pens, n): how far each sheep is kept from each disc [m].
 
         Sheep i's margin for disc z is adaptive_margin x (c sigma_iz + its observed
@@ -118,9 +136,9 @@ class AdaptivePolicy:
         zones, pens = self.controller.zones, self.controller.pens
         out = np.zeros((len(zones) + len(pens), len(sheep)))
         for k, disc in enumerate(zones + pens):
-            off = np.asarray(disc.center) - sheep            # towards the centre
+            off = np.asarray(disc.center) - sheep  # towards the centre
             danger = off / np.maximum(np.linalg.norm(off, axis=1, keepdims=True), 1e-12)
-            if k >= len(zones):                              # a pen: leaving it is the risk
+            if k >= len(zones):  # a pen: leaving it is the risk
                 danger = -danger
             sigma = np.sqrt(np.maximum(np.einsum('ia,iab,ib->i', danger, cov, danger), 0.0))
             speed = self.zone_stds * sigma

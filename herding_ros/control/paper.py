@@ -14,16 +14,18 @@ def paper_geometry(zones, pens, settings=None):
     return [ProtectedZone((x, y), r) for x, y, r in zones], [Pen((x, y), r) for x, y, r in pens]
 
 
-def paper_controller(model, n_sheep: int, n_dogs: int, zones, pens, dog_max_speed=None,
-                     settings=None, **options) -> HerdingController:
+def paper_controller(
+    model, n_sheep: int, n_dogs: int, zones, pens, dog_max_speed=None, settings=None, **options
+) -> HerdingController:
     """The paper's HerdingController: min |u|^2 over the printed rows, no limits.
 
     ``dog_max_speed`` is accepted for a uniform signature and not put in the QP:
     the paper's dogs are unbounded single integrators (a simulator may still cap them).
     """
     zone_objects, pen_objects = paper_geometry(zones, pens)
-    return HerdingController(model, n_sheep, n_dogs, zones=zone_objects, pens=pen_objects,
-                             **options)
+    return HerdingController(
+        model, n_sheep, n_dogs, zones=zone_objects, pens=pen_objects, **options
+    )
 
 
 class PaperPolicy:
@@ -33,8 +35,12 @@ class PaperPolicy:
     ``Recovery``'s nominal, the only state in which this differs from the paper's.
     """
 
-    def __init__(self, controller: HerdingController, dog_max_speed: float | None = None,
-                 recovery: Recovery = Recovery()) -> None:
+    def __init__(
+        self,
+        controller: HerdingController,
+        dog_max_speed: float | None = None,
+        recovery: Recovery = Recovery(),
+    ) -> None:
         self.controller = controller
         self.dog_max_speed = dog_max_speed
         self.recovery = recovery

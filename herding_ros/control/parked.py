@@ -20,8 +20,14 @@ class ParkedPolicy:
     cross): robots cannot all stand on one point.
     """
 
-    def __init__(self, zones, goal, dog_max_speed: float | None, control_rate: float,
-                 separation: float | None = None) -> None:
+    def __init__(
+        self,
+        zones,
+        goal,
+        dog_max_speed: float | None,
+        control_rate: float,
+        separation: float | None = None,
+    ) -> None:
         self.centres = np.array([z[:2] for z in zones] or [goal], dtype=float)
         self.dog_max_speed = dog_max_speed
         self.rate = float(control_rate)

@@ -64,23 +64,23 @@ RELAX_PENALTY = 1e5
 class PracticalSettings:
     """Tuning of the practical controller (docs/practical.md; table in docs/vocabulary.md)."""
 
-    standoff: float = 0.3        # guard point this far from the guarded sheep [m]
-    guard_ring: float = 0.1      # never closer to a keep-out boundary than this [m]
-    reach: float = 1e9           # never farther out from a keep-out boundary than this [m]
+    standoff: float = 0.3  # guard point this far from the guarded sheep [m]
+    guard_ring: float = 0.1  # never closer to a keep-out boundary than this [m]
+    reach: float = 1e9  # never farther out from a keep-out boundary than this [m]
     #                              (default: unbounded; finite so it can be a ROS parameter)
-    lookahead: float = 0.5       # threat uses the margin this many seconds ahead [s]
-    gain: float = 4.0            # nominal velocity = gain * (guard - dog) [1/s]
-    zone_margin: float = 0.05    # barrier radius inflation against sampling [m]
-    cover_angle: float = 0.5     # sheep closer than this angle (rad, seen from the zone
+    lookahead: float = 0.5  # threat uses the margin this many seconds ahead [s]
+    gain: float = 4.0  # nominal velocity = gain * (guard - dog) [1/s]
+    zone_margin: float = 0.05  # barrier radius inflation against sampling [m]
+    cover_angle: float = 0.5  # sheep closer than this angle (rad, seen from the zone
     #                              centre) count as one clump for one dog
-    nominal: str = 'core'        # 'core': a ring inside the threatened zone (core_zone), or
+    nominal: str = 'core'  # 'core': a ring inside the threatened zone (core_zone), or
     #                              'guard' points between threats and zones
-    core_radius: float = 0.1     # core ring radius as a fraction of the zone radius
-    core_shift: float = 0.0      # core ring moved this fraction of the zone radius towards
+    core_radius: float = 0.1  # core ring radius as a fraction of the zone radius
+    core_shift: float = 0.0  # core ring moved this fraction of the zone radius towards
     #                              the flock
-    core_zone: str = 'first'     # core ring in the zone the flock reaches 'first', the one
+    core_zone: str = 'first'  # core ring in the zone the flock reaches 'first', the one
     #                              on its way to its 'goal', or the 'nearest'
-    collision_form: str = 'distance'   # collision barrier: 'distance' or the paper's 'squared'
+    collision_form: str = 'distance'  # collision barrier: 'distance' or the paper's 'squared'
     slack_penalty: float = SLACK_PENALTY  # price of the herding rows' slack
 
     @classmethod
@@ -94,44 +94,70 @@ class PracticalSettings:
         if not (np.isfinite(self.core_shift) and self.core_shift >= 0.0):
             raise ValueError(f'practical core_shift must be finite and >= 0, got {self.core_shift}')
         if self.core_zone not in ('nearest', 'first', 'goal'):
-            raise ValueError("practical core_zone must be 'nearest', 'first' or 'goal', "
-                             f"got {self.core_zone!r}")
+            raise ValueError(
+                f"practical core_zone must be 'nearest', 'first' or 'goal', got {self.core_zone!r}"
+            )
 
 
-def practical_controller(model: SheepModel, n_sheep: int, n_dogs: int, zones, pens,
-                         dog_max_speed: float | None, settings: PracticalSettings | None = None,
-                         **kwargs) -> HerdingController:
+def practical_controller(
+    model: SheepModel,
+    n_sheep: int,
+    n_dogs: int,
+    zones,
+    pens,
+    dog_max_speed: float | None,
+    settings: PracticalSettings | None = None,
+    **kwargs,
+) -> HerdingController:
     """A HerdingController with the practical options: speed octagon, slack, margins."""
     if dog_max_speed is None:
         raise ValueError('the practical controller needs a dog speed limit (dog_max_speed)')
     settings = settings or PracticalSettings()
     zone_objects, pen_objects = practical_geometry(zones, pens, settings)
     return HerdingController(
-        model, n_sheep, n_dogs, zones=zone_objects, pens=pen_objects,
+        model,
+        n_sheep,
+        n_dogs,
+        zones=zone_objects,
+        pens=pen_objects,
         collision_form=settings.collision_form,
-        dog_max_speed=dog_max_speed, slack_penalty=settings.slack_penalty,
-        relax_penalty=RELAX_PENALTY, **kwargs)
+        dog_max_speed=dog_max_speed,
+        slack_penalty=settings.slack_penalty,
+        relax_penalty=RELAX_PENALTY,
+        **kwargs,
+    )
 
 
 def practical_geometry(zones, pens, settings: PracticalSettings | None = None):
     """The barrier discs of (x, y, r) zones and pens, inflated (shrunk) by the margin."""
     margin = (settings or PracticalSettings()).zone_margin
-    return ([ProtectedZone((x, y), r + margin) for x, y, r in zones],
-            [Pen((x, y), max(r - margin, 0.5 * r)) for x, y, r in pens])
+    return (
+        [ProtectedZone((x, y), r + margin) for x, y, r in zones],
+        [Pen((x, y), max(r - margin, 0.5 * r)) for x, y, r in pens],
+    )
 
 
-def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dogs: int,
-                 settings: PracticalSettings) -> np.ndarray:
+def guard_points(
+    sheep_xy: np.ndarray,
+    sheep_vel: np.ndarray,
+    zones,
+    pens,
+    n_dogs: int,
+    settings: PracticalSettings,
+) -> np.ndarray:
     """(n_dogs, 2) guard points, most threatened first (see module docstring)."""
-    candidates = []          # (threat, angle, zone index, point)
+    candidates = []  # (threat, angle, zone index, point)
     for z, (cx, cy, r) in enumerate(zones):
         rel = sheep_xy - (cx, cy)
         dist = np.maximum(np.linalg.norm(rel, axis=1), 1e-9)
         ray = rel / dist[:, None]
-        approach = -np.einsum('ij,ij->i', sheep_vel, ray)           # > 0: heading in
+        approach = -np.einsum('ij,ij->i', sheep_vel, ray)  # > 0: heading in
         threat = (dist - r) - settings.lookahead * np.maximum(approach, 0.0)
-        along = np.clip(dist - settings.standoff, r + settings.guard_ring,
-                        r + max(settings.reach, settings.guard_ring))
+        along = np.clip(
+            dist - settings.standoff,
+            r + settings.guard_ring,
+            r + max(settings.reach, settings.guard_ring),
+        )
         pts = np.array([cx, cy]) + ray * along[:, None]
         for i in range(len(sheep_xy)):
             candidates.append((threat[i], np.arctan2(ray[i, 1], ray[i, 0]), z, pts[i]))
@@ -143,24 +169,29 @@ def guard_points(sheep_xy: np.ndarray, sheep_vel: np.ndarray, zones, pens, n_dog
         threat = (r - dist) - settings.lookahead * np.maximum(leaving, 0.0)
         pts = np.array([cx, cy]) + ray * (dist + settings.standoff)[:, None]
         for i in range(len(sheep_xy)):
-            candidates.append((threat[i], np.arctan2(ray[i, 1], ray[i, 0]), len(zones) + z,
-                               pts[i]))
+            candidates.append((threat[i], np.arctan2(ray[i, 1], ray[i, 0]), len(zones) + z, pts[i]))
     candidates.sort(key=lambda c: c[0])
     chosen: list = []
-    for c in candidates:                    # distinct clumps first
+    for c in candidates:  # distinct clumps first
         if len(chosen) == n_dogs:
             break
         if all(c[2] != q[2] or abs(_wrap(c[1] - q[1])) > settings.cover_angle for q in chosen):
             chosen.append(c)
     i = 0
-    while len(chosen) < n_dogs and candidates:   # spare dogs double up on the worst threats
+    while len(chosen) < n_dogs and candidates:  # spare dogs double up on the worst threats
         chosen.append(candidates[i % len(candidates)])
         i += 1
     return np.array([c[3] for c in chosen])
 
 
-def core_points(sheep_xy: np.ndarray, zones, n_dogs: int, settings: PracticalSettings,
-                sheep_vel: np.ndarray | None = None, goal=None) -> np.ndarray:
+def core_points(
+    sheep_xy: np.ndarray,
+    zones,
+    n_dogs: int,
+    settings: PracticalSettings,
+    sheep_vel: np.ndarray | None = None,
+    goal=None,
+) -> np.ndarray:
     """(n_dogs, 2) points evenly on a ring inside the zone the flock threatens.
 
     ``core_zone='nearest'``: the zone whose boundary is nearest the flock's centre;
@@ -183,15 +214,22 @@ def core_points(sheep_xy: np.ndarray, zones, n_dogs: int, settings: PracticalSet
         z = _first_reached(flock, np.asarray(goal) - flock, centres, radii, z, limit=1.0)
     towards = flock - centres[z]
     facing = np.arctan2(towards[1], towards[0])
-    centre = centres[z] + settings.core_shift * radii[z] * np.array([np.cos(facing),
-                                                                       np.sin(facing)])
+    centre = centres[z] + settings.core_shift * radii[z] * np.array(
+        [np.cos(facing), np.sin(facing)]
+    )
     ring = settings.core_radius * radii[z]
     ang = facing + 2 * np.pi * np.arange(n_dogs) / n_dogs
     return centre + ring * np.c_[np.cos(ang), np.sin(ang)]
 
 
-def _first_reached(p: np.ndarray, v: np.ndarray, centres: np.ndarray, radii: np.ndarray,
-                   default: int, limit: float = np.inf) -> int:
+def _first_reached(
+    p: np.ndarray,
+    v: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    default: int,
+    limit: float = np.inf,
+) -> int:
     """Index of the disc a point moving at constant v from p enters first, else default
     (only discs entered by time ``limit``: 1 for the segment from p to p + v)."""
     rel = p - centres
@@ -199,7 +237,7 @@ def _first_reached(p: np.ndarray, v: np.ndarray, centres: np.ndarray, radii: np.
     if a < 1e-12:
         return default
     half_b = rel @ v
-    disc = half_b ** 2 - a * (np.einsum('ij,ij->i', rel, rel) - radii ** 2)
+    disc = half_b**2 - a * (np.einsum('ij,ij->i', rel, rel) - radii**2)
     root = np.sqrt(np.maximum(disc, 0.0))
     enter, leave = (-half_b - root) / a, (-half_b + root) / a
     # Entered later, or inside already (now); a disc behind the point or off its line: never.
@@ -233,8 +271,14 @@ def assign(dogs_xy: np.ndarray, targets: np.ndarray) -> np.ndarray:
 class PracticalPolicy:
     """Guard-point nominal + CBF-QP with box, slack and margin; see the module docstring."""
 
-    def __init__(self, controller: HerdingController, zones, pens, dog_max_speed: float,
-                 settings: PracticalSettings | None = None) -> None:
+    def __init__(
+        self,
+        controller: HerdingController,
+        zones,
+        pens,
+        dog_max_speed: float,
+        settings: PracticalSettings | None = None,
+    ) -> None:
         self.controller, self.zones, self.pens = controller, list(zones), list(pens)
         self.dog_max_speed = float(dog_max_speed)
         self.settings = settings or PracticalSettings()
@@ -243,14 +287,17 @@ class PracticalPolicy:
         """Velocities that drive each dog to its core or guard point, within the speed cap."""
         core = self.settings.nominal == 'core' and bool(self.zones)
         # Only the 'first' core ring and guard points need the sheep's velocity.
-        vel = (None if core and self.settings.core_zone != 'first'
-               else self.controller.model.velocity(sheep_xy, dog_xy))
+        vel = (
+            None
+            if core and self.settings.core_zone != 'first'
+            else self.controller.model.velocity(sheep_xy, dog_xy)
+        )
         if core:
-            targets = core_points(sheep_xy, self.zones, len(dog_xy), self.settings, vel,
-                                  self.controller.model.goal)
+            targets = core_points(
+                sheep_xy, self.zones, len(dog_xy), self.settings, vel, self.controller.model.goal
+            )
         else:
-            targets = guard_points(sheep_xy, vel, self.zones, self.pens, len(dog_xy),
-                                   self.settings)
+            targets = guard_points(sheep_xy, vel, self.zones, self.pens, len(dog_xy), self.settings)
         order = assign(dog_xy, targets)
         u = self.settings.gain * (targets[order] - dog_xy)
         # A disc inside the QP's speed octagon, so the nominal is always admissible.

@@ -37,14 +37,22 @@ from herding_ros.core.limits import cap_speed
 from herding_ros.core.planner import PredictiveSettings, RecedingHorizonPlanner, compiled_steps
 
 
-def predictive_controller(model, n_sheep: int, n_dogs: int, zones, pens,
-                          dog_max_speed: float | None, settings=None,
-                          **kwargs) -> HerdingController:
+def predictive_controller(
+    model,
+    n_sheep: int,
+    n_dogs: int,
+    zones,
+    pens,
+    dog_max_speed: float | None,
+    settings=None,
+    **kwargs,
+) -> HerdingController:
     """The practical HerdingController, with the planner's compiled functions built now:
     a node makes its policy at the first full set of poses, and that tick must not wait
     for code generation."""
-    controller = practical_controller(model, n_sheep, n_dogs, zones, pens, dog_max_speed,
-                                      settings, **kwargs)
+    controller = practical_controller(
+        model, n_sheep, n_dogs, zones, pens, dog_max_speed, settings, **kwargs
+    )
     compiled_steps(n_sheep, n_dogs, kwargs.get('compile', 'auto'))
     return controller
 
@@ -58,18 +66,29 @@ def collision_radius(controller: HerdingController) -> float:
 class PredictivePolicy:
     """Plan, then filter the plan's first step through the practical CBF-QP."""
 
-    def __init__(self, controller: HerdingController, zones, pens, dog_max_speed: float,
-                 control_rate: float, settings: PredictiveSettings | None = None,
-                 practical: PracticalSettings | None = None,
-                 sheep_max_speed: float | None = None) -> None:
+    def __init__(
+        self,
+        controller: HerdingController,
+        zones,
+        pens,
+        dog_max_speed: float,
+        control_rate: float,
+        settings: PredictiveSettings | None = None,
+        practical: PracticalSettings | None = None,
+        sheep_max_speed: float | None = None,
+    ) -> None:
         self.controller = controller
         self.practical = PracticalPolicy(controller, zones, pens, dog_max_speed, practical)
         self.dt = 1.0 / float(control_rate)
         self.dog_max_speed = float(dog_max_speed)
         # Planned speeds the CBF-QP's speed octagon admits in every direction.
         self.planner = planner = RecedingHorizonPlanner(
-            controller.n_sheep, controller.n_dogs, OCTAGON_APOTHEM * dog_max_speed, settings,
-            collision_radius(controller))
+            controller.n_sheep,
+            controller.n_dogs,
+            OCTAGON_APOTHEM * dog_max_speed,
+            settings,
+            collision_radius(controller),
+        )
         planner.set_geometry(list(zones), list(pens))
         planner.sheep_max_speed = np.inf if sheep_max_speed is None else float(sheep_max_speed)
         self.last_plan = None
@@ -77,7 +96,7 @@ class PredictivePolicy:
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
         start = time.perf_counter()
         sheep, dogs = np.asarray(sheep_xy, dtype=float), np.asarray(dog_xy, dtype=float)
-        self.planner.set_model(self.controller.model)     # the adaptive estimate, if any
+        self.planner.set_model(self.controller.model)  # the adaptive estimate, if any
         # An adaptive estimate's velocity error widens the plan's clearance by the distance
         # the filter's rows give up at the pair they cost most (at most doubling it).
         radius = collision_radius(self.controller)
@@ -89,8 +108,9 @@ class PredictivePolicy:
         u_nom = cap_speed(plan.u[0], OCTAGON_APOTHEM * self.dog_max_speed)
         # The filter admits the approach the plan checked at collision_gain, no faster one.
         top = self.filter_gain_limit()
-        out = self.controller.solve(sheep, dogs, u_nominal=u_nom,
-                                    collision_gain=(min(self.controller.gamma, top), top))
+        out = self.controller.solve(
+            sheep, dogs, u_nominal=u_nom, collision_gain=(min(self.controller.gamma, top), top)
+        )
         return replace(out, solve_time=time.perf_counter() - start, plan_status=plan.status)
 
     def filter_gain_limit(self) -> float:

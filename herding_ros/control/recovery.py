@@ -25,11 +25,12 @@ from herding_ros.core.limits import cap_speed
 class Recovery:
     """Settings of the recovery nominal (frozen: one object per policy)."""
 
-    standoff: float = 0.05       # the dog stands this far beyond the collision radius [m]
-    gain: float = 2.0            # nominal velocity = gain x (target - dog) [1/s]
+    standoff: float = 0.05  # the dog stands this far beyond the collision radius [m]
+    gain: float = 2.0  # nominal velocity = gain x (target - dog) [1/s]
 
-    def targets(self, sheep_xy: np.ndarray, dog_xy: np.ndarray, zones, pens,
-                reach: float) -> dict[int, np.ndarray]:
+    def targets(
+        self, sheep_xy: np.ndarray, dog_xy: np.ndarray, zones, pens, reach: float
+    ) -> dict[int, np.ndarray]:
         """{dog index: target} for the dogs assigned to intruders, deepest sheep first,
         each taking the nearest free dog, ``reach`` behind its sheep; no intruder: empty."""
         wanted = []
@@ -49,12 +50,13 @@ class Recovery:
             k = free[int(np.argmin([np.hypot(*(dog_xy[j] - p)) for j in free]))]
             free.remove(k)
             away = p - c if np.hypot(*(p - c)) > 1e-3 else p - dog_xy[k]
-            e = sign * away / max(np.hypot(*away), 1e-9)       # the sheep's way out
+            e = sign * away / max(np.hypot(*away), 1e-9)  # the sheep's way out
             out[k] = p - reach * e
         return out
 
-    def nominal(self, controller, sheep_xy: np.ndarray, dog_xy: np.ndarray,
-                max_speed: float | None) -> np.ndarray | None:
+    def nominal(
+        self, controller, sheep_xy: np.ndarray, dog_xy: np.ndarray, max_speed: float | None
+    ) -> np.ndarray | None:
         """(m, 2) nominal velocities while a sheep is on the wrong side (dogs without an
         intruder: zero), None when every sheep is where it belongs."""
         xs, xd = np.asarray(sheep_xy, dtype=float), np.asarray(dog_xy, dtype=float)

@@ -24,24 +24,41 @@ import numpy as np
 from herding_ros.control.adaptive import AdaptivePolicy
 from herding_ros.control.paper import PaperPolicy, paper_controller, paper_geometry
 from herding_ros.control.parked import ParkedPolicy
-from herding_ros.control.predictive import (PredictivePolicy, PredictiveSettings,
-                                            predictive_controller)
-from herding_ros.control.practical import (PracticalPolicy, PracticalSettings,
-                                           practical_controller, practical_geometry)
+from herding_ros.control.practical import (
+    PracticalPolicy,
+    PracticalSettings,
+    practical_controller,
+    practical_geometry,
+)
+from herding_ros.control.predictive import (
+    PredictivePolicy,
+    PredictiveSettings,
+    predictive_controller,
+)
 from herding_ros.core.barriers import TABLE, ArenaWalls, check_bounds
 from herding_ros.core.controller import COLLISION, GAMMA, HerdingController
 from herding_ros.core.design import choose_p1_p2
 from herding_ros.core.model import SheepModel
-from herding_ros.core.validation import (check_finite, check_nonnegative, check_points,
-                                         check_positive)
+from herding_ros.core.validation import (
+    check_finite,
+    check_nonnegative,
+    check_points,
+    check_positive,
+)
 
 _MODEL = SheepModel()
 SHEEP_MODES = ('virtual', 'robot')
 WALLS = ('auto', 'on', 'off')
 
 
-def _field(default, doc: str, unit: str = '', lo: float | None = None, hi: float | None = None,
-           factory: Callable | None = None):
+def _field(
+    default,
+    doc: str,
+    unit: str = '',
+    lo: float | None = None,
+    hi: float | None = None,
+    factory: Callable | None = None,
+):
     """A dataclass field carrying its documentation, unit and admissible range."""
     meta = {'doc': doc, 'unit': unit, 'range': (lo, hi)}
     if factory is not None:
@@ -75,8 +92,10 @@ def discs(name: str, value) -> list[tuple[float, float, float]]:
     if len(arr) > MAX_DISCS:
         raise ValueError(f'{name} holds {len(arr)} discs: at most {MAX_DISCS}')
     if (np.abs(arr) > MAX_COORDINATE).any():
-        raise ValueError(f'{name} values must be within +-{MAX_COORDINATE:g} m, '
-                         f'got {arr[np.abs(arr).max(axis=1) > MAX_COORDINATE][0].tolist()}')
+        raise ValueError(
+            f'{name} values must be within +-{MAX_COORDINATE:g} m, '
+            f'got {arr[np.abs(arr).max(axis=1) > MAX_COORDINATE][0].tolist()}'
+        )
     return [tuple(map(float, row)) for row in arr]
 
 
@@ -92,86 +111,176 @@ class ControlSpec:
     k_d: float = _field(_MODEL.k_d, 'sheep repulsion from dogs k_D', 'm^3/s', 0.0, 1e3)
     r_s: float = _field(_MODEL.r_s, 'sheep safety radius R_S', 'm', 1e-3, 10.0)
     goal: tuple = _field(_MODEL.goal, 'sheep goal x_G [x, y]', 'm')
-    zones: list = _field(None, 'keep-out discs [[x, y, r], ...] (flat in ROS)', 'm',
-                         factory=lambda: [(0.0, 0.0, 0.3)])
-    pens: list = _field(None, 'keep-in discs [[x, y, r], ...] (flat in ROS)', 'm',
-                        factory=list)
+    zones: list = _field(
+        None,
+        'keep-out discs [[x, y, r], ...] (flat in ROS)',
+        'm',
+        factory=lambda: [(0.0, 0.0, 0.3)],
+    )
+    pens: list = _field(None, 'keep-in discs [[x, y, r], ...] (flat in ROS)', 'm', factory=list)
     controller: str = _field('paper', 'controller kind, one of the registry (KINDS below)')
     control_rate: float = _field(50.0, 'control rate (zero-order hold)', 'Hz', 0.1, 1000.0)
-    p1: Any = _field('auto', "barrier pole p1, condition (8); 'auto': chosen from the first poses",
-                     '1/s', 0.0, 1e3)
-    p2: Any = _field('auto', "barrier pole p2, condition (11); 'auto': chosen from the first "
-                     'poses',
-                     '1/s', 0.0, 1e3)
+    p1: Any = _field(
+        'auto',
+        "barrier pole p1, condition (8); 'auto': chosen from the first poses",
+        '1/s',
+        0.0,
+        1e3,
+    )
+    p2: Any = _field(
+        'auto',
+        "barrier pole p2, condition (11); 'auto': chosen from the first poses",
+        '1/s',
+        0.0,
+        1e3,
+    )
     gamma: float = _field(GAMMA, 'collision barrier gain gamma', '1/s', 1e-6, 1e3)
     collision: bool = _field(COLLISION, 'dog-sheep collision rows on')
-    collision_radius: float | None = _field(None, 'dog-sheep collision radius (None: R_S)',
-                                            'm', 0.0, 10.0)
-    dog_separation: Any = _field('auto', "dog-dog separation rows between offset points: "
-                                 "'auto' (robot dogs of every kind but the paper's: their "
-                                 'bodies plus the latency margin; point dogs: off), a radius, '
-                                 'or None (off; 0 in ROS)', 'm', 0.0, 10.0)
-    robot_radius: float = _field(0.07, "a robot body's radius, kept inside the arena and "
-                                 'apart from the other robots (Khepera IV: 140 mm across)',
-                                 'm', 1e-3, 1.0)
-    dog_max_speed: float | None = _field(None, "cap on each dog's (offset point's) speed "
-                                         '(None: unbounded, the paper)', 'm/s', 0.0, 100.0)
-    offset_distance: float = _field(0.06, 'offset point ahead of the robot centre', 'm',
-                                    1e-3, 1.0)
-    sheep_mode: str = _field('virtual', "'virtual': sheep are points (the paper); 'robot': "
-                             'unicycle robots steering their offset point, which the '
-                             'controller then models')
-    sheep_max_speed: float | None = _field(None, "the sheep's top speed, where simulated sheep "
-                                           'saturate (None: unbounded, the paper)', 'm/s',
-                                           0.0, 100.0)
-    capped_model: bool = _field(False, "the rows' sheep model saturates at sheep_max_speed "
-                                'as the sheep robots do (False: the paper\'s unbounded model, '
-                                'measured better: docs/arena.md)')
-    arena: Any = _field(TABLE, 'the table [xmin, xmax, ymin, ymax]: robots cannot leave it '
-                        '(None: an unbounded plane)', 'm')
-    walls: str = _field('auto', "keep every dog inside the arena with wall rows: 'auto' (the "
-                        "kind's choice: practical yes, paper no), 'on' or 'off'")
-    collision_bodies: str = _field('auto', "dog-sheep collision rows between robot bodies: "
-                                   "centres from the headings, a sheep's motion counted "
-                                   "only where it closes on the dog (robots only; 'auto': "
-                                   "the kind's choice: practical yes, paper no), 'on' or "
-                                   "'off' (the paper's rows between the offset points)")
-    collision_lookahead: float = _field(0.02, "body rows of a robot dog: the point this far "
-                                        "ahead of its centre stands for it, the radius "
-                                        "grown by as much, so that its turns count (0: "
-                                        "the centre, which moves only along the heading)",
-                                        'm', 0.0, 1.0)
-    collision_margin: Any = _field('auto', 'clearance the collision rows keep beyond the '
-                                   'collision radius, for what moves between a pose being '
-                                   "captured and its command's last instant: 'auto' = "
-                                   '(loop latency + one tick) x (dog cap + sheep cap) for '
-                                   'robots with body rows, else 0', 'm', 0.0, 1.0)
-    wall_margin: float = _field(0.15, 'distance the wall rows keep offset points from the '
-                                'walls (robot radius plus offset distance)', 'm', 0.0, 1.0)
-    practical: dict = _field(None, 'practical controller settings (PracticalSettings fields)',
-                             factory=dict)
-    predictive: dict = _field(None, 'predictive controller settings (PredictiveSettings fields)',
-                              factory=dict)
-    adaptive: bool = _field(False, 'learn the sheep model online from the observed poses and '
-                            'control with the estimate (practical; docs/estimation.md)')
-    adaptive_margin: float = _field(1.0, "adaptive: each sheep's zone rows keep it this long "
-                                    "a time's worth of its velocity error towards the zone "
-                                    'farther out (pens: in): observed error plus '
-                                    'adaptive_zone_stds stds, at most half the radius', 's',
-                                    0.0, 100.0)
-    adaptive_zone_stds: float = _field(2.0, "adaptive: the zones' velocity error counts this "
-                                       "many stds of the sheep's predicted velocity towards "
-                                       'the zone besides the error observed', '', 0.0, 10.0)
-    adaptive_collision_margin: float = _field(2.0, 'adaptive: each collision row near '
-                                              'contact gives up this many stds of the '
-                                              "predicted sheep velocity along its pair's "
-                                              'line, besides the error observed (robust '
-                                              'rows, fading out beyond contact)', '', 0.0,
-                                              10.0)
-    adaptive_window: float = _field(0.2, 'adaptive: the sheep velocities the estimator learns '
-                                    'from are fitted over this much of the pose stream (the '
-                                    'first estimate comes this late; at least 5 ticks)', 's',
-                                    0.0, 10.0)
+    collision_radius: float | None = _field(
+        None, 'dog-sheep collision radius (None: R_S)', 'm', 0.0, 10.0
+    )
+    dog_separation: Any = _field(
+        'auto',
+        'dog-dog separation rows between offset points: '
+        "'auto' (robot dogs of every kind but the paper's: their "
+        'bodies plus the latency margin; point dogs: off), a radius, '
+        'or None (off; 0 in ROS)',
+        'm',
+        0.0,
+        10.0,
+    )
+    robot_radius: float = _field(
+        0.07,
+        "a robot body's radius, kept inside the arena and "
+        'apart from the other robots (Khepera IV: 140 mm across)',
+        'm',
+        1e-3,
+        1.0,
+    )
+    dog_max_speed: float | None = _field(
+        None,
+        "cap on each dog's (offset point's) speed (None: unbounded, the paper)",
+        'm/s',
+        0.0,
+        100.0,
+    )
+    offset_distance: float = _field(0.06, 'offset point ahead of the robot centre', 'm', 1e-3, 1.0)
+    sheep_mode: str = _field(
+        'virtual',
+        "'virtual': sheep are points (the paper); 'robot': "
+        'unicycle robots steering their offset point, which the '
+        'controller then models',
+    )
+    sheep_max_speed: float | None = _field(
+        None,
+        "the sheep's top speed, where simulated sheep saturate (None: unbounded, the paper)",
+        'm/s',
+        0.0,
+        100.0,
+    )
+    capped_model: bool = _field(
+        False,
+        "the rows' sheep model saturates at sheep_max_speed "
+        "as the sheep robots do (False: the paper's unbounded model, "
+        'measured better: docs/arena.md)',
+    )
+    arena: Any = _field(
+        TABLE,
+        'the table [xmin, xmax, ymin, ymax]: robots cannot leave it (None: an unbounded plane)',
+        'm',
+    )
+    walls: str = _field(
+        'auto',
+        "keep every dog inside the arena with wall rows: 'auto' (the "
+        "kind's choice: practical yes, paper no), 'on' or 'off'",
+    )
+    collision_bodies: str = _field(
+        'auto',
+        'dog-sheep collision rows between robot bodies: '
+        "centres from the headings, a sheep's motion counted "
+        "only where it closes on the dog (robots only; 'auto': "
+        "the kind's choice: practical yes, paper no), 'on' or "
+        "'off' (the paper's rows between the offset points)",
+    )
+    collision_lookahead: float = _field(
+        0.02,
+        'body rows of a robot dog: the point this far '
+        'ahead of its centre stands for it, the radius '
+        'grown by as much, so that its turns count (0: '
+        'the centre, which moves only along the heading)',
+        'm',
+        0.0,
+        1.0,
+    )
+    collision_margin: Any = _field(
+        'auto',
+        'clearance the collision rows keep beyond the '
+        'collision radius, for what moves between a pose being '
+        "captured and its command's last instant: 'auto' = "
+        '(loop latency + one tick) x (dog cap + sheep cap) for '
+        'robots with body rows, else 0',
+        'm',
+        0.0,
+        1.0,
+    )
+    wall_margin: float = _field(
+        0.15,
+        'distance the wall rows keep offset points from the '
+        'walls (robot radius plus offset distance)',
+        'm',
+        0.0,
+        1.0,
+    )
+    practical: dict = _field(
+        None, 'practical controller settings (PracticalSettings fields)', factory=dict
+    )
+    predictive: dict = _field(
+        None, 'predictive controller settings (PredictiveSettings fields)', factory=dict
+    )
+    adaptive: bool = _field(
+        False,
+        'learn the sheep model online from the observed poses and '
+        'control with the estimate (practical; docs/estimation.md)',
+    )
+    adaptive_margin: float = _field(
+        1.0,
+        "adaptive: each sheep's zone rows keep it this long "
+        "a time's worth of its velocity error towards the zone "
+        'farther out (pens: in): observed error plus '
+        'adaptive_zone_stds stds, at most half the radius',
+        's',
+        0.0,
+        100.0,
+    )
+    adaptive_zone_stds: float = _field(
+        2.0,
+        "adaptive: the zones' velocity error counts this "
+        "many stds of the sheep's predicted velocity towards "
+        'the zone besides the error observed',
+        '',
+        0.0,
+        10.0,
+    )
+    adaptive_collision_margin: float = _field(
+        2.0,
+        'adaptive: each collision row near '
+        'contact gives up this many stds of the '
+        "predicted sheep velocity along its pair's "
+        'line, besides the error observed (robust '
+        'rows, fading out beyond contact)',
+        '',
+        0.0,
+        10.0,
+    )
+    adaptive_window: float = _field(
+        0.2,
+        'adaptive: the sheep velocities the estimator learns '
+        'from are fitted over this much of the pose stream (the '
+        'first estimate comes this late; at least 5 ticks)',
+        's',
+        0.0,
+        10.0,
+    )
 
     def __post_init__(self) -> None:
         self._check_declared_ranges()
@@ -183,7 +292,7 @@ class ControlSpec:
             value = getattr(self, name)
             if value != 'auto':
                 setattr(self, name, check_positive(name, value))
-        if self.dog_separation == 0:               # ROS writes "off" as 0
+        if self.dog_separation == 0:  # ROS writes "off" as 0
             self.dog_separation = None
         if self.dog_separation != 'auto' and self.dog_separation is not None:
             self.dog_separation = check_positive('dog_separation', self.dog_separation)
@@ -194,12 +303,12 @@ class ControlSpec:
             raise ValueError(f'sheep_mode must be one of {SHEEP_MODES}, got {self.sheep_mode!r}')
         for name in ('walls', 'collision_bodies'):
             value = getattr(self, name)
-            if isinstance(value, bool):           # YAML reads a bare on / off as a boolean
+            if isinstance(value, bool):  # YAML reads a bare on / off as a boolean
                 setattr(self, name, 'on' if value else 'off')
             if getattr(self, name) not in WALLS:
                 raise ValueError(f'{name} must be one of {WALLS}, got {getattr(self, name)!r}')
         if self.arena is not None and len(np.ravel(self.arena)) == 0:
-            self.arena = None                   # ROS writes "no arena" as []
+            self.arena = None  # ROS writes "no arena" as []
         if self.arena is not None:
             self.arena = check_bounds('arena', self.arena)
         check_nonnegative('wall_margin', self.wall_margin)
@@ -238,8 +347,10 @@ class ControlSpec:
         for name in ('zones', 'pens'):
             for k, (x, y, _) in enumerate(getattr(self, name)):
                 if not (xmin <= x <= xmax and ymin <= y <= ymax):
-                    raise ValueError(f'{name}[{k}] centre ({x:g}, {y:g}) is off the arena '
-                                     f'[{xmin:g}, {xmax:g}] x [{ymin:g}, {ymax:g}]')
+                    raise ValueError(
+                        f'{name}[{k}] centre ({x:g}, {y:g}) is off the arena '
+                        f'[{xmin:g}, {xmax:g}] x [{ymin:g}, {ymax:g}]'
+                    )
 
     def _check_declared_ranges(self) -> None:
         """Every field that declares a range holds a number in it (None and 'auto' are the
@@ -250,10 +361,12 @@ class ControlSpec:
             value = getattr(self, f.name)
             if lo is None or hi is None or value is None or value == 'auto':
                 continue
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float)) \
-                    or not lo <= value <= hi:
-                raise ValueError(f'{f.name} must be a number in [{lo:g}, {hi:g}], '
-                                 f'got {value!r}')
+            if (
+                isinstance(value, (bool, np.bool_))
+                or not isinstance(value, (int, float))
+                or not lo <= value <= hi
+            ):
+                raise ValueError(f'{f.name} must be a number in [{lo:g}, {hi:g}], got {value!r}')
 
     def _check_declared_range(self, name: str) -> None:
         """A number field within the range its field metadata declares (the one place
@@ -275,8 +388,9 @@ class ControlSpec:
 
     def _switch(self, name: str) -> bool:
         """An 'on' / 'off' / 'auto' field, 'auto' resolved by the controller kind."""
-        return {'on': True, 'off': False,
-                'auto': kind(self.controller).arena_rows_default}[getattr(self, name)]
+        return {'on': True, 'off': False, 'auto': kind(self.controller).arena_rows_default}[
+            getattr(self, name)
+        ]
 
     @property
     def uses_bodies(self) -> bool:
@@ -342,8 +456,9 @@ class ControlSpec:
             return self.dog_separation
         if not (self.robot_dogs and kind(self.controller).keeps_dogs_apart):
             return None
-        return (2.0 * (self.robot_radius + self.offset_distance)
-                + self.closing_distance(2.0 * (self.dog_max_speed or 0.0)))
+        return 2.0 * (self.robot_radius + self.offset_distance) + self.closing_distance(
+            2.0 * (self.dog_max_speed or 0.0)
+        )
 
     @property
     def collision_clearance(self) -> float:
@@ -379,9 +494,9 @@ class ControllerKind:
     geometry: Callable | None = None
     settings_type: type | None = None
     needs_speed_limit: bool = False
-    arena_rows_default: bool = False     # wall rows and body rows unless told otherwise
+    arena_rows_default: bool = False  # wall rows and body rows unless told otherwise
     can_adapt: bool = False
-    keeps_dogs_apart: bool = True        # 'auto' dog separation for robot dogs
+    keeps_dogs_apart: bool = True  # 'auto' dog separation for robot dogs
 
     def settings_from(self, spec: ControlSpec):
         if self.settings_type is None:
@@ -396,41 +511,67 @@ class ControllerKind:
             # The practical settings are validated even when another kind runs: a study
             # compares kinds under one config, and a typo must not wait for that kind.
             PracticalSettings.from_dict(spec.practical)
-        PredictiveSettings.from_dict(spec.predictive)     # the same, for every kind
+        PredictiveSettings.from_dict(spec.predictive)  # the same, for every kind
         if spec.adaptive and not self.can_adapt:
             adaptable = [k.name for k in KINDS.values() if k.can_adapt]
-            raise ValueError(f'adaptive: controller {self.name!r} cannot adapt (only '
-                             f'{", ".join(adaptable)})')
+            raise ValueError(
+                f'adaptive: controller {self.name!r} cannot adapt (only {", ".join(adaptable)})'
+            )
         if self.needs_speed_limit and spec.dog_max_speed is None:
             raise ValueError(f'controller {self.name!r} needs dog_max_speed (a number in m/s)')
 
 
 KINDS: dict[str, ControllerKind] = {
     'paper': ControllerKind(
-        'paper', "the paper's QP as printed: min |u|^2, no limits",
-        policy=lambda ctrl, spec: PaperPolicy(ctrl, spec.dog_max_speed), build=paper_controller,
-        geometry=paper_geometry, keeps_dogs_apart=False),
+        'paper',
+        "the paper's QP as printed: min |u|^2, no limits",
+        policy=lambda ctrl, spec: PaperPolicy(ctrl, spec.dog_max_speed),
+        build=paper_controller,
+        geometry=paper_geometry,
+        keeps_dogs_apart=False,
+    ),
     'practical': ControllerKind(
-        'practical', 'speed-limited: nominal pre-positioning, octagon speed rows, soft '
+        'practical',
+        'speed-limited: nominal pre-positioning, octagon speed rows, soft '
         'herding rows, hard collision rows (docs/practical.md)',
-        policy=lambda ctrl, spec: PracticalPolicy(ctrl, spec.zones, spec.pens,
-                                                  spec.dog_max_speed, spec.settings),
-        build=practical_controller, geometry=practical_geometry,
-        settings_type=PracticalSettings, needs_speed_limit=True, arena_rows_default=True,
-        can_adapt=True),
+        policy=lambda ctrl, spec: PracticalPolicy(
+            ctrl, spec.zones, spec.pens, spec.dog_max_speed, spec.settings
+        ),
+        build=practical_controller,
+        geometry=practical_geometry,
+        settings_type=PracticalSettings,
+        needs_speed_limit=True,
+        arena_rows_default=True,
+        can_adapt=True,
+    ),
     'predictive': ControllerKind(
-        'predictive', 'practical CBF-QP fed by a receding-horizon plan of the dogs, one QP per '
+        'predictive',
+        'practical CBF-QP fed by a receding-horizon plan of the dogs, one QP per '
         'tick (docs/predictive.md)',
         policy=lambda ctrl, spec: PredictivePolicy(
-            ctrl, spec.zones, spec.pens, spec.dog_max_speed, spec.control_rate,
-            PredictiveSettings.from_dict(spec.predictive), spec.settings, spec.sheep_max_speed),
-        build=predictive_controller, geometry=practical_geometry,
-        settings_type=PracticalSettings, needs_speed_limit=True, arena_rows_default=True,
-        can_adapt=True),
+            ctrl,
+            spec.zones,
+            spec.pens,
+            spec.dog_max_speed,
+            spec.control_rate,
+            PredictiveSettings.from_dict(spec.predictive),
+            spec.settings,
+            spec.sheep_max_speed,
+        ),
+        build=predictive_controller,
+        geometry=practical_geometry,
+        settings_type=PracticalSettings,
+        needs_speed_limit=True,
+        arena_rows_default=True,
+        can_adapt=True,
+    ),
     'parked': ControllerKind(
-        'parked', 'baseline: dogs drive to the zone nearest the flock and stay (no QP)',
-        policy=lambda ctrl, spec: ParkedPolicy(spec.zones, spec.goal, spec.dog_max_speed,
-                                               spec.control_rate, spec.separation_radius)),
+        'parked',
+        'baseline: dogs drive to the zone nearest the flock and stay (no QP)',
+        policy=lambda ctrl, spec: ParkedPolicy(
+            spec.zones, spec.goal, spec.dog_max_speed, spec.control_rate, spec.separation_radius
+        ),
+    ),
 }
 CONTROLLERS = tuple(KINDS)
 
@@ -448,18 +589,31 @@ def _auto(value) -> float:
     return 3.0 if value == 'auto' else float(value)
 
 
-def build_controller(spec: ControlSpec, n_sheep: int, n_dogs: int,
-                     compile: str | bool = 'auto') -> HerdingController | None:
+def build_controller(
+    spec: ControlSpec, n_sheep: int, n_dogs: int, compile: str | bool = 'auto'
+) -> HerdingController | None:
     """The HerdingController of ``spec.controller`` for n sheep and m dogs (None: no QP)."""
     k = kind(spec.controller)
     if k.build is None:
         return None
-    return k.build(spec.model, n_sheep, n_dogs, spec.zones, spec.pens, spec.dog_max_speed,
-                   settings=spec.settings, p1=_auto(spec.p1), p2=_auto(spec.p2),
-                   gamma=spec.gamma, collision=spec.collision,
-                   collision_radius=spec.collision_radius, dog_separation=spec.separation_radius,
-                   walls=spec.wall_barrier, capped_model=spec.models_sheep_cap,
-                   compile=compile)
+    return k.build(
+        spec.model,
+        n_sheep,
+        n_dogs,
+        spec.zones,
+        spec.pens,
+        spec.dog_max_speed,
+        settings=spec.settings,
+        p1=_auto(spec.p1),
+        p2=_auto(spec.p2),
+        gamma=spec.gamma,
+        collision=spec.collision,
+        collision_radius=spec.collision_radius,
+        dog_separation=spec.separation_radius,
+        walls=spec.wall_barrier,
+        capped_model=spec.models_sheep_cap,
+        compile=compile,
+    )
 
 
 def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy) -> None:
@@ -472,7 +626,7 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
     controller.set_zones(*kind(spec.controller).geometry(spec.zones, spec.pens, spec.settings))
     if controller.collision_barrier is not None:
         controller.set_collision_radius(spec.collision_clearance)
-    controller.set_sheep_velocity_error(None)   # an adaptive run's estimate dies with it
+    controller.set_sheep_velocity_error(None)  # an adaptive run's estimate dies with it
     controller.set_zone_margins(None)
     controller.use_bodies, controller.bodies = spec.uses_bodies, None
     controller.sheep_max_speed = spec.sheep_max_speed
@@ -486,8 +640,9 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
     controller.reset()
 
 
-def make_policy(spec: ControlSpec, sheep_xy, dog_xy,
-                controller: HerdingController | None = None) -> Callable:
+def make_policy(
+    spec: ControlSpec, sheep_xy, dog_xy, controller: HerdingController | None = None
+) -> Callable:
     """The per-tick policy of ``spec.controller`` (controller built here when not given).
 
     ``sheep_xy`` and ``dog_xy`` are the state at which 'auto' gains are chosen.
@@ -499,8 +654,16 @@ def make_policy(spec: ControlSpec, sheep_xy, dog_xy,
         configure(controller, spec, sheep_xy, dog_xy)
     policy = k.policy(controller, spec)
     if spec.adaptive:
-        policy = AdaptivePolicy(policy, controller, spec.model, len(sheep_xy), len(dog_xy),
-                                spec.control_rate, spec.adaptive_margin, spec.adaptive_window,
-                                spec.adaptive_collision_margin, spec.adaptive_zone_stds)
+        policy = AdaptivePolicy(
+            policy,
+            controller,
+            spec.model,
+            len(sheep_xy),
+            len(dog_xy),
+            spec.control_rate,
+            spec.adaptive_margin,
+            spec.adaptive_window,
+            spec.adaptive_collision_margin,
+            spec.adaptive_zone_stds,
+        )
     return policy
-

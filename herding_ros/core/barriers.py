@@ -102,7 +102,7 @@ COLLISION_FORMS = ('squared', 'distance')
 
 def collision_barrier(dist2, radius, form: str = 'squared'):
     """h of one dog-sheep pair from its squared distance (see DogSheepCollision)."""
-    return ca.sqrt(dist2) - radius if form == 'distance' else dist2 - radius ** 2
+    return ca.sqrt(dist2) - radius if form == 'distance' else dist2 - radius**2
 
 
 @dataclass(frozen=True)
@@ -137,9 +137,16 @@ class DogSheepCollision(Barrier):
                 rows.append(collision_barrier(ca.dot(d, d), p[0], self.form))
         return ca.vertcat(*rows)
 
-    def body_rows(self, centres_s: np.ndarray, centres_d: np.ndarray, sheep_velocity: np.ndarray,
-                  gamma: float, dog_headings: np.ndarray | None = None, lookahead: float = 0.0,
-                  reach: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def body_rows(
+        self,
+        centres_s: np.ndarray,
+        centres_d: np.ndarray,
+        sheep_velocity: np.ndarray,
+        gamma: float,
+        dog_headings: np.ndarray | None = None,
+        lookahead: float = 0.0,
+        reach: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The rows between robot *bodies*, in numpy: (g (n*m, 2), b, h), row i*m+k
         reads g . u_k <= b, scaled like the compiled rows.
 
@@ -172,16 +179,18 @@ class DogSheepCollision(Barrier):
         q = centres_d + lam[:, None] * e
         z = (centres_s[:, None, :] - q[None, :, :]).reshape(-1, 2)
         dist = np.sqrt(np.einsum('ij,ij->i', z, z))
-        radius = self.radius + np.tile(lam, n)                   # rows are sheep-major
+        radius = self.radius + np.tile(lam, n)  # rows are sheep-major
         if self.form == 'distance':
             h, g = dist - radius, z / np.maximum(dist, 1e-12)[:, None]
         else:
-            h, g = dist ** 2 - radius ** 2, 2.0 * z
-        closing = np.minimum(np.einsum('ij,ij->i', g, np.repeat(sheep_velocity, m, axis=0)),
-                             0.0)
+            h, g = dist**2 - radius**2, 2.0 * z
+        closing = np.minimum(np.einsum('ij,ij->i', g, np.repeat(sheep_velocity, m, axis=0)), 0.0)
         if dog_headings is not None:
-            gain = np.zeros(m) if reach is None else np.divide(
-                lam, reach, out=np.zeros(m), where=robot & (np.asarray(reach) > 0))
+            gain = (
+                np.zeros(m)
+                if reach is None
+                else np.divide(lam, reach, out=np.zeros(m), where=robot & (np.asarray(reach) > 0))
+            )
             e_rows, perp = np.tile(e, (n, 1)), np.tile(np.c_[-e[:, 1], e[:, 0]], (n, 1))
             sideways = np.tile(gain, n) * np.einsum('ij,ij->i', g, perp)
             along = np.einsum('ij,ij->i', g, e_rows)[:, None] * e_rows + sideways[:, None] * perp
@@ -205,8 +214,11 @@ class DogDogSeparation(Barrier):
 
     def expressions(self, xs, xd, p):
         m = xd.shape[0]
-        rows = [ca.dot(xd[k, :] - xd[q, :], xd[k, :] - xd[q, :]) - p[0] ** 2
-                for k in range(m) for q in range(k + 1, m)]
+        rows = [
+            ca.dot(xd[k, :] - xd[q, :], xd[k, :] - xd[q, :]) - p[0] ** 2
+            for k in range(m)
+            for q in range(k + 1, m)
+        ]
         return ca.vertcat(*rows) if rows else ca.SX(0, 1)
 
 
@@ -235,14 +247,16 @@ class ArenaWalls(Barrier):
         margin = check_finite('wall margin', self.margin)
         xmin, xmax, ymin, ymax = self.bounds
         if margin < 0 or 2 * margin >= min(xmax - xmin, ymax - ymin):
-            raise ValueError(f'wall margin must be >= 0 and leave room inside the arena, '
-                             f'got {self.margin}')
+            raise ValueError(
+                f'wall margin must be >= 0 and leave room inside the arena, got {self.margin}'
+            )
         object.__setattr__(self, 'margin', margin)
 
     def parameters(self) -> np.ndarray:
         xmin, xmax, ymin, ymax = self.bounds
-        return np.array([xmin + self.margin, xmax - self.margin,
-                         ymin + self.margin, ymax - self.margin])
+        return np.array(
+            [xmin + self.margin, xmax - self.margin, ymin + self.margin, ymax - self.margin]
+        )
 
     def expressions(self, xs, xd, p):
         rows = []
@@ -296,19 +310,26 @@ class BarrierRows:
     h: ca.SX
     hd: ca.SX
     hdd0: ca.SX
-    degree: np.ndarray          # 1 or 2 per row
-    soft: np.ndarray            # bool per row
-    slices: dict[str, slice]    # barrier label -> row range
+    degree: np.ndarray  # 1 or 2 per row
+    soft: np.ndarray  # bool per row
+    slices: dict[str, slice]  # barrier label -> row range
 
 
-def derive_rows(barriers: list[tuple[str, Barrier, ca.SX]], xs: ca.SX, xd: ca.SX,
-                f: ca.SX, alpha: ca.SX, beta: ca.SX, gamma: ca.SX) -> BarrierRows:
+def derive_rows(
+    barriers: list[tuple[str, Barrier, ca.SX]],
+    xs: ca.SX,
+    xd: ca.SX,
+    f: ca.SX,
+    alpha: ca.SX,
+    beta: ca.SX,
+    gamma: ca.SX,
+) -> BarrierRows:
     """Turn barriers into halved CBF rows by automatic differentiation.
 
     ``barriers`` holds (label, barrier, its parameter symbols); xs, xd are (n, 2)
     and (m, 2) SX, f the (n, 2) sheep velocity expression.
     """
-    xs_v, xd_v, f_v = ca.vec(xs.T), ca.vec(xd.T), ca.vec(f.T)   # [x1, y1, x2, y2, ...]
+    xs_v, xd_v, f_v = ca.vec(xs.T), ca.vec(xd.T), ca.vec(f.T)  # [x1, y1, x2, y2, ...]
     hs, degree, soft, slices, start = [], [], [], {}, 0
     for label, barrier, p in barriers:
         h = barrier.expressions(xs, xd, p)
@@ -323,8 +344,8 @@ def derive_rows(barriers: list[tuple[str, Barrier, ca.SX]], xs: ca.SX, xd: ca.SX
     deg = np.array(degree, dtype=int)
     one, two = np.flatnonzero(deg == 1).tolist(), np.flatnonzero(deg == 2).tolist()
     h1, h2 = h[one], h[two]
-    hd2 = ca.jtimes(h2, xs_v, f_v)                    # derivative along sheep motion
-    hdd2 = ca.jtimes(hd2, xs_v, f_v)                  # hdd with the dogs at rest
+    hd2 = ca.jtimes(h2, xs_v, f_v)  # derivative along sheep motion
+    hdd2 = ca.jtimes(hd2, xs_v, f_v)  # hdd with the dogs at rest
     A = ca.SX(h.shape[0], xd_v.shape[0])
     b = ca.SX(h.shape[0], 1)
     hd = ca.SX(h.shape[0], 1)
@@ -339,5 +360,13 @@ def derive_rows(barriers: list[tuple[str, Barrier, ca.SX]], xs: ca.SX, xd: ca.SX
         b[two] = hdd2 + alpha * hd2 + beta * h2
         hd[two] = hd2
         hdd0[two] = hdd2
-    return BarrierRows(A=0.5 * A, b=0.5 * b, h=h, hd=hd, hdd0=hdd0, degree=deg,
-                       soft=np.array(soft, dtype=bool), slices=slices)
+    return BarrierRows(
+        A=0.5 * A,
+        b=0.5 * b,
+        h=h,
+        hd=hd,
+        hdd0=hdd0,
+        degree=deg,
+        soft=np.array(soft, dtype=bool),
+        slices=slices,
+    )

@@ -52,7 +52,8 @@ _PRIVATE_FALLBACK: list[Path] = []
 def cache_dir() -> Path:
     """Where compiled libraries live: $HERDING_ROS_CACHE or ~/.cache/herding_ros."""
     root = os.environ.get('HERDING_ROS_CACHE') or os.path.join(
-        os.path.expanduser('~'), '.cache', 'herding_ros')
+        os.path.expanduser('~'), '.cache', 'herding_ros'
+    )
     return Path(root)
 
 
@@ -62,8 +63,11 @@ def _private(path: Path) -> bool:
         st = os.lstat(path)
     except OSError:
         return False
-    return (not path.is_symlink() and st.st_uid == os.getuid()
-            and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH))
+    return (
+        not path.is_symlink()
+        and st.st_uid == os.getuid()
+        and not st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+    )
 
 
 def private_cache_dir() -> Path:
@@ -76,8 +80,11 @@ def private_cache_dir() -> Path:
     if _private(root):
         return root
     if not _PRIVATE_FALLBACK:
-        LOG.warning('compiled-code cache %s is not private (owner, symlink or permissions): '
-                    'using a private temporary folder for this process', root)
+        LOG.warning(
+            'compiled-code cache %s is not private (owner, symlink or permissions): '
+            'using a private temporary folder for this process',
+            root,
+        )
         _PRIVATE_FALLBACK.append(Path(tempfile.mkdtemp(prefix='herding_ros_cache_')))
     return _PRIVATE_FALLBACK[0]
 
@@ -85,8 +92,10 @@ def private_cache_dir() -> Path:
 def cache_key_path() -> Path:
     """The record key: $HERDING_ROS_CACHE_KEY, or ~/.config/herding_ros/cache.key (outside
     the cache folder, so write access to the cache alone cannot forge a record)."""
-    return Path(os.environ.get('HERDING_ROS_CACHE_KEY') or os.path.join(
-        os.path.expanduser('~'), '.config', 'herding_ros', 'cache.key'))
+    return Path(
+        os.environ.get('HERDING_ROS_CACHE_KEY')
+        or os.path.join(os.path.expanduser('~'), '.config', 'herding_ros', 'cache.key')
+    )
 
 
 _KEY: dict[Path, bytes] = {}
@@ -112,8 +121,11 @@ def _key() -> bytes:
     except OSError:
         key = None
     if key is None or len(key) < 32:
-        LOG.warning('compiled-code cache key %s is missing, short or not private: compiled '
-                    'code is rebuilt by every process', path)
+        LOG.warning(
+            'compiled-code cache key %s is missing, short or not private: compiled '
+            'code is rebuilt by every process',
+            path,
+        )
         key = secrets.token_bytes(32)
     _KEY[path] = key
     return key
@@ -193,7 +205,7 @@ def compile_function(fn: ca.Function, flags: tuple[str, ...] = ('-O2',)) -> ca.F
         if copy is None:
             _build(cc, flags, source, src_name, out)
             copy = verified_copy(out)
-        if copy is None:                       # e.g. a race with a planted file
+        if copy is None:  # e.g. a race with a planted file
             raise RuntimeError(f'{out} could not be verified after building it')
     return ca.external(fn.name(), str(copy))
 
@@ -206,8 +218,11 @@ def _build(cc: str, flags: tuple[str, ...], source: bytes, src_name: str, out: P
         src = Path(tmp, src_name)
         src.write_bytes(source)
         lib = Path(tmp, out.name)
-        proc = subprocess.run([cc, *flags, '-shared', '-fPIC', '-o', str(lib), str(src), '-lm'],
-                              capture_output=True, text=True)
+        proc = subprocess.run(
+            [cc, *flags, '-shared', '-fPIC', '-o', str(lib), str(src), '-lm'],
+            capture_output=True,
+            text=True,
+        )
         if proc.returncode != 0:
             raise RuntimeError(f'compiling {out.stem} failed: {proc.stderr[-2000:]}')
         digest = Path(tmp, 'digest')
@@ -255,10 +270,14 @@ class BufferedFunction:
 
     def bind_input(self, i: int, array: np.ndarray) -> None:
         """Read input ``i`` from ``array`` (e.g. another function's output) without copying."""
-        if array.dtype != np.float64 or array.size != self.function.nnz_in(i) \
-                or not array.flags.c_contiguous:
-            raise ValueError(f'input {i} needs a contiguous float64 array of '
-                             f'{self.function.nnz_in(i)} values')
+        if (
+            array.dtype != np.float64
+            or array.size != self.function.nnz_in(i)
+            or not array.flags.c_contiguous
+        ):
+            raise ValueError(
+                f'input {i} needs a contiguous float64 array of {self.function.nnz_in(i)} values'
+            )
         self.inputs[i] = array
         self._buffer.set_arg(i, memoryview(array))
 

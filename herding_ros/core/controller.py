@@ -15,8 +15,14 @@ from typing import Sequence
 
 import numpy as np
 
-from herding_ros.core.barriers import (ArenaWalls, Barrier, DogDogSeparation,
-                                       DogSheepCollision, Pen, ProtectedZone)
+from herding_ros.core.barriers import (
+    ArenaWalls,
+    Barrier,
+    DogDogSeparation,
+    DogSheepCollision,
+    Pen,
+    ProtectedZone,
+)
 from herding_ros.core.flock_rows import FlockRows, PerSheepRows
 from herding_ros.core.graph_rows import GraphRows
 from herding_ros.core.limits import UNBOUNDED_SPEED, cap_speed
@@ -60,7 +66,7 @@ def _octagon_rows(n_dogs: int, limit: float | None) -> tuple[np.ndarray, np.ndar
     A = np.zeros((4 * n_dogs, 2 * n_dogs))
     for k in range(n_dogs):
         for r, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
-            A[4 * k + r, 2 * k:2 * k + 2] = (sx, sy)
+            A[4 * k + r, 2 * k : 2 * k + 2] = (sx, sy)
     return A, np.full(4 * n_dogs, np.sqrt(2.0) * OCTAGON_APOTHEM * limit)
 
 
@@ -128,16 +134,30 @@ class HerdingController:
     paper's (docs/arena.md).
     """
 
-    def __init__(self, model: SheepModel, n_sheep: int, n_dogs: int,
-                 zones: Sequence[ProtectedZone] = (), pens: Sequence[Pen] = (),
-                 barriers: Sequence[Barrier] = (), p1: float = 3.0, p2: float = 3.0,
-                 gamma: float = GAMMA, collision: bool = COLLISION,
-                 collision_radius: float | None = None, collision_form: str = 'squared',
-                 dog_separation: float | None = None,
-                 velocity_box: float | None = None, dog_max_speed: float | None = None,
-                 slack_penalty: float | None = None, relax_penalty: float | None = None,
-                 walls: ArenaWalls | None = None, capped_model: bool = False,
-                 compile: str | bool = 'auto', rows: str = 'auto') -> None:
+    def __init__(
+        self,
+        model: SheepModel,
+        n_sheep: int,
+        n_dogs: int,
+        zones: Sequence[ProtectedZone] = (),
+        pens: Sequence[Pen] = (),
+        barriers: Sequence[Barrier] = (),
+        p1: float = 3.0,
+        p2: float = 3.0,
+        gamma: float = GAMMA,
+        collision: bool = COLLISION,
+        collision_radius: float | None = None,
+        collision_form: str = 'squared',
+        dog_separation: float | None = None,
+        velocity_box: float | None = None,
+        dog_max_speed: float | None = None,
+        slack_penalty: float | None = None,
+        relax_penalty: float | None = None,
+        walls: ArenaWalls | None = None,
+        capped_model: bool = False,
+        compile: str | bool = 'auto',
+        rows: str = 'auto',
+    ) -> None:
         if not isinstance(model, SheepModel):
             raise TypeError(f'model must be a SheepModel, got {type(model).__name__}')
         if int(n_sheep) != n_sheep or n_sheep < 1:
@@ -150,7 +170,7 @@ class HerdingController:
         self.custom = [self._typed(z, Barrier, 'barriers') for z in barriers]
         self.walls = None if walls is None else self._typed(walls, ArenaWalls, 'walls')
         self.collision = bool(collision)
-        self.use_bodies = False          # collision rows between robot bodies (set_bodies)
+        self.use_bodies = False  # collision rows between robot bodies (set_bodies)
         self.bodies: tuple[np.ndarray, np.ndarray] | None = None
         self.capped_model = bool(capped_model)
         self._sheep_max_speed: float | None = None
@@ -165,28 +185,36 @@ class HerdingController:
         # zone (narrows the pen) [m] (see set_zone_margins); None: the discs as given.
         self.zone_margins: np.ndarray | None = None
         radius = model.r_s if collision_radius is None else collision_radius
-        self.collision_barrier = (DogSheepCollision(radius, collision_form) if self.collision
-                                  else None)
-        self.separation_barrier = (None if dog_separation is None
-                                   else DogDogSeparation(dog_separation))
-        self.velocity_box = (None if velocity_box is None
-                             else check_positive('velocity_box', velocity_box))
-        self.dog_max_speed = (None if dog_max_speed is None
-                              else check_positive('dog_max_speed', dog_max_speed))
+        self.collision_barrier = (
+            DogSheepCollision(radius, collision_form) if self.collision else None
+        )
+        self.separation_barrier = (
+            None if dog_separation is None else DogDogSeparation(dog_separation)
+        )
+        self.velocity_box = (
+            None if velocity_box is None else check_positive('velocity_box', velocity_box)
+        )
+        self.dog_max_speed = (
+            None if dog_max_speed is None else check_positive('dog_max_speed', dog_max_speed)
+        )
         if self.dog_max_speed is not None:
             box = OCTAGON_APOTHEM * self.dog_max_speed
             self.velocity_box = box if self.velocity_box is None else min(self.velocity_box, box)
-        self.slack_penalty = (None if slack_penalty is None
-                              else check_positive('slack_penalty', slack_penalty))
-        self.relax_penalty = (None if relax_penalty is None
-                              else check_positive('relax_penalty', relax_penalty))
+        self.slack_penalty = (
+            None if slack_penalty is None else check_positive('slack_penalty', slack_penalty)
+        )
+        self.relax_penalty = (
+            None if relax_penalty is None else check_positive('relax_penalty', relax_penalty)
+        )
         if rows not in ('auto', 'graph', 'per_sheep'):
             raise ValueError(f"rows must be 'auto', 'graph' or 'per_sheep', got {rows!r}")
         graph_only = bool(self.custom or self.walls or self.capped_model)
         if rows == 'per_sheep' and graph_only:
-            raise ValueError("rows='per_sheep' handles zones, pens and collision rows of the "
-                             'unbounded model; custom barriers, walls and a capped model '
-                             'need the single graph')
+            raise ValueError(
+                "rows='per_sheep' handles zones, pens and collision rows of the "
+                'unbounded model; custom barriers, walls and a capped model '
+                'need the single graph'
+            )
         if rows == 'auto':
             big = self.n_sheep * (self.n_sheep + self.n_dogs) > PER_SHEEP_ABOVE
             rows = 'per_sheep' if big and not graph_only else 'graph'
@@ -223,29 +251,50 @@ class HerdingController:
         self._p = np.r_[np.zeros(9), *params, [UNBOUNDED_SPEED] if self.capped_model else []]
         self._p[:6] = self.model.gain_vector()
         offsets = np.cumsum([9] + [q.size for q in params])
-        self._param_slices = {label: slice(int(a), int(b_))
-                              for (label, _), a, b_ in zip(labelled, offsets[:-1], offsets[1:])}
+        self._param_slices = {
+            label: slice(int(a), int(b_))
+            for (label, _), a, b_ in zip(labelled, offsets[:-1], offsets[1:])
+        }
         # The position and parameter buffers are the compiled functions' inputs (bound below):
         # one validated copy of the positions per tick, none of the parameters.
         self._xs = np.zeros(2 * n)
         self._xd = np.zeros(2 * m)
-        self._min_soft = self._min_collision = math.inf      # of the last evaluated rows
+        self._min_soft = self._min_collision = math.inf  # of the last evaluated rows
         if self.row_builder == 'per_sheep':
             form = self.collision_barrier.form if self.collision else 'squared'
             self._builder = FlockRows(
-                PerSheepRows(n, m, len(self.zones), len(self.pens), self.collision,
-                             self.separation_barrier is not None, compile_mode,
-                             collision_form=form),
-                self._xs, self._xd, self._p, self._layout_params)
+                PerSheepRows(
+                    n,
+                    m,
+                    len(self.zones),
+                    len(self.pens),
+                    self.collision,
+                    self.separation_barrier is not None,
+                    compile_mode,
+                    collision_form=form,
+                ),
+                self._xs,
+                self._xd,
+                self._p,
+                self._layout_params,
+            )
         else:
-            self._builder = GraphRows(self.model, labelled, self._param_slices, self._xs,
-                                      self._xd, self._p, compile_mode,
-                                      capped=self.capped_model)
+            self._builder = GraphRows(
+                self.model,
+                labelled,
+                self._param_slices,
+                self._xs,
+                self._xd,
+                self._p,
+                compile_mode,
+                capped=self.capped_model,
+            )
         self.rows, self.n_rows = self._builder.rows, self._builder.n_rows
         self.compiled = self._builder.compiled
-        beyond = [self.rows.slices[k].start for k in ('walls', 'dog_separation')
-                  if k in self.rows.slices]
-        self.n_paper_rows = min(beyond, default=self.n_rows)   # rows the paper prints
+        beyond = [
+            self.rows.slices[k].start for k in ('walls', 'dog_separation') if k in self.rows.slices
+        ]
+        self.n_paper_rows = min(beyond, default=self.n_rows)  # rows the paper prints
         self.soft = self.rows.soft
         self.collision_rows = np.zeros(self.n_rows, dtype=bool)
         if 'collision' in self.rows.slices:
@@ -255,20 +304,23 @@ class HerdingController:
         # The QP sees the barrier rows, then the constant speed rows (always hard).
         self._A_qp = np.zeros((self.n_rows + k, 2 * m))
         self._b_qp = np.zeros(self.n_rows + k)
-        self._A_qp[self.n_rows:], self._b_qp[self.n_rows:] = self._speed_A, self._speed_b
+        self._A_qp[self.n_rows :], self._b_qp[self.n_rows :] = self._speed_A, self._speed_b
         soft = np.r_[self.soft, np.zeros(k, dtype=bool)]
         self._qp = BarrierQP(2 * m, soft, self.slack_penalty, self.velocity_box)
         self._relaxed_qp = None
         if self.relax_penalty is not None:
-            prices = np.where(self.soft, self.slack_penalty or self.relax_penalty,
-                              self.relax_penalty)
+            prices = np.where(
+                self.soft, self.slack_penalty or self.relax_penalty, self.relax_penalty
+            )
             relax = np.r_[np.ones(self.n_rows, dtype=bool), np.zeros(k, dtype=bool)]
-            self._relaxed_qp = BarrierQP(2 * m, relax, np.r_[prices, np.zeros(k)],
-                                         self.velocity_box)
+            self._relaxed_qp = BarrierQP(
+                2 * m, relax, np.r_[prices, np.zeros(k)], self.velocity_box
+            )
 
     # -- parameters --------------------------------------------------------------
-    def set_gains(self, p1: float | None = None, p2: float | None = None,
-                  gamma: float | None = None) -> None:
+    def set_gains(
+        self, p1: float | None = None, p2: float | None = None, gamma: float | None = None
+    ) -> None:
         """Change p1, p2 (alpha = p1 + p2, beta = p1 * p2) or gamma without rebuilding."""
         self.p1 = check_positive('p1', p1) if p1 is not None else self.p1
         self.p2 = check_positive('p2', p2) if p2 is not None else self.p2
@@ -282,8 +334,9 @@ class HerdingController:
         self.model = model
         self._p[:6] = model.gain_vector()
 
-    def set_zones(self, zones: Sequence[ProtectedZone] | None = None,
-                  pens: Sequence[Pen] | None = None) -> None:
+    def set_zones(
+        self, zones: Sequence[ProtectedZone] | None = None, pens: Sequence[Pen] | None = None
+    ) -> None:
         """Move or resize the keep-out zones and pens (same counts) without rebuilding.
 
         Their centres and radii are parameters of the compiled rows, so one
@@ -295,8 +348,9 @@ class HerdingController:
             kind = ProtectedZone if label == 'zones' else Pen
             new = [self._typed(z, kind, label) for z in new]
             if len(new) != len(old):
-                raise ValueError(f'this controller was built for {len(old)} {label}, '
-                                 f'got {len(new)}')
+                raise ValueError(
+                    f'this controller was built for {len(old)} {label}, got {len(new)}'
+                )
             old[:] = new
             prefix = 'zone' if label == 'zones' else 'pen'
             for i, z in enumerate(new):
@@ -313,8 +367,7 @@ class HerdingController:
 
     @sheep_max_speed.setter
     def sheep_max_speed(self, value: float | None) -> None:
-        self._sheep_max_speed = (None if value is None
-                                 else check_positive('sheep_max_speed', value))
+        self._sheep_max_speed = None if value is None else check_positive('sheep_max_speed', value)
         if self.capped_model:
             self._p[-1] = UNBOUNDED_SPEED if value is None else self._sheep_max_speed
 
@@ -322,13 +375,17 @@ class HerdingController:
         """Change the dog-sheep collision radius (collision rows on) without rebuilding."""
         if self.collision_barrier is None:
             raise ValueError('this controller has no collision rows')
-        self.collision_barrier = DogSheepCollision(check_positive('collision radius', radius),
-                                                   self.collision_barrier.form)
+        self.collision_barrier = DogSheepCollision(
+            check_positive('collision radius', radius), self.collision_barrier.form
+        )
         self._p[self._param_slices['collision']] = self.collision_barrier.parameters()
 
-    def set_sheep_velocity_error(self, covariance: np.ndarray | None,
-                                 confidence: float = 2.0,
-                                 residual: np.ndarray | None = None) -> None:
+    def set_sheep_velocity_error(
+        self,
+        covariance: np.ndarray | None,
+        confidence: float = 2.0,
+        residual: np.ndarray | None = None,
+    ) -> None:
         """Hold the collision rows against a sheep velocity off the model's (robust rows).
 
         ``covariance`` (n, 2, 2): each sheep's velocity-error covariance at this state
@@ -355,15 +412,18 @@ class HerdingController:
             return
         cov = np.asarray(covariance, dtype=float)
         if cov.shape != (self.n_sheep, 2, 2) or not np.isfinite(cov).all():
-            raise ValueError(f'covariance must be {self.n_sheep} finite 2 x 2 matrices, '
-                             f'got shape {cov.shape}')
+            raise ValueError(
+                f'covariance must be {self.n_sheep} finite 2 x 2 matrices, got shape {cov.shape}'
+            )
         if not (math.isfinite(confidence) and confidence >= 0):
             raise ValueError(f'confidence must be finite and >= 0, got {confidence!r}')
         if residual is not None:
             residual = np.asarray(residual, dtype=float)
             if residual.shape != (self.n_sheep, 2) or not np.isfinite(residual).all():
-                raise ValueError(f'residual must be {self.n_sheep} finite [vx, vy] rows, '
-                                 f'got shape {residual.shape}')
+                raise ValueError(
+                    f'residual must be {self.n_sheep} finite [vx, vy] rows, '
+                    f'got shape {residual.shape}'
+                )
         self.velocity_error = (cov, float(confidence), residual)
 
     def set_zone_margins(self, margins: np.ndarray | None) -> None:
@@ -382,10 +442,11 @@ class HerdingController:
             return
         discs = self.zones + self.pens
         eps = np.asarray(margins, dtype=float)
-        if eps.shape != (len(discs), self.n_sheep) or not np.isfinite(eps).all() \
-                or (eps < 0).any():
-            raise ValueError(f'zone margins must be {len(discs)} x {self.n_sheep} finite '
-                             f'values >= 0 [m], got shape {eps.shape}')
+        if eps.shape != (len(discs), self.n_sheep) or not np.isfinite(eps).all() or (eps < 0).any():
+            raise ValueError(
+                f'zone margins must be {len(discs)} x {self.n_sheep} finite '
+                f'values >= 0 [m], got shape {eps.shape}'
+            )
         for k, pen in enumerate(self.pens):
             if (eps[len(self.zones) + k] >= pen.radius).any():
                 raise ValueError(f'a margin of pen {k} reaches its radius {pen.radius:g} m')
@@ -397,7 +458,7 @@ class HerdingController:
         for k, disc in enumerate(self.zones + self.pens):
             eps, r = self.zone_margins[k], disc.radius
             label = f'zone{k}' if k < len(self.zones) else f'pen{k - len(self.zones)}'
-            lost = (r + eps) ** 2 - r ** 2 if k < len(self.zones) else r ** 2 - (r - eps) ** 2
+            lost = (r + eps) ** 2 - r**2 if k < len(self.zones) else r**2 - (r - eps) ** 2
             b[self.rows.slices[label]] -= 0.5 * beta * lost
 
     def _pairs(self, sheep_xy, dog_xy) -> np.ndarray:
@@ -426,7 +487,7 @@ class HerdingController:
         sigma = np.sqrt(np.maximum(np.einsum('ika,iab,ikb->ik', unit, cov, unit), 0.0))
         radius = self.collision_barrier.radius
         margin = np.minimum(confidence * sigma, self.gamma * radius)
-        if residual is not None:             # closing faster than modelled: -unit . r > 0
+        if residual is not None:  # closing faster than modelled: -unit . r > 0
             margin = margin + np.maximum(-np.einsum('ika,ia->ik', unit, residual), 0.0)
         grown = np.minimum(margin / self.gamma, radius)
         fade = np.clip(1.0 - (dist - radius - grown) / radius, 0.0, 1.0)
@@ -437,9 +498,9 @@ class HerdingController:
         scaled by 1/2: A u <= (hd + gamma h) / 2, and hd is off by |g| x the error)."""
         margin, dist = self._collision_margin(xs, xd)
         sl = self.rows.slices['collision']
-        if self.collision_barrier.form == 'squared':          # |g| = 2 |z|
+        if self.collision_barrier.form == 'squared':  # |g| = 2 |z|
             b[sl] -= dist * margin
-        else:                                                  # |g| = 1
+        else:  # |g| = 1
             b[sl] -= 0.5 * margin
 
     def reset(self) -> None:
@@ -451,13 +512,18 @@ class HerdingController:
     # -- evaluation --------------------------------------------------------------
     def _positions(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
         """Validated flat copies [x1, y1, x2, ...] of the positions (fast path for arrays)."""
-        for out, value, name, count in ((self._xs, sheep_xy, 'sheep_xy', self.n_sheep),
-                                        (self._xd, dog_xy, 'dog_xy', self.n_dogs)):
-            if (type(value) is np.ndarray and value.dtype == np.float64
-                    and value.shape == (count, 2)):
+        for out, value, name, count in (
+            (self._xs, sheep_xy, 'sheep_xy', self.n_sheep),
+            (self._xd, dog_xy, 'dog_xy', self.n_dogs),
+        ):
+            if (
+                type(value) is np.ndarray
+                and value.dtype == np.float64
+                and value.shape == (count, 2)
+            ):
                 out[:] = value.reshape(-1)
                 if not math.isfinite(out @ out):
-                    check_points(name, value, count)         # raises, naming the bad row
+                    check_points(name, value, count)  # raises, naming the bad row
             else:
                 out[:] = check_points(name, value, count).reshape(-1)
         return self._xs, self._xd
@@ -474,7 +540,6 @@ class HerdingController:
             self._tighten_collision(b, xs.reshape(-1, 2), xd.reshape(-1, 2))
         if self.zone_margins is not None:
             self._tighten_zones(b)
-        self._recovery_rows(b, h)
         return A, b, h
 
     def _recovery_rows(self, b: np.ndarray, h: np.ndarray) -> None:
@@ -497,11 +562,11 @@ class HerdingController:
                 continue
             r = disc.radius
             if k < len(self.zones):
-                lost = (r + RECOVERY_CLEARANCE) ** 2 - r ** 2
+                lost = (r + RECOVERY_CLEARANCE) ** 2 - r**2
             else:
-                lost = r ** 2 - max(r - RECOVERY_CLEARANCE, 0.5 * r) ** 2
+                lost = r**2 - max(r - RECOVERY_CLEARANCE, 0.5 * r) ** 2
             rows = b[sl]
-            if self.slack_penalty is None:       # the QP holds these rows hard
+            if self.slack_penalty is None:  # the QP holds these rows hard
                 rows[inside] = INF
             else:
                 rows[inside] -= 0.5 * beta * lost
@@ -526,8 +591,9 @@ class HerdingController:
         arrays = tuple(np.asarray(a, dtype=float) for a in (sheep_offsets, dog_offsets))
         for name, a, shape in zip(('sheep_offsets', 'dog_offsets'), arrays, shapes):
             if a.shape != shape or not np.isfinite(a).all():
-                raise ValueError(f'{name} must be {shape[0]} finite [dx, dy] rows, '
-                                 f'got shape {a.shape}')
+                raise ValueError(
+                    f'{name} must be {shape[0]} finite [dx, dy] rows, got shape {a.shape}'
+                )
         self.bodies = arrays
 
     def _body_rows(self, A, b, h, xs: np.ndarray, xd: np.ndarray) -> None:
@@ -535,17 +601,22 @@ class HerdingController:
         sl = self.rows.slices['collision']
         n, m = self.n_sheep, self.n_dogs
         sheep_offsets, dog_offsets = self.bodies
-        reach = np.linalg.norm(dog_offsets, axis=1, keepdims=True)   # d, or 0 for a point
-        headings = np.divide(-dog_offsets, reach, out=np.zeros_like(dog_offsets),
-                             where=reach > 0)
+        reach = np.linalg.norm(dog_offsets, axis=1, keepdims=True)  # d, or 0 for a point
+        headings = np.divide(-dog_offsets, reach, out=np.zeros_like(dog_offsets), where=reach > 0)
         # The paper's model sends a sheep near a dog off at metres per second; a capped
         # sheep robot closes at most at its cap, and crediting more forbids a dog's
         # escape from a sheep on either side of it (seen in the arena family).
         velocity = cap_speed(self.model._velocity(xs, xd), self.sheep_max_speed)
         g, b_rows, h_rows = self.collision_barrier.body_rows(
-            xs + sheep_offsets, xd + dog_offsets, velocity, self.gamma, headings,
-            self.body_lookahead, reach[:, 0])
-        block = A[sl]                                   # a view: written in place
+            xs + sheep_offsets,
+            xd + dog_offsets,
+            velocity,
+            self.gamma,
+            headings,
+            self.body_lookahead,
+            reach[:, 0],
+        )
+        block = A[sl]  # a view: written in place
         block[:] = 0.0
         rows, dogs = np.arange(n * m), 2 * np.tile(np.arange(m), n)
         block[rows, dogs] = g[:, 0]
@@ -557,13 +628,15 @@ class HerdingController:
         p, sl = self._p, self._param_slices
         zones = [p[sl[f'zone{i}']] for i in range(len(self.zones))]
         pens = [p[sl[f'pen{i}']] for i in range(len(self.pens))]
-        return {'zones': np.concatenate(zones) if zones else np.zeros(0),
-                'pens': np.concatenate(pens) if pens else np.zeros(0),
-                'collision': p[sl['collision']][0] if 'collision' in sl else 0.0,
-                'dog_separation': p[sl['dog_separation']][0] if 'dog_separation' in sl else 0.0}
+        return {
+            'zones': np.concatenate(zones) if zones else np.zeros(0),
+            'pens': np.concatenate(pens) if pens else np.zeros(0),
+            'collision': p[sl['collision']][0] if 'collision' in sl else 0.0,
+            'dog_separation': p[sl['dog_separation']][0] if 'dog_separation' in sl else 0.0,
+        }
 
     def _raise_coincident(self, xs: np.ndarray, xd: np.ndarray) -> None:
-        self.model.velocity(xs, xd)               # raises CoincidentAgentsError naming the pair
+        self.model.velocity(xs, xd)  # raises CoincidentAgentsError naming the pair
         if self.separation_barrier is not None:
             dd = np.linalg.norm(xd[:, None] - xd[None], axis=-1) + np.eye(len(xd))
             if dd.min() < COINCIDENT_DISTANCE:
@@ -598,8 +671,9 @@ class HerdingController:
         sl = self.rows.slices['collision']
         b[sl] += 0.5 * (gain - self.gamma) * h[sl]
 
-    def all_constraints(self, sheep_xy, dog_xy,
-                        collision_gain: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def all_constraints(
+        self, sheep_xy, dog_xy, collision_gain: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Every row the QP sees, dog-dog rows included (no box or slack), the
         collision rows at ``collision_gain`` if given (a ``ControlResult``'s)."""
         A, b, h = self._evaluate(sheep_xy, dog_xy)
@@ -611,7 +685,7 @@ class HerdingController:
     def barrier_values(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """h, hd and hdd (dogs at rest) for every row, e.g. for the p1/p2 conditions."""
         self._positions(sheep_xy, dog_xy)
-        return tuple(out.copy() for out in self._builder.values())   # reads the buffers
+        return tuple(out.copy() for out in self._builder.values())  # reads the buffers
 
     def _relaxed(self, A, b, u_nom, failed):
         """The ``relax_penalty`` fallbacks, in order; (outcome, status).
@@ -626,14 +700,15 @@ class HerdingController:
         if relaxed.status == 'solved':
             return relaxed, 'relaxed'
         b_clear = b.copy()
-        b_clear[:self.n_rows][self.soft] = INF
+        b_clear[: self.n_rows][self.soft] = INF
         clear = self._relaxed_qp.solve(A, b_clear, u_nom)
         if clear.status == 'solved':
             return clear, 'collision_only'
         return failed, failed.status
 
-    def solve(self, sheep_xy, dog_xy, u_nominal=None,
-              collision_gain: tuple[float, float] | None = None) -> ControlResult:
+    def solve(
+        self, sheep_xy, dog_xy, u_nominal=None, collision_gain: tuple[float, float] | None = None
+    ) -> ControlResult:
         """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``.
 
         ``collision_gain`` (low, high): the collision rows' gain for this tick is the
@@ -645,6 +720,7 @@ class HerdingController:
         """
         t0 = time.perf_counter()
         A, b, h = self._evaluate(sheep_xy, dog_xy)
+        self._recovery_rows(b, h)  # the QP's rows only: constraints() stays the paper's
         u_nom = None
         if u_nominal is not None:
             u_nom = np.asarray(u_nominal, dtype=float).reshape(-1)
@@ -654,7 +730,7 @@ class HerdingController:
         if collision_gain is not None and self.collision_barrier is not None:
             gain = self._admit_approach(A, b, h, u_nom, *collision_gain)
         if len(self._speed_b):
-            self._A_qp[:self.n_rows], self._b_qp[:self.n_rows] = A, b
+            self._A_qp[: self.n_rows], self._b_qp[: self.n_rows] = A, b
             A, b = self._A_qp, self._b_qp
         out = self._qp.solve(A, b, u_nom)
         status = out.status
@@ -665,9 +741,16 @@ class HerdingController:
         checked = out.solver_called or status in ('relaxed', 'collision_only')
         max_violation = self._qp.max_violation(A, b, u) if checked else 0.0
         return ControlResult(
-            u=u.reshape(self.n_dogs, 2), status=status, ok=ok,
+            u=u.reshape(self.n_dogs, 2),
+            status=status,
+            ok=ok,
             solve_time=time.perf_counter() - t0,
-            min_barrier=self._min_soft, min_collision_barrier=self._min_collision,
+            min_barrier=self._min_soft,
+            min_collision_barrier=self._min_collision,
             max_slack=float(out.slack.max()) if ok and out.slack.size else 0.0,
-            max_violation=max_violation, solver_called=out.solver_called,
-            iterations=out.iterations, fallback=not ok, collision_gain=gain)
+            max_violation=max_violation,
+            solver_called=out.solver_called,
+            iterations=out.iterations,
+            fallback=not ok,
+            collision_gain=gain,
+        )

@@ -55,8 +55,9 @@ def p2_lower_bound(h: np.ndarray, hd: np.ndarray, hdd: np.ndarray, p1: float) ->
     return float(max(0.0, ratio.max(initial=0.0)))
 
 
-def check_design(controller, sheep_xy, dog_xy, p1: float | None = None,
-                 p2: float | None = None) -> DesignReport:
+def check_design(
+    controller, sheep_xy, dog_xy, p1: float | None = None, p2: float | None = None
+) -> DesignReport:
     """Check p1, p2 (default: the controller's) against both conditions at a state."""
     p1 = controller.p1 if p1 is None else p1
     p2 = controller.p2 if p2 is None else p2
@@ -69,8 +70,9 @@ def check_design(controller, sheep_xy, dog_xy, p1: float | None = None,
         violations.append(f'p1 = {p1:g} violates eq:condition_on_p1: need p1 > {p1_lower:.4g}')
     p2_lower = p2_lower_bound(*_right_side(h, hd, hdd), p1)
     if p2 <= 0 or p2 <= p2_lower:
-        violations.append(f'p2 = {p2:g} violates eq:condition_on_p2 for p1 = {p1:g}: '
-                          f'need p2 > {p2_lower:.4g}')
+        violations.append(
+            f'p2 = {p2:g} violates eq:condition_on_p2 for p1 = {p1:g}: need p2 > {p2_lower:.4g}'
+        )
     return DesignReport(p1_lower, p2_lower, violations, recovering)
 
 
@@ -86,8 +88,14 @@ def intrusions(zones, pens, sheep_xy) -> list[tuple[int, str, float]]:
     return out
 
 
-def choose_p1_p2(controller, sheep_xy, dog_xy, margin: float = 1.2,
-                 floor: float = 1.0, ceiling: float | None = None) -> tuple[float, float]:
+def choose_p1_p2(
+    controller,
+    sheep_xy,
+    dog_xy,
+    margin: float = 1.2,
+    floor: float = 1.0,
+    ceiling: float | None = None,
+) -> tuple[float, float]:
     """Pick p1, p2 that satisfy both conditions with a safety ``margin`` at this state.
 
     p1 = max(floor, margin * bound1); p2 likewise for that p1, both over the rows

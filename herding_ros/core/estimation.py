@@ -48,8 +48,9 @@ SATURATED = 0.8
 def theta_of(model: SheepModel) -> np.ndarray:
     """The linear parameter vector of a model."""
     gx, gy = model.goal
-    return np.array([model.k_s, model.k_s * model.r_s ** 3, model.k_g, model.k_g * gx,
-                     model.k_g * gy, model.k_d])
+    return np.array(
+        [model.k_s, model.k_s * model.r_s**3, model.k_g, model.k_g * gx, model.k_g * gy, model.k_d]
+    )
 
 
 def model_of(theta: np.ndarray, fallback: SheepModel) -> SheepModel:
@@ -57,8 +58,7 @@ def model_of(theta: np.ndarray, fallback: SheepModel) -> SheepModel:
     k_s, ksr3, k_g, kgx, kgy, k_d = (float(v) for v in theta)
     r_s = (ksr3 / k_s) ** (1.0 / 3.0) if k_s > 1e-9 and ksr3 > 0 else fallback.r_s
     goal = (kgx / k_g, kgy / k_g) if k_g > 1e-9 else fallback.goal
-    return SheepModel(k_s=max(k_s, 0.0), k_g=max(k_g, 0.0), k_d=max(k_d, 0.0), r_s=r_s,
-                      goal=goal)
+    return SheepModel(k_s=max(k_s, 0.0), k_g=max(k_g, 0.0), k_d=max(k_d, 0.0), r_s=r_s, goal=goal)
 
 
 def symbolic_regressor(xs: ca.SX, xd: ca.SX) -> ca.SX:
@@ -79,8 +79,16 @@ def symbolic_regressor(xs: ca.SX, xd: ca.SX) -> ca.SX:
             e2 = ca.dot(e, e)
             flee += e / (e2 * ca.sqrt(e2))
         for axis in range(2):
-            rows.append(ca.horzcat(attract[axis], repel[axis], -xs[i, axis],
-                                   float(axis == 0), float(axis == 1), flee[axis]))
+            rows.append(
+                ca.horzcat(
+                    attract[axis],
+                    repel[axis],
+                    -xs[i, axis],
+                    float(axis == 0),
+                    float(axis == 1),
+                    flee[axis],
+                )
+            )
     return ca.vertcat(*rows)
 
 
@@ -89,12 +97,16 @@ def regressor_function(n_sheep: int, n_dogs: int, compile: str | bool = 'auto') 
     """(sheep, dogs, velocities) -> (phi^T phi, phi^T v, phi, sum of phi) for one size,
     built (and compiled, when worthwhile) once per process: generated C makes an
     estimator update a few microseconds where numpy's small-array calls took tens."""
-    xs, xd, v = (ca.SX.sym(name, 2 * count) for name, count in
-                 (('xs', n_sheep), ('xd', n_dogs), ('v', n_sheep)))
+    xs, xd, v = (
+        ca.SX.sym(name, 2 * count)
+        for name, count in (('xs', n_sheep), ('xd', n_dogs), ('v', n_sheep))
+    )
     phi = symbolic_regressor(ca.reshape(xs, 2, n_sheep).T, ca.reshape(xd, 2, n_dogs).T)
-    fn = ca.Function('sheep_regressor', [xs, xd, v],
-                     [ca.densify(phi.T @ phi), ca.densify(phi.T @ v), ca.densify(phi),
-                      ca.sum1(ca.sum2(phi))])
+    fn = ca.Function(
+        'sheep_regressor',
+        [xs, xd, v],
+        [ca.densify(phi.T @ phi), ca.densify(phi.T @ v), ca.densify(phi), ca.sum1(ca.sum2(phi))],
+    )
     return maybe_compile(fn, compile)[0]
 
 
@@ -113,8 +125,7 @@ class Regressor:
         inputs[1][:] = np.ravel(xd)
         inputs[2][:] = 0.0 if velocity is None else np.ravel(velocity)
         info, rhs, phi, total = self._fn()
-        return (info.reshape(6, 6), rhs, phi.reshape(6, 2 * self.n).T,
-                bool(np.isfinite(total[0])))
+        return (info.reshape(6, 6), rhs, phi.reshape(6, 2 * self.n).T, bool(np.isfinite(total[0])))
 
 
 def regressor(xs: np.ndarray, xd: np.ndarray) -> np.ndarray:
@@ -140,9 +151,17 @@ class Excitation:
 class SheepModelEstimator:
     """Recursive least squares for the sheep's gains, safety radius and goal (see module)."""
 
-    def __init__(self, n_sheep: int, n_dogs: int, prior: SheepModel | None = None,
-                 prior_std: float = 0.5, window: int = WINDOW, forgetting: float = 1.0,
-                 noise_std: float = 0.01, max_speed: float | None = None) -> None:
+    def __init__(
+        self,
+        n_sheep: int,
+        n_dogs: int,
+        prior: SheepModel | None = None,
+        prior_std: float = 0.5,
+        window: int = WINDOW,
+        forgetting: float = 1.0,
+        noise_std: float = 0.01,
+        max_speed: float | None = None,
+    ) -> None:
         if int(n_sheep) != n_sheep or n_sheep < 1:
             raise ValueError(f'n_sheep must be a positive integer, got {n_sheep!r}')
         if int(n_dogs) != n_dogs or n_dogs < 0:
@@ -157,15 +176,14 @@ class SheepModelEstimator:
             raise ValueError(f'max_speed must be > 0 m/s or None, got {max_speed!r}')
         # Sheep robots capped at this speed (None: sheep that follow the model's speed).
         self.max_speed = None if max_speed is None else float(max_speed)
-        self.saturated = 0                  # sheep-frames left out at the cap
+        self.saturated = 0  # sheep-frames left out at the cap
         self.n, self.m = int(n_sheep), int(n_dogs)
         self.prior = prior if prior is not None else SheepModel()
         self.window, self.forgetting, self.noise_std = int(window), float(forgetting), noise_std
         theta0 = theta_of(self.prior)
         # Prior spread relative to each value (goal terms relative to k_G times 1 m).
-        scale = np.maximum(np.abs(theta0), [1e-2, 1e-5, 1e-2, self.prior.k_g, self.prior.k_g,
-                                            1e-3])
-        self._prior_info = np.diag(1.0 / (prior_std * scale) ** 2) * noise_std ** 2
+        scale = np.maximum(np.abs(theta0), [1e-2, 1e-5, 1e-2, self.prior.k_g, self.prior.k_g, 1e-3])
+        self._prior_info = np.diag(1.0 / (prior_std * scale) ** 2) * noise_std**2
         self._theta0 = theta0
         self._info = np.zeros((6, 6))
         self._rhs = np.zeros(6)
@@ -192,8 +210,10 @@ class SheepModelEstimator:
         xs = np.asarray(sheep_xy, dtype=float)
         xd = np.asarray(dog_xy, dtype=float).reshape(-1, 2) if self.m else np.zeros((0, 2))
         if xs.shape != (self.n, 2) or xd.shape != (self.m, 2):
-            raise ValueError(f'expected sheep_xy ({self.n}, 2) and dog_xy ({self.m}, 2), got '
-                             f'{xs.shape} and {xd.shape}')
+            raise ValueError(
+                f'expected sheep_xy ({self.n}, 2) and dog_xy ({self.m}, 2), got '
+                f'{xs.shape} and {xd.shape}'
+            )
         if not (np.isfinite(t) and np.isfinite(xs).all() and np.isfinite(xd).all()):
             self.rejected += 1
             return False
@@ -210,13 +230,13 @@ class SheepModelEstimator:
         return True
 
     def _accumulate(self) -> None:
-        order = (np.arange(self.window) + self._head) % self.window   # oldest first
+        order = (np.arange(self.window) + self._head) % self.window  # oldest first
         c = order[self.window // 2]
         tau = self._times[order] - self._times[c]
         span = max(tau[-1] - tau[0], 1e-9)
         s = tau / span
         if self._weights is None or np.abs(s - self._last_s).max() > 1e-4:
-            basis = np.stack((np.ones_like(s), s, s * s))              # (3, W)
+            basis = np.stack((np.ones_like(s), s, s * s))  # (3, W)
             # Weights of a least-squares quadratic: the fit's value and slope at the centre
             # (reused while the stamps keep their spacing, as motion capture's do).
             self._weights = np.linalg.solve(basis @ basis.T, basis)
@@ -226,7 +246,7 @@ class SheepModelEstimator:
         centre = (w[0] @ pos).reshape(self.n, 2)
         velocity = (w[1] @ pos) / span
         info, rhs, phi, finite = self._regressor(centre, self._dogs[c], velocity)
-        if not finite:                                          # coincident agents
+        if not finite:  # coincident agents
             self.rejected += 1
             return
         if self.max_speed is not None:
@@ -271,19 +291,25 @@ class SheepModelEstimator:
     @property
     def covariance(self) -> np.ndarray:
         """Posterior covariance of theta (velocity noise ``noise_std`` per axis)."""
-        return self.noise_std ** 2 * np.linalg.inv(self._prior_info + self._info)
+        return self.noise_std**2 * np.linalg.inv(self._prior_info + self._info)
 
     @property
     def excitation(self) -> Excitation:
-        prior_var = self.noise_std ** 2 / np.diag(self._prior_info)
+        prior_var = self.noise_std**2 / np.diag(self._prior_info)
         return Excitation(np.diag(self.covariance) / prior_var)
 
     def report(self) -> dict:
         """The estimate for people (diagnostics, logs): model, each parameter's std and
         whether the data determine it, frames used and refused."""
         model, std = self.model, np.sqrt(np.diag(self.covariance))
-        out = {'k_s': model.k_s, 'k_g': model.k_g, 'k_d': model.k_d, 'r_s': model.r_s,
-               'goal_x': model.goal[0], 'goal_y': model.goal[1]}
+        out = {
+            'k_s': model.k_s,
+            'k_g': model.k_g,
+            'k_d': model.k_d,
+            'r_s': model.r_s,
+            'goal_x': model.goal[0],
+            'goal_y': model.goal[1],
+        }
         for name, s, known in zip(PARAMETERS, std, self.excitation.determined.values()):
             out[f'std.{name}'] = float(s)
             out[f'determined.{name}'] = known

@@ -27,7 +27,6 @@ in the same order and with the same values as the single graph (tested).
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
 
 import casadi as ca
@@ -52,14 +51,14 @@ def _velocity_of_selected(xs_v, xd_v, e, g):
     The self pair gets r^2 = 1 and d = 0, so it adds nothing and stays finite.
     """
     n, m = e.shape[0], xd_v.shape[0] // 2
-    xs, xd = ca.reshape(xs_v, 2, n), ca.reshape(xd_v, 2, m)          # columns are agents
+    xs, xd = ca.reshape(xs_v, 2, n), ca.reshape(xd_v, 2, m)  # columns are agents
     xi = xs @ e
     k_s, k_g, k_d, r_s, gx, gy = (g[i] for i in range(6))
     d_s = xs - ca.repmat(xi, 1, n)
     r2_s = ca.sum1(d_s * d_s) + e.T
     root = ca.sqrt(r2_s)
     inv_r3 = 1 / (r2_s * root)
-    f = k_s * (d_s @ (1 - r_s ** 3 * inv_r3).T) + k_g * (ca.vertcat(gx, gy) - xi)
+    f = k_s * (d_s @ (1 - r_s**3 * inv_r3).T) + k_g * (ca.vertcat(gx, gy) - xi)
     f = f + _dog_push(xi, xd, k_d)
     return f, ca.vertcat(inv_r3.T, (inv_r3 * root).T)
 
@@ -84,8 +83,8 @@ def _flock_acceleration(xi, fi, xs_v, F, pair, xd_v, g):
     d = ca.reshape(xs_v, 2, n) - ca.repmat(xi, 1, n)
     dd = ca.reshape(F, 2, n) - ca.repmat(fi, 1, n)
     q, inv_r2 = pair[:n].T, pair[n:].T
-    dq = -3.0 * q * inv_r2 * ca.sum1(d * dd)                       # d/dt of 1/r^3
-    a = r_s ** 3
+    dq = -3.0 * q * inv_r2 * ca.sum1(d * dd)  # d/dt of 1/r^3
+    a = r_s**3
     w = k_s * (dd @ (1 - a * q).T - a * (d @ dq.T))
     xd_cols = ca.reshape(xd_v, 2, xd_v.shape[0] // 2)
     return w - k_g * fi + ca.jtimes(_dog_push(xi, xd_cols, k_d), xi, fi)
@@ -94,40 +93,51 @@ def _flock_acceleration(xi, fi, xs_v, F, pair, xd_v, g):
 class PerSheepRows:
     """Rows of zones, pens, collision and dog separation for an n x m problem, mapped."""
 
-    def __init__(self, n: int, m: int, n_zones: int, n_pens: int,
-                 collision: bool, separation: bool, compile_mode='auto',
-                 collision_form: str = 'squared') -> None:
+    def __init__(
+        self,
+        n: int,
+        m: int,
+        n_zones: int,
+        n_pens: int,
+        collision: bool,
+        separation: bool,
+        compile_mode='auto',
+        collision_form: str = 'squared',
+    ) -> None:
         self.n, self.m, self.nz, self.np_ = n, m, n_zones, n_pens
         self.collision, self.separation = collision, separation
         xs_v, xd_v = ca.SX.sym('xs', 2 * n), ca.SX.sym('xd', 2 * m)
         e, g = ca.SX.sym('e', n), ca.SX.sym('g', 6)
         f_sel, pair_sel = _velocity_of_selected(xs_v, xd_v, e, g)
         vel = ca.Function('flock_velocity', [xs_v, xd_v, e, g], [f_sel, pair_sel])
-        self._vel = self._mapped(vel.map('flock_velocity_map', 'serial', n, [0, 1, 3], []),
-                                 compile_mode)
+        self._vel = self._mapped(
+            vel.map('flock_velocity_map', 'serial', n, [0, 1, 3], []), compile_mode
+        )
         # Pass 2: rows of sheep i for every zone and pen, from h(x_i) by autodiff.
         xi, fi, pair_q = ca.SX.sym('xi', 2), ca.SX.sym('fi', 2), ca.SX.sym('pair', 2 * n)
         F = ca.SX.sym('F', 2 * n)
         zp, pp = ca.SX.sym('zp', 3 * n_zones), ca.SX.sym('pp', 3 * n_pens)
         alpha, beta = ca.SX.sym('alpha'), ca.SX.sym('beta')
-        hs = [ca.sumsqr(xi - zp[3 * z:3 * z + 2]) - zp[3 * z + 2] ** 2 for z in range(n_zones)]
-        hs += [pp[3 * z + 2] ** 2 - ca.sumsqr(xi - pp[3 * z:3 * z + 2]) for z in range(n_pens)]
+        hs = [ca.sumsqr(xi - zp[3 * z : 3 * z + 2]) - zp[3 * z + 2] ** 2 for z in range(n_zones)]
+        hs += [pp[3 * z + 2] ** 2 - ca.sumsqr(xi - pp[3 * z : 3 * z + 2]) for z in range(n_pens)]
         self.n_herd = len(hs) * n
         if hs:
             h = ca.vertcat(*hs)
-            hd = ca.jtimes(h, xi, fi)                                    # dh/dx_i . f_i
+            hd = ca.jtimes(h, xi, fi)  # dh/dx_i . f_i
             w = _flock_acceleration(xi, fi, xs_v, F, pair_q, xd_v, g)
             hdd0 = ca.jtimes(hd, xi, fi) + ca.jtimes(hd, fi, w)
             # d hd / d x_D = (d hd / d f_i)(d f_i / d x_D); only the dogs' term of f_i moves.
             push = _dog_push(xi, ca.reshape(xd_v, 2, m), g[2])
             A = -0.5 * ca.jacobian(hd, fi) @ ca.jacobian(push, xd_v)
             b = 0.5 * (hdd0 + alpha * hd + beta * h)
-            rows = ca.Function('flock_herd_rows',
-                               [xi, fi, pair_q, xs_v, F, xd_v, g, zp, pp, alpha, beta],
-                               [ca.densify(A.T), ca.densify(b), ca.densify(h), ca.densify(hd),
-                                ca.densify(hdd0)])
-            self._herd = self._mapped(rows.map('flock_herd_map', 'serial', n,
-                                               [3, 4, 5, 6, 7, 8, 9, 10], []), compile_mode)
+            rows = ca.Function(
+                'flock_herd_rows',
+                [xi, fi, pair_q, xs_v, F, xd_v, g, zp, pp, alpha, beta],
+                [ca.densify(A.T), ca.densify(b), ca.densify(h), ca.densify(hd), ca.densify(hdd0)],
+            )
+            self._herd = self._mapped(
+                rows.map('flock_herd_map', 'serial', n, [3, 4, 5, 6, 7, 8, 9, 10], []), compile_mode
+            )
             # The pair quantities of pass 1 are read by pass 2 in place, not copied.
             self._herd[0].bind_input(2, self._vel[0].outputs[1])
         # Collision rows of sheep i against every dog (m rows, each with one 2-wide block),
@@ -135,28 +145,43 @@ class PerSheepRows:
         x_one, f_one = ca.SX.sym('x_one', 2), ca.SX.sym('f_one', 2)
         radius, gamma = ca.SX.sym('radius'), ca.SX.sym('gamma')
         xd_cols = ca.reshape(xd_v, 2, m)
-        hc = ca.vertcat(*[collision_barrier(ca.sumsqr(x_one - xd_cols[:, k]), radius,
-                                            collision_form) for k in range(m)])
-        hc_d = ca.jtimes(hc, x_one, f_one)              # motion of the sheep only
-        blocks = -0.5 * ca.vertcat(*[ca.jacobian(hc[k], xd_v[2 * k:2 * k + 2]).T
-                                     for k in range(m)])
+        hc = ca.vertcat(
+            *[
+                collision_barrier(ca.sumsqr(x_one - xd_cols[:, k]), radius, collision_form)
+                for k in range(m)
+            ]
+        )
+        hc_d = ca.jtimes(hc, x_one, f_one)  # motion of the sheep only
+        blocks = -0.5 * ca.vertcat(
+            *[ca.jacobian(hc[k], xd_v[2 * k : 2 * k + 2]).T for k in range(m)]
+        )
         self._pairs = {}
         if collision:
-            col = ca.Function('flock_collision_rows', [x_one, xd_v, f_one, radius, gamma],
-                              [blocks, 0.5 * (hc_d + gamma * hc), hc, hc_d])
+            col = ca.Function(
+                'flock_collision_rows',
+                [x_one, xd_v, f_one, radius, gamma],
+                [blocks, 0.5 * (hc_d + gamma * hc), hc, hc_d],
+            )
             self._pairs['collision'] = self._mapped(
-                col.map('flock_collision_map', 'serial', n, [1, 3, 4], []), compile_mode)
+                col.map('flock_collision_map', 'serial', n, [1, 3, 4], []), compile_mode
+            )
         a_s, a_d = ca.SX.sym('a_s', 2), ca.SX.sym('a_d', 2)
-        hp = ca.sumsqr(a_s - a_d) - radius ** 2
-        pair = ca.Function('flock_pair_row', [a_s, a_d, radius, gamma],
-                           [-0.5 * ca.jacobian(hp, a_d).T, 0.5 * gamma * hp, hp])
+        hp = ca.sumsqr(a_s - a_d) - radius**2
+        pair = ca.Function(
+            'flock_pair_row',
+            [a_s, a_d, radius, gamma],
+            [-0.5 * ca.jacobian(hp, a_d).T, 0.5 * gamma * hp, hp],
+        )
         n_sep = m * (m - 1) // 2
         if separation and n_sep:
             self._pairs['dog_separation'] = self._mapped(
-                pair.map('flock_separation_map', 'serial', n_sep, [2, 3], []), compile_mode)
-        pairs = [(label, count) for label, count in (('collision', n * m),
-                                                     ('dog_separation', n_sep))
-                 if label in self._pairs]
+                pair.map('flock_separation_map', 'serial', n_sep, [2, 3], []), compile_mode
+            )
+        pairs = [
+            (label, count)
+            for label, count in (('collision', n * m), ('dog_separation', n_sep))
+            if label in self._pairs
+        ]
         parts = [self._vel, *self._pairs.values()] + ([self._herd] if hs else [])
         self.compiled = all(compiled for _, compiled in parts)
         self._vel[0].inputs[2][:] = np.eye(n).ravel()
@@ -178,7 +203,7 @@ class PerSheepRows:
             start += count
         degree = np.r_[np.full(self.n_herd, 2), np.full(self.n_rows - self.n_herd, 1)]
         self.layout = RowLayout(degree.astype(int), degree == 2, slices)
-        self._sep_pairs = np.triu_indices(m, 1)           # same order as DogDogSeparation
+        self._sep_pairs = np.triu_indices(m, 1)  # same order as DogDogSeparation
         col = self.layout.slices.get('collision', slice(0, 0))
         self._col_view = None
         if collision:
@@ -187,27 +212,29 @@ class PerSheepRows:
             full = self.A[col].reshape(n, m, m, 2)
             s0, s1, s2, s3 = full.strides
             self._col_view = np.lib.stride_tricks.as_strided(
-                full, shape=(n, m, 2), strides=(s0, s1 + s2, s3), writeable=True)
+                full, shape=(n, m, 2), strides=(s0, s1 + s2, s3), writeable=True
+            )
 
     @staticmethod
     def _mapped(fn: ca.Function, mode) -> tuple[BufferedFunction, bool]:
         compiled_fn, compiled = maybe_compile(fn, mode)
         return BufferedFunction(compiled_fn), compiled
 
-    def evaluate(self, xs_flat: np.ndarray, xd_flat: np.ndarray, p: np.ndarray,
-                 layout_params: dict) -> None:
+    def evaluate(
+        self, xs_flat: np.ndarray, xd_flat: np.ndarray, p: np.ndarray, layout_params: dict
+    ) -> None:
         """Fill self.A, self.b, self.h (and hd, hdd0) for one state."""
         n, m = self.n, self.m
         vel = self._vel[0]
         vel.inputs[0][:] = xs_flat
         vel.inputs[1][:] = xd_flat
         vel.inputs[3][:] = p[:6]
-        F = vel()[0]                                     # (2, n) column-major = [f1x, f1y, ...]
+        F = vel()[0]  # (2, n) column-major = [f1x, f1y, ...]
         self.velocities = F
         if self.n_herd:
             herd = self._herd[0]
-            herd.inputs[0][:] = xs_flat                  # x_i, mapped over the flock
-            herd.inputs[1][:] = F                        # f_i, mapped over the flock
+            herd.inputs[0][:] = xs_flat  # x_i, mapped over the flock
+            herd.inputs[1][:] = F  # f_i, mapped over the flock
             herd.inputs[3][:] = xs_flat
             herd.inputs[4][:] = F
             herd.inputs[5][:] = xd_flat
@@ -218,13 +245,13 @@ class PerSheepRows:
             at, b, h, hd, hdd = herd()
             k = self.nz + self.np_
             # map output: sheep-major (i, barrier); the controller wants barrier-major.
-            self.A[:self.n_herd] = at.reshape(n, k, 2 * m).transpose(1, 0, 2).reshape(-1, 2 * m)
+            self.A[: self.n_herd] = at.reshape(n, k, 2 * m).transpose(1, 0, 2).reshape(-1, 2 * m)
             for dst, src in ((self.b, b), (self.h, h), (self.hd, hd), (self.hdd0, hdd)):
-                dst[:self.n_herd] = src.reshape(n, k).T.ravel()
+                dst[: self.n_herd] = src.reshape(n, k).T.ravel()
         start = self.n_herd
         if 'collision' in self._pairs:
             fn = self._pairs['collision'][0]
-            fn.inputs[0][:] = xs_flat                    # mapped over sheep: row i*m + k
+            fn.inputs[0][:] = xs_flat  # mapped over sheep: row i*m + k
             fn.inputs[1][:] = xd_flat
             fn.inputs[2][:] = F
             fn.inputs[3][0], fn.inputs[4][0] = layout_params['collision'], p[8]
@@ -260,8 +287,9 @@ def _as_slice(index: np.ndarray):
 class FlockRows:
     """PerSheepRows behind the row-builder interface of graph_rows.py, on bound buffers."""
 
-    def __init__(self, flock: PerSheepRows, xs: np.ndarray, xd: np.ndarray, p: np.ndarray,
-                 layout_params) -> None:
+    def __init__(
+        self, flock: PerSheepRows, xs: np.ndarray, xd: np.ndarray, p: np.ndarray, layout_params
+    ) -> None:
         self.flock, self._xs, self._xd, self._p = flock, xs, xd, p
         self._layout_params = layout_params
         self.rows, self.n_rows, self.compiled = flock.layout, flock.n_rows, flock.compiled

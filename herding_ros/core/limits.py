@@ -32,7 +32,7 @@ def cap_speed_symbolic(f: ca.SX, max_speed) -> ca.SX:
     ``max_speed`` may be a symbol (``UNBOUNDED_SPEED``: no cap).  The tiny constant
     under the root keeps the derivative finite at rest, where the cap is inactive.
     """
-    speed = ca.sqrt(ca.sum2(f ** 2) + 1e-12)
+    speed = ca.sqrt(ca.sum2(f**2) + 1e-12)
     return f * ca.repmat(max_speed / ca.fmax(max_speed, speed), 1, 2)
 
 
@@ -40,8 +40,9 @@ def cap_speed_symbolic(f: ca.SX, max_speed) -> ca.SX:
 GEOFENCE_CLEARANCE = 0.02
 
 
-def geofence(u: np.ndarray, points: np.ndarray, poses: np.ndarray, arena, margin: float,
-             body: float) -> tuple[np.ndarray, np.ndarray]:
+def geofence(
+    u: np.ndarray, points: np.ndarray, poses: np.ndarray, arena, margin: float, body: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The last check before the wheels: no dog drives off the table.
 
     ``u`` (m, 2) moves the offset points ``points``; ``poses`` (m, 3) are the robots'
@@ -63,8 +64,10 @@ def geofence(u: np.ndarray, points: np.ndarray, poses: np.ndarray, arena, margin
     out[near_hi & (out > 0)] = 0.0
     e = np.c_[np.cos(poses[:, 2]), np.sin(poses[:, 2])]
     v = np.einsum('ka,ka->k', e, out)
-    centre_step = v[:, None] * e                    # the centre's velocity
-    outward = (((poses[:, :2] - lo < body) & (centre_step < 0))
-               | ((hi - poses[:, :2] < body) & (centre_step > 0))).any(axis=1)
+    centre_step = v[:, None] * e  # the centre's velocity
+    outward = (
+        ((poses[:, :2] - lo < body) & (centre_step < 0))
+        | ((hi - poses[:, :2] < body) & (centre_step > 0))
+    ).any(axis=1)
     out[outward] -= v[outward, None] * e[outward]
     return out, (out != before).any(axis=1)

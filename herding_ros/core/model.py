@@ -18,7 +18,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from herding_ros.core.validation import check_nonnegative, check_positive, check_points
+from herding_ros.core.validation import check_nonnegative, check_points, check_positive
 
 #: Distances below this are treated as coincident agents.  The model has a
 #: 1/r^3 singularity there, so we refuse rather than return inf or NaN.
@@ -67,17 +67,17 @@ class SheepModel:
     def _velocity(self, xs: np.ndarray, xd: np.ndarray) -> np.ndarray:
         """Velocity without input validation, for the simulator's inner loop."""
         n = xs.shape[0]
-        d_ss = xs[None, :, :] - xs[:, None, :]          # [i, j] = x_j - x_i
+        d_ss = xs[None, :, :] - xs[:, None, :]  # [i, j] = x_j - x_i
         r_ss = np.sqrt(np.einsum('ijk,ijk->ij', d_ss, d_ss))
         np.fill_diagonal(r_ss, np.inf)
         if n > 1 and r_ss.min() < COINCIDENT_DISTANCE:
             i, j = np.unravel_index(np.argmin(r_ss), r_ss.shape)
             raise CoincidentAgentsError(f'sheep {i} and sheep {j} coincide at {xs[i].tolist()}')
-        coh = (1.0 - self.r_s ** 3 / r_ss ** 3)[:, :, None] * d_ss
+        coh = (1.0 - self.r_s**3 / r_ss**3)[:, :, None] * d_ss
         coh[np.arange(n), np.arange(n)] = 0.0
         v = self.k_s * coh.sum(axis=1) + self.k_g * (np.asarray(self.goal) - xs)
         if xd.shape[0]:
-            d_sd = xs[:, None, :] - xd[None, :, :]      # [i, k] = x_Si - x_Dk
+            d_sd = xs[:, None, :] - xd[None, :, :]  # [i, k] = x_Si - x_Dk
             r_sd = np.sqrt(np.einsum('ijk,ijk->ij', d_sd, d_sd))
             if r_sd.min() < COINCIDENT_DISTANCE:
                 i, k = np.unravel_index(np.argmin(r_sd), r_sd.shape)
@@ -86,16 +86,20 @@ class SheepModel:
         return v
 
     # -- symbolic ----------------------------------------------------------------
-    def symbolic_velocity(self, xs: ca.SX, xd: ca.SX,
-                          gains: Sequence[ca.SX] | None = None) -> ca.SX:
+    def symbolic_velocity(
+        self, xs: ca.SX, xd: ca.SX, gains: Sequence[ca.SX] | None = None
+    ) -> ca.SX:
         """The same model as a CasADi expression.
 
         ``xs`` is an (n, 2) SX, ``xd`` an (m, 2) SX; returns (n, 2).  ``gains``
         optionally replaces (k_s, k_g, k_d, r_s, goal_x, goal_y) by symbols, so a
         compiled controller can change them without being rebuilt.
         """
-        k_s, k_g, k_d, r_s, gx, gy = gains if gains is not None else (
-            self.k_s, self.k_g, self.k_d, self.r_s, self.goal[0], self.goal[1])
+        k_s, k_g, k_d, r_s, gx, gy = (
+            gains
+            if gains is not None
+            else (self.k_s, self.k_g, self.k_d, self.r_s, self.goal[0], self.goal[1])
+        )
         n, m = xs.shape[0], xd.shape[0]
         # Each sheep pair's 1/r^3 is formed once and used by both sheep; r^3 = r^2 sqrt(r^2)
         # avoids pow(), which dominates the generated code otherwise.
@@ -110,7 +114,7 @@ class SheepModel:
             fi = k_g * (ca.horzcat(gx, gy) - xs[i, :])
             for j in range(n):
                 if j != i:
-                    fi = fi + k_s * (1 - r_s ** 3 * inv_r3[i, j]) * (xs[j, :] - xs[i, :])
+                    fi = fi + k_s * (1 - r_s**3 * inv_r3[i, j]) * (xs[j, :] - xs[i, :])
             for k in range(m):
                 d = xs[i, :] - xd[k, :]
                 r2 = ca.dot(d, d)

@@ -36,6 +36,7 @@ from herding_ros.core.codegen import BufferedFunction, maybe_compile
 from herding_ros.core.limits import UNBOUNDED_SPEED, cap_speed, cap_speed_symbolic
 from herding_ros.core.model import SheepModel
 from herding_ros.core.portable import proxsuite
+from herding_ros.core.rk4 import rk4_step
 from herding_ros.core.validation import settings_from_dict
 
 INF = 1e20
@@ -49,19 +50,19 @@ BIG = 100.0
 class PredictiveSettings:
     """Horizon, weights and budget of the receding-horizon planner (docs/predictive.md)."""
 
-    blocks: int = 10              # piecewise-constant velocity blocks over the horizon
-    block_time: float = 0.1       # length of one block [s]  (horizon = blocks x block_time)
-    samples_per_block: int = 2    # RK4 steps of the sheep model per block (margins sampled)
-    target: float = 0.05          # margin the plan aims for; beyond it nothing is gained [m]
-    rho: float = 0.05             # price of leaving the practical pre-positioning [1/(m/s)^2]
-    trust: float = 0.5            # trust region per iteration, fraction of dog_max_speed
-    clearance: float = 0.005      # planned dog-sheep distance above the collision radius [m]
-    collision_price: float = 100.0   # price of a metre of planned collision (soft rows)
-    margin_rows: int = 24         # lowest sampled margins linearised per iteration
-    collision_rows: int = 16      # closest dog-sheep pairs linearised per iteration
-    iterations: int = 1           # QP iterations per tick at most (real-time iteration: 1)
-    intercept: bool = True        # also try every dog racing to the most threatening sheep
-    budget: float = 0.012         # planning time per tick [s]; past it the tick keeps the
+    blocks: int = 10  # piecewise-constant velocity blocks over the horizon
+    block_time: float = 0.1  # length of one block [s]  (horizon = blocks x block_time)
+    samples_per_block: int = 2  # RK4 steps of the sheep model per block (margins sampled)
+    target: float = 0.05  # margin the plan aims for; beyond it nothing is gained [m]
+    rho: float = 0.05  # price of leaving the practical pre-positioning [1/(m/s)^2]
+    trust: float = 0.5  # trust region per iteration, fraction of dog_max_speed
+    clearance: float = 0.005  # planned dog-sheep distance above the collision radius [m]
+    collision_price: float = 100.0  # price of a metre of planned collision (soft rows)
+    margin_rows: int = 24  # lowest sampled margins linearised per iteration
+    collision_rows: int = 16  # closest dog-sheep pairs linearised per iteration
+    iterations: int = 1  # QP iterations per tick at most (real-time iteration: 1)
+    intercept: bool = True  # also try every dog racing to the most threatening sheep
+    budget: float = 0.012  # planning time per tick [s]; past it the tick keeps the
     #                               shifted previous plan
     collision_gain: float = 20.0  # highest gain of the collision barrier, in the plan and,
     #                               as far as the plan's first step needs it, in the filter
@@ -77,20 +78,31 @@ class PredictiveSettings:
             value = getattr(self, name)
             if isinstance(value, bool) or int(value) != value or value < 1:
                 raise ValueError(f'predictive {name} must be a positive integer, got {value!r}')
-        if isinstance(self.collision_rows, bool) or int(self.collision_rows) != \
-                self.collision_rows or self.collision_rows < 0:
-            raise ValueError(f'predictive collision_rows must be an integer >= 0, '
-                             f'got {self.collision_rows!r}')
-        for name in ('block_time', 'rho', 'trust', 'collision_price', 'budget',
-                     'collision_gain'):
+        if (
+            isinstance(self.collision_rows, bool)
+            or int(self.collision_rows) != self.collision_rows
+            or self.collision_rows < 0
+        ):
+            raise ValueError(
+                f'predictive collision_rows must be an integer >= 0, got {self.collision_rows!r}'
+            )
+        for name in ('block_time', 'rho', 'trust', 'collision_price', 'budget', 'collision_gain'):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not np.isfinite(value) or value <= 0:
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not np.isfinite(value)
+                or value <= 0
+            ):
                 raise ValueError(f'predictive {name} must be a number > 0, got {value!r}')
         for name in ('target', 'clearance'):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not np.isfinite(value) or value < 0:
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not np.isfinite(value)
+                or value < 0
+            ):
                 raise ValueError(f'predictive {name} must be a number >= 0, got {value!r}')
 
     @property
@@ -102,17 +114,18 @@ class PredictiveSettings:
 class Plan:
     """One tick's plan: velocities per block, how it was obtained, what it predicts."""
 
-    u: np.ndarray                 # (blocks, m, 2) dog velocities
-    status: str                   # 'planned', 'plan_timeout', 'plan_failed'
+    u: np.ndarray  # (blocks, m, 2) dog velocities
+    status: str  # 'planned', 'plan_timeout', 'plan_failed'
     iterations: int
-    predicted_margin: float       # lowest sampled margin of the plan's rollout [m]
-    plan_time: float              # seconds spent
+    predicted_margin: float  # lowest sampled margin of the plan's rollout [m]
+    plan_time: float  # seconds spent
 
 
 def _capped(x, d, gains, vmax, n_sheep: int, n_dogs: int):
     """The sheep model's velocity (flat), each sheep's speed saturated at ``vmax``."""
-    fx = SheepModel().symbolic_velocity(ca.reshape(x, 2, n_sheep).T,
-                                        ca.reshape(d, 2, n_dogs).T, gains)
+    fx = SheepModel().symbolic_velocity(
+        ca.reshape(x, 2, n_sheep).T, ca.reshape(d, 2, n_dogs).T, gains
+    )
     return ca.vec(cap_speed_symbolic(fx, vmax).T)
 
 
@@ -129,12 +142,7 @@ def planner_step(n_sheep: int, n_dogs: int) -> ca.Function:
     def f(xx, dd):
         return _capped(xx, dd, gains, vmax, n_sheep, n_dogs)
 
-    k1 = f(x, d)
-    k2 = f(x + 0.5 * h * k1, d + 0.5 * h * u)
-    k3 = f(x + 0.5 * h * k2, d + 0.5 * h * u)
-    k4 = f(x + h * k3, d + h * u)
-    return ca.Function('planner_step', [x, d, u, p, h, vmax],
-                       [x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return ca.Function('planner_step', [x, d, u, p, h, vmax], [rk4_step(f, x, d, u, h)])
 
 
 @functools.lru_cache(maxsize=None)
@@ -156,33 +164,42 @@ def velocity_jacobian(n_sheep: int, n_dogs: int) -> ca.Function:
     x, d = ca.SX.sym('x', 2 * n_sheep), ca.SX.sym('d', 2 * n_dogs)
     p, vmax = ca.SX.sym('p', 6), ca.SX.sym('v')
     f = _capped(x, d, [p[i] for i in range(6)], vmax, n_sheep, n_dogs)
-    return ca.Function('sheep_velocity_jacobian', [x, d, p, vmax],
-                       [f, ca.densify(ca.jacobian(f, ca.vertcat(x, d)))])
+    return ca.Function(
+        'sheep_velocity_jacobian',
+        [x, d, p, vmax],
+        [f, ca.densify(ca.jacobian(f, ca.vertcat(x, d)))],
+    )
 
 
 class RecedingHorizonPlanner:
     """Plans every tick from the shifted previous plan (see module docstring)."""
 
-    def __init__(self, n_sheep: int, n_dogs: int, dog_max_speed: float,
-                 settings: PredictiveSettings | None = None, collision_radius: float = 0.15,
-                 compile: str | bool = 'auto') -> None:
+    def __init__(
+        self,
+        n_sheep: int,
+        n_dogs: int,
+        dog_max_speed: float,
+        settings: PredictiveSettings | None = None,
+        collision_radius: float = 0.15,
+        compile: str | bool = 'auto',
+    ) -> None:
         self.settings = s = settings or PredictiveSettings()
         self.n, self.m = int(n_sheep), int(n_dogs)
-        self.vmax = float(dog_max_speed)      # the plan's speed cap (see PredictivePolicy)
+        self.vmax = float(dog_max_speed)  # the plan's speed cap (see PredictivePolicy)
         self.collision_radius = float(collision_radius)
         fn, jac, self.compiled = compiled_steps(self.n, self.m, compile)
         self._step, self._jac = BufferedFunction(fn), BufferedFunction(jac)
         self.h = s.block_time / s.samples_per_block
         self._eye = np.eye(2 * self.n)
         self.samples = s.blocks * s.samples_per_block
-        self.P = 2 * self.m * s.blocks                        # plan variables
+        self.P = 2 * self.m * s.blocks  # plan variables
         # Dog positions are linear in the plan: d_k = d_0 + Dd[k] @ U (U block-major).
         self._block_of = np.repeat(np.arange(s.blocks), s.samples_per_block)
         self._Dd = np.zeros((self.samples + 1, 2 * self.m, self.P))
         for k in range(1, self.samples + 1):
             self._Dd[k] = self._Dd[k - 1]
             b = self._block_of[k - 1]
-            self._Dd[k][:, b * 2 * self.m:(b + 1) * 2 * self.m] += self.h * np.eye(2 * self.m)
+            self._Dd[k][:, b * 2 * self.m : (b + 1) * 2 * self.m] += self.h * np.eye(2 * self.m)
         self.n_rows = s.margin_rows + s.collision_rows
         self._qp = proxsuite.proxqp.dense.QP(self.P + 2, 0, self.n_rows, True)
         self._qp.settings.eps_abs = 1e-5
@@ -214,8 +231,9 @@ class RecedingHorizonPlanner:
         self.previous = None
 
     # -- rollout ---------------------------------------------------------------------------
-    def rollout(self, sheep: np.ndarray, dogs: np.ndarray, U: np.ndarray,
-                sensitivities: bool = True):
+    def rollout(
+        self, sheep: np.ndarray, dogs: np.ndarray, U: np.ndarray, sensitivities: bool = True
+    ):
         """Sheep (samples + 1, n, 2), dogs (samples + 1, m, 2), and dx_k/dU
         (samples + 1, 2n, P) under the plan U (blocks, m, 2).
 
@@ -233,8 +251,8 @@ class RecedingHorizonPlanner:
             for k in range(K):
                 b = self._block_of[k]
                 xs[k + 1], fx, fd, fu = self._step_with_jacobian(xs[k], ds[k], flat_u[b])
-                S[k + 1] = fx @ S[k] + fd @ self._Dd[k]      # + F_u E_b:
-                S[k + 1][:, b * w:(b + 1) * w] += fu
+                S[k + 1] = fx @ S[k] + fd @ self._Dd[k]  # + F_u E_b:
+                S[k + 1][:, b * w : (b + 1) * w] += fu
             return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), S
         buf = self._step
         buf.inputs[3][:] = self._gains
@@ -264,6 +282,7 @@ class RecedingHorizonPlanner:
             f, jac = buf()
             jac = jac.reshape(n2, -1, order='F')
             return f.copy(), jac[:, :n2].copy(), jac[:, n2:].copy()
+
         eye = self._eye
         k1, A1, B1 = stage(x, d)
         d2 = d + 0.5 * h * u
@@ -280,8 +299,12 @@ class RecedingHorizonPlanner:
         kd4 = h * (A4 @ kd3) + B4
         ku4 = h * (A4 @ ku3) + h * B4
         nxt = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return (nxt, eye + h / 6.0 * (A1 + 2 * kx2 + 2 * kx3 + kx4),
-                h / 6.0 * (B1 + 2 * kd2 + 2 * kd3 + kd4), h / 6.0 * (2 * ku2 + 2 * ku3 + ku4))
+        return (
+            nxt,
+            eye + h / 6.0 * (A1 + 2 * kx2 + 2 * kx3 + kx4),
+            h / 6.0 * (B1 + 2 * kd2 + 2 * kd3 + kd4),
+            h / 6.0 * (2 * ku2 + 2 * ku3 + ku4),
+        )
 
     def margins(self, xs: np.ndarray) -> np.ndarray:
         """(samples + 1, n, zones + pens) margins of every sheep to every boundary."""
@@ -318,6 +341,7 @@ class RecedingHorizonPlanner:
 
         def time_left() -> bool:
             return clock is None or clock() - start <= s.budget
+
         U_ref = np.repeat(u_ref[None], s.blocks, axis=0)
         U = self.warm_start(dogs, u_ref, dt)
         status, done, xs_best = 'plan_timeout', 0, None
@@ -343,7 +367,7 @@ class RecedingHorizonPlanner:
                     break
             done += 1
             status = 'planned'
-        if xs_best is None:                        # out of time: the shifted plan, unjudged
+        if xs_best is None:  # out of time: the shifted plan, unjudged
             xs_best = self.rollout(sheep, dogs, U, sensitivities=False)[0]
         mg = self.margins(xs_best)
         margin = float(mg[1:].min()) if mg.size else np.nan
@@ -353,7 +377,7 @@ class RecedingHorizonPlanner:
     def _collision_barrier(self, xs, ds, S=None):
         """h = |sheep - dog| - (R + clearance) per sample, and a function giving the
         gradient rows d h[k, i, j] / dU (needs the sensitivities S)."""
-        diff = xs[:, :, None, :] - ds[:, None, :, :]                 # (K + 1, n, m, 2)
+        diff = xs[:, :, None, :] - ds[:, None, :, :]  # (K + 1, n, m, 2)
         dist = np.linalg.norm(diff, axis=-1)
         h = dist - (self.collision_radius + self.settings.clearance)
 
@@ -363,6 +387,7 @@ class RecedingHorizonPlanner:
             Sx = S[k].reshape(len(k), self.n, 2, self.P)[r, i]
             Dj = self._Dd[k].reshape(len(k), self.m, 2, self.P)[r, j]
             return np.einsum('rc,rcp->rp', unit, Sx - Dj)
+
         return h, grad_of
 
     def _decay(self) -> float:
@@ -388,8 +413,9 @@ class RecedingHorizonPlanner:
                 k, i, _ = np.unravel_index(int(np.argmin(mg)), mg.shape)
                 heading = xs[k + 1, i] - dogs
                 dist = np.maximum(np.linalg.norm(heading, axis=1, keepdims=True), 1e-9)
-                others.append(np.repeat((self.vmax * heading / dist)[None], self.settings.blocks,
-                                        axis=0))
+                others.append(
+                    np.repeat((self.vmax * heading / dist)[None], self.settings.blocks, axis=0)
+                )
         for U in others:
             value, xs = self._merit(sheep, dogs, U, U_ref)
             if value > best[0]:
@@ -400,8 +426,9 @@ class RecedingHorizonPlanner:
         """The program's objective at U with the soft rows priced in (higher is better),
         and the sheep rollout it was judged on (``rolled``: a rollout of U to reuse)."""
         s = self.settings
-        xs, ds, _ = rolled if rolled is not None else self.rollout(sheep, dogs, U,
-                                                                    sensitivities=False)
+        xs, ds, _ = (
+            rolled if rolled is not None else self.rollout(sheep, dogs, U, sensitivities=False)
+        )
         mg = self.margins(xs)[1:]
         value = min(float(mg.min()), s.target) if mg.size else 0.0
         if s.collision_rows:
@@ -415,10 +442,10 @@ class RecedingHorizonPlanner:
         s, P = self.settings, self.P
         rows, lo, hi = [], [], []
         # Margin rows: m_r + g_r . dU >= t  ->  -g_r . dU + t <= m_r.
-        mg = self.margins(xs)[1:]                                  # samples 1..K
+        mg = self.margins(xs)[1:]  # samples 1..K
         if mg.size:
             flat = mg.reshape(-1)
-            pick = np.argsort(flat)[:s.margin_rows]
+            pick = np.argsort(flat)[: s.margin_rows]
             k, i, z = np.unravel_index(pick, mg.shape)
             centres = np.concatenate([self.zones, self.pens])[:, :2]
             sign = np.where(z < len(self.zones), 1.0, -1.0)
@@ -435,9 +462,9 @@ class RecedingHorizonPlanner:
         if s.collision_rows:
             h, grad_of = self._collision_barrier(xs, ds, S)
             decay = self._decay()
-            resid = h[1:] - decay * h[:-1]                          # (K, n, m)
+            resid = h[1:] - decay * h[:-1]  # (K, n, m)
             flat = resid.reshape(-1)
-            pick = np.argsort(flat)[:s.collision_rows]
+            pick = np.argsort(flat)[: s.collision_rows]
             pick = pick[h[1:].reshape(-1)[pick] < 0.3]
             if len(pick):
                 k, i, j = np.unravel_index(pick, resid.shape)
@@ -446,16 +473,16 @@ class RecedingHorizonPlanner:
                 lo.append(np.full(len(pick), -INF))
                 hi.append(flat[pick])
         C = np.concatenate(rows)
-        l, u = np.concatenate(lo), np.concatenate(hi)
+        lower, u = np.concatenate(lo), np.concatenate(hi)
         # Unit rows: the same feasible set, tolerances in metres, steady iteration counts.
         norm = np.maximum(np.linalg.norm(C, axis=1), 1e-9)
         C, u = C / norm[:, None], u / norm
         pad = self.n_rows - len(C)
         C = np.r_[C, np.zeros((pad, P + 2))]
-        l, u = np.r_[l, np.full(pad, -INF)], np.r_[u, np.full(pad, INF)]
+        lower, u = np.r_[lower, np.full(pad, -INF)], np.r_[u, np.full(pad, INF)]
         H = np.zeros((P + 2, P + 2))
         H[np.arange(P), np.arange(P)] = s.rho
-        H[P, P] = H[P + 1, P + 1] = 1e-3     # a little curvature keeps ProxSuite's ALM brisk
+        H[P, P] = H[P + 1, P + 1] = 1e-3  # a little curvature keeps ProxSuite's ALM brisk
         g = np.zeros(P + 2)
         g[:P] = s.rho * (U - U_ref).reshape(-1)
         g[P] = -1.0
@@ -470,10 +497,10 @@ class RecedingHorizonPlanner:
             return None
         qp = self._qp
         if not self._qp_ready:
-            qp.init(H, g, None, None, C, l, u, box_lo, box_hi)
+            qp.init(H, g, None, None, C, lower, u, box_lo, box_hi)
             self._qp_ready = True
         else:
-            qp.update(H, g, None, None, C, l, u, box_lo, box_hi)
+            qp.update(H, g, None, None, C, lower, u, box_lo, box_hi)
         qp.solve()
         # Any finite answer is only a proposal: plan() accepts it only if the exact rollout
         # says the merit did not fall, so an inexact QP (iteration cap, a spurious

@@ -31,7 +31,7 @@ def _load():
         probe.has_AVX2 = probe.has_AVX512F = lambda: False
         sys.modules[probe.__name__] = probe
         try:
-            import proxsuite  # noqa: PLC0415 - must follow the probe
+            import proxsuite
         finally:
             del sys.modules[probe.__name__]
         if getattr(proxsuite, 'instructionset', None) is probe:
@@ -39,8 +39,11 @@ def _load():
     module = sys.modules['proxsuite']
     loaded = getattr(getattr(module, '_submodule', None), '__name__', PORTABLE)
     if loaded != PORTABLE:
-        LOG.warning('proxsuite was imported before herding_ros and loaded %s: solves may '
-                    'differ in their last bits with memory layout and CPU', loaded)
+        LOG.warning(
+            'proxsuite was imported before herding_ros and loaded %s: solves may '
+            'differ in their last bits with memory layout and CPU',
+            loaded,
+        )
     return module
 
 

@@ -60,7 +60,7 @@ _STATUS = {
 class _Rounds:
     """Book-keeping of one tick's constraint generation."""
 
-    tol: float                   # a row violated by more than this (m/s) is added
+    tol: float  # a row violated by more than this (m/s) is added
     iters: int = 0
     retried: bool = False
     previous: tuple | None = None
@@ -107,9 +107,16 @@ def _small_solve(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
     if abs(det) <= 1e-12 * max(abs(a * e * i), 1e-300):
         return None
     r0, r1, r2 = r
-    return np.array([co[0] * r0 + (c * h - b * i) * r1 + (b * f - c * e) * r2,
-                     co[1] * r0 + (a * i - c * g_) * r1 + (c * d - a * f) * r2,
-                     co[2] * r0 + (b * g_ - a * h) * r1 + (a * e - b * d) * r2]) / det
+    return (
+        np.array(
+            [
+                co[0] * r0 + (c * h - b * i) * r1 + (b * f - c * e) * r2,
+                co[1] * r0 + (a * i - c * g_) * r1 + (c * d - a * f) * r2,
+                co[2] * r0 + (b * g_ - a * h) * r1 + (a * e - b * d) * r2,
+            ]
+        )
+        / det
+    )
 
 
 def _worst_violation(excess: np.ndarray, b: np.ndarray) -> int | None:
@@ -145,8 +152,9 @@ class _FixedQP:
     problem (every row soft) had 2,200 variables and took ~10 s per solve.
     """
 
-    def __init__(self, n_u: int, cap: int, slack: bool, u_max: float | None,
-                 eps_abs: float, max_iter: int) -> None:
+    def __init__(
+        self, n_u: int, cap: int, slack: bool, u_max: float | None, eps_abs: float, max_iter: int
+    ) -> None:
         n_s = cap if slack else 0
         self.n_u, self.cap, self.n = n_u, cap, n_u + n_s
         self.slack = slack
@@ -174,8 +182,9 @@ class _FixedQP:
         self.initialised = False
         self.cold_next = True
 
-    def load(self, rows: np.ndarray, upper: np.ndarray, prices: np.ndarray,
-             u_nom: np.ndarray) -> None:
+    def load(
+        self, rows: np.ndarray, upper: np.ndarray, prices: np.ndarray, u_nom: np.ndarray
+    ) -> None:
         """Put k <= cap rows in; the rest become inactive padding (0 <= +inf).
 
         ``prices[i]`` is the slack price of row i, 0 for a hard row (ignored
@@ -202,19 +211,30 @@ class _FixedQP:
 
     def slacks(self, z: np.ndarray, k: int) -> np.ndarray:
         """The slacks of the first k slots in a solution z."""
-        return z[self.n_u:self.n_u + k] if self.slack else np.zeros(k)
+        return z[self.n_u : self.n_u + k] if self.slack else np.zeros(k)
 
     def run(self, retry: bool, patient: bool = False) -> tuple[str, np.ndarray, int]:
         """Solve once; ``retry`` doubles the outer iterations, ``patient`` also gives
         the inner ones ProxSuite's default (a problem known to be feasible)."""
         qp, settings = self.qp, self.qp.settings
         settings.initial_guess = (
-            proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS if self.cold_next
-            else proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT)
+            proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+            if self.cold_next
+            else proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        )
         box = dict(l_box=self.l_box, u_box=self.u_box) if self.use_box else {}
         if not self.initialised:
-            qp.init(self.H, self.g, None, None, self.C, self.lower, self.upper,
-                    compute_preconditioner=self.precondition, **box)
+            qp.init(
+                self.H,
+                self.g,
+                None,
+                None,
+                self.C,
+                self.lower,
+                self.upper,
+                compute_preconditioner=self.precondition,
+                **box,
+            )
             self.initialised = True
         else:
             qp.update(H=self.H if self.slack else None, g=self.g, C=self.C, u=self.upper, **box)
@@ -228,7 +248,7 @@ class _FixedQP:
         finally:
             settings.max_iter, settings.max_iter_in = saved
         status = _STATUS.get(qp.results.info.status, 'failed')
-        z = np.array(qp.results.x, copy=True)     # results.x is overwritten by the next solve
+        z = np.array(qp.results.x, copy=True)  # results.x is overwritten by the next solve
         if status == 'solved' and not np.all(np.isfinite(z)):
             status = 'failed'
         self.cold_next = status != 'solved'
@@ -269,9 +289,16 @@ class BarrierQP:
     ``screen=False`` always hands every row to the solver (for comparison).
     """
 
-    def __init__(self, n_u: int, soft: np.ndarray, slack_penalty: float | None = None,
-                 u_max: float | None = None, eps_abs: float = 1e-7, max_iter: int = 100,
-                 screen: bool = True) -> None:
+    def __init__(
+        self,
+        n_u: int,
+        soft: np.ndarray,
+        slack_penalty: float | None = None,
+        u_max: float | None = None,
+        eps_abs: float = 1e-7,
+        max_iter: int = 100,
+        screen: bool = True,
+    ) -> None:
         self.soft = np.asarray(soft, dtype=bool)
         self.n_u, self.n_rows = n_u, self.soft.size
         # Per-row slack prices (0 on hard rows): a scalar, or one value per row.
@@ -311,8 +338,9 @@ class BarrierQP:
     def _object(self, k: int) -> _FixedQP:
         cap = self.n_rows if not self.screen else min(self.n_rows, _capacity(k))
         if cap not in self._objects:
-            self._objects[cap] = _FixedQP(self.n_u, cap, self.penalty is not None,
-                                          self.u_max, *self._args)
+            self._objects[cap] = _FixedQP(
+                self.n_u, cap, self.penalty is not None, self.u_max, *self._args
+            )
         return self._objects[cap]
 
     def _radius(self, rows: '_NormalisedRows', u_nom: np.ndarray) -> float:
@@ -345,8 +373,9 @@ class BarrierQP:
         # tick, so they are usually this tick's active set too (measured on the 10 x 10
         # benchmark: 211 of 218 such ticks), while rows violated at u_nom are often
         # satisfied once the active ones hold.  Missing rows are added one per step.
-        work = (sorted(self._last_active) if self._last_active
-                else (r < 0).nonzero()[0].tolist())   # methods: numpy's wrappers cost here
+        work = (
+            sorted(self._last_active) if self._last_active else (r < 0).nonzero()[0].tolist()
+        )  # methods: numpy's wrappers cost here
         for _ in range(ACTIVE_SET_STEPS):
             if not work or len(work) > min(self.n_u, 6):
                 return None
@@ -365,8 +394,10 @@ class BarrierQP:
             if self.penalty is not None:
                 # The multiplier of the unit-norm row is 2 mu |a|; the slack's price is penalty.
                 soft = self.soft[work]
-                if soft.any() and np.any(2.0 * mu[soft] * np.linalg.norm(As[soft], axis=1)
-                                         > self._row_penalty[work][soft]):
+                if soft.any() and np.any(
+                    2.0 * mu[soft] * np.linalg.norm(As[soft], axis=1)
+                    > self._row_penalty[work][soft]
+                ):
                     return None
             if self.u_max is not None and np.abs(u).max() >= self.u_max:
                 return None
@@ -424,7 +455,7 @@ class BarrierQP:
         for round_ in itertools.count():
             subset = np.array(work)
             if round_ >= MAX_ROUNDS and keep.size <= MAX_WORKING_SET:
-                subset = keep                              # small enough: all at once
+                subset = keep  # small enough: all at once
             status, z, excess, bad = self._round(rows, keep, subset, u_nom, rounds)
             if status != 'solved' or not bad.size:
                 # Infeasible hard rows on a subset are infeasible on the whole, and a subset
@@ -436,7 +467,7 @@ class BarrierQP:
                 held = subset[(excess[subset] > -rounds.tol) | (duals > 0)]
                 work = [*held.tolist(), *worst[:step].tolist()]
             else:
-                work = [*subset.tolist(), *worst[:2 * step].tolist()]
+                work = [*subset.tolist(), *worst[: 2 * step].tolist()]
             if len(work) > MAX_WORKING_SET:
                 return 'max_rounds', z, rounds.iters, rounds.retried, subset
 
@@ -445,8 +476,11 @@ class BarrierQP:
         obj = self._object(subset.size)
         # Within one solver object the previous round's duals belong to the same rows
         # only if that round's rows are a prefix of this one's: then warm, else cold.
-        if rounds.previous is None or rounds.previous[0] is not obj or not np.array_equal(
-                subset[:rounds.previous[1].size], rounds.previous[1]):
+        if (
+            rounds.previous is None
+            or rounds.previous[0] is not obj
+            or not np.array_equal(subset[: rounds.previous[1].size], rounds.previous[1])
+        ):
             obj.cold_next = True
         rounds.previous = (obj, subset)
         status, z, iters, retried = self._run(rows, subset, u_nom)
@@ -454,10 +488,10 @@ class BarrierQP:
         rounds.retried |= retried
         if status != 'solved':
             return status, z, None, np.zeros(0, dtype=int)
-        excess = rows.excess_all(z[:self.n_u])         # one product beats gathering rows
+        excess = rows.excess_all(z[: self.n_u])  # one product beats gathering rows
         seen = np.zeros(self.n_rows, dtype=bool)
         seen[subset] = True
-        rest = keep[~seen[keep]]                       # the solver saw the others
+        rest = keep[~seen[keep]]  # the solver saw the others
         return status, z, excess, rest[excess[rest] > rounds.tol]
 
     def solve(self, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray | None = None) -> QPOutcome:
@@ -493,9 +527,9 @@ class BarrierQP:
             status, z, iters, retried, keep = self._generate(rows, margin, keep, u_nom)
         else:
             status, z, iters, retried = self._run(rows, keep, u_nom)
-        u = z[:self.n_u]
+        u = z[: self.n_u]
         slack = np.zeros(0)
-        if self.penalty is not None:            # per soft row, 0 for rows the solver did not see
+        if self.penalty is not None:  # per soft row, 0 for rows the solver did not see
             slack = np.zeros(self.penalty.size)
             cols = self._slack_col[keep]
             loaded = cols >= 0

@@ -37,8 +37,9 @@ def body_offsets(poses: np.ndarray, d: float) -> np.ndarray:
     return -d * np.c_[np.cos(poses[:, 2]), np.sin(poses[:, 2])]
 
 
-def offset_point_command(u_xy, theta: float, d: float, max_v: float | None = None,
-                         max_omega: float | None = None) -> tuple[float, float]:
+def offset_point_command(
+    u_xy, theta: float, d: float, max_v: float | None = None, max_omega: float | None = None
+) -> tuple[float, float]:
     """(v, omega) that moves the offset point with velocity ``u_xy`` (inverse of M).
 
     With ``max_v`` / ``max_omega`` the pair is scaled by one common factor, which
@@ -55,8 +56,9 @@ def offset_point_command(u_xy, theta: float, d: float, max_v: float | None = Non
     return limit_command(v, w, max_v, max_omega)
 
 
-def limit_command(v: float, w: float, max_v: float | None,
-                  max_omega: float | None) -> tuple[float, float]:
+def limit_command(
+    v: float, w: float, max_v: float | None, max_omega: float | None
+) -> tuple[float, float]:
     """Scale (v, omega) by one factor so that |v| <= max_v and |omega| <= max_omega."""
     scale = 1.0
     if max_v is not None and abs(v) > max_v:
@@ -79,9 +81,13 @@ def unicycle_step(pose: np.ndarray, v: float, w: float, dt: float) -> np.ndarray
         return np.array([x + v * dt * math.cos(th), y + v * dt * math.sin(th), th])
     th2 = th + w * dt
     r = v / w
-    return np.array([x + r * (math.sin(th2) - math.sin(th)),
-                     y - r * (math.cos(th2) - math.cos(th)),
-                     math.atan2(math.sin(th2), math.cos(th2))])
+    return np.array(
+        [
+            x + r * (math.sin(th2) - math.sin(th)),
+            y - r * (math.cos(th2) - math.cos(th)),
+            math.atan2(math.sin(th2), math.cos(th2)),
+        ]
+    )
 
 
 def wheel_speeds(v, w, wheel_base: float):
@@ -118,8 +124,7 @@ def accelerate_wheels(current, target, max_change: float):
     return tuple(out) if out.ndim == 1 else out
 
 
-def bumper(u: np.ndarray, poses: np.ndarray, obstacles: np.ndarray,
-           reach: float) -> np.ndarray:
+def bumper(u: np.ndarray, poses: np.ndarray, obstacles: np.ndarray, reach: float) -> np.ndarray:
     """Offset-point velocities ``u`` (k, 2) of robots at ``poses`` (k, 3) that drive no
     robot's body towards an obstacle centre within ``reach`` of its own centre.
 
@@ -135,7 +140,7 @@ def bumper(u: np.ndarray, poses: np.ndarray, obstacles: np.ndarray,
     obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 2)
     if not len(obstacles):
         return out
-    rel = obstacles[None, :, :] - centres[:, None, :]              # (k, o, 2)
+    rel = obstacles[None, :, :] - centres[:, None, :]  # (k, o, 2)
     dist = np.linalg.norm(rel, axis=-1)
     v = np.einsum('ka,ka->k', e, out)
     closing = (dist < reach) & (dist > 1e-9) & (v[:, None] * np.einsum('ka,koa->ko', e, rel) > 0)

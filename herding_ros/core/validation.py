@@ -38,8 +38,9 @@ def check_nonnegative(name: str, value: float) -> float:
     return v
 
 
-def check_points(name: str, points, count: int | None = None,
-                 allow_empty: bool = False) -> np.ndarray:
+def check_points(
+    name: str, points, count: int | None = None, allow_empty: bool = False
+) -> np.ndarray:
     """Return ``points`` as a float (k, 2) array, or raise naming what is wrong."""
     try:
         arr = np.asarray(points, dtype=float)
@@ -66,6 +67,7 @@ def settings_from_dict(cls, values: dict | None, label: str):
     values = dict(values or {})
     unknown = sorted(set(values) - set(cls.__dataclass_fields__))
     if unknown:
-        raise ValueError(f'unknown {label} settings {unknown}; known: '
-                         f'{sorted(cls.__dataclass_fields__)}')
+        raise ValueError(
+            f'unknown {label} settings {unknown}; known: {sorted(cls.__dataclass_fields__)}'
+        )
     return cls(**values)

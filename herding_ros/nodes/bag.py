@@ -14,10 +14,10 @@ from pathlib import Path
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-try:                                        # optional: only needed with --bag
+try:  # optional: only needed with --bag
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
-except ImportError:                         # pragma: no cover - reported when asked for
+except ImportError:  # pragma: no cover - reported when asked for
     Writer = None
 
 
@@ -52,11 +52,18 @@ class BagRecorder:
             msgtype = types[0]
             if msgtype not in self.typestore.types:
                 continue
-            self.connections[topic] = self.writer.add_connection(topic, msgtype,
-                                                                 typestore=self.typestore)
-            self.subs.append(self.node.create_subscription(
-                message_class(msgtype), topic, lambda data, t=topic: self._write(t, data),
-                qos_profile_sensor_data, raw=True))
+            self.connections[topic] = self.writer.add_connection(
+                topic, msgtype, typestore=self.typestore
+            )
+            self.subs.append(
+                self.node.create_subscription(
+                    message_class(msgtype),
+                    topic,
+                    lambda data, t=topic: self._write(t, data),
+                    qos_profile_sensor_data,
+                    raw=True,
+                )
+            )
 
     def _write(self, topic: str, data: bytes) -> None:
         stamp = self.node.get_clock().now().nanoseconds

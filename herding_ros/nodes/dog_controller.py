@@ -17,8 +17,8 @@ from collections import Counter
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
-from std_srvs.srv import SetBool, Trigger
 from rclpy.node import Node
+from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
 from herding_ros.control.registry import ControlSpec, build_controller, make_policy, spec_fields
@@ -26,20 +26,36 @@ from herding_ros.core.barriers import check_bounds
 from herding_ros.core.design import check_design, intrusions
 from herding_ros.core.limits import GEOFENCE_CLEARANCE, geofence
 from herding_ros.core.unicycle import body_offsets, offset_point_command, offset_points
-from herding_ros.nodes.messages import (Commands, LogThrottle, MarkerBoard, check_range,
-                                        check_templates, declare, diagnostic, diagnostic_values,
-                                        refuse_unknown)
-from herding_ros.nodes.parameters import (NESTED, PARAMETER_NAMES, declare_spec, field_value,
-                                          parameter_table)
+from herding_ros.nodes.messages import (
+    Commands,
+    LogThrottle,
+    MarkerBoard,
+    check_range,
+    check_templates,
+    declare,
+    diagnostic,
+    diagnostic_values,
+    refuse_unknown,
+)
+from herding_ros.nodes.parameters import (
+    NESTED,
+    PARAMETER_NAMES,
+    declare_spec,
+    field_value,
+    parameter_table,
+)
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
-
 
 #: Markers are for eyes: a few frames a second, whatever the control rate (Hz).
 MARKER_RATE = 5.0
 #: Node parameters that may change while the node runs, with their admissible ranges.
-LIVE = {'max_linear_speed': (1e-3, 10.0), 'max_angular_speed': (1e-3, 100.0),
-        'pose_timeout': (1e-3, 60.0), 'max_pose_speed': (1e-3, 1e3)}
+LIVE = {
+    'max_linear_speed': (1e-3, 10.0),
+    'max_angular_speed': (1e-3, 100.0),
+    'pose_timeout': (1e-3, 60.0),
+    'max_pose_speed': (1e-3, 1e3),
+}
 #: Safety limits a live change may only tighten (lower than at start-up): anyone on the
 #: domain can set parameters, and loosening one must need someone at the robot's side.
 TIGHTEN_ONLY = ('max_linear_speed', 'max_angular_speed', 'pose_timeout')
@@ -47,9 +63,20 @@ TIGHTEN_ONLY = ('max_linear_speed', 'max_angular_speed', 'pose_timeout')
 #: read-only ``estimate_model``: nodes/parameters.py).
 SPEC_NAMES = {f.name for f in spec_fields()} - set(PARAMETER_NAMES)
 #: ControlSpec fields that shape the compiled controller: read-only while running.
-READ_ONLY_SPEC = ('controller', 'collision', 'collision_radius', 'dog_separation',
-                  'dog_max_speed', 'sheep_mode', 'capped_model', 'arena', 'walls',
-                  'wall_margin', 'adaptive_window', 'robot_radius')
+READ_ONLY_SPEC = (
+    'controller',
+    'collision',
+    'collision_radius',
+    'dog_separation',
+    'dog_max_speed',
+    'sheep_mode',
+    'capped_model',
+    'arena',
+    'walls',
+    'wall_margin',
+    'adaptive_window',
+    'robot_radius',
+)
 #: At most this many robots of each kind (names are read once, at start-up).
 MAX_ROBOTS = 100
 #: A live control_rate is refused when a tick's measured compute time would fill more
@@ -84,17 +111,33 @@ class DogController(Node):
         mismatch = speed_cap_mismatch(p['max_linear_speed'], spec.dog_max_speed)
         if mismatch:
             self.get_logger().warning(mismatch)
-        self.policy = None             # made at the first full set of poses ('auto' gains)
+        self.policy = None  # made at the first full set of poses ('auto' gains)
         # Sheep robots are seen at the point they steer (their offset point): need headings.
         self.sheep_robots = spec.sheep_mode == 'robot'
         bounds = plausible_bounds(p['arena_bounds'], spec.arena)
-        self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'],
-                                 self.sheep_robots, p['max_pose_speed'], bounds,
-                                 p['pose_timeout'])
-        self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True,
-                                p['max_pose_speed'], bounds, p['pose_timeout'])
-        self.commands = Commands(self, p['cmd_vel_topic'], p['dog_names'], p['cmd_vel_type'],
-                                 p['cmd_vel_frame_id'])
+        self.sheep = PoseTracker(
+            self,
+            p['sheep_names'],
+            p['pose_topic'],
+            p['pose_type'],
+            self.sheep_robots,
+            p['max_pose_speed'],
+            bounds,
+            p['pose_timeout'],
+        )
+        self.dogs = PoseTracker(
+            self,
+            p['dog_names'],
+            p['pose_topic'],
+            p['pose_type'],
+            True,
+            p['max_pose_speed'],
+            bounds,
+            p['pose_timeout'],
+        )
+        self.commands = Commands(
+            self, p['cmd_vel_topic'], p['dog_names'], p['cmd_vel_type'], p['cmd_vel_frame_id']
+        )
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.marker_pub = self.create_publisher(MarkerArray, 'herding/markers', 10)
         self.board = self._board()
@@ -107,11 +150,11 @@ class DogController(Node):
         self._rate = 0.0
         self._last_level: int | None = None
         self.stale_ticks = 0
-        self.geofenced = 0             # dog commands the geofence changed (diagnostics)
+        self.geofenced = 0  # dog commands the geofence changed (diagnostics)
         self.last_result = None
-        self.state = 'waiting for poses'       # what the markers and status say
+        self.state = 'waiting for poses'  # what the markers and status say
         self._intruders: set = set()
-        self._poses_seen = None                # the last full set, for markers when stopped
+        self._poses_seen = None  # the last full set, for markers when stopped
         self._estimator = None
         self._startup_limits = {name: p[name] for name in TIGHTEN_ONLY}
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -119,57 +162,86 @@ class DogController(Node):
         self.enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
         self.status_srv = self.create_service(Trigger, '~/status', self._on_status)
         self._last_diagnostic = ('', '')
-        self._tick_cost = 0.0                  # smoothed compute time of a tick [s]
+        self._tick_cost = 0.0  # smoothed compute time of a tick [s]
         self.timer = self.create_timer(1.0 / spec.control_rate, self.tick)
         compiled = getattr(self.controller, 'compiled', None)
         self.get_logger().info(
-            f"herding {len(p['sheep_names'])} sheep with {len(p['dog_names'])} dogs at "
-            f"{spec.control_rate:g} Hz, controller={spec.controller}, zones={self.zones}, "
-            f"pens={self.pens}, compiled={compiled}")
+            f'herding {len(p["sheep_names"])} sheep with {len(p["dog_names"])} dogs at '
+            f'{spec.control_rate:g} Hz, controller={spec.controller}, zones={self.zones}, '
+            f'pens={self.pens}, compiled={compiled}'
+        )
 
     def _declare_parameters(self) -> dict:
         """The node's own parameters, then one per ControlSpec field (nodes/parameters.py)."""
         d = {}
         d['sheep_names'] = declare(self, 'sheep_names', ['sheep1'], 'names of the sheep robots')
         d['dog_names'] = declare(self, 'dog_names', ['dog1'], 'names of the dog robots')
-        d['pose_topic'] = declare(self, 'pose_topic', '/vicon/{name}/{name}',
-                                  'pose topic template; {name} is replaced by a robot name')
-        d['pose_type'] = declare(self, 'pose_type', 'PoseStamped',
-                                 'PoseStamped (ros2-vicon-receiver) or TransformStamped '
-                                 '(vicon_bridge)')
-        d['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel',
-                                     'velocity command topic template for each dog')
-        d['cmd_vel_type'] = declare(self, 'cmd_vel_type', 'Twist',
-                                    "Twist, or TwistStamped (Jazzy's diff_drive_controller)")
-        d['cmd_vel_frame_id'] = declare(self, 'cmd_vel_frame_id', 'base_link',
-                                        "a TwistStamped command's header.frame_id")
-        d['frame_id'] = declare(self, 'frame_id', 'map',
-                                'frame of the poses and markers (ros2-vicon-receiver: map)')
-        d['max_linear_speed'] = declare(self, 'max_linear_speed', 0.5,
-                                        "the dog robot's cap on |v| [m/s]", 1e-3, 10.0)
-        d['max_angular_speed'] = declare(self, 'max_angular_speed', 4.0,
-                                         "the dog robot's cap on |omega| [rad/s]", 1e-3, 100.0)
-        d['pose_timeout'] = declare(self, 'pose_timeout', 0.5,
-                                    'zero Twist when a pose is older [s]', 1e-3, 60.0)
-        d['arena_bounds'] = declare(self, 'arena_bounds', [],
-                                    'poses outside [xmin, xmax, ymin, ymax] are dropped as '
-                                    'implausible ([] = the arena widened by 1 m, if any)')
-        d['max_pose_speed'] = declare(self, 'max_pose_speed', 5.0,
-                                      'a pose implying faster motion is dropped as implausible '
-                                      '[m/s] (so are poses more than 1 m off the arena)',
-                                      1e-3, 1e3)
-        d['start_enabled'] = declare(self, 'start_enabled', True,
-                                     'command the dogs from the start (false: zero Twists until '
-                                     '~/enable is called with true; recommended on hardware)')
+        d['pose_topic'] = declare(
+            self,
+            'pose_topic',
+            '/vicon/{name}/{name}',
+            'pose topic template; {name} is replaced by a robot name',
+        )
+        d['pose_type'] = declare(
+            self,
+            'pose_type',
+            'PoseStamped',
+            'PoseStamped (ros2-vicon-receiver) or TransformStamped (vicon_bridge)',
+        )
+        d['cmd_vel_topic'] = declare(
+            self, 'cmd_vel_topic', '/{name}/cmd_vel', 'velocity command topic template for each dog'
+        )
+        d['cmd_vel_type'] = declare(
+            self, 'cmd_vel_type', 'Twist', "Twist, or TwistStamped (Jazzy's diff_drive_controller)"
+        )
+        d['cmd_vel_frame_id'] = declare(
+            self, 'cmd_vel_frame_id', 'base_link', "a TwistStamped command's header.frame_id"
+        )
+        d['frame_id'] = declare(
+            self, 'frame_id', 'map', 'frame of the poses and markers (ros2-vicon-receiver: map)'
+        )
+        d['max_linear_speed'] = declare(
+            self, 'max_linear_speed', 0.5, "the dog robot's cap on |v| [m/s]", 1e-3, 10.0
+        )
+        d['max_angular_speed'] = declare(
+            self, 'max_angular_speed', 4.0, "the dog robot's cap on |omega| [rad/s]", 1e-3, 100.0
+        )
+        d['pose_timeout'] = declare(
+            self, 'pose_timeout', 0.5, 'zero Twist when a pose is older [s]', 1e-3, 60.0
+        )
+        d['arena_bounds'] = declare(
+            self,
+            'arena_bounds',
+            [],
+            'poses outside [xmin, xmax, ymin, ymax] are dropped as '
+            'implausible ([] = the arena widened by 1 m, if any)',
+        )
+        d['max_pose_speed'] = declare(
+            self,
+            'max_pose_speed',
+            5.0,
+            'a pose implying faster motion is dropped as implausible '
+            '[m/s] (so are poses more than 1 m off the arena)',
+            1e-3,
+            1e3,
+        )
+        d['start_enabled'] = declare(
+            self,
+            'start_enabled',
+            True,
+            'command the dogs from the start (false: zero Twists until '
+            '~/enable is called with true; recommended on hardware)',
+        )
         if d['pose_type'] not in ('PoseStamped', 'TransformStamped'):
-            raise ValueError(f"parameter pose_type must be PoseStamped or TransformStamped, "
-                             f"got {d['pose_type']!r}")
+            raise ValueError(
+                f'parameter pose_type must be PoseStamped or TransformStamped, '
+                f'got {d["pose_type"]!r}'
+            )
         for key in ('sheep_names', 'dog_names'):
             if not d[key] or len(set(d[key])) != len(d[key]) or not all(d[key]):
                 raise ValueError(f'parameter {key} must be non-empty, unique names')
             if len(d[key]) > MAX_ROBOTS:
-                raise ValueError(f'parameter {key} holds {len(d[key])} names: at most '
-                                 f'{MAX_ROBOTS}')
+                raise ValueError(f'parameter {key} holds {len(d[key])} names: at most {MAX_ROBOTS}')
         if set(d['sheep_names']) & set(d['dog_names']):
             raise ValueError('a robot cannot be both a sheep and a dog')
         check_templates(d, len(d['sheep_names']) + len(d['dog_names']), len(d['dog_names']))
@@ -203,17 +275,21 @@ class DogController(Node):
                     live[name] = check_range(name, float(value), lo, hi)
                     start = self._startup_limits.get(name)
                     if start is not None and live[name] > start:
-                        raise ValueError(f'{name} {live[name]:g} would loosen the limit set at '
-                                         f'start-up ({start:g}); live changes may only tighten '
-                                         'it: restart the node to raise it')
+                        raise ValueError(
+                            f'{name} {live[name]:g} would loosen the limit set at '
+                            f'start-up ({start:g}); live changes may only tighten '
+                            'it: restart the node to raise it'
+                        )
                 elif name.split('.', 1)[0] in NESTED and '.' in name:
                     group, key = name.split('.', 1)
                     spec_changes.setdefault(group, {})[key] = value
                 elif name in SPEC_NAMES:
                     spec_changes[name] = field_value(name, value)
                 else:
-                    raise ValueError(f'{name} is read-only while the node runs (names, topics '
-                                     'and counts are fixed); restart the node to change it')
+                    raise ValueError(
+                        f'{name} is read-only while the node runs (names, topics '
+                        'and counts are fixed); restart the node to change it'
+                    )
             spec = self._changed_spec(spec_changes) if spec_changes else None
             if spec is not None:
                 self._check_rate(spec.control_rate)
@@ -231,7 +307,7 @@ class DogController(Node):
             self.spec, self.zones, self.pens = spec, spec.zones, spec.pens
             self.board = self._board()
             self._estimator = getattr(self.policy, 'estimator', None)  # what was learnt
-            self.policy = None                  # remade at the next tick, same controller
+            self.policy = None  # remade at the next tick, same controller
             if rate_changed:
                 self.timer.cancel()
                 self.timer = self.create_timer(1.0 / spec.control_rate, self.tick)
@@ -243,15 +319,20 @@ class DogController(Node):
         """A faster control_rate only if a tick, as measured here, leaves the loop room."""
         load = rate * self._tick_cost
         if rate > self.spec.control_rate and load > MAX_LOAD:
-            raise ValueError(f'control_rate {rate:g} Hz: a tick takes {self._tick_cost * 1e3:.1f}'
-                             f' ms here, {100 * load:.0f} % of that period (at most '
-                             f'{100 * MAX_LOAD:.0f} %); at most {MAX_LOAD / self._tick_cost:.0f} Hz')
+            raise ValueError(
+                f'control_rate {rate:g} Hz: a tick takes {self._tick_cost * 1e3:.1f}'
+                f' ms here, {100 * load:.0f} % of that period (at most '
+                f'{100 * MAX_LOAD:.0f} %); at most {MAX_LOAD / self._tick_cost:.0f} Hz'
+            )
 
     def _changed_spec(self, changes: dict) -> ControlSpec:
         """The ControlSpec with ``changes``; ValueError when invalid or not changeable live."""
         values = {f.name: getattr(self.spec, f.name) for f in spec_fields()}
-        practical = dict(dataclasses.asdict(self.spec.settings)) if self.spec.settings else \
-            dict(self.spec.practical)
+        practical = (
+            dict(dataclasses.asdict(self.spec.settings))
+            if self.spec.settings
+            else dict(self.spec.practical)
+        )
         practical.update(changes.pop('practical', {}))
         predictive = {**self.spec.predictive, **changes.pop('predictive', {})}
         values.update(changes, practical=practical, predictive=predictive)
@@ -261,16 +342,22 @@ class DogController(Node):
             raise ValueError(f'parameter {exc}') from None
         for name in READ_ONLY_SPEC:
             if getattr(spec, name) != getattr(self.spec, name):
-                raise ValueError(f'{name} cannot change while running (it shapes the compiled '
-                                 'controller); restart the node with the new value')
+                raise ValueError(
+                    f'{name} cannot change while running (it shapes the compiled '
+                    'controller); restart the node with the new value'
+                )
         if spec.models_sheep_cap != self.spec.models_sheep_cap:
-            raise ValueError('sheep_max_speed cannot turn on or off while running with '
-                             'capped_model (the cap is compiled into the rows); restart the '
-                             'node with the new value')
+            raise ValueError(
+                'sheep_max_speed cannot turn on or off while running with '
+                'capped_model (the cap is compiled into the rows); restart the '
+                'node with the new value'
+            )
         for name in ('zones', 'pens'):
             if len(getattr(spec, name)) != len(getattr(self.spec, name)):
-                raise ValueError(f'{name} must keep its count ({len(getattr(self.spec, name))}) '
-                                 'while running; restart the node to change it')
+                raise ValueError(
+                    f'{name} must keep its count ({len(getattr(self.spec, name))}) '
+                    'while running; restart the node to change it'
+                )
         old, new = self.spec.settings, spec.settings
         for name in COMPILED_PRACTICAL:
             if old is not None and getattr(old, name) != getattr(new, name):
@@ -282,27 +369,38 @@ class DogController(Node):
         changed = bool(request.data) != self.enabled
         self.enabled = bool(request.data)
         if not self.enabled:
-            self.publish_zero()                     # stop now, not at the next tick
+            self.publish_zero()  # stop now, not at the next tick
         response.success = True
         response.message = 'enabled' if self.enabled else 'disabled: every dog stopped'
         if changed:
             self.get_logger().warning(f'dog_controller {response.message} (~/enable)')
-            self._diagnose(DiagnosticStatus.OK if self.enabled else DiagnosticStatus.WARN,
-                           response.message, {'enabled': self.enabled})
+            self._diagnose(
+                DiagnosticStatus.OK if self.enabled else DiagnosticStatus.WARN,
+                response.message,
+                {'enabled': self.enabled},
+            )
         return response
 
     def status(self) -> dict:
         """What ``herding_ctl status`` prints: state, controller, rate, poses, diagnostic."""
-        stale = self.sheep.stale(self.params['pose_timeout']) + \
-            self.dogs.stale(self.params['pose_timeout'])
-        return {'node': self.get_fully_qualified_name(), 'kind': 'dog_controller',
-                'enabled': self.enabled, 'state': self.state,
-                'controller': self.spec.controller, 'control_rate_hz': self.spec.control_rate,
-                'loop_rate_hz': round(self._rate, 1), 'overruns': self.overruns,
-                'stale_poses': stale,
-                'rejected_poses': {**self.sheep.rejected, **self.dogs.rejected},
-                'qp_failures': self.failures, 'geofenced_commands': self.geofenced,
-                'last_diagnostic': ' '.join(self._last_diagnostic).strip()}
+        stale = self.sheep.stale(self.params['pose_timeout']) + self.dogs.stale(
+            self.params['pose_timeout']
+        )
+        return {
+            'node': self.get_fully_qualified_name(),
+            'kind': 'dog_controller',
+            'enabled': self.enabled,
+            'state': self.state,
+            'controller': self.spec.controller,
+            'control_rate_hz': self.spec.control_rate,
+            'loop_rate_hz': round(self._rate, 1),
+            'overruns': self.overruns,
+            'stale_poses': stale,
+            'rejected_poses': {**self.sheep.rejected, **self.dogs.rejected},
+            'qp_failures': self.failures,
+            'geofenced_commands': self.geofenced,
+            'last_diagnostic': ' '.join(self._last_diagnostic).strip(),
+        }
 
     def _on_status(self, request, response):
         """``~/status`` (std_srvs/Trigger): ``status()`` as JSON in the message."""
@@ -313,7 +411,7 @@ class DogController(Node):
     # -- control loop ------------------------------------------------------------------
     def tick(self) -> None:
         """One control period; always publishes one command per dog."""
-        start = time.perf_counter()                # the CPU's time, whatever the clock
+        start = time.perf_counter()  # the CPU's time, whatever the clock
         try:
             self._tick()
         finally:
@@ -328,13 +426,14 @@ class DogController(Node):
             self.publish_zero()
             self.state = 'DISABLED: every dog stopped'
             if not self.sheep.stale(p['pose_timeout']) + self.dogs.stale(p['pose_timeout']):
-                self._read_poses()                  # drawn while stopped
+                self._read_poses()  # drawn while stopped
             if self.ticks % max(1, int(self.spec.control_rate)) == 0:
-                self._diagnose(DiagnosticStatus.WARN, 'disabled: every dog stopped',
-                               {'enabled': False})
+                self._diagnose(
+                    DiagnosticStatus.WARN, 'disabled: every dog stopped', {'enabled': False}
+                )
             self._publish_markers()
             return
-        if self.ticks % max(1, int(self.spec.control_rate)) == 1:     # once a second
+        if self.ticks % max(1, int(self.spec.control_rate)) == 1:  # once a second
             self.sheep.refresh_publishers()
             self.dogs.refresh_publishers()
         stale = self.sheep.stale(p['pose_timeout']) + self.dogs.stale(p['pose_timeout'])
@@ -345,21 +444,23 @@ class DogController(Node):
             self.publish_zero()
             self._diagnose_due(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
             self.state = f'STALE POSES {stale}: dogs stopped'
-            self._publish_markers()                   # the zones, before any pose
+            self._publish_markers()  # the zones, before any pose
             return
         sheep_poses, sheep_xy, dog_poses, dog_xy = self._read_poses()
         self._report_intrusions(sheep_xy)
         try:
             if self.policy is None:
                 self._start_policy(sheep_xy, dog_xy)
-            if self.controller is not None:                 # where the bodies are
+            if self.controller is not None:  # where the bodies are
                 d = self.spec.offset_distance
-                self.controller.set_bodies(body_offsets(sheep_poses, d if self.sheep_robots
-                                                        else 0.0), body_offsets(dog_poses, d))
+                self.controller.set_bodies(
+                    body_offsets(sheep_poses, d if self.sheep_robots else 0.0),
+                    body_offsets(dog_poses, d),
+                )
             if self.spec.adaptive:
                 self.policy.observe(self.get_clock().now().nanoseconds * 1e-9, sheep_xy, dog_xy)
             out = self.policy(sheep_xy, dog_xy)
-        except ValueError as exc:               # includes coincident agents
+        except ValueError as exc:  # includes coincident agents
             self.failures += 1
             self.log('error', f'no command this tick: {exc}', 'no_command')
             self.publish_zero()
@@ -371,40 +472,73 @@ class DogController(Node):
         if out.plan_status:
             self.plan_counts[out.plan_status] += 1
             if out.plan_status != 'planned':
-                self.log('warning', f'plan {out.plan_status}: the previous plan\'s next step '
-                         'was used', 'plan')
+                self.log(
+                    'warning',
+                    f"plan {out.plan_status}: the previous plan's next step was used",
+                    'plan',
+                )
         u = np.asarray(out.u, dtype=float)
         if not out.ok or not np.isfinite(u).all():
             self.failures += 1
             u = np.zeros_like(u)
             self.log('error', f'QP {out.status}: every dog stopped this tick', 'qp_failed')
         elif out.status in ('relaxed', 'collision_only'):
-            self.log('warning', f'QP {out.status}: the hard rows could not all hold',
-                     'qp_relaxed')
+            self.log('warning', f'QP {out.status}: the hard rows could not all hold', 'qp_relaxed')
         # The last check: no dog is sent off the table, whatever the controller said.
-        u, fenced = geofence(u, dog_xy, dog_poses, self.spec.arena, self.spec.wall_margin,
-                             self.spec.robot_radius + GEOFENCE_CLEARANCE)
+        u, fenced = geofence(
+            u,
+            dog_xy,
+            dog_poses,
+            self.spec.arena,
+            self.spec.wall_margin,
+            self.spec.robot_radius + GEOFENCE_CLEARANCE,
+        )
         self.geofenced += int(fenced.sum())
         for k in range(len(p['dog_names'])):
-            v, w = offset_point_command(u[k], dog_poses[k, 2], self.spec.offset_distance,
-                                        p['max_linear_speed'], p['max_angular_speed'])
+            v, w = offset_point_command(
+                u[k],
+                dog_poses[k, 2],
+                self.spec.offset_distance,
+                p['max_linear_speed'],
+                p['max_angular_speed'],
+            )
             self.commands.send(k, v, w)
         self.last_result = out
-        level = (DiagnosticStatus.ERROR if not out.ok else
-                 DiagnosticStatus.WARN if out.status in ('relaxed', 'collision_only')
-                 else DiagnosticStatus.OK)
-        self._diagnose_due(level, out.status, lambda: {
-            'qp_status': out.status, 'solve_time_us': f'{out.solve_time * 1e6:.1f}',
-            'min_barrier': f'{out.min_barrier:.6g}', 'max_slack': f'{out.max_slack:.6g}',
-            'qp_failures': self.failures, 'geofenced_commands': self.geofenced,
-            'dropped_poses': self.sheep.dropped + self.dogs.dropped,
-            'implausible_poses': self.sheep.implausible + self.dogs.implausible,
-            **({'plan_status': out.plan_status,
-                'plan_status_counts': dict(self.plan_counts),
-                'collision_gain': f'{out.collision_gain:.3g}'} if out.plan_status else {}),
-            'intruding_sheep': len(self._intruders), **self._estimate_values()})
-        self.state = (f'{self.spec.controller}: {out.status}'
-                      + (f', expelling {len(self._intruders)} sheep' if self._intruders else ''))
+        level = (
+            DiagnosticStatus.ERROR
+            if not out.ok
+            else DiagnosticStatus.WARN
+            if out.status in ('relaxed', 'collision_only')
+            else DiagnosticStatus.OK
+        )
+        self._diagnose_due(
+            level,
+            out.status,
+            lambda: {
+                'qp_status': out.status,
+                'solve_time_us': f'{out.solve_time * 1e6:.1f}',
+                'min_barrier': f'{out.min_barrier:.6g}',
+                'max_slack': f'{out.max_slack:.6g}',
+                'qp_failures': self.failures,
+                'geofenced_commands': self.geofenced,
+                'dropped_poses': self.sheep.dropped + self.dogs.dropped,
+                'implausible_poses': self.sheep.implausible + self.dogs.implausible,
+                **(
+                    {
+                        'plan_status': out.plan_status,
+                        'plan_status_counts': dict(self.plan_counts),
+                        'collision_gain': f'{out.collision_gain:.3g}',
+                    }
+                    if out.plan_status
+                    else {}
+                ),
+                'intruding_sheep': len(self._intruders),
+                **self._estimate_values(),
+            },
+        )
+        self.state = f'{self.spec.controller}: {out.status}' + (
+            f', expelling {len(self._intruders)} sheep' if self._intruders else ''
+        )
         self._publish_markers()
 
     def _estimate_values(self) -> dict:
@@ -419,8 +553,11 @@ class DogController(Node):
     def _read_poses(self) -> tuple:
         """(sheep poses, sheep points, dog poses, dog points) now, kept for the markers."""
         sheep_poses = self.sheep.poses()
-        sheep_xy = (offset_points(sheep_poses, self.spec.offset_distance) if self.sheep_robots
-                    else sheep_poses[:, :2])
+        sheep_xy = (
+            offset_points(sheep_poses, self.spec.offset_distance)
+            if self.sheep_robots
+            else sheep_poses[:, :2]
+        )
         dog_poses = self.dogs.poses()
         dog_xy = offset_points(dog_poses, self.spec.offset_distance)
         self._poses_seen = (sheep_poses, sheep_xy, dog_poses, dog_xy)
@@ -435,16 +572,20 @@ class DogController(Node):
         for i, disc, depth in found:
             if (i, disc) not in self._intruders:
                 side = 'inside' if disc.startswith('zone') else 'outside'
-                self.get_logger().warning(f'{names[i]} is {depth:.2f} m {side} {disc}: the '
-                                          'dogs drive it out')
+                self.get_logger().warning(
+                    f'{names[i]} is {depth:.2f} m {side} {disc}: the dogs drive it out'
+                )
         if self._intruders and not now:
             self.get_logger().info('every sheep is on the right side again')
         self._intruders = now
 
     def _board(self) -> MarkerBoard:
-        return MarkerBoard(self.zones, self.pens, {'sheep': self.params['sheep_names'],
-                                                   'dog': self.params['dog_names']},
-                           self.params['frame_id'])
+        return MarkerBoard(
+            self.zones,
+            self.pens,
+            {'sheep': self.params['sheep_names'], 'dog': self.params['dog_names']},
+            self.params['frame_id'],
+        )
 
     def _publish_markers(self) -> None:
         """Zones, pens and the state always (from the start, before any pose); robots
@@ -460,10 +601,9 @@ class DogController(Node):
             sheep_poses, sheep_xy, dog_poses, dog_xy = self._poses_seen
             sheep = np.array(sheep_poses, dtype=float)
             if not self.sheep_robots:
-                sheep[:, 2] = np.nan                    # virtual sheep have no heading
+                sheep[:, 2] = np.nan  # virtual sheep have no heading
             poses = {'sheep': (sheep, sheep_xy), 'dog': (dog_poses, dog_xy)}
-        frame = self.board.frame(self.get_clock().now().to_msg(), poses, (part, period),
-                                 self.state)
+        frame = self.board.frame(self.get_clock().now().to_msg(), poses, (part, period), self.state)
         if frame.markers:
             self.marker_pub.publish(frame)
 
@@ -472,16 +612,22 @@ class DogController(Node):
         self.policy = make_policy(self.spec, sheep_xy, dog_xy, self.controller)
         planner = getattr(getattr(self.policy, 'inner', self.policy), 'planner', None)
         if planner is not None and not self.get_parameter('use_sim_time').value:
-            planner.clock = time.perf_counter    # the time budget is real on a live table
+            planner.clock = time.perf_counter  # the time budget is real on a live table
         old = self._estimator
-        if (self.spec.adaptive and old is not None and old.prior == self.spec.model
-                and old.max_speed == self.policy.estimator.max_speed):
-            self.policy.estimator = old         # a live change keeps what was learnt
+        if (
+            self.spec.adaptive
+            and old is not None
+            and old.prior == self.spec.model
+            and old.max_speed == self.policy.estimator.max_speed
+        ):
+            self.policy.estimator = old  # a live change keeps what was learnt
         if self.controller is None:
             return
         if 'auto' in (self.spec.p1, self.spec.p2):
-            self.get_logger().info(f'chose p1 = {self.controller.p1:.3f}, '
-                                   f'p2 = {self.controller.p2:.3f} from the initial poses')
+            self.get_logger().info(
+                f'chose p1 = {self.controller.p1:.3f}, '
+                f'p2 = {self.controller.p2:.3f} from the initial poses'
+            )
         report = check_design(self.controller, sheep_xy, dog_xy)
         for v in report.violations:
             self.get_logger().warning(f'design check at the first full set of poses: {v}')
@@ -493,9 +639,13 @@ class DogController(Node):
             period = (now - self._last_tick_ns) * 1e-9
             if period > 1.5 / self.spec.control_rate:
                 self.overruns += 1
-                self.log('warning', f'control loop overrun: {period * 1e3:.1f} ms between '
-                         f'ticks (period {1e3 / self.spec.control_rate:.1f} ms)', 'overrun',
-                         period=5.0)
+                self.log(
+                    'warning',
+                    f'control loop overrun: {period * 1e3:.1f} ms between '
+                    f'ticks (period {1e3 / self.spec.control_rate:.1f} ms)',
+                    'overrun',
+                    period=5.0,
+                )
             self._rate = 1.0 / period if not self._rate else 0.9 * self._rate + 0.1 / period
         self._last_tick_ns = now
 
@@ -508,20 +658,28 @@ class DogController(Node):
     def _diagnose(self, level: int, message: str, values: dict) -> None:
         """One status of this node: the tick's values plus the node's state, every time."""
         self._last_level = level
-        number = level[0] if isinstance(level, bytes) else int(level)   # a byte in the message
-        self._last_diagnostic = ({0: 'OK', 1: 'WARN', 2: 'ERROR'}.get(number, str(number)),
-                                 message)
+        number = level[0] if isinstance(level, bytes) else int(level)  # a byte in the message
+        self._last_diagnostic = ({0: 'OK', 1: 'WARN', 2: 'ERROR'}.get(number, str(number)), message)
         values = dict(values)
-        values.update(enabled=self.enabled, loop_rate_hz=f'{self._rate:.1f}',
-                      overruns=self.overruns,
-                      qp_status_counts=dict(self.status_counts))
+        values.update(
+            enabled=self.enabled,
+            loop_rate_hz=f'{self._rate:.1f}',
+            overruns=self.overruns,
+            qp_status_counts=dict(self.status_counts),
+        )
         for tracker in (self.sheep, self.dogs):
             for name, age in tracker.ages().items():
                 values[f'pose_age_s.{name}'] = 'never' if age is None else f'{age:.3f}'
                 values[f'rejected_poses.{name}'] = tracker.rejected[name]
-        self.diag_pub.publish(diagnostic(f'herding_ros: {self.get_fully_qualified_name()}',
-                                         level, message, values,
-                                         self.get_clock().now().to_msg()))
+        self.diag_pub.publish(
+            diagnostic(
+                f'herding_ros: {self.get_fully_qualified_name()}',
+                level,
+                message,
+                values,
+                self.get_clock().now().to_msg(),
+            )
+        )
 
     def publish_zero(self) -> None:
         """Zero command to every dog."""
@@ -542,9 +700,11 @@ class DogController(Node):
         names = self.params['dog_names']
         acked = getattr(self, '_acked', [False] * len(names))
         missed = [n for n, ok in zip(names, acked) if not ok]
-        return (f"final zero Twist sent to {', '.join(names)}"
-                + (f' (not acknowledged by {", ".join(missed)}: no subscriber)' if missed
-                   else ', every one acknowledged'))
+        return f'final zero Twist sent to {", ".join(names)}' + (
+            f' (not acknowledged by {", ".join(missed)}: no subscriber)'
+            if missed
+            else ', every one acknowledged'
+        )
 
 
 def main(args=None) -> int:
@@ -556,9 +716,11 @@ def speed_cap_mismatch(max_linear_speed: float, dog_max_speed: float | None) -> 
     """The warning for a robot limit below the controller's cap, or None."""
     if dog_max_speed is None or max_linear_speed >= dog_max_speed:
         return None
-    return (f'max_linear_speed {max_linear_speed:g} m/s is below dog_max_speed '
-            f'{dog_max_speed:g} m/s: the robots cannot drive what the controller plans with '
-            '(its rows assume the cap is reachable); lower dog_max_speed to match')
+    return (
+        f'max_linear_speed {max_linear_speed:g} m/s is below dog_max_speed '
+        f'{dog_max_speed:g} m/s: the robots cannot drive what the controller plans with '
+        '(its rows assume the cap is reachable); lower dog_max_speed to match'
+    )
 
 
 if __name__ == '__main__':  # pragma: no cover

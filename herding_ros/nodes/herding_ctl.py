@@ -40,8 +40,9 @@ class Client:
     """herding_ctl's node and the executor that spins it, in the context given."""
 
     def __init__(self, context: Context) -> None:
-        self.node = rclpy.create_node(f'herding_ctl_{os.getpid()}', context=context,
-                                      start_parameter_services=False)
+        self.node = rclpy.create_node(
+            f'herding_ctl_{os.getpid()}', context=context, start_parameter_services=False
+        )
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
 
@@ -53,8 +54,9 @@ class Client:
         self.node.destroy_node()
 
 
-def herding_nodes(ctl: Client, namespace: str, wait: float, settle: float,
-                  on_found=None) -> list[str]:
+def herding_nodes(
+    ctl: Client, namespace: str, wait: float, settle: float, on_found=None
+) -> list[str]:
     """Fully qualified names of the herding nodes under ``namespace``, sorted: found by
     their ``enable`` and ``status`` services within ``wait`` s, or once the list has not
     grown for ``settle`` s.  ``on_found(name)`` runs as soon as each one is seen."""
@@ -63,10 +65,14 @@ def herding_nodes(ctl: Client, namespace: str, wait: float, settle: float,
     while time.monotonic() < end:
         ctl.spin_once(0.05)
         types = dict(ctl.node.get_service_names_and_types())
-        now = {name[:-len('/enable')] for name, kinds in types.items()
-               if name.endswith('/enable') and SET_BOOL in kinds
-               and TRIGGER in types.get(name[:-len('/enable')] + '/status', [])
-               and name.startswith(prefix + '/')}
+        now = {
+            name[: -len('/enable')]
+            for name, kinds in types.items()
+            if name.endswith('/enable')
+            and SET_BOOL in kinds
+            and TRIGGER in types.get(name[: -len('/enable')] + '/status', [])
+            and name.startswith(prefix + '/')
+        }
         if now - found:
             for name in sorted(now - found):
                 if on_found is not None:
@@ -101,9 +107,12 @@ def _parameter(key: str, text: str) -> Parameter:
     except yaml.YAMLError:
         value = text
     if isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)          # the herding nodes' numbers are doubles
-    if isinstance(value, list) and value and all(isinstance(v, (int, float)) and
-                                                 not isinstance(v, bool) for v in value):
+        value = float(value)  # the herding nodes' numbers are doubles
+    if (
+        isinstance(value, list)
+        and value
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+    ):
         value = [float(v) for v in value]
     if value is None or isinstance(value, dict):
         raise ValueError(f'value {text!r} of {key} is not a number, string, bool or list')
@@ -129,7 +138,7 @@ def _status(ctl: Client, names, timeout: float) -> int:
             info = json.loads(reply.message)
         except json.JSONDecodeError:
             info = {'state': reply.message}
-        print(f"{name}: {info.pop('state', '?')}")
+        print(f'{name}: {info.pop("state", "?")}')
         for key, value in info.items():
             if key != 'node':
                 print(f'    {key}: {value}')
@@ -137,14 +146,19 @@ def _status(ctl: Client, names, timeout: float) -> int:
 
 
 def _set(ctl: Client, target: str, key: str, text: str, timeout: float, namespace: str) -> int:
-    name = target if target.startswith('/') else \
-        ('/' + namespace.strip('/') if namespace.strip('/') else '') + '/' + target
+    name = (
+        target
+        if target.startswith('/')
+        else ('/' + namespace.strip('/') if namespace.strip('/') else '') + '/' + target
+    )
     param = _parameter(key, text)
     request = SetParameters.Request(parameters=[param.to_parameter_msg()])
     reply = _call(ctl, SetParameters, f'{name}/set_parameters', request, timeout)
     if reply is None:
-        print(f'herding_ctl: no node {name} answers (is it running, on this ROS_DOMAIN_ID?)',
-              file=sys.stderr)
+        print(
+            f'herding_ctl: no node {name} answers (is it running, on this ROS_DOMAIN_ID?)',
+            file=sys.stderr,
+        )
         return 2
     result = reply.results[0]
     if not result.successful:
@@ -157,19 +171,28 @@ def _set(ctl: Client, target: str, key: str, text: str, timeout: float, namespac
 def _options(p: argparse.ArgumentParser, suppress: bool) -> None:
     """--namespace and --timeout, before or after the command (after: no default, so
     they do not overwrite the ones given before)."""
-    p.add_argument('--namespace', default=argparse.SUPPRESS if suppress else '/',
-                   help='only nodes under this namespace')
-    p.add_argument('--timeout', type=float, default=argparse.SUPPRESS if suppress else DISCOVERY,
-                   help='seconds to wait for discovery and for each answer')
+    p.add_argument(
+        '--namespace',
+        default=argparse.SUPPRESS if suppress else '/',
+        help='only nodes under this namespace',
+    )
+    p.add_argument(
+        '--timeout',
+        type=float,
+        default=argparse.SUPPRESS if suppress else DISCOVERY,
+        help='seconds to wait for discovery and for each answer',
+    )
 
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='herding_ctl', description=__doc__.split('\n\n')[0])
     _options(p, suppress=False)
     sub = p.add_subparsers(dest='command', required=True)
-    for name, text in (('enable', 'let every herding node command its robots'),
-                       ('disable', "stop every herding node's robots (zero now)"),
-                       ('status', "each node's state, controller, rate, poses, diagnostic")):
+    for name, text in (
+        ('enable', 'let every herding node command its robots'),
+        ('disable', "stop every herding node's robots (zero now)"),
+        ('status', "each node's state, controller, rate, poses, diagnostic"),
+    ):
         _options(sub.add_parser(name, help=text), suppress=True)
     s = sub.add_parser('set', help='set one parameter of one node (validated by the node)')
     _options(s, suppress=True)
@@ -182,15 +205,14 @@ def parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
     if not args.timeout > 0 or args.timeout > 600:
-        print(f'herding_ctl: --timeout must be in (0, 600] s, got {args.timeout}',
-              file=sys.stderr)
+        print(f'herding_ctl: --timeout must be in (0, 600] s, got {args.timeout}', file=sys.stderr)
         return 2
-    context = Context()             # its own: a caller's context is left alone
+    context = Context()  # its own: a caller's context is left alone
     rclpy.init(args=[], context=context)
     ctl = Client(context)
     try:
         return _run(ctl, args)
-    except BrokenPipeError:         # the reader went away (| head): nothing left to say
+    except BrokenPipeError:  # the reader went away (| head): nothing left to say
         return 0
     finally:
         ctl.close()
@@ -201,8 +223,7 @@ def _run(ctl: Client, args) -> int:
     """The command of ``args``: its exit code."""
     if args.command == 'set':
         try:
-            return _set(ctl, args.node, args.key, args.value, args.timeout,
-                        args.namespace)
+            return _set(ctl, args.node, args.key, args.value, args.timeout, args.namespace)
         except ValueError as exc:
             print(f'herding_ctl: {exc}', file=sys.stderr)
             return 2
@@ -210,14 +231,21 @@ def _run(ctl: Client, args) -> int:
     if args.command == 'disable':
         # Each node is stopped the moment it is seen, and discovery runs its whole time:
         # a node that shows up late must not keep driving its robots.
-        names = herding_nodes(ctl, args.namespace, args.timeout, args.timeout,
-                              lambda name: answers.append(_switch(ctl, name, False,
-                                                                  args.timeout)))
+        names = herding_nodes(
+            ctl,
+            args.namespace,
+            args.timeout,
+            args.timeout,
+            lambda name: answers.append(_switch(ctl, name, False, args.timeout)),
+        )
     else:
         names = herding_nodes(ctl, args.namespace, args.timeout, 1.0)
     if not names:
-        print(f'herding_ctl: no herding node answers under {args.namespace!r} '
-              f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')})", file=sys.stderr)
+        print(
+            f'herding_ctl: no herding node answers under {args.namespace!r} '
+            f'(ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")})',
+            file=sys.stderr,
+        )
         return 2
     if args.command == 'status':
         return _status(ctl, names, args.timeout)

@@ -41,7 +41,7 @@ from herding_ros.cli import OneLineParser, require_writable
 from herding_ros.nodes.bag import BagRecorder
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import topic_for
-from herding_ros.nodes.mock_vicon import MockVicon
+from herding_ros.nodes.mock_vicon import MOCAP_KEYS, MockVicon
 from herding_ros.nodes.parameters import spec_parameters
 from herding_ros.nodes.sheep_simulator import SheepSimulator
 from herding_ros.sim.arena import initial_headings
@@ -50,7 +50,7 @@ from herding_ros.sim.head_start import head_start
 from herding_ros.sim.outcome import CONTACT_KEYS, Trajectory, outcome_metrics
 from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
 
-RECORD_RATE = 50.0           # Hz
+RECORD_RATE = 50.0  # Hz
 #: Exit status of ``--check`` when a sheep breached or a dog collided with a sheep.
 EXIT_LOST = 1
 
@@ -62,10 +62,21 @@ def auto_or_number(text: str):
 
 #: Flags that override the scenario key of the same name (dashes for underscores).
 FLAG_KEYS = {
-    'controller': str, 'sheep_mode': str, 'dog_mode': str, 'sheep_max_speed': float,
-    'dog_max_speed': float, 'mocap_noise': float, 'mocap_heading_noise': float,
-    'mocap_latency': float, 'mocap_drop': float, 'mocap_rate': float, 'control_rate': float,
-    'seed': int, 'duration': float, 'walls': str, 'collision_bodies': str,
+    'controller': str,
+    'sheep_mode': str,
+    'dog_mode': str,
+    'sheep_max_speed': float,
+    'dog_max_speed': float,
+    'mocap_noise': float,
+    'mocap_heading_noise': float,
+    'mocap_latency': float,
+    'mocap_drop': float,
+    'mocap_rate': float,
+    'control_rate': float,
+    'seed': int,
+    'duration': float,
+    'walls': str,
+    'collision_bodies': str,
     'collision_margin': auto_or_number,
 }
 
@@ -94,38 +105,53 @@ def node_parameters(scenario: Scenario, pose_type: str = 'PoseStamped') -> dict:
     common = dict(pose_type=pose_type, use_sim_time=True)
     top_v = float(scenario.wheel_max_speed)
     top_turn = 2.0 * top_v / scenario.wheel_base
-    controller = dict(common, sheep_names=sheep, dog_names=dogs, **spec_parameters(scenario),
-                      max_linear_speed=min(float(scenario.dog_max_speed or top_v), top_v),
-                      max_angular_speed=top_turn)
+    controller = dict(
+        common,
+        sheep_names=sheep,
+        dog_names=dogs,
+        **spec_parameters(scenario),
+        max_linear_speed=min(float(scenario.dog_max_speed or top_v), top_v),
+        max_angular_speed=top_turn,
+    )
     # The node alone cannot know the loop's latency: give it the scenario's margins.
     controller['collision_margin'] = float(scenario.latency_margin)
     controller['dog_separation'] = float(scenario.separation_radius or 0.0)
-    shepherd = dict(common, sheep_names=sheep, dog_names=dogs,
-                    mode='robot' if robot_sheep else 'virtual',
-                    **spec_parameters(scenario, ('k_s', 'k_g', 'k_d', 'r_s', 'goal',
-                                                 'sheep_max_speed', 'robot_radius')),
-                    sheep_reach_margin=float(scenario.sheep_reach - 2 * scenario.robot_radius),
-                    initial_positions=[float(v) for v in np.ravel(scenario.sheep)],
-                    sim_rate=100.0, substeps=5, dog_offset_distance=scenario.offset_distance,
-                    offset_distance=scenario.offset_distance,
-                    max_linear_speed=min(float(scenario.sheep_max_speed or top_v), top_v),
-                    max_angular_speed=top_turn)
+    shepherd = dict(
+        common,
+        sheep_names=sheep,
+        dog_names=dogs,
+        mode='robot' if robot_sheep else 'virtual',
+        **spec_parameters(
+            scenario, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed', 'robot_radius')
+        ),
+        sheep_reach_margin=float(scenario.sheep_reach - 2 * scenario.robot_radius),
+        initial_positions=[float(v) for v in np.ravel(scenario.sheep)],
+        sim_rate=100.0,
+        substeps=5,
+        dog_offset_distance=scenario.offset_distance,
+        offset_distance=scenario.offset_distance,
+        max_linear_speed=min(float(scenario.sheep_max_speed or top_v), top_v),
+        max_angular_speed=top_turn,
+    )
     dog_th, sheep_th = initial_headings(scenario)
     poses = [initial_poses(scenario.dogs, dog_th, scenario.offset_distance)]
     robots = list(dogs)
     if robot_sheep:
         poses.append(initial_poses(scenario.sheep, sheep_th, scenario.offset_distance))
         robots += sheep
-    vicon = dict(common, robot_names=robots,
-                 initial_poses=[float(v) for v in np.concatenate(poses).ravel()],
-                 mocap_rate=float(scenario.mocap_rate), noise_std=float(scenario.mocap_noise),
-                 heading_noise_std=float(scenario.mocap_heading_noise),
-                 latency=float(scenario.mocap_latency),
-                 drop_probability=float(scenario.mocap_drop), seed=int(scenario.seed % 2 ** 31),
-                 max_linear_speed=top_v, max_angular_speed=top_turn,
-                 wheel_base=float(scenario.wheel_base), wheel_max_speed=top_v,
-                 arena=[float(v) for v in scenario.arena] if scenario.arena else [],
-                 robot_radius=float(scenario.robot_radius))
+    vicon = dict(
+        common,
+        robot_names=robots,
+        initial_poses=[float(v) for v in np.concatenate(poses).ravel()],
+        **{key: float(getattr(scenario, key)) for key in MOCAP_KEYS},
+        seed=int(scenario.seed % 2**31),
+        max_linear_speed=top_v,
+        max_angular_speed=top_turn,
+        wheel_base=float(scenario.wheel_base),
+        wheel_max_speed=top_v,
+        arena=[float(v) for v in scenario.arena] if scenario.arena else [],
+        robot_radius=float(scenario.robot_radius),
+    )
     return {'dog_controller': controller, 'sheep_simulator': shepherd, 'mock_vicon': vicon}
 
 
@@ -136,17 +162,24 @@ def overrides(values: dict) -> list[Parameter]:
 class TrueState:
     """Samples the simulated robots' and sheep's true positions (not the noisy frames)."""
 
-    def __init__(self, vicon: MockVicon, shepherd: SheepSimulator, n_sheep: int, n_dogs: int,
-                 robot_sheep: bool) -> None:
+    def __init__(
+        self,
+        vicon: MockVicon,
+        shepherd: SheepSimulator,
+        n_sheep: int,
+        n_dogs: int,
+        robot_sheep: bool,
+    ) -> None:
         self.vicon, self.shepherd = vicon, shepherd
         self.n, self.m, self.robot_sheep = n_sheep, n_dogs, robot_sheep
         self.samples: list = []
 
     def sample(self, t: float) -> None:
         poses = self.vicon.poses
-        dogs = poses[:self.m, :2].copy()
-        sheep = (poses[self.m:self.m + self.n, :2] if self.robot_sheep
-                 else self.shepherd.xs).copy()
+        dogs = poses[: self.m, :2].copy()
+        sheep = (
+            poses[self.m : self.m + self.n, :2] if self.robot_sheep else self.shepherd.xs
+        ).copy()
         self.samples.append((t, sheep, dogs))
 
 
@@ -176,9 +209,13 @@ class ArenaResult:
 MIN_REALTIME_FACTOR = 0.1
 
 
-def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
-              context: Context | None = None, step: float = 0.005,
-              bag: Path | None = None) -> ArenaResult:
+def run_arena(
+    scenario: Scenario,
+    realtime_factor: float = math.inf,
+    context: Context | None = None,
+    step: float = 0.005,
+    bag: Path | None = None,
+) -> ArenaResult:
     """Run the three nodes on ``scenario`` for its duration in simulated time.
 
     The metrics are those of the true simulated states; ``foreign_publishers``
@@ -194,23 +231,32 @@ def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
     executor = SingleThreadedExecutor(context=context)
     try:
         vicon = MockVicon(context=context, parameter_overrides=overrides(params['mock_vicon']))
-        shepherd = SheepSimulator(context=context,
-                                  parameter_overrides=overrides(params['sheep_simulator']))
-        controller = DogController(context=context,
-                                   parameter_overrides=overrides(params['dog_controller']))
+        shepherd = SheepSimulator(
+            context=context, parameter_overrides=overrides(params['sheep_simulator'])
+        )
+        controller = DogController(
+            context=context, parameter_overrides=overrides(params['dog_controller'])
+        )
         clock_node = Node('herding_clock', context=context)
         clock_pub = clock_node.create_publisher(Clock, '/clock', 10)
         nodes = [vicon, shepherd, controller, clock_node]
         recorder = None
         if bag is not None:
-            recorder = BagRecorder(Node('herding_bag', context=context, parameter_overrides=[
-                Parameter('use_sim_time', value=True)]), bag)
+            recorder = BagRecorder(
+                Node(
+                    'herding_bag',
+                    context=context,
+                    parameter_overrides=[Parameter('use_sim_time', value=True)],
+                ),
+                bag,
+            )
             nodes.append(recorder.node)
             recorder.subscribe_all()
         for n in nodes:
             executor.add_node(n)
-        truth = TrueState(vicon, shepherd, len(scenario.sheep), len(scenario.dogs),
-                          scenario.sheep_mode == 'robot')
+        truth = TrueState(
+            vicon, shepherd, len(scenario.sheep), len(scenario.dogs), scenario.sheep_mode == 'robot'
+        )
         record_every = max(1, int(round(1.0 / (RECORD_RATE * step))))
         start = time.perf_counter()
         steps = int(round(scenario.duration / step))
@@ -234,16 +280,23 @@ def run_arena(scenario: Scenario, realtime_factor: float = math.inf,
             recorder.close()
         traj = _trajectory(truth.samples, len(scenario.sheep), len(scenario.dogs))
         m, n = len(scenario.dogs), len(scenario.sheep)
-        traj.contacts = class_counts(vicon.bodies, np.arange(m), m + np.arange(n)
-                                     if scenario.sheep_mode == 'robot' else [])
+        traj.contacts = class_counts(
+            vicon.bodies, np.arange(m), m + np.arange(n) if scenario.sheep_mode == 'robot' else []
+        )
         commanded = controller.ticks - controller.stale_ticks - controller.failures
         if traj.error is None and commanded <= 0:
-            traj.error = (f'no control: the dogs got no command in {controller.ticks} ticks '
-                          f'({controller.stale_ticks} with stale or missing poses)')
+            traj.error = (
+                f'no control: the dogs got no command in {controller.ticks} ticks '
+                f'({controller.stale_ticks} with stale or missing poses)'
+            )
         metrics = outcome_metrics(scenario, traj, controller.failures, 0.0)
-        metrics.update(controller_ticks=controller.ticks, stale_ticks=controller.stale_ticks,
-                       samples=len(truth.samples), foreign_publishers=sorted(foreign),
-                       bag_messages=recorder.count if recorder else None)
+        metrics.update(
+            controller_ticks=controller.ticks,
+            stale_ticks=controller.stale_ticks,
+            samples=len(truth.samples),
+            foreign_publishers=sorted(foreign),
+            bag_messages=recorder.count if recorder else None,
+        )
         traj.metrics = metrics
         controller.on_shutdown()
         return ArenaResult(traj, metrics, wall)
@@ -271,8 +324,13 @@ def foreign_publishers(node: Node, params: dict) -> set:
 def _trajectory(samples, n, m) -> Trajectory:
     if not samples:
         empty = np.zeros((1, n, 2)) * np.nan
-        return Trajectory(np.zeros(1), empty, np.zeros((1, m, 2)) * np.nan, np.zeros((0, m, 2)),
-                          error='no poses were recorded')
+        return Trajectory(
+            np.zeros(1),
+            empty,
+            np.zeros((1, m, 2)) * np.nan,
+            np.zeros((0, m, 2)),
+            error='no poses were recorded',
+        )
     t = np.array([s[0] for s in samples])
     sheep = np.stack([s[1] for s in samples])
     dogs = np.stack([s[2] for s in samples])
@@ -283,8 +341,11 @@ def _trajectory(samples, n, m) -> Trajectory:
 def write_csv(path: Path, traj: Trajectory) -> Path:
     """All recorded true positions: t, sheep{i}_x, sheep{i}_y, ..., dog{k}_x, dog{k}_y."""
     n, m = traj.sheep.shape[1], traj.dogs.shape[1]
-    header = ['t'] + [f'sheep{i + 1}_{c}' for i in range(n) for c in 'xy'] + \
-        [f'dog{k + 1}_{c}' for k in range(m) for c in 'xy']
+    header = (
+        ['t']
+        + [f'sheep{i + 1}_{c}' for i in range(n) for c in 'xy']
+        + [f'dog{k + 1}_{c}' for k in range(m) for c in 'xy']
+    )
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, 'w', newline='') as fh:
         w = csv.writer(fh)
@@ -301,24 +362,48 @@ def isolate() -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog='herding_sim', description=__doc__.split('\n')[0])
-    parser.add_argument('--scenario', default=None,
-                        help='scenario YAML (default: the embedded arena scenario)')
-    parser.add_argument('--realtime-factor', type=float, default=1.0,
-                        help='simulated seconds per wall second; inf = as fast as possible')
+    parser.add_argument(
+        '--scenario', default=None, help='scenario YAML (default: the embedded arena scenario)'
+    )
+    parser.add_argument(
+        '--realtime-factor',
+        type=float,
+        default=1.0,
+        help='simulated seconds per wall second; inf = as fast as possible',
+    )
     parser.add_argument('--out', default='herding_sim_out', help='folder for PNG and CSV')
-    parser.add_argument('--check', action='store_true',
-                        help=f'exit {EXIT_LOST} when a sheep breached or a dog collided')
-    parser.add_argument('--bag', metavar='DIR', default=None,
-                        help='record every topic into a new rosbag2 folder (MCAP)')
-    parser.add_argument('--visible', action='store_true',
-                        help='let other processes (RViz, Foxglove) discover this run; it then '
-                             'refuses to report an outcome if foreign publishers appear')
+    parser.add_argument(
+        '--check',
+        action='store_true',
+        help=f'exit {EXIT_LOST} when a sheep breached or a dog collided',
+    )
+    parser.add_argument(
+        '--bag',
+        metavar='DIR',
+        default=None,
+        help='record every topic into a new rosbag2 folder (MCAP)',
+    )
+    parser.add_argument(
+        '--visible',
+        action='store_true',
+        help='let other processes (RViz, Foxglove) discover this run; it then '
+        'refuses to report an outcome if foreign publishers appear',
+    )
     for key, kind in FLAG_KEYS.items():
-        parser.add_argument('--' + key.replace('_', '-'), dest=key, default=None,
-                            metavar=kind.__name__.upper(),
-                            help=f'override the scenario key {key} (none for off)')
-    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
-                        help='override any scenario key (YAML value), e.g. --set mocap_drop=0.1')
+        parser.add_argument(
+            '--' + key.replace('_', '-'),
+            dest=key,
+            default=None,
+            metavar=kind.__name__.upper(),
+            help=f'override the scenario key {key} (none for off)',
+        )
+    parser.add_argument(
+        '--set',
+        action='append',
+        default=[],
+        metavar='KEY=VALUE',
+        help='override any scenario key (YAML value), e.g. --set mocap_drop=0.1',
+    )
     return parser
 
 
@@ -339,19 +424,9 @@ def scenario_from_args(parser, args) -> Scenario:
         try:
             changes[key] = kind(text)
         except ValueError:
-            parser.error(f"--{key.replace('_', '-')}: expected {kind.__name__}, got {text!r}")
-    for item in args.set:
-        key, sep, raw = item.partition('=')
-        if not sep:
-            parser.error(f'--set needs key=value, got {item!r}')
-        try:
-            changes[key.strip()] = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            parser.error(f'--set {key}: cannot read {raw!r}')
+            parser.error(f'--{key.replace("_", "-")}: expected {kind.__name__}, got {text!r}')
     try:
-        return scenario.with_(**changes)
-    except TypeError as exc:
-        parser.error(f'unknown scenario key: {exc}')
+        return scenario.with_(**changes).with_sets(args.set)
     except ValueError as exc:
         parser.error(str(exc))
 
@@ -360,56 +435,81 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not args.realtime_factor >= MIN_REALTIME_FACTOR:
-        parser.error(f'--realtime-factor must be >= {MIN_REALTIME_FACTOR:g} (inf for as fast as '
-                     f'possible), got {args.realtime_factor!r}')
+        parser.error(
+            f'--realtime-factor must be >= {MIN_REALTIME_FACTOR:g} (inf for as fast as '
+            f'possible), got {args.realtime_factor!r}'
+        )
     scenario = scenario_from_args(parser, args)
     out = Path(args.out)
-    require_writable(parser, '--out', out)     # before the run, so its outcome is never lost
+    require_writable(parser, '--out', out)  # before the run, so its outcome is never lost
     if args.bag and Path(args.bag).exists():
         parser.error(f'--bag {args.bag}: already exists (rosbag2 writes a new folder)')
     if not args.visible:
         isolate()
     try:
-        result = run_arena(scenario, args.realtime_factor,
-                           bag=Path(args.bag) if args.bag else None)
+        result = run_arena(scenario, args.realtime_factor, bag=Path(args.bag) if args.bag else None)
     except ValueError as exc:
         parser.error(str(exc))
-    from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415 - matplotlib is slow
+    from herding_ros.sim.plotting import plot_trajectory
+
     png = plot_trajectory(scenario, result.trajectory, out / f'{scenario.name}.png')
     csv_path = write_csv(out / f'{scenario.name}.csv', result.trajectory)
     m = result.metrics
-    print(f"scenario {scenario.name}: {len(scenario.sheep)} sheep, {len(scenario.dogs)} dogs, "
-          f"{scenario.duration:g} s simulated in {result.wall_time:.1f} s wall")
+    print(
+        f'scenario {scenario.name}: {len(scenario.sheep)} sheep, {len(scenario.dogs)} dogs, '
+        f'{scenario.duration:g} s simulated in {result.wall_time:.1f} s wall'
+    )
     if m['recovered_at'] != 0.0:
-        print('  sheep started on the wrong side: ' + (
-            f"all out at t = {m['recovered_at']:.2f} s" if m['recovered_at'] is not None
-            else 'NOT all out by the end') + f' (limit {scenario.recovery_limit:g} s)')
-    print(f"  breach: {'NO' if m['success'] else 'YES'}"
-          + (f" (first at t = {m['breach_time']:.2f} s)" if m['breach_time'] is not None else ''))
+        print(
+            '  sheep started on the wrong side: '
+            + (
+                f'all out at t = {m["recovered_at"]:.2f} s'
+                if m['recovered_at'] is not None
+                else 'NOT all out by the end'
+            )
+            + f' (limit {scenario.recovery_limit:g} s)'
+        )
+    print(
+        f'  breach: {"NO" if m["success"] else "YES"}'
+        + (f' (first at t = {m["breach_time"]:.2f} s)' if m['breach_time'] is not None else '')
+    )
     for i, c in enumerate(m['closest_per_zone']):
         print(f'  closest approach to zone/pen {i}: {c:+.3f} m from its boundary')
-    print(f"  closest dog-sheep distance: {m['closest_dog_sheep']:.3f} m"
-          + (' (COLLISION)' if m['collided'] else ''))
+    print(
+        f'  closest dog-sheep distance: {m["closest_dog_sheep"]:.3f} m'
+        + (' (COLLISION)' if m['collided'] else '')
+    )
     for pair in ('dog_dog', 'sheep_sheep'):
         if m[f'closest_{pair}'] is not None:
-            print(f"  closest {pair.replace('_', '-')} distance: {m[f'closest_{pair}']:.3f} m")
-    print('  contacts: ' + ', '.join(f"{k[9:].replace('_', '-')} {m[k]}" for k in CONTACT_KEYS)
-          + (' (COLLISION: a dog touched something)' if m['collided'] else ''))
-    print(f"  largest dog speed: {m['max_dog_speed']:.3f} m/s (true states)")
-    print(f"  QP failures: {m['qp_failures']} of {m['controller_ticks']} ticks")
+            print(f'  closest {pair.replace("_", "-")} distance: {m[f"closest_{pair}"]:.3f} m')
+    print(
+        '  contacts: '
+        + ', '.join(f'{k[9:].replace("_", "-")} {m[k]}' for k in CONTACT_KEYS)
+        + (' (COLLISION: a dog touched something)' if m['collided'] else '')
+    )
+    print(f'  largest dog speed: {m["max_dog_speed"]:.3f} m/s (true states)')
+    print(f'  QP failures: {m["qp_failures"]} of {m["controller_ticks"]} ticks')
     if m['error'] is not None:
-        print(f"  NOT A RESULT: {m['error']}")
+        print(f'  NOT A RESULT: {m["error"]}')
     lead = head_start(scenario)
-    m['head_start'] = lead if math.isfinite(lead) else None      # JSON has no infinity
-    print('  dogs\' head start: ' + (
-        'the flock, undisturbed, breaches nothing' if m['head_start'] is None else
-        f"{lead:+.2f} s ({'some' if lead >= 0 else 'no'} dog can reach the flock's way in first)"))
+    m['head_start'] = lead if math.isfinite(lead) else None  # JSON has no infinity
+    print(
+        "  dogs' head start: "
+        + (
+            'the flock, undisturbed, breaches nothing'
+            if m['head_start'] is None
+            else f"{lead:+.2f} s ({'some' if lead >= 0 else 'no'} dog can reach the flock's way in first)"
+        )
+    )
     print(f'  picture: {png}\n  positions: {csv_path}')
     print(json.dumps({k: v for k, v in m.items()}, default=str))
     if m['foreign_publishers']:
-        print(f"herding_sim: foreign publishers on {m['foreign_publishers']}: another ROS graph "
-              'shares this domain, so this outcome is not trustworthy (run without --visible, '
-              'or choose another ROS_DOMAIN_ID)', file=sys.stderr)
+        print(
+            f'herding_sim: foreign publishers on {m["foreign_publishers"]}: another ROS graph '
+            'shares this domain, so this outcome is not trustworthy (run without --visible, '
+            'or choose another ROS_DOMAIN_ID)',
+            file=sys.stderr,
+        )
         return 3
     if m['error'] is not None:
         return EXIT_LOST if args.check else 1

@@ -87,11 +87,11 @@ def pose_from_cdr(data: bytes, transform: bool = False) -> Pose2D | None:
     8-aligned doubles), so the numbers are read in place.  None when unusable.
     """
     try:
-        order = '<' if data[1] == 1 else '>'          # CDR encapsulation: 1 little endian
-        sec, nanosec = struct.unpack_from(order + 'iI', data, 4)      # header stamp
-        end = _cdr_string_end(data, 8, order)          # header: stamp (8 bytes), frame_id
+        order = '<' if data[1] == 1 else '>'  # CDR encapsulation: 1 little endian
+        sec, nanosec = struct.unpack_from(order + 'iI', data, 4)  # header stamp
+        end = _cdr_string_end(data, 8, order)  # header: stamp (8 bytes), frame_id
         if transform:
-            end = _cdr_string_end(data, end, order)    # child_frame_id
+            end = _cdr_string_end(data, end, order)  # child_frame_id
         start = 4 + ((end + 7) & ~7)
         x, y, _, qx, qy, qz, qw = struct.unpack_from(order + '7d', data, start)
     except (IndexError, struct.error, TypeError):
@@ -101,8 +101,9 @@ def pose_from_cdr(data: bytes, transform: bool = False) -> Pose2D | None:
     return Pose2D(x, y, yaw_from_quaternion(qx, qy, qz, qw), max(sec * 1_000_000_000 + nanosec, 0))
 
 
-def pose_msg(pose_type: str, x: float, y: float, theta: float, stamp, frame_id: str,
-             child_frame_id: str = ''):
+def pose_msg(
+    pose_type: str, x: float, y: float, theta: float, stamp, frame_id: str, child_frame_id: str = ''
+):
     """A PoseStamped or TransformStamped at (x, y) with heading theta, z = 0."""
     half = 0.5 * theta
     if pose_type == 'TransformStamped':
@@ -139,14 +140,15 @@ class Commands:
     stops sends the same message.
     """
 
-    def __init__(self, node: Node, template: str, names, kind: str = 'Twist',
-                 frame_id: str = 'base_link') -> None:
+    def __init__(
+        self, node: Node, template: str, names, kind: str = 'Twist', frame_id: str = 'base_link'
+    ) -> None:
         if kind not in CMD_VEL_TYPES:
-            raise ValueError(f'parameter cmd_vel_type must be Twist or TwistStamped, '
-                             f'got {kind!r}')
+            raise ValueError(f'parameter cmd_vel_type must be Twist or TwistStamped, got {kind!r}')
         self.node, self.stamped, self.frame_id = node, kind == 'TwistStamped', frame_id
-        self.pubs = [node.create_publisher(CMD_VEL_TYPES[kind], topic_for(template, n), 10)
-                     for n in names]
+        self.pubs = [
+            node.create_publisher(CMD_VEL_TYPES[kind], topic_for(template, n), 10) for n in names
+        ]
 
     def send(self, k: int, v: float = 0.0, w: float = 0.0) -> None:
         msg = twist(v, w)
@@ -173,8 +175,10 @@ def check_templates(params: dict, n_pose: int, n_cmd: int) -> None:
     for key, count in (('pose_topic', n_pose), ('cmd_vel_topic', n_cmd)):
         template = params.get(key)
         if template is not None and count > 1 and '{name}' not in template:
-            raise ValueError(f'parameter {key} {template!r} has no {{name}}: {count} robots '
-                             'would share one topic')
+            raise ValueError(
+                f'parameter {key} {template!r} has no {{name}}: {count} robots '
+                'would share one topic'
+            )
 
 
 def topic_for(template: str, name: str) -> str:
@@ -183,8 +187,14 @@ def topic_for(template: str, name: str) -> str:
 
 
 # -- parameters --------------------------------------------------------------------
-def declare(node: Node, name: str, default, description: str, lo: float | None = None,
-            hi: float | None = None):
+def declare(
+    node: Node,
+    name: str,
+    default,
+    description: str,
+    lo: float | None = None,
+    hi: float | None = None,
+):
     """Declare a parameter with a descriptor; doubles also accept integer literals.
 
     ``-p control_rate:=20`` arrives as an integer; doubles are declared with dynamic
@@ -194,13 +204,14 @@ def declare(node: Node, name: str, default, description: str, lo: float | None =
     if isinstance(default, (float, list)):
         desc.dynamic_typing = True
         if isinstance(default, float) and lo is not None and hi is not None:
-            desc.floating_point_range = [FloatingPointRange(from_value=float(lo),
-                                                            to_value=float(hi))]
+            desc.floating_point_range = [
+                FloatingPointRange(from_value=float(lo), to_value=float(hi))
+            ]
     elif isinstance(default, int) and not isinstance(default, bool) and lo is not None:
         desc.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
     try:
         node.declare_parameter(name, default, desc)
-    except ParameterException as exc:      # e.g. outside the descriptor's range
+    except ParameterException as exc:  # e.g. outside the descriptor's range
         raise ValueError(f'parameter {name}: {exc}') from None
     value = node.get_parameter(name).value
     if isinstance(default, float):
@@ -210,8 +221,9 @@ def declare(node: Node, name: str, default, description: str, lo: float | None =
     elif isinstance(default, list):
         value = _as_list(name, value, strings=name.endswith('names'))
     elif type(value) is not type(default):
-        raise ValueError(f'parameter {name} must be of type {type(default).__name__}, '
-                         f'got {value!r}')
+        raise ValueError(
+            f'parameter {name} must be of type {type(default).__name__}, got {value!r}'
+        )
     return check_range(name, value, lo, hi)
 
 
@@ -227,8 +239,7 @@ class LogThrottle:
         self.node = node
         self._last: dict[str, float] = {}
 
-    def __call__(self, level: str, text: str, key: str | None = None,
-                 period: float = 2.0) -> None:
+    def __call__(self, level: str, text: str, key: str | None = None, period: float = 2.0) -> None:
         key = key or text
         now = time.monotonic()
         if now - self._last.get(key, -math.inf) < period:
@@ -254,8 +265,10 @@ def refuse_unknown(node: Node) -> None:
     given = getattr(node, '_parameter_overrides', {}) or {}
     unknown = sorted(k for k in given if not node.has_parameter(k))
     if unknown:
-        raise ValueError(f'unknown parameter(s) {unknown} for {node.get_name()}; see '
-                         'docs/nodes.md for the ones it has')
+        raise ValueError(
+            f'unknown parameter(s) {unknown} for {node.get_name()}; see '
+            'docs/nodes.md for the ones it has'
+        )
 
 
 def _as_list(name: str, value, strings: bool) -> list:
@@ -286,34 +299,23 @@ def check_range(name: str, value, lo, hi):
     return value
 
 
-def flat_discs(name: str, values) -> list[tuple[float, float, float]]:
-    """[x, y, r, x, y, r, ...] -> [(x, y, r), ...] with a clear error on bad lengths."""
-    values = [float(v) for v in values]
-    if len(values) % 3:
-        raise ValueError(f'parameter {name} must hold [x, y, r] triples, got {len(values)} numbers')
-    discs = [tuple(values[i:i + 3]) for i in range(0, len(values), 3)]
-    for x, y, r in discs:
-        if not all(math.isfinite(v) for v in (x, y, r)) or r <= 0:
-            raise ValueError(f'parameter {name}: disc ({x}, {y}, {r}) needs finite values, r > 0')
-    return discs
-
-
 def flat_points(name: str, values, count: int, width: int = 2) -> list[tuple]:
     """[x, y, ...] (or [x, y, theta, ...]) for ``count`` robots, checked."""
     values = [float(v) for v in values]
     if len(values) != count * width:
-        raise ValueError(f'parameter {name} needs {count * width} numbers ({count} robots x '
-                         f'{width}), got {len(values)}')
+        raise ValueError(
+            f'parameter {name} needs {count * width} numbers ({count} robots x '
+            f'{width}), got {len(values)}'
+        )
     if not all(math.isfinite(v) for v in values):
         raise ValueError(f'parameter {name} must be finite')
-    return [tuple(values[i:i + width]) for i in range(0, len(values), width)]
+    return [tuple(values[i : i + width]) for i in range(0, len(values), width)]
 
 
 # -- diagnostics and markers ---------------------------------------------------------
 def diagnostic_values(values: dict, prefix: str = '') -> dict[str, str]:
     """Key/values for a diagnostic status: floats to 6 significant digits, keys prefixed."""
-    return {prefix + k: (f'{v:.6g}' if isinstance(v, float) else str(v))
-            for k, v in values.items()}
+    return {prefix + k: (f'{v:.6g}' if isinstance(v, float) else str(v)) for k, v in values.items()}
 
 
 def diagnostic(name: str, level, message: str, values: dict, stamp) -> DiagnosticArray:
@@ -321,8 +323,7 @@ def diagnostic(name: str, level, message: str, values: dict, stamp) -> Diagnosti
     arr = DiagnosticArray()
     arr.header.stamp = stamp
     level = level if isinstance(level, bytes) else bytes([level])
-    status = DiagnosticStatus(level=level, name=name, message=message,
-                              hardware_id='herding_ros')
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id='herding_ros')
     status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     arr.status = [status]
     return arr
@@ -359,8 +360,7 @@ class MarkerBoard:
                 m.scale.z = 0.01
                 self.static.append(m)
                 mid += 1
-        self.state = _marker('state', mid, Marker.TEXT_VIEW_FACING, (1.0, 1.0, 0.2, 1.0),
-                             frame_id)
+        self.state = _marker('state', mid, Marker.TEXT_VIEW_FACING, (1.0, 1.0, 0.2, 1.0), frame_id)
         x, y, r = next(iter([*zones, *pens]), (0.0, 0.0, 0.0))
         self.state.pose.position.x, self.state.pose.position.y = float(x), float(y) + r + 0.15
         self.state.pose.position.z = 0.3
@@ -369,27 +369,35 @@ class MarkerBoard:
         self.robots = {}
         for kind, robot_names in names.items():
             rgba = self.COLOURS[kind]
-            body = _marker('sheep' if kind == 'sheep' else 'dogs', mid, Marker.SPHERE_LIST, rgba,
-                           frame_id)
+            body = _marker(
+                'sheep' if kind == 'sheep' else 'dogs', mid, Marker.SPHERE_LIST, rgba, frame_id
+            )
             body.scale.x = body.scale.y = 0.14
             body.scale.z = 0.05
             heading = _marker(f'{kind}_headings', mid + 1, Marker.LINE_LIST, rgba, frame_id)
             heading.scale.x = 0.02
-            point = _marker(f'{kind}_points', mid + 2, Marker.SPHERE_LIST, (1.0, 0.8, 0.0, 1.0),
-                            frame_id)
+            point = _marker(
+                f'{kind}_points', mid + 2, Marker.SPHERE_LIST, (1.0, 0.8, 0.0, 1.0), frame_id
+            )
             point.scale.x = point.scale.y = point.scale.z = 0.03
             labels = []
             for k, name in enumerate(robot_names):
-                label = _marker(f'{kind}_names', mid + 3 + k, Marker.TEXT_VIEW_FACING,
-                                (1.0, 1.0, 1.0, 1.0), frame_id)
+                label = _marker(
+                    f'{kind}_names',
+                    mid + 3 + k,
+                    Marker.TEXT_VIEW_FACING,
+                    (1.0, 1.0, 1.0, 1.0),
+                    frame_id,
+                )
                 label.scale.z = 0.06
                 label.text = name
                 labels.append(label)
             mid += 3 + len(robot_names)
             self.robots[kind] = (body, heading, point, labels)
 
-    def frame(self, stamp, poses: dict | None = None, share: tuple[int, int] = (0, 1),
-              state: str = '') -> MarkerArray:
+    def frame(
+        self, stamp, poses: dict | None = None, share: tuple[int, int] = (0, 1), state: str = ''
+    ) -> MarkerArray:
         """The markers at ``stamp``; ``poses[kind] = (centres (k, 3) with theta or NaN,
         points (k, 2))``, or None before any pose (then only zones and pens).
 
@@ -421,17 +429,19 @@ class MarkerBoard:
         return out
 
     @staticmethod
-    def _lists(stamp, body: Marker, heading: Marker, point: Marker, centres, points
-               ) -> list[Marker]:
+    def _lists(
+        stamp, body: Marker, heading: Marker, point: Marker, centres, points
+    ) -> list[Marker]:
         """Bodies, offset points and (where the heading is known) heading segments."""
         body.points = [Point(x=float(x), y=float(y)) for x, y, _ in centres]
         point.points = [Point(x=float(x), y=float(y)) for x, y in points]
         segments = []
         for x, y, th in centres:
             if math.isfinite(th):
-                segments += [Point(x=float(x), y=float(y)),
-                             Point(x=float(x + 0.15 * math.cos(th)),
-                                   y=float(y + 0.15 * math.sin(th)))]
+                segments += [
+                    Point(x=float(x), y=float(y)),
+                    Point(x=float(x + 0.15 * math.cos(th)), y=float(y + 0.15 * math.sin(th))),
+                ]
         heading.points = segments
         out = [body, point] + ([heading] if segments else [])
         for m in out:

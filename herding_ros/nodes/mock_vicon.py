@@ -1,10 +1,11 @@
 """mock_vicon: the arena and its motion capture, for robots that do not exist.
 
 For each robot it integrates unicycle kinematics from the robot's latest
-``cmd_vel`` and publishes its pose at ``mocap_rate`` in frame ``world``, as a Vicon
+``cmd_vel`` and publishes its pose at ``mocap_rate`` in frame ``frame_id``, as a Vicon
 receiver would.  Imperfections can be switched on to exercise the controller's
-watchdog and filtering: Gaussian position noise, dropped frames, latency, NaN
-frames.  A robot whose last command is older than ``cmd_timeout`` stops, like a
+watchdog and filtering: Gaussian position and heading noise, dropped frames, latency
+(the scenario keys ``mocap_noise``, ``mocap_heading_noise``, ``mocap_drop``,
+``mocap_latency``, same names, defaults and ranges), NaN frames.  A robot whose last command is older than ``cmd_timeout`` stops, like a
 Khepera's own watchdog.  Robots are bodies of ``robot_radius`` (sim/contact.py, the
 same as the arena loop's): they push each other, never overlap, never pass a
 wall, and every contact is counted.
@@ -15,18 +16,32 @@ from __future__ import annotations
 import math
 import sys
 from collections import deque
+from dataclasses import fields
 
 import numpy as np
 from geometry_msgs.msg import Twist
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from herding_ros.nodes.messages import (POSE_TYPES, declare, flat_points, pose_msg,
-                                        check_templates, refuse_unknown, topic_for)
-from herding_ros.nodes.runner import run_node
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.unicycle import diff_drive_limit, unicycle_step
+from herding_ros.nodes.messages import (
+    POSE_TYPES,
+    check_templates,
+    declare,
+    flat_points,
+    pose_msg,
+    refuse_unknown,
+    topic_for,
+)
+from herding_ros.nodes.parameters import declare_number
+from herding_ros.nodes.runner import run_node
 from herding_ros.sim.contact import Bodies
+from herding_ros.sim.scenario import Scenario
+
+#: Scenario fields mock_vicon takes under their own names: the one mapping from a
+#: scenario's motion capture to the node (herding_sim passes them through by name).
+MOCAP_KEYS = ('mocap_rate', 'mocap_noise', 'mocap_heading_noise', 'mocap_latency', 'mocap_drop')
 
 
 class MockVicon(Node):
@@ -36,42 +51,54 @@ class MockVicon(Node):
         super().__init__('mock_vicon', **kwargs)
         p = {}
         p['robot_names'] = declare(self, 'robot_names', ['dog1'], 'robots to simulate')
-        p['initial_poses'] = declare(self, 'initial_poses', [0.0, 0.0, 0.0],
-                                     'flat [x, y, theta, ...] in m and rad')
-        p['mocap_rate'] = declare(self, 'mocap_rate', 100.0, 'pose publish rate [Hz]', 0.1, 5000.0)
+        # The motion capture's imperfections, as the scenario keys of the same names.
+        p.update(
+            {f.name: declare_number(self, f) for f in fields(Scenario) if f.name in MOCAP_KEYS}
+        )
+        p['initial_poses'] = declare(
+            self, 'initial_poses', [0.0, 0.0, 0.0], 'flat [x, y, theta, ...] in m and rad'
+        )
         p['pose_topic'] = declare(self, 'pose_topic', '/vicon/{name}/{name}', 'pose topic template')
-        p['pose_type'] = declare(self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped')
-        p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel', 'Twist topic template')
-        p['frame_id'] = declare(self, 'frame_id', 'map', 'frame of published poses '
-                                '(ros2-vicon-receiver: map)')
-        p['noise_std'] = declare(self, 'noise_std', 0.0, 'position noise std [m]', 0.0, 1.0)
-        p['drop_probability'] = declare(self, 'drop_probability', 0.0,
-                                        'probability a frame is not published', 0.0, 1.0)
-        p['nan_probability'] = declare(self, 'nan_probability', 0.0,
-                                       'probability a frame carries NaN (occlusion)', 0.0, 1.0)
-        p['latency'] = declare(self, 'latency', 0.0, 'delay before a frame is published [s]',
-                               0.0, 10.0)
-        p['cmd_timeout'] = declare(self, 'cmd_timeout', 0.5, 'robot stops without commands [s]',
-                                   1e-3, 60.0)
-        p['max_linear_speed'] = declare(self, 'max_linear_speed', 1.0, 'robot top |v| [m/s]',
-                                        1e-3, 100.0)
-        p['max_angular_speed'] = declare(self, 'max_angular_speed', 20.0, 'robot top |w|',
-                                         1e-3, 1000.0)
-        p['heading_noise_std'] = declare(self, 'heading_noise_std', 0.0,
-                                         'heading noise std [rad]', 0.0, 3.2)
-        p['wheel_base'] = declare(self, 'wheel_base', 0.1054, 'distance between the wheels [m]',
-                                  1e-3, 10.0)
-        p['wheel_max_speed'] = declare(self, 'wheel_max_speed', 0.0,
-                                       "each wheel's top speed [m/s]; v and omega saturate "
-                                       'together (0 = off)', 0.0, 100.0)
-        p['arena'] = declare(self, 'arena', [], 'walls [xmin, xmax, ymin, ymax] the robots '
-                             'cannot pass ([] = none)')
-        p['robot_radius'] = declare(self, 'robot_radius', 0.07, "robot body's radius [m]",
-                                    0.0, 1.0)
-        p['seed'] = declare(self, 'seed', 0, 'random seed of noise and drops', 0, 2 ** 31 - 1)
+        p['pose_type'] = declare(
+            self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped'
+        )
+        p['cmd_vel_topic'] = declare(
+            self, 'cmd_vel_topic', '/{name}/cmd_vel', 'Twist topic template'
+        )
+        p['frame_id'] = declare(
+            self, 'frame_id', 'map', 'frame of published poses (ros2-vicon-receiver: map)'
+        )
+        p['nan_probability'] = declare(
+            self, 'nan_probability', 0.0, 'probability a frame carries NaN (occlusion)', 0.0, 1.0
+        )
+        p['cmd_timeout'] = declare(
+            self, 'cmd_timeout', 0.5, 'robot stops without commands [s]', 1e-3, 60.0
+        )
+        p['max_linear_speed'] = declare(
+            self, 'max_linear_speed', 1.0, 'robot top |v| [m/s]', 1e-3, 100.0
+        )
+        p['max_angular_speed'] = declare(
+            self, 'max_angular_speed', 20.0, 'robot top |w|', 1e-3, 1000.0
+        )
+        p['wheel_base'] = declare(
+            self, 'wheel_base', 0.1054, 'distance between the wheels [m]', 1e-3, 10.0
+        )
+        p['wheel_max_speed'] = declare(
+            self,
+            'wheel_max_speed',
+            0.0,
+            "each wheel's top speed [m/s]; v and omega saturate together (0 = off)",
+            0.0,
+            100.0,
+        )
+        p['arena'] = declare(
+            self, 'arena', [], 'walls [xmin, xmax, ymin, ymax] the robots cannot pass ([] = none)'
+        )
+        p['robot_radius'] = declare(self, 'robot_radius', 0.07, "robot body's radius [m]", 0.0, 1.0)
+        p['seed'] = declare(self, 'seed', 0, 'random seed of noise and drops', 0, 2**31 - 1)
         self.arena = check_bounds('parameter arena', p['arena']) if p['arena'] else None
         if p['pose_type'] not in POSE_TYPES:
-            raise ValueError(f"parameter pose_type must be one of {sorted(POSE_TYPES)}")
+            raise ValueError(f'parameter pose_type must be one of {sorted(POSE_TYPES)}')
         refuse_unknown(self)
         check_templates(p, len(p['robot_names']), len(p['robot_names']))
         self.p = p
@@ -87,11 +114,16 @@ class MockVicon(Node):
         self.queue: deque = deque()
         self.rejected_commands = 0
         msg_type = POSE_TYPES[p['pose_type']]
-        self.pubs = [self.create_publisher(msg_type, topic_for(p['pose_topic'], n),
-                                           qos_profile_sensor_data) for n in names]
-        self.subs = [self.create_subscription(Twist, topic_for(p['cmd_vel_topic'], n),
-                                              lambda m, k=k: self._on_cmd(k, m), 10)
-                     for k, n in enumerate(names)]
+        self.pubs = [
+            self.create_publisher(msg_type, topic_for(p['pose_topic'], n), qos_profile_sensor_data)
+            for n in names
+        ]
+        self.subs = [
+            self.create_subscription(
+                Twist, topic_for(p['cmd_vel_topic'], n), lambda m, k=k: self._on_cmd(k, m), 10
+            )
+            for k, n in enumerate(names)
+        ]
         self.dt = 1.0 / p['mocap_rate']
         self.timer = self.create_timer(self.dt, self.tick)
 
@@ -99,8 +131,10 @@ class MockVicon(Node):
         v, w = msg.linear.x, msg.angular.z
         if not (math.isfinite(v) and math.isfinite(w)):
             self.rejected_commands += 1
-            self.get_logger().error(f"non-finite cmd_vel for {self.p['robot_names'][k]}: stopped",
-                                    throttle_duration_sec=2.0)
+            self.get_logger().error(
+                f'non-finite cmd_vel for {self.p["robot_names"][k]}: stopped',
+                throttle_duration_sec=2.0,
+            )
             v = w = 0.0
         # A real robot saturates at its top speed (both wheels: v and omega together).
         v = float(np.clip(v, -self.p['max_linear_speed'], self.p['max_linear_speed']))
@@ -117,16 +151,16 @@ class MockVicon(Node):
             if t is None or (now.nanoseconds - t) * 1e-9 > self.p['cmd_timeout']:
                 self.cmd[k] = 0.0
             self.poses[k] = unicycle_step(self.poses[k], self.cmd[k, 0], self.cmd[k, 1], self.dt)
-        self.bodies.resolve(self.poses[:, :2])      # in place: no overlap, none through a wall
-        release = now.nanoseconds + int(self.p['latency'] * 1e9)
+        self.bodies.resolve(self.poses[:, :2])  # in place: no overlap, none through a wall
+        release = now.nanoseconds + int(self.p['mocap_latency'] * 1e9)
         for k, name in enumerate(self.p['robot_names']):
-            if self.rng.uniform() < self.p['drop_probability']:
+            if self.rng.uniform() < self.p['mocap_drop']:
                 continue
             x, y, th = self.poses[k]
-            if self.p['noise_std'] > 0:
-                x, y = np.array([x, y]) + self.rng.normal(0.0, self.p['noise_std'], 2)
-            if self.p['heading_noise_std'] > 0:
-                th = th + self.rng.normal(0.0, self.p['heading_noise_std'])
+            if self.p['mocap_noise'] > 0:
+                x, y = np.array([x, y]) + self.rng.normal(0.0, self.p['mocap_noise'], 2)
+            if self.p['mocap_heading_noise'] > 0:
+                th = th + self.rng.normal(0.0, self.p['mocap_heading_noise'])
             if self.rng.uniform() < self.p['nan_probability']:
                 x = y = float('nan')
             msg = pose_msg(self.p['pose_type'], x, y, th, now.to_msg(), self.p['frame_id'], name)

@@ -74,13 +74,20 @@ def declare_field(node: Node, f: dataclasses.Field):
         raw = declare(node, f.name, [float(v) for v in default or ()], _description(f, extra))
     elif _auto_number(f):
         raw = _declare_auto(node, f)
-    elif default is None:                 # optional number: 0 = off
+    elif default is None:  # optional number: 0 = off
         raw = declare(node, f.name, 0.0, _description(f, ' (0 = off)'), 0.0, hi)
     elif isinstance(default, float):
         raw = declare(node, f.name, default, _description(f), lo, hi)
     else:
         raw = declare(node, f.name, default, _description(f))
     return field_value(f.name, raw)
+
+
+def declare_number(node: Node, f: dataclasses.Field) -> float:
+    """Declare a number field of any settings dataclass (a Scenario's ``mocap_*``) under its
+    own name, with its default, description and range from the field."""
+    lo, hi = f.metadata.get('range', (None, None))
+    return float(declare(node, f.name, float(_default(f)), _description(f), lo, hi))
 
 
 def field_value(name: str, value):
@@ -104,7 +111,7 @@ def field_value(name: str, value):
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"parameter {name} must be 'auto' or a number, got {value!r}")
-        return float(value)                 # its range: the ControlSpec checks it
+        return float(value)  # its range: the ControlSpec checks it
     if default is None:
         return None if value == 0 else float(value)
     if isinstance(default, float):
@@ -127,9 +134,12 @@ def declare_nested(node: Node, field_name: str) -> dict:
     cls = NESTED[field_name]
     values = {}
     for f in dataclasses.fields(cls):
-        values[f.name] = declare(node, f'{field_name}.{f.name}', f.default,
-                                 f'{field_name} controller: {cls.__name__}.{f.name} '
-                                 f'(docs/{field_name}.md)')
+        values[f.name] = declare(
+            node,
+            f'{field_name}.{f.name}',
+            f.default,
+            f'{field_name} controller: {cls.__name__}.{f.name} (docs/{field_name}.md)',
+        )
     try:
         cls(**values)
     except ValueError as exc:
@@ -149,8 +159,9 @@ def declare_spec(node: Node, names: Iterable[str] | None = None) -> dict:
     for f in spec_fields():
         if wanted is not None and f.name not in wanted:
             continue
-        values[f.name] = declare_nested(node, f.name) if f.name in NESTED \
-            else declare_field(node, f)
+        values[f.name] = (
+            declare_nested(node, f.name) if f.name in NESTED else declare_field(node, f)
+        )
     return values
 
 
@@ -167,8 +178,12 @@ def spec_parameters(spec: ControlSpec, names: Iterable[str] | None = None) -> di
         elif f.name in ('goal', 'arena'):
             out[f.name] = [float(v) for v in value or ()]
         elif f.name in NESTED:
-            out.update({f'{f.name}.{k}': v for k, v in
-                        dataclasses.asdict(NESTED[f.name].from_dict(value)).items()})
+            out.update(
+                {
+                    f'{f.name}.{k}': v
+                    for k, v in dataclasses.asdict(NESTED[f.name].from_dict(value)).items()
+                }
+            )
         elif value is None:
             out[f.name] = 0.0
         elif isinstance(value, (int, float)) and not isinstance(value, bool):

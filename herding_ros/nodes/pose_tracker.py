@@ -26,9 +26,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from herding_ros.nodes.messages import (POSE_TYPES, LogThrottle, Pose2D, pose_from_cdr,
-                                        topic_for)
-
+from herding_ros.nodes.messages import POSE_TYPES, LogThrottle, Pose2D, pose_from_cdr, topic_for
 
 #: Apparent motion this small is motion-capture noise, not a jump (m).
 JUMP_NOISE = 0.01
@@ -39,51 +37,67 @@ REANCHOR = 5
 class PoseTracker:
     """Subscribes to ``topic_template`` for every name and keeps the newest valid pose."""
 
-    def __init__(self, node: Node, names: list[str], topic_template: str, pose_type: str,
-                 need_heading: bool, max_speed: float | None = None, bounds=None,
-                 max_age: float | None = None) -> None:
+    def __init__(
+        self,
+        node: Node,
+        names: list[str],
+        topic_template: str,
+        pose_type: str,
+        need_heading: bool,
+        max_speed: float | None = None,
+        bounds=None,
+        max_age: float | None = None,
+    ) -> None:
         if pose_type not in POSE_TYPES:
             raise ValueError(f'pose_type must be one of {sorted(POSE_TYPES)}, got {pose_type!r}')
         self.node, self.names, self.need_heading = node, list(names), need_heading
         self.log = LogThrottle(node)
-        self.latest: dict[str, tuple[Pose2D, int]] = {}      # pose, its time [ns]
+        self.latest: dict[str, tuple[Pose2D, int]] = {}  # pose, its time [ns]
         self._rejected_run = {n: deque(maxlen=REANCHOR) for n in self.names}
-        self.contested: dict[str, list[str]] = {}            # name -> its publishers
-        self.max_age = max_age              # stamps older than this [s]: stale on arrival
+        self.contested: dict[str, list[str]] = {}  # name -> its publishers
+        self.max_age = max_age  # stamps older than this [s]: stale on arrival
         self.dropped = 0
         self.implausible = 0
-        self.rejected = {n: 0 for n in self.names}      # dropped + implausible, per robot
-        self.max_speed = max_speed          # faster apparent motion: a bad frame, dropped
-        self.bounds = bounds                # [xmin, xmax, ymin, ymax]; outside: dropped
+        self.rejected = {n: 0 for n in self.names}  # dropped + implausible, per robot
+        self.max_speed = max_speed  # faster apparent motion: a bad frame, dropped
+        self.bounds = bounds  # [xmin, xmax, ymin, ymax]; outside: dropped
         self.topics = {n: topic_for(topic_template, n) for n in self.names}
         transform = pose_type == 'TransformStamped'
         # Raw subscriptions: the pose is read from the serialized bytes (pose_from_cdr).
-        self._subs = [node.create_subscription(
-            POSE_TYPES[pose_type], self.topics[n],
-            lambda data, n=n: self._on_pose(n, pose_from_cdr(data, transform)),
-            qos_profile_sensor_data, raw=True) for n in self.names]
+        self._subs = [
+            node.create_subscription(
+                POSE_TYPES[pose_type],
+                self.topics[n],
+                lambda data, n=n: self._on_pose(n, pose_from_cdr(data, transform)),
+                qos_profile_sensor_data,
+                raw=True,
+            )
+            for n in self.names
+        ]
 
     def _on_pose(self, name: str, pose: Pose2D | None) -> None:
         if pose is None or (self.need_heading and pose.theta is None):
             self.dropped += 1
             self.rejected[name] += 1
-            self.log('warning',
-                     f'dropped a malformed or non-finite pose of {name} on {self.topics[name]}',
-                     f'bad_{name}')
+            self.log(
+                'warning',
+                f'dropped a malformed or non-finite pose of {name} on {self.topics[name]}',
+                f'bad_{name}',
+            )
             return
         now = self.node.get_clock().now().nanoseconds
         when = self._time(name, pose, now)
         off = self._off_arena(pose)
-        jump = None if off or name not in self.latest else self._jump(self.latest[name], pose,
-                                                                       when)
+        jump = None if off or name not in self.latest else self._jump(self.latest[name], pose, when)
         if jump and self._reanchored(name, pose, when):
             return
         reason = off or jump
         if reason:
             self.implausible += 1
             self.rejected[name] += 1
-            self.log('warning', f'dropped an implausible pose of {name}: {reason}',
-                     f'implausible_{name}')
+            self.log(
+                'warning', f'dropped an implausible pose of {name}: {reason}', f'implausible_{name}'
+            )
             return
         self._rejected_run[name].clear()
         self.latest[name] = (pose, when)
@@ -130,9 +144,12 @@ class PoseTracker:
             return False
         self.latest[name] = (pose, when)
         run.clear()
-        self.log('warning', f're-anchored {name} on {REANCHOR} consistent frames at '
-                 f'({pose.x:.3g}, {pose.y:.3g}): its previous pose was the implausible one',
-                 f'reanchor_{name}')
+        self.log(
+            'warning',
+            f're-anchored {name} on {REANCHOR} consistent frames at '
+            f'({pose.x:.3g}, {pose.y:.3g}): its previous pose was the implausible one',
+            f'reanchor_{name}',
+        )
         return True
 
     def refresh_publishers(self) -> dict[str, list[str]]:
@@ -142,28 +159,35 @@ class PoseTracker:
         for n in self.names:
             infos = self.node.get_publishers_info_by_topic(self.topics[n])
             if len(infos) > 1:
-                contested[n] = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                                      for i in infos)
+                contested[n] = sorted(
+                    f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos
+                )
         for n, who in contested.items():
             if self.contested.get(n) != who:
                 self.node.get_logger().error(
                     f'{len(who)} publishers on {self.topics[n]} ({", ".join(who)}): the pose '
-                    f'of {n} is not used until only one is left')
+                    f'of {n} is not used until only one is left'
+                )
         self.contested = contested
         return contested
 
     def ages(self) -> dict[str, float | None]:
         """Seconds since each robot's newest valid pose arrived (None: never)."""
         now = self.node.get_clock().now().nanoseconds
-        return {n: (now - self.latest[n][1]) * 1e-9 if n in self.latest else None
-                for n in self.names}
+        return {
+            n: (now - self.latest[n][1]) * 1e-9 if n in self.latest else None for n in self.names
+        }
 
     def stale(self, timeout: float) -> list[str]:
         """Names whose pose is missing or older than ``timeout`` seconds."""
         now = self.node.get_clock().now().nanoseconds
-        return [n for n in self.names
-                if n not in self.latest or n in self.contested
-                or (now - self.latest[n][1]) * 1e-9 > timeout]
+        return [
+            n
+            for n in self.names
+            if n not in self.latest
+            or n in self.contested
+            or (now - self.latest[n][1]) * 1e-9 > timeout
+        ]
 
     def poses(self, names: list[str] | None = None) -> np.ndarray:
         """(k, 3) array of x, y, theta (theta 0 where unknown) for ``names`` (default all)."""

@@ -31,11 +31,12 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-
 #: The signals that stop a node the way Ctrl-C does.
-STOP_SIGNALS = tuple(getattr(signal, name) for name in
-                     ('SIGINT', 'SIGTERM', 'SIGHUP', 'SIGQUIT', 'SIGUSR1', 'SIGUSR2')
-                     if hasattr(signal, name))
+STOP_SIGNALS = tuple(
+    getattr(signal, name)
+    for name in ('SIGINT', 'SIGTERM', 'SIGHUP', 'SIGQUIT', 'SIGUSR1', 'SIGUSR2')
+    if hasattr(signal, name)
+)
 
 
 class StopRequest:
@@ -47,7 +48,7 @@ class StopRequest:
         self.spinning = False
 
     def __call__(self, signum, frame) -> None:
-        if self.signal is not None:              # a second signal: already stopping
+        if self.signal is not None:  # a second signal: already stopping
             return
         self.signal = signal.Signals(signum).name
         if not self.spinning:
@@ -73,8 +74,8 @@ def make_executor(context):
     same node at 42 % of a core, p99 24 ms (benchmarks/node_scale.py --executor).
     """
     try:
-        from rclpy.experimental import EventsExecutor  # noqa: PLC0415
-    except ImportError:                                  # pragma: no cover - older rclpy
+        from rclpy.experimental import EventsExecutor
+    except ImportError:  # pragma: no cover - older rclpy
         return SingleThreadedExecutor(context=context)
     return EventsExecutor(context=context)
 
@@ -90,10 +91,16 @@ def spin_until_stopped(node: Node, warn_after: float = 2.0) -> None:
     STOP.spinning = STOP.signal is None
     while rclpy.ok(context=node.context) and STOP.signal is None:
         executor.spin_once(timeout_sec=0.1)
-        if (sim_time and not warned and time.monotonic() - start > warn_after
-                and node.get_clock().now().nanoseconds == 0):
-            node.get_logger().warning('use_sim_time is true but no /clock message has arrived: '
-                                      'nothing runs until simulated time starts')
+        if (
+            sim_time
+            and not warned
+            and time.monotonic() - start > warn_after
+            and node.get_clock().now().nanoseconds == 0
+        ):
+            node.get_logger().warning(
+                'use_sim_time is true but no /clock message has arrived: '
+                'nothing runs until simulated time starts'
+            )
             warned = True
 
 
@@ -125,21 +132,25 @@ def check_params_files(argv: list[str], name: str) -> str | None:
             with open(path) as fh:
                 sections = yaml.safe_load(fh)
         except (OSError, yaml.YAMLError):
-            continue                                   # rclpy reports it in its own words
+            continue  # rclpy reports it in its own words
         if not isinstance(sections, dict):
             return f'--params-file {path}: not a mapping of node sections'
         keys = [str(k) for k in sections]
-        if not any(k.strip('/') == '**' or k.rstrip('/').split('/')[-1] in (own, '*')
-                   for k in keys):
-            return (f'--params-file {path} has no section for this node (found: '
-                    f'{", ".join(keys) or "none"}; expected {own}, /{own} or /**)')
+        if not any(
+            k.strip('/') == '**' or k.rstrip('/').split('/')[-1] in (own, '*') for k in keys
+        ):
+            return (
+                f'--params-file {path} has no section for this node (found: '
+                f'{", ".join(keys) or "none"}; expected {own}, /{own} or /**)'
+            )
     return None
 
 
 def print_help(name: str, doc: str, parameters: Callable[[], list] | None) -> None:
     """``--help``: what the node does and its parameters, without starting it."""
-    print(f'usage: ros2 run herding_ros {name} [--ros-args -p NAME:=VALUE '
-          '--params-file FILE ...]\n')
+    print(
+        f'usage: ros2 run herding_ros {name} [--ros-args -p NAME:=VALUE --params-file FILE ...]\n'
+    )
     print((doc or '').strip() + '\n')
     if parameters is not None:
         print('parameters (docs/nodes.md, docs/vocabulary.md):')
@@ -147,8 +158,9 @@ def print_help(name: str, doc: str, parameters: Callable[[], list] | None) -> No
             print(f'  {pname} (default {default!r}): {meaning}')
 
 
-def run_node(factory: Callable[[], Node], name: str, args=None,
-             parameters: Callable[[], list] | None = None) -> int:
+def run_node(
+    factory: Callable[[], Node], name: str, args=None, parameters: Callable[[], list] | None = None
+) -> int:
     """Build the node with ``factory`` and spin it until a stop signal or shutdown.
 
     ``--help`` / ``-h`` print the node's parameters and exit 0 before anything starts;
@@ -165,7 +177,7 @@ def run_node(factory: Callable[[], Node], name: str, args=None,
     install_stop_signals()
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except RuntimeError as exc:          # a missing or unreadable params file, bad ROS args
+    except RuntimeError as exc:  # a missing or unreadable params file, bad ROS args
         print(f'{name}: invalid arguments: {_first_line(exc)}', file=sys.stderr)
         return 2
     node = None
@@ -179,15 +191,17 @@ def run_node(factory: Callable[[], Node], name: str, args=None,
         print(f'{name}: invalid configuration: {_first_line(exc)}', file=sys.stderr)
         code = 2
     finally:
-        STOP.spinning = True                  # from here on, signals are ignored
+        STOP.spinning = True  # from here on, signals are ignored
         STOP.signal = STOP.signal or 'shutdown'
         if node is not None:
             if rclpy.ok() and hasattr(node, 'on_shutdown'):
                 node.on_shutdown()
                 if code == 0:
-                    node.get_logger().info(f'stopped ({STOP.signal}): {node.stop_summary()}'
-                                           if hasattr(node, 'stop_summary')
-                                           else f'stopped ({STOP.signal})')
+                    node.get_logger().info(
+                        f'stopped ({STOP.signal}): {node.stop_summary()}'
+                        if hasattr(node, 'stop_summary')
+                        else f'stopped ({STOP.signal})'
+                    )
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -18,15 +18,28 @@ from rclpy.node import Node
 from herding_ros.control.registry import ControlSpec
 from herding_ros.core.estimation import WINDOW, SheepModelEstimator
 from herding_ros.core.unicycle import offset_points
-from herding_ros.nodes.messages import (check_templates, declare, diagnostic, diagnostic_values,
-                                        refuse_unknown)
+from herding_ros.nodes.messages import (
+    check_templates,
+    declare,
+    diagnostic,
+    diagnostic_values,
+    refuse_unknown,
+)
 from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 
 #: The prior and how sheep are seen: the ControlSpec fields this node reads.
-PRIOR_FIELDS = ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_mode', 'offset_distance',
-                'sheep_max_speed')
+PRIOR_FIELDS = (
+    'k_s',
+    'k_g',
+    'k_d',
+    'r_s',
+    'goal',
+    'sheep_mode',
+    'offset_distance',
+    'sheep_max_speed',
+)
 
 
 class SheepEstimator(Node):
@@ -37,24 +50,44 @@ class SheepEstimator(Node):
         p = {
             'sheep_names': declare(self, 'sheep_names', ['sheep1'], 'names of the sheep'),
             'dog_names': declare(self, 'dog_names', ['dog1'], 'names of the dogs ([] = none)'),
-            'pose_topic': declare(self, 'pose_topic', '/vicon/{name}/{name}',
-                                  'pose topic template; {name} is replaced by a robot name'),
-            'pose_type': declare(self, 'pose_type', 'PoseStamped',
-                                 'PoseStamped or TransformStamped'),
-            'estimate_rate': declare(self, 'estimate_rate', 100.0,
-                                     'frames per second given to the estimator [Hz]', 1.0, 1e4),
-            'pose_timeout': declare(self, 'pose_timeout', 0.5,
-                                    'no frame while a pose is older [s]', 1e-3, 60.0),
-            'report_period': declare(self, 'report_period', 5.0,
-                                     'seconds between logged estimates', 0.1, 3600.0),
-            'velocity_window': declare(self, 'velocity_window', WINDOW,
-                                       'frames of the velocity fit (odd): fewer follow a '
-                                       'turning flock, more average more noise', 5, 1001),
+            'pose_topic': declare(
+                self,
+                'pose_topic',
+                '/vicon/{name}/{name}',
+                'pose topic template; {name} is replaced by a robot name',
+            ),
+            'pose_type': declare(
+                self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped'
+            ),
+            'estimate_rate': declare(
+                self,
+                'estimate_rate',
+                100.0,
+                'frames per second given to the estimator [Hz]',
+                1.0,
+                1e4,
+            ),
+            'pose_timeout': declare(
+                self, 'pose_timeout', 0.5, 'no frame while a pose is older [s]', 1e-3, 60.0
+            ),
+            'report_period': declare(
+                self, 'report_period', 5.0, 'seconds between logged estimates', 0.1, 3600.0
+            ),
+            'velocity_window': declare(
+                self,
+                'velocity_window',
+                WINDOW,
+                'frames of the velocity fit (odd): fewer follow a '
+                'turning flock, more average more noise',
+                5,
+                1001,
+            ),
         }
         if not p['sheep_names'] or len(set(p['sheep_names'])) != len(p['sheep_names']):
             raise ValueError('parameter sheep_names must be non-empty, unique names')
-        if len(set(p['dog_names'])) != len(p['dog_names']) or \
-                set(p['sheep_names']) & set(p['dog_names']):
+        if len(set(p['dog_names'])) != len(p['dog_names']) or set(p['sheep_names']) & set(
+            p['dog_names']
+        ):
             raise ValueError('parameter dog_names must be unique and not sheep names')
         check_templates(p, len(p['sheep_names']) + len(p['dog_names']), 0)
         values = declare_spec(self, PRIOR_FIELDS)
@@ -65,14 +98,19 @@ class SheepEstimator(Node):
         refuse_unknown(self)
         self.offset = spec.offset_distance
         self.sheep_robots = spec.sheep_mode == 'robot'
-        try:                               # the estimator says what a window must be
-            self.estimator = SheepModelEstimator(len(p['sheep_names']), len(p['dog_names']),
-                                                 prior=spec.model, window=p['velocity_window'],
-                                                 max_speed=spec.sheep_max_speed)
+        try:  # the estimator says what a window must be
+            self.estimator = SheepModelEstimator(
+                len(p['sheep_names']),
+                len(p['dog_names']),
+                prior=spec.model,
+                window=p['velocity_window'],
+                max_speed=spec.sheep_max_speed,
+            )
         except ValueError as exc:
             raise ValueError(f'parameter velocity_window: {exc}') from None
-        self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'],
-                                 self.sheep_robots)
+        self.sheep = PoseTracker(
+            self, p['sheep_names'], p['pose_topic'], p['pose_type'], self.sheep_robots
+        )
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], True)
         self.params = p
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -80,8 +118,10 @@ class SheepEstimator(Node):
         self.ticks = 0
         self._last_report = None
         self.timer = self.create_timer(1.0 / p['estimate_rate'], self.tick)
-        self.get_logger().info(f"estimating the model of {len(p['sheep_names'])} sheep near "
-                               f"{len(p['dog_names'])} dogs at {p['estimate_rate']:g} Hz")
+        self.get_logger().info(
+            f'estimating the model of {len(p["sheep_names"])} sheep near '
+            f'{len(p["dog_names"])} dogs at {p["estimate_rate"]:g} Hz'
+        )
 
     def tick(self) -> None:
         """Give the estimator one frame when every pose is fresh; report when due."""
@@ -105,21 +145,34 @@ class SheepEstimator(Node):
     def summary(self) -> str:
         """One line: the estimate with its standard deviations."""
         r = self.estimator.report()
-        undetermined = [k.split('.', 1)[1] for k, v in r.items()
-                        if k.startswith('determined.') and not v]
-        return (f"estimate after {r['samples']} samples: k_s {r['k_s']:.4g}, k_g {r['k_g']:.4g}, "
-                f"k_d {r['k_d']:.4g}, r_s {r['r_s']:.4g}, goal ({r['goal_x']:.3f}, "
-                f"{r['goal_y']:.3f})" + (f'; not yet determined: {", ".join(undetermined)}'
-                                          if undetermined else '; every parameter determined'))
+        undetermined = [
+            k.split('.', 1)[1] for k, v in r.items() if k.startswith('determined.') and not v
+        ]
+        return (
+            f'estimate after {r["samples"]} samples: k_s {r["k_s"]:.4g}, k_g {r["k_g"]:.4g}, '
+            f'k_d {r["k_d"]:.4g}, r_s {r["r_s"]:.4g}, goal ({r["goal_x"]:.3f}, '
+            f'{r["goal_y"]:.3f})'
+            + (
+                f'; not yet determined: {", ".join(undetermined)}'
+                if undetermined
+                else '; every parameter determined'
+            )
+        )
 
     def _diagnose(self, stale) -> None:
         values = diagnostic_values(self.estimator.report())
         values.update(frames=self.frames, dropped_poses=self.sheep.dropped + self.dogs.dropped)
         level = DiagnosticStatus.WARN if stale else DiagnosticStatus.OK
         message = f'stale poses: {stale}' if stale else 'estimating'
-        self.diag_pub.publish(diagnostic(f'herding_ros: {self.get_fully_qualified_name()}',
-                                         level, message, values,
-                                         self.get_clock().now().to_msg()))
+        self.diag_pub.publish(
+            diagnostic(
+                f'herding_ros: {self.get_fully_qualified_name()}',
+                level,
+                message,
+                values,
+                self.get_clock().now().to_msg(),
+            )
+        )
 
     def on_shutdown(self) -> None:
         """The final estimate, in the log."""

@@ -23,19 +23,27 @@ import json
 import sys
 
 import numpy as np
-from std_srvs.srv import SetBool, Trigger
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from std_srvs.srv import SetBool, Trigger
 
+from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import SheepModel
-from herding_ros.nodes.messages import (POSE_TYPES, Commands, check_templates, declare,
-                                        flat_points, pose_msg, refuse_unknown, topic_for)
+from herding_ros.core.unicycle import bumper, offset_point_command, offset_points
+from herding_ros.nodes.messages import (
+    POSE_TYPES,
+    Commands,
+    check_templates,
+    declare,
+    flat_points,
+    pose_msg,
+    refuse_unknown,
+    topic_for,
+)
 from herding_ros.nodes.parameters import declare_spec
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
-from herding_ros.core.limits import cap_speed
 from herding_ros.sim.arena import sheep_rk4_capped
-from herding_ros.core.unicycle import bumper, offset_point_command, offset_points
 
 
 class SheepSimulator(Node):
@@ -47,63 +55,95 @@ class SheepSimulator(Node):
         p['mode'] = declare(self, 'mode', 'virtual', 'virtual (simulate) or robot (drive robots)')
         p['sheep_names'] = declare(self, 'sheep_names', ['sheep1'], 'names of the sheep')
         p['dog_names'] = declare(self, 'dog_names', ['dog1'], 'names of the dogs')
-        p['initial_positions'] = declare(self, 'initial_positions', [1.0, 0.0],
-                                         'virtual sheep start, flat [x, y, ...] in m')
+        p['initial_positions'] = declare(
+            self, 'initial_positions', [1.0, 0.0], 'virtual sheep start, flat [x, y, ...] in m'
+        )
         p['pose_topic'] = declare(self, 'pose_topic', '/vicon/{name}/{name}', 'pose topic template')
-        p['pose_type'] = declare(self, 'pose_type', 'PoseStamped',
-                                 'PoseStamped or TransformStamped')
-        p['cmd_vel_topic'] = declare(self, 'cmd_vel_topic', '/{name}/cmd_vel',
-                                     'velocity command topic template (robot mode)')
-        p['cmd_vel_type'] = declare(self, 'cmd_vel_type', 'Twist',
-                                    "Twist, or TwistStamped (Jazzy's diff_drive_controller)")
-        p['cmd_vel_frame_id'] = declare(self, 'cmd_vel_frame_id', 'base_link',
-                                        "a TwistStamped command's header.frame_id")
-        p['frame_id'] = declare(self, 'frame_id', 'map', 'frame of published poses '
-                                '(ros2-vicon-receiver: map)')
-        p['start_enabled'] = declare(self, 'start_enabled', True,
-                                     'move the sheep from the start (false: hold still until '
-                                     '~/enable is called with true)')
-        p.update(declare_spec(self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed',
-                                     'robot_radius')))
+        p['pose_type'] = declare(
+            self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped'
+        )
+        p['cmd_vel_topic'] = declare(
+            self, 'cmd_vel_topic', '/{name}/cmd_vel', 'velocity command topic template (robot mode)'
+        )
+        p['cmd_vel_type'] = declare(
+            self, 'cmd_vel_type', 'Twist', "Twist, or TwistStamped (Jazzy's diff_drive_controller)"
+        )
+        p['cmd_vel_frame_id'] = declare(
+            self, 'cmd_vel_frame_id', 'base_link', "a TwistStamped command's header.frame_id"
+        )
+        p['frame_id'] = declare(
+            self, 'frame_id', 'map', 'frame of published poses (ros2-vicon-receiver: map)'
+        )
+        p['start_enabled'] = declare(
+            self,
+            'start_enabled',
+            True,
+            'move the sheep from the start (false: hold still until ~/enable is called with true)',
+        )
+        p.update(
+            declare_spec(
+                self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed', 'robot_radius')
+            )
+        )
         p['sheep_reach_margin'] = declare(
-            self, 'sheep_reach_margin', 0.05, 'robot mode: a sheep robot does not drive towards '
+            self,
+            'sheep_reach_margin',
+            0.05,
+            'robot mode: a sheep robot does not drive towards '
             'a body whose centre is within 2 x robot_radius + this [m] (what two robots close '
-            'over the loop latency and one tick)', 0.0, 1.0)
-        p['sim_rate'] = declare(self, 'sim_rate', 100.0, 'integration / publish rate [Hz]',
-                                0.1, 5000.0)
+            'over the loop latency and one tick)',
+            0.0,
+            1.0,
+        )
+        p['sim_rate'] = declare(
+            self, 'sim_rate', 100.0, 'integration / publish rate [Hz]', 0.1, 5000.0
+        )
         p['substeps'] = declare(self, 'substeps', 5, 'RK4 sub-steps per period', 1, 1000)
-        p['dog_offset_distance'] = declare(self, 'dog_offset_distance', 0.06,
-                                           'dogs repel from their offset point [m]', 0.0, 1.0)
-        p['offset_distance'] = declare(self, 'offset_distance', 0.06,
-                                       'sheep robots offset point (robot mode) [m]', 1e-3, 1.0)
-        p['max_linear_speed'] = declare(self, 'max_linear_speed', 0.5, 'robot mode |v| cap',
-                                        1e-3, 10.0)
-        p['max_angular_speed'] = declare(self, 'max_angular_speed', 4.0, 'robot mode |w| cap',
-                                         1e-3, 100.0)
+        p['dog_offset_distance'] = declare(
+            self, 'dog_offset_distance', 0.06, 'dogs repel from their offset point [m]', 0.0, 1.0
+        )
+        p['offset_distance'] = declare(
+            self, 'offset_distance', 0.06, 'sheep robots offset point (robot mode) [m]', 1e-3, 1.0
+        )
+        p['max_linear_speed'] = declare(
+            self, 'max_linear_speed', 0.5, 'robot mode |v| cap', 1e-3, 10.0
+        )
+        p['max_angular_speed'] = declare(
+            self, 'max_angular_speed', 4.0, 'robot mode |w| cap', 1e-3, 100.0
+        )
         p['pose_timeout'] = declare(self, 'pose_timeout', 0.5, 'stale pose age [s]', 1e-3, 60.0)
         if p['mode'] not in ('virtual', 'robot'):
-            raise ValueError(f"parameter mode must be virtual or robot, got {p['mode']!r}")
+            raise ValueError(f'parameter mode must be virtual or robot, got {p["mode"]!r}')
         if p['pose_type'] not in POSE_TYPES:
-            raise ValueError(f"parameter pose_type must be one of {sorted(POSE_TYPES)}")
+            raise ValueError(f'parameter pose_type must be one of {sorted(POSE_TYPES)}')
         refuse_unknown(self)
-        check_templates(p, len(p['sheep_names']) + len(p['dog_names']),
-                        len(p['sheep_names']) if p['mode'] == 'robot' else 0)
+        check_templates(
+            p,
+            len(p['sheep_names']) + len(p['dog_names']),
+            len(p['sheep_names']) if p['mode'] == 'robot' else 0,
+        )
         self.p = p
         self.model = SheepModel(p['k_s'], p['k_g'], p['k_d'], p['r_s'], tuple(p['goal']))
         self.dogs = PoseTracker(self, p['dog_names'], p['pose_topic'], p['pose_type'], False)
         self.dt = 1.0 / p['sim_rate']
         if p['mode'] == 'virtual':
-            self.xs = np.array(flat_points('initial_positions', p['initial_positions'],
-                                           len(p['sheep_names'])), dtype=float)
-            self.model.velocity(self.xs, np.zeros((0, 2)))   # raises on coincident starts
+            self.xs = np.array(
+                flat_points('initial_positions', p['initial_positions'], len(p['sheep_names'])),
+                dtype=float,
+            )
+            self.model.velocity(self.xs, np.zeros((0, 2)))  # raises on coincident starts
             msg_type = POSE_TYPES[p['pose_type']]
-            self.pose_pubs = [self.create_publisher(msg_type, topic_for(p['pose_topic'], n),
-                                                    qos_profile_sensor_data)
-                              for n in p['sheep_names']]
+            self.pose_pubs = [
+                self.create_publisher(
+                    msg_type, topic_for(p['pose_topic'], n), qos_profile_sensor_data
+                )
+                for n in p['sheep_names']
+            ]
         else:
             self.sheep = PoseTracker(self, p['sheep_names'], p['pose_topic'], p['pose_type'], True)
-            self.commands = Commands(self, p['cmd_vel_topic'], p['sheep_names'],
-                                     p['cmd_vel_type'], p['cmd_vel_frame_id'])
+            self.commands = Commands(
+                self, p['cmd_vel_topic'], p['sheep_names'], p['cmd_vel_type'], p['cmd_vel_frame_id']
+            )
         self.errors = 0
         self.enabled = p['start_enabled']
         self.enable_srv = self.create_service(SetBool, '~/enable', self._on_enable)
@@ -135,12 +175,24 @@ class SheepSimulator(Node):
         trackers = [self.dogs] + ([self.sheep] if self.p['mode'] == 'robot' else [])
         stale = [n for t in trackers for n in t.stale(self.p['pose_timeout'])]
         rejected = {n: c for t in trackers for n, c in t.rejected.items()}
-        state = ('DISABLED: every sheep held still' if not self.enabled else
-                 f'waiting for poses {stale}' if stale else f"{self.p['mode']} sheep moving")
-        return {'node': self.get_fully_qualified_name(), 'kind': 'sheep_simulator',
-                'enabled': self.enabled, 'state': state, 'mode': self.p['mode'],
-                'sim_rate_hz': self.p['sim_rate'], 'stale_poses': stale,
-                'rejected_poses': rejected, 'errors': self.errors}
+        state = (
+            'DISABLED: every sheep held still'
+            if not self.enabled
+            else f'waiting for poses {stale}'
+            if stale
+            else f'{self.p["mode"]} sheep moving'
+        )
+        return {
+            'node': self.get_fully_qualified_name(),
+            'kind': 'sheep_simulator',
+            'enabled': self.enabled,
+            'state': state,
+            'mode': self.p['mode'],
+            'sim_rate_hz': self.p['sim_rate'],
+            'stale_poses': stale,
+            'rejected_poses': rejected,
+            'errors': self.errors,
+        }
 
     def _on_status(self, request, response):
         """``~/status`` (std_srvs/Trigger): ``status()`` as JSON in the message."""
@@ -160,8 +212,9 @@ class SheepSimulator(Node):
             h = self.dt / self.p['substeps']
             try:
                 for _ in range(self.p['substeps']):
-                    self.xs = sheep_rk4_capped(self.model, self.xs, xd, h,
-                                               self.p['sheep_max_speed'])
+                    self.xs = sheep_rk4_capped(
+                        self.model, self.xs, xd, h, self.p['sheep_max_speed']
+                    )
             except ValueError as exc:
                 self.errors += 1
                 self.get_logger().error(f'sheep not advanced: {exc}', throttle_duration_sec=2.0)
@@ -186,8 +239,13 @@ class SheepSimulator(Node):
             self.on_shutdown()
             return
         for k in range(len(poses)):
-            v, w = offset_point_command(u[k], poses[k, 2], self.p['offset_distance'],
-                                        self.p['max_linear_speed'], self.p['max_angular_speed'])
+            v, w = offset_point_command(
+                u[k],
+                poses[k, 2],
+                self.p['offset_distance'],
+                self.p['max_linear_speed'],
+                self.p['max_angular_speed'],
+            )
             self.commands.send(k, v, w)
 
     def on_shutdown(self) -> None:

@@ -40,8 +40,15 @@ import numpy as np
 
 from herding_ros.core.limits import GEOFENCE_CLEARANCE, cap_speed, geofence
 from herding_ros.core.model import CoincidentAgentsError
-from herding_ros.core.unicycle import (accelerate_wheels, body_offsets, bumper,
-                                       diff_drive_limit, offset_points, wheel_speeds)
+from herding_ros.core.rk4 import rk4_step
+from herding_ros.core.unicycle import (
+    accelerate_wheels,
+    body_offsets,
+    bumper,
+    diff_drive_limit,
+    offset_points,
+    wheel_speeds,
+)
 from herding_ros.sim.contact import Bodies, class_counts
 from herding_ros.sim.outcome import Trajectory, finish
 
@@ -72,7 +79,7 @@ class MotionCapture:
         self.noise, self.heading_noise = scenario.mocap_noise, scenario.mocap_heading_noise
         self.drop, self.rng = scenario.mocap_drop, rng
         self.frames: deque = deque()
-        self.seen = first.copy()                  # what the controller has, per robot
+        self.seen = first.copy()  # what the controller has, per robot
         self.age = np.zeros(len(first))
         self.next_frame = 0.0
 
@@ -83,8 +90,11 @@ class MotionCapture:
                 frame[:, :2] += self.rng.normal(0.0, self.noise, (len(frame), 2))
             if self.heading_noise:
                 frame[:, 2] += self.rng.normal(0.0, self.heading_noise, len(frame))
-            kept = (self.rng.random(len(frame)) >= self.drop) if self.drop else \
-                np.ones(len(frame), dtype=bool)
+            kept = (
+                (self.rng.random(len(frame)) >= self.drop)
+                if self.drop
+                else np.ones(len(frame), dtype=bool)
+            )
             self.frames.append((self.next_frame, frame, kept))
             self.next_frame += self.period
 
@@ -100,15 +110,17 @@ class MotionCapture:
 class CommandLink:
     """Wheel-speed commands that reach the robots late, or not at all."""
 
-    def __init__(self, count: int, latency: float, drop: float,
-                 rng: np.random.Generator) -> None:
+    def __init__(self, count: int, latency: float, drop: float, rng: np.random.Generator) -> None:
         self.latency, self.drop, self.rng = latency, drop, rng
         self.queue: deque = deque()
-        self.target = np.zeros((count, 2))        # commanded (left, right) per robot
+        self.target = np.zeros((count, 2))  # commanded (left, right) per robot
 
     def send(self, t: float, wheels: np.ndarray) -> None:
-        kept = (self.rng.random(len(wheels)) >= self.drop) if self.drop else \
-            np.ones(len(wheels), dtype=bool)
+        kept = (
+            (self.rng.random(len(wheels)) >= self.drop)
+            if self.drop
+            else np.ones(len(wheels), dtype=bool)
+        )
         self.queue.append((t + self.latency, wheels.copy(), kept))
 
     def deliver(self, t: float) -> None:
@@ -117,8 +129,9 @@ class CommandLink:
             self.target[kept] = wheels[kept]
 
 
-def wheel_commands(u: np.ndarray, theta: np.ndarray, d: float, wheel_base: float,
-                   wheel_max: float) -> np.ndarray:
+def wheel_commands(
+    u: np.ndarray, theta: np.ndarray, d: float, wheel_base: float, wheel_max: float
+) -> np.ndarray:
     """(k, 2) wheel speeds moving each offset point at u, scaled to the wheels' top speed.
 
     The offset-point map gives (v, omega); one factor per robot keeps the faster
@@ -179,14 +192,16 @@ class RobotBodies:
         self.m, self.n = len(dogs), len(sheep)
         count = self.m * self.dog_robot + self.n * self.sheep_robot
         self.discs = Bodies(count, scenario.robot_radius, self.bounds)
-        names = ([f'dog{k + 1}' for k in range(self.m)] if self.dog_robot else []) + \
-            ([f'sheep{i + 1}' for i in range(self.n)] if self.sheep_robot else [])
+        names = ([f'dog{k + 1}' for k in range(self.m)] if self.dog_robot else []) + (
+            [f'sheep{i + 1}' for i in range(self.n)] if self.sheep_robot else []
+        )
         self.discs.check_apart(self._centres(dogs, sheep), names)
         self.resolve(dogs, sheep)
 
     def _centres(self, dogs: np.ndarray, sheep: np.ndarray) -> np.ndarray:
-        parts = ([dogs[:, :2]] if self.dog_robot else []) + \
-            ([sheep[:, :2]] if self.sheep_robot else [])
+        parts = ([dogs[:, :2]] if self.dog_robot else []) + (
+            [sheep[:, :2]] if self.sheep_robot else []
+        )
         return np.concatenate(parts) if parts else np.zeros((0, 2))
 
     def resolve(self, dogs: np.ndarray, sheep: np.ndarray) -> None:
@@ -196,7 +211,7 @@ class RobotBodies:
         self.discs.resolve(centres)
         k = 0
         if self.dog_robot:
-            dogs[:, :2] = centres[:self.m]
+            dogs[:, :2] = centres[: self.m]
             k = self.m
         else:
             _clamp(dogs[:, :2], self.bounds, 0.0)
@@ -235,10 +250,10 @@ def simulate_arena(scenario, policy):
     mocap = MotionCapture(scenario, rng, truth)
     link = CommandLink(m + n, scenario.cmd_latency, scenario.cmd_drop, rng)
     wheels = np.zeros((m + n, 2))
-    point_u = np.zeros((m, 2))                     # point dogs' velocity as delivered
+    point_u = np.zeros((m, 2))  # point dogs' velocity as delivered
     max_change = None if scenario.max_acceleration is None else scenario.max_acceleration * h
 
-    controller = getattr(policy, 'controller', None)     # its collision rows see bodies
+    controller = getattr(policy, 'controller', None)  # its collision rows see bodies
 
     times = np.arange(ticks + 1) * dt
     sheep_rec = np.empty((ticks + 1, n, 2))
@@ -255,28 +270,42 @@ def simulate_arena(scenario, policy):
         dog_pts = offset_points(seen_dogs, d) if dog_robot else seen_dogs[:, :2]
         sheep_pts = offset_points(seen_sheep, d) if sheep_robot else seen_sheep[:, :2]
         if controller is not None:
-            controller.set_bodies(body_offsets(seen_sheep, d if sheep_robot else 0.0),
-                                  body_offsets(seen_dogs, d if dog_robot else 0.0))
+            controller.set_bodies(
+                body_offsets(seen_sheep, d if sheep_robot else 0.0),
+                body_offsets(seen_dogs, d if dog_robot else 0.0),
+            )
         try:
             out = policy(sheep_pts, dog_pts)
             u = cap_speed(np.asarray(out.u, dtype=float).reshape(m, 2), scenario.dog_max_speed)
             if not np.isfinite(u).all():
                 u = np.zeros((m, 2))
-            if dog_robot:                   # dog_controller's last check, as on the table
-                u = geofence(u, dog_pts, seen_dogs, bounds, scenario.wall_margin,
-                             scenario.robot_radius + GEOFENCE_CLEARANCE)[0]
+            if dog_robot:  # dog_controller's last check, as on the table
+                u = geofence(
+                    u,
+                    dog_pts,
+                    seen_dogs,
+                    bounds,
+                    scenario.wall_margin,
+                    scenario.robot_radius + GEOFENCE_CLEARANCE,
+                )[0]
             cmd = np.zeros((m + n, 2))
             if dog_robot:
-                cmd[:m] = wheel_commands(u, seen_dogs[:, 2], d, scenario.wheel_base,
-                                         scenario.wheel_max_speed)
+                cmd[:m] = wheel_commands(
+                    u, seen_dogs[:, 2], d, scenario.wheel_base, scenario.wheel_max_speed
+                )
             else:
-                cmd[:m] = u                          # a point dog's "wheels" are its velocity
+                cmd[:m] = u  # a point dog's "wheels" are its velocity
             if sheep_robot:
                 u_s = cap_speed(model.velocity(sheep_pts, dog_pts), scenario.sheep_max_speed)
-                u_s = bumper(u_s, seen_sheep, np.r_[seen_sheep[:, :2], seen_dogs[:, :2]],
-                             scenario.sheep_reach)
-                cmd[m:] = wheel_commands(u_s, seen_sheep[:, 2], d, scenario.wheel_base,
-                                         scenario.wheel_max_speed)
+                u_s = bumper(
+                    u_s,
+                    seen_sheep,
+                    np.r_[seen_sheep[:, :2], seen_dogs[:, :2]],
+                    scenario.sheep_reach,
+                )
+                cmd[m:] = wheel_commands(
+                    u_s, seen_sheep[:, 2], d, scenario.wheel_base, scenario.wheel_max_speed
+                )
             link.send(t, cmd)
             for s in range(sub):
                 ts = t + s * h
@@ -292,8 +321,9 @@ def simulate_arena(scenario, policy):
                     wheels[m:] = _follow(wheels[m:], link.target[m:], max_change)
                     _drive(sheep, wheels[m:], scenario.wheel_base, h)
                 else:
-                    sheep[:, :2] = sheep_rk4_capped(model, sheep[:, :2], dog_now, h,
-                                              scenario.sheep_max_speed)
+                    sheep[:, :2] = sheep_rk4_capped(
+                        model, sheep[:, :2], dog_now, h, scenario.sheep_max_speed
+                    )
                 bodies.resolve(dogs, sheep)
                 mocap.capture(ts + h, np.r_[dogs, sheep])
             if not np.isfinite(sheep).all():
@@ -305,8 +335,9 @@ def simulate_arena(scenario, policy):
         traj.record(out)
         step = dogs[:, :2] - dog_rec[k]
         vel[k] = step / dt
-        top_sheep = max(top_sheep, float(np.linalg.norm(sheep[:, :2] - sheep_rec[k],
-                                                        axis=1).max()) / dt)
+        top_sheep = max(
+            top_sheep, float(np.linalg.norm(sheep[:, :2] - sheep_rec[k], axis=1).max()) / dt
+        )
         sheep_rec[k + 1], dog_rec[k + 1] = sheep[:, :2], dogs[:, :2]
     traj.contacts = bodies.counts()
     finish(scenario, traj, done)
@@ -314,16 +345,15 @@ def simulate_arena(scenario, policy):
     return traj
 
 
-def sheep_rk4_capped(model, xs: np.ndarray, xd: np.ndarray, h: float,
-               cap: float | None) -> np.ndarray:
+def sheep_rk4_capped(
+    model, xs: np.ndarray, xd: np.ndarray, h: float, cap: float | None
+) -> np.ndarray:
     """One RK4 step of the (capped) sheep model with the dogs held at xd."""
-    def f(x):
-        return cap_speed(model._velocity(x, xd), cap)
-    k1 = f(xs)
-    k2 = f(xs + 0.5 * h * k1)
-    k3 = f(xs + 0.5 * h * k2)
-    k4 = f(xs + h * k3)
-    return xs + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def f(x, d):
+        return cap_speed(model._velocity(x, d), cap)
+
+    return rk4_step(f, xs, xd, 0.0, h)
 
 
 def _off_table(traj, bounds) -> bool:
@@ -332,6 +362,11 @@ def _off_table(traj, bounds) -> bool:
         return False
     xmin, xmax, ymin, ymax = bounds
     pts = np.concatenate([traj.sheep.reshape(-1, 2), traj.dogs.reshape(-1, 2)])
-    return bool(((pts[:, 0] < xmin - 1e-9) | (pts[:, 0] > xmax + 1e-9)
-                 | (pts[:, 1] < ymin - 1e-9) | (pts[:, 1] > ymax + 1e-9)).any())
-
+    return bool(
+        (
+            (pts[:, 0] < xmin - 1e-9)
+            | (pts[:, 0] > xmax + 1e-9)
+            | (pts[:, 1] < ymin - 1e-9)
+            | (pts[:, 1] > ymax + 1e-9)
+        ).any()
+    )

@@ -37,14 +37,14 @@ class Bodies:
         self.count, self.radius = int(count), float(radius)
         self.bounds = None if bounds is None else tuple(float(b) for b in bounds)
         self.reach = 2.0 * self.radius
-        self._i, self._j = np.triu_indices(self.count, 1)      # every pair once
-        self.pair_events = np.zeros(len(self._i), dtype=int)   # contacts per pair
+        self._i, self._j = np.triu_indices(self.count, 1)  # every pair once
+        self.pair_events = np.zeros(len(self._i), dtype=int)  # contacts per pair
         self.wall_events = np.zeros(self.count, dtype=int)
         self._touching = np.zeros(len(self._i), dtype=bool)
         self._at_wall = np.zeros(self.count, dtype=bool)
-        self._last: np.ndarray | None = None        # the last resolved centres (no overlap)
+        self._last: np.ndarray | None = None  # the last resolved centres (no overlap)
         self._pairs = list(zip(self._i.tolist(), self._j.tolist()))
-        self._idle: bool | None = None              # nothing touched at the last call
+        self._idle: bool | None = None  # nothing touched at the last call
         if self.bounds is None:
             self._lo = np.full(2, -np.inf)
             self._hi = np.full(2, np.inf)
@@ -61,13 +61,17 @@ class Bodies:
         bad = np.flatnonzero(d < self.reach - 1e-6)
         if len(bad):
             i, j = self._i[bad[0]], self._j[bad[0]]
-            raise ValueError(f'{names[i]} and {names[j]} start {d[bad[0]]:.3f} m apart: their '
-                             f'bodies (radius {self.radius:g} m) overlap')
+            raise ValueError(
+                f'{names[i]} and {names[j]} start {d[bad[0]]:.3f} m apart: their '
+                f'bodies (radius {self.radius:g} m) overlap'
+            )
         out = np.flatnonzero(((centres < self._lo - 1e-6) | (centres > self._hi + 1e-6)).any(1))
         if len(out):
             x, y = centres[out[0]]
-            raise ValueError(f'{names[out[0]]} starts at ({x:.3f}, {y:.3f}): its body '
-                             f'is not inside the arena {list(self.bounds)}')
+            raise ValueError(
+                f'{names[out[0]]} starts at ({x:.3f}, {y:.3f}): its body '
+                f'is not inside the arena {list(self.bounds)}'
+            )
 
     def _distances(self, centres: np.ndarray) -> np.ndarray:
         delta = centres[self._i] - centres[self._j]
@@ -87,8 +91,11 @@ class Bodies:
                 return False
         for i, j in self._pairs:
             (xi, yi), (xj, yj) = pts[i], pts[j]
-            if abs(xi - xj) < near and abs(yi - yj) < near \
-                    and (xi - xj) ** 2 + (yi - yj) ** 2 < near * near:
+            if (
+                abs(xi - xj) < near
+                and abs(yi - yj) < near
+                and (xi - xj) ** 2 + (yi - yj) ** 2 < near * near
+            ):
                 return False
         return True
 
@@ -98,7 +105,7 @@ class Bodies:
             self._last = None if self.count == 0 else centres.copy()
             return
         reach = self.reach
-        wall = self._clamp(centres)                  # first: the walls can close a gap
+        wall = self._clamp(centres)  # first: the walls can close a gap
         dist = self._distances(centres)
         close = dist < reach
         if close.any():
@@ -132,7 +139,7 @@ class Bodies:
             bad = np.flatnonzero(dist < reach - TOUCH)
             stuck = np.unique(np.r_[self._i[bad], self._j[bad]])
             moved = stuck[(centres[stuck] != self._last[stuck]).any(axis=1)]
-            if not len(moved):                  # nothing left to undo
+            if not len(moved):  # nothing left to undo
                 return dist
             centres[moved] = self._last[moved]
 
@@ -164,10 +171,15 @@ class Bodies:
     def contacts_between(self, first, second) -> int:
         """Contacts counted between bodies of index set ``first`` and ``second`` (a pair
         inside one set once)."""
-        a, b = set(np.asarray(first, dtype=int).tolist()), set(np.asarray(second, dtype=int).tolist())
+        a, b = (
+            set(np.asarray(first, dtype=int).tolist()),
+            set(np.asarray(second, dtype=int).tolist()),
+        )
         total = 0
         for k, n in enumerate(self.pair_events):
-            if n and ((self._i[k] in a and self._j[k] in b) or (self._i[k] in b and self._j[k] in a)):
+            if n and (
+                (self._i[k] in a and self._j[k] in b) or (self._i[k] in b and self._j[k] in a)
+            ):
                 total += int(n)
         return total
 
@@ -176,8 +188,10 @@ def class_counts(bodies: Bodies, dogs, sheep) -> dict:
     """Contacts per pair class, the dogs and the sheep robots given by their body indices
     (the names results.csv and herding_sim use)."""
     dogs, sheep = np.asarray(dogs, dtype=int), np.asarray(sheep, dtype=int)
-    return {'contacts_dog_dog': bodies.contacts_between(dogs, dogs),
-            'contacts_dog_sheep': bodies.contacts_between(dogs, sheep),
-            'contacts_sheep_sheep': bodies.contacts_between(sheep, sheep),
-            'contacts_dog_wall': int(bodies.wall_events[dogs].sum()),
-            'contacts_sheep_wall': int(bodies.wall_events[sheep].sum())}
+    return {
+        'contacts_dog_dog': bodies.contacts_between(dogs, dogs),
+        'contacts_dog_sheep': bodies.contacts_between(dogs, sheep),
+        'contacts_sheep_sheep': bodies.contacts_between(sheep, sheep),
+        'contacts_dog_wall': int(bodies.wall_events[dogs].sum()),
+        'contacts_sheep_wall': int(bodies.wall_events[sheep].sum()),
+    }

@@ -46,7 +46,7 @@ def flock_arrival(scenario: Scenario, integrator=None) -> FlockArrival:
     xs = np.array(scenario.sheep, dtype=float)
     xd = np.array(scenario.dogs, dtype=float)
     n, m = len(xs), len(xd)
-    if scenario.sheep_max_speed is not None:        # capped sheep: the arena's model
+    if scenario.sheep_max_speed is not None:  # capped sheep: the arena's model
         return _capped_arrival(scenario, model, xs, xd)
     if integrator is None:
         integrator = SheepIntegrator(model, n, m)

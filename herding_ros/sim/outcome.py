@@ -12,14 +12,14 @@ class Trajectory:
     """Sampled states (one per tick, plus the initial one) and the run's outcome."""
 
     times: np.ndarray
-    sheep: np.ndarray            # (T, n, 2)
-    dogs: np.ndarray             # (T, m, 2)
-    dog_velocity: np.ndarray     # (T-1, m, 2), as applied
+    sheep: np.ndarray  # (T, n, 2)
+    dogs: np.ndarray  # (T, m, 2)
+    dog_velocity: np.ndarray  # (T-1, m, 2), as applied
     status: list = field(default_factory=list)
     error: str | None = None
     metrics: dict = field(default_factory=dict)
-    qp_failures: int = 0         # ticks whose controller gave no certified answer
-    max_slack: float = 0.0       # largest herding-row slack of any tick
+    qp_failures: int = 0  # ticks whose controller gave no certified answer
+    max_slack: float = 0.0  # largest herding-row slack of any tick
     contacts: dict | None = None  # contacts per pair class (robot bodies; sim/contact.py)
 
     def record(self, out) -> None:
@@ -38,14 +38,13 @@ def boundary_margins(scenario, xs: np.ndarray) -> list[np.ndarray]:
     return margins + [r - np.linalg.norm(xs - (x, y), axis=-1) for x, y, r in scenario.pens]
 
 
-def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
-                    max_slack: float) -> dict:
+def outcome_metrics(scenario, traj: Trajectory, qp_failures: int, max_slack: float) -> dict:
     """Success, breach time, closest approaches, collisions, effort: one run's numbers."""
     xs, xd, t = traj.sheep, traj.dogs, traj.times
     margins = boundary_margins(scenario, xs)
     recovered_at, recovered = 0.0, True
     if margins:
-        worst = np.min(np.stack(margins), axis=0).min(axis=1)    # per sample
+        worst = np.min(np.stack(margins), axis=0).min(axis=1)  # per sample
         # Sheep that start on the wrong side must first be brought out (recovery); a
         # breach is a sample on the wrong side after that.  From a clean start: t = 0.
         out = np.flatnonzero(worst >= 0)
@@ -55,8 +54,7 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
         breached = worst < 0
         breached[:first] = False
         breach_time = float(t[np.argmax(breached)]) if breached.any() else None
-        closest = [float(mg[first:].min()) if first < len(t) else float(mg.min())
-                   for mg in margins]
+        closest = [float(mg[first:].min()) if first < len(t) else float(mg.min()) for mg in margins]
     else:
         breached, breach_time, closest = np.zeros(len(t), bool), None, []
     d_sd = np.linalg.norm(xs[:, :, None, :] - xd[:, None, :, :], axis=-1)
@@ -66,11 +64,13 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
         # contact of a dog (with a dog, a sheep robot or a wall) is a collision.  Where a
         # dog or a sheep is a point (no body), a dog within R_S of a sheep has collided,
         # as the paper defines it.
-        collided = (bodies['contacts_dog_dog'] + bodies['contacts_dog_sheep']
-                    + bodies['contacts_dog_wall'] > 0)
+        collided = (
+            bodies['contacts_dog_dog'] + bodies['contacts_dog_sheep'] + bodies['contacts_dog_wall']
+            > 0
+        )
         if not (scenario.dog_mode == 'robot' and scenario.sheep_mode == 'robot'):
             collided = collided or bool(d_sd.min() < scenario.r_s)
-    else:         # point agents collide within the controller's collision radius (the paper)
+    else:  # point agents collide within the controller's collision radius (the paper)
         collided = bool(d_sd.min() < (scenario.collision_radius or scenario.r_s))
     speeds = np.linalg.norm(traj.dog_velocity, axis=-1)
     return {
@@ -86,14 +86,20 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int,
         'max_slack': float(max_slack),
         'max_dog_speed': float(speeds.max(initial=0.0)),
         'dog_distance': float((speeds.sum(axis=0) / scenario.control_rate).mean())
-        if speeds.size else 0.0,
+        if speeds.size
+        else 0.0,
         'error': traj.error,
     }
 
 
 #: Contact counters per pair class, as results.csv names them.
-CONTACT_KEYS = ('contacts_dog_dog', 'contacts_dog_sheep', 'contacts_sheep_sheep',
-                'contacts_dog_wall', 'contacts_sheep_wall')
+CONTACT_KEYS = (
+    'contacts_dog_dog',
+    'contacts_dog_sheep',
+    'contacts_sheep_sheep',
+    'contacts_dog_wall',
+    'contacts_sheep_wall',
+)
 
 
 def _closest_pair(points: np.ndarray) -> float | None:
@@ -114,10 +120,14 @@ def body_metrics(scenario, xs: np.ndarray, xd: np.ndarray, contacts: dict | None
     if bounds is not None:
         xmin, xmax, ymin, ymax = bounds
         pts = np.concatenate([xs.reshape(-1, 2), xd.reshape(-1, 2)])
-        wall = float(np.min([pts[:, 0] - xmin, xmax - pts[:, 0],
-                             pts[:, 1] - ymin, ymax - pts[:, 1]]))
-    out = {'closest_dog_dog': _closest_pair(xd), 'closest_sheep_sheep': _closest_pair(xs),
-           'closest_wall': wall}
+        wall = float(
+            np.min([pts[:, 0] - xmin, xmax - pts[:, 0], pts[:, 1] - ymin, ymax - pts[:, 1]])
+        )
+    out = {
+        'closest_dog_dog': _closest_pair(xd),
+        'closest_sheep_sheep': _closest_pair(xs),
+        'closest_wall': wall,
+    }
     out.update({k: int((contacts or {}).get(k, 0)) for k in CONTACT_KEYS})
     return out
 
@@ -129,8 +139,11 @@ def finish(scenario, traj: Trajectory, done: int) -> Trajectory:
     coincident agents reports the same way whichever loop ran it.
     """
     if done < len(traj.dog_velocity):
-        traj.times, traj.sheep, traj.dogs = (traj.times[:done + 1], traj.sheep[:done + 1],
-                                             traj.dogs[:done + 1])
+        traj.times, traj.sheep, traj.dogs = (
+            traj.times[: done + 1],
+            traj.sheep[: done + 1],
+            traj.dogs[: done + 1],
+        )
         traj.dog_velocity = traj.dog_velocity[:done]
     traj.metrics = outcome_metrics(scenario, traj, traj.qp_failures, traj.max_slack)
     return traj

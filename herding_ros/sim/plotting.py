@@ -12,9 +12,11 @@ import numpy as np
 
 
 def _pyplot():
-    import matplotlib  # noqa: PLC0415
+    import matplotlib
+
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -37,9 +39,12 @@ def plot_trajectory(scenario, traj, path: str | Path, title: str | None = None) 
     ax.plot(*scenario.goal, 'k*', ms=10, label='goal $x_G$')
     # Frame the sheep and the zones; dogs only where they stay near (an unbounded QP can
     # send a dog kilometres away in one tick, which would shrink the picture to a dot).
-    core = np.concatenate([traj.sheep.reshape(-1, 2),
-                           np.array([z[:2] for z in scenario.zones + scenario.pens]
-                                    or [scenario.goal])])
+    core = np.concatenate(
+        [
+            traj.sheep.reshape(-1, 2),
+            np.array([z[:2] for z in scenario.zones + scenario.pens] or [scenario.goal]),
+        ]
+    )
     core = core[np.all(np.isfinite(core), axis=1)]
     lo, hi = core.min(axis=0) - 0.5, core.max(axis=0) + 0.5
     dogs = traj.dogs.reshape(-1, 2)
@@ -47,16 +52,26 @@ def plot_trajectory(scenario, traj, path: str | Path, title: str | None = None) 
     if near.size:
         lo, hi = np.minimum(lo, near.min(axis=0) - 0.2), np.maximum(hi, near.max(axis=0) + 0.2)
     if len(near) < len(dogs):
-        ax.text(0.02, 0.02, 'some dog positions lie outside this view', transform=ax.transAxes,
-                fontsize=8, color='tab:blue')
+        ax.text(
+            0.02,
+            0.02,
+            'some dog positions lie outside this view',
+            transform=ax.transAxes,
+            fontsize=8,
+            color='tab:blue',
+        )
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
     ax.set_aspect('equal')
     ax.set_xlabel('x [m]')
     ax.set_ylabel('y [m]')
     m = traj.metrics
-    ax.set_title(title or f"{scenario.name}\nsuccess={m.get('success')}  "
-                 f"closest zone margin={m.get('closest_zone_margin') or 0:+.3g} m", fontsize=9)
+    ax.set_title(
+        title
+        or f'{scenario.name}\nsuccess={m.get("success")}  '
+        f'closest zone margin={m.get("closest_zone_margin") or 0:+.3g} m',
+        fontsize=9,
+    )
     ax.plot([], [], color='tab:red', label='sheep')
     ax.plot([], [], color='tab:blue', label='dogs')
     ax.legend(loc='upper right', fontsize=8)
@@ -68,8 +83,9 @@ def plot_trajectory(scenario, traj, path: str | Path, title: str | None = None) 
     return path
 
 
-def plot_heatmaps(panels: list[tuple[str, np.ndarray]], sheep: list[int], dogs: list[int],
-                  path: str | Path) -> Path:
+def plot_heatmaps(
+    panels: list[tuple[str, np.ndarray]], sheep: list[int], dogs: list[int], path: str | Path
+) -> Path:
     """One success-rate heatmap (percent) per (title, grid[n_sheep, n_dogs]) panel."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 4), squeeze=False)

@@ -36,38 +36,48 @@ class Scenario(ControlSpec):
 
     name: str = _field('scenario', 'scenario name (names output files: letters, digits, _.-)')
     sheep: Any = _field(None, 'initial sheep positions [[x, y], ...]', 'm')
-    dogs: Any = _field(None, "initial dog (offset point) positions [[x, y], ...]", 'm')
+    dogs: Any = _field(None, 'initial dog (offset point) positions [[x, y], ...]', 'm')
     duration: float = _field(20.0, 'simulated time of one run', 's', 1e-3, 1e6)
     substeps: int = _field(10, 'RK4 sub-steps of the sheep per control tick', '', 1, 1000)
     # -- robots as they are (docs/hardware.md); the defaults are the paper's ideal agents --
-    dog_mode: str = _field('point', "'point': dogs are single integrators (the paper); "
-                           "'robot': differential-drive unicycles through the offset point")
-    wheel_base: float = _field(0.1054, 'distance between the wheels (Khepera IV)', 'm',
-                               1e-3, 10.0)
-    wheel_max_speed: float = _field(1.0, "each wheel's top speed (Khepera IV: about 1 m/s)",
-                                    'm/s', 1e-3, 100.0)
-    max_acceleration: float | None = _field(None, "each wheel's acceleration limit (None: "
-                                            'instant)', 'm/s^2', 0.0, 1e3)
+    dog_mode: str = _field(
+        'point',
+        "'point': dogs are single integrators (the paper); "
+        "'robot': differential-drive unicycles through the offset point",
+    )
+    wheel_base: float = _field(0.1054, 'distance between the wheels (Khepera IV)', 'm', 1e-3, 10.0)
+    wheel_max_speed: float = _field(
+        1.0, "each wheel's top speed (Khepera IV: about 1 m/s)", 'm/s', 1e-3, 100.0
+    )
+    max_acceleration: float | None = _field(
+        None, "each wheel's acceleration limit (None: instant)", 'm/s^2', 0.0, 1e3
+    )
     mocap_rate: float = _field(100.0, 'motion-capture frame rate', 'Hz', 1.0, 10000.0)
-    mocap_noise: float = _field(0.0, 'motion-capture position noise (std per axis)', 'm',
-                                0.0, 1.0)
-    mocap_heading_noise: float = _field(0.0, 'motion-capture heading noise (std)', 'rad',
-                                        0.0, 3.2)
+    mocap_noise: float = _field(0.0, 'motion-capture position noise (std per axis)', 'm', 0.0, 1.0)
+    mocap_heading_noise: float = _field(0.0, 'motion-capture heading noise (std)', 'rad', 0.0, 3.2)
     mocap_latency: float = _field(0.0, 'motion capture to controller delay', 's', 0.0, 10.0)
     mocap_drop: float = _field(0.0, 'probability that a robot misses a frame', '', 0.0, 1.0)
     cmd_latency: float = _field(0.0, 'command to wheels delay', 's', 0.0, 10.0)
-    cmd_drop: float = _field(0.0, 'probability that a command is lost (the robot keeps the '
-                             'last one)', '', 0.0, 1.0)
-    seed: int = _field(0, 'random stream of noise and drops', '', 0, 2 ** 63 - 1)
-    recovery_limit: float = _field(15.0, 'a run whose sheep start on the wrong side of a '
-                                   'disc succeeds if all are out within this time and then '
-                                   'held', 's', 0.0, 1e6)
+    cmd_drop: float = _field(
+        0.0, 'probability that a command is lost (the robot keeps the last one)', '', 0.0, 1.0
+    )
+    seed: int = _field(0, 'random stream of noise and drops', '', 0, 2**63 - 1)
+    recovery_limit: float = _field(
+        15.0,
+        'a run whose sheep start on the wrong side of a '
+        'disc succeeds if all are out within this time and then '
+        'held',
+        's',
+        0.0,
+        1e6,
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not isinstance(self.name, str) or not _NAME.match(self.name):
-            raise ValueError(f'name must be letters, digits and _.- (it names files), '
-                             f'got {self.name!r}')
+            raise ValueError(
+                f'name must be letters, digits and _.- (it names files), got {self.name!r}'
+            )
         check_positive('duration', self.duration)
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(f'substeps must be a positive integer, got {self.substeps!r}')
@@ -77,10 +87,12 @@ class Scenario(ControlSpec):
         if self.dog_mode not in DOG_MODES:
             raise ValueError(f'dog_mode must be one of {DOG_MODES}, got {self.dog_mode!r}')
         if self.ticks > MAX_TICKS or self.ticks * self.substeps > MAX_PHYSICS_STEPS:
-            raise ValueError(f'duration {self.duration:g} s x control_rate '
-                             f'{self.control_rate:g} Hz x substeps {self.substeps} is more work '
-                             f'than one run may take ({MAX_TICKS:,} ticks, '
-                             f'{MAX_PHYSICS_STEPS:,} physics steps)')
+            raise ValueError(
+                f'duration {self.duration:g} s x control_rate '
+                f'{self.control_rate:g} Hz x substeps {self.substeps} is more work '
+                f'than one run may take ({MAX_TICKS:,} ticks, '
+                f'{MAX_PHYSICS_STEPS:,} physics steps)'
+            )
         if int(self.seed) != self.seed:
             raise ValueError(f'seed must be an integer, got {self.seed!r}')
         self.seed = int(self.seed)
@@ -89,11 +101,23 @@ class Scenario(ControlSpec):
     def ideal(self) -> bool:
         """True for the paper's agents: point dogs, virtual uncapped sheep, perfect sensing,
         no walls (the exact single-integrator loop of ``simulate``)."""
-        return (self.dog_mode == 'point' and self.sheep_mode == 'virtual'
-                and self.sheep_max_speed is None and self.arena is None
-                and not any(getattr(self, k) for k in ('mocap_noise', 'mocap_heading_noise',
-                                                       'mocap_latency', 'mocap_drop',
-                                                       'cmd_latency', 'cmd_drop')))
+        return (
+            self.dog_mode == 'point'
+            and self.sheep_mode == 'virtual'
+            and self.sheep_max_speed is None
+            and self.arena is None
+            and not any(
+                getattr(self, k)
+                for k in (
+                    'mocap_noise',
+                    'mocap_heading_noise',
+                    'mocap_latency',
+                    'mocap_drop',
+                    'cmd_latency',
+                    'cmd_drop',
+                )
+            )
+        )
 
     @property
     def drives_robots(self) -> bool:
@@ -145,6 +169,23 @@ class Scenario(ControlSpec):
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
 
+    def with_sets(self, sets) -> 'Scenario':
+        """A copy with ``--set key=value`` texts applied, nested keys merged key by key
+        (``practical.core_zone=goal`` keeps the other practical settings): the one
+        reading of ``--set`` that herding_sim and the study share."""
+        changes: dict = {}
+        for text in sets:
+            changes = deep_merge(changes, parse_set(text))
+        names = {f.name for f in fields(self)}
+        unknown = sorted(set(changes) - names)
+        if unknown:
+            raise ValueError(f'--set: unknown scenario keys {unknown}')
+        for key, value in changes.items():
+            current = getattr(self, key)
+            if isinstance(value, dict) and isinstance(current, dict):
+                changes[key] = deep_merge(current, value)
+        return replace(self, **changes)
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d['sheep'] = np.asarray(self.sheep).tolist()
@@ -153,6 +194,31 @@ class Scenario(ControlSpec):
         d['zones'] = [list(z) for z in self.zones]
         d['pens'] = [list(z) for z in self.pens]
         return d
+
+
+def deep_merge(base: dict, update: dict) -> dict:
+    """``base`` with ``update`` merged in: nested mappings key by key, the rest replaced."""
+    out = dict(base)
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def parse_set(text: str) -> dict:
+    """``a.b=value`` -> {'a': {'b': value}}; the value is read as YAML (numbers, null, lists)."""
+    key, sep, raw = text.partition('=')
+    if not sep or not key.strip():
+        raise ValueError(f'--set needs key=value, got {text!r}')
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise ValueError(f'--set {key}: cannot read {raw!r} ({exc.problem})') from None
+    for part in reversed(key.strip().split('.')):
+        value = {part: value}
+    return value
 
 
 def scenario_from_dict(data: dict, source: str = 'scenario') -> Scenario:
@@ -179,7 +245,8 @@ def config_dir() -> Path:
     here = Path(__file__).resolve().parent
     candidates = [here.parents[1] / 'config']
     try:
-        from ament_index_python.packages import get_package_share_directory  # noqa: PLC0415
+        from ament_index_python.packages import get_package_share_directory
+
         candidates.insert(0, Path(get_package_share_directory('herding_ros')) / 'config')
     except Exception:  # noqa: BLE001 - not a ROS install, or package not indexed
         pass

@@ -13,27 +13,39 @@ import casadi as ca
 import numpy as np
 
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
-from herding_ros.core.model import CoincidentAgentsError, SheepModel
 from herding_ros.core.limits import cap_speed
+from herding_ros.core.model import CoincidentAgentsError, SheepModel
+from herding_ros.core.rk4 import rk4_step
 from herding_ros.sim.arena import simulate_arena
 from herding_ros.sim.outcome import Trajectory, boundary_margins, finish, outcome_metrics
 from herding_ros.sim.scenario import Scenario
 
-__all__ = ['SheepIntegrator', 'Trajectory', 'boundary_margins', 'outcome_metrics', 'sheep_rk4',
-           'sheep_step', 'simulate']
+__all__ = [
+    'SheepIntegrator',
+    'Trajectory',
+    'boundary_margins',
+    'outcome_metrics',
+    'sheep_rk4',
+    'sheep_step',
+    'simulate',
+]
 
 
-def sheep_step(model: SheepModel, xs: np.ndarray, xd: np.ndarray, u: np.ndarray,
-               dt: float, max_speed: float | None = None) -> np.ndarray:
+def sheep_step(
+    model: SheepModel,
+    xs: np.ndarray,
+    xd: np.ndarray,
+    u: np.ndarray,
+    dt: float,
+    max_speed: float | None = None,
+) -> np.ndarray:
     """One RK4 step of the sheep with dogs moving at constant velocity u (each sheep's
     speed saturated at ``max_speed``; None: the paper's unbounded sheep)."""
+
     def f(x, d):
         return cap_speed(model._velocity(x, d), max_speed)
-    k1 = f(xs, xd)
-    k2 = f(xs + 0.5 * dt * k1, xd + 0.5 * dt * u)
-    k3 = f(xs + 0.5 * dt * k2, xd + 0.5 * dt * u)
-    k4 = f(xs + dt * k3, xd + dt * u)
-    return xs + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    return rk4_step(f, xs, xd, u, dt)
 
 
 def sheep_rk4(model: SheepModel, n_sheep: int, n_dogs: int) -> ca.Function:
@@ -47,15 +59,10 @@ def sheep_rk4(model: SheepModel, n_sheep: int, n_dogs: int) -> ca.Function:
     gains = [p[i] for i in range(6)]
 
     def f(x, d):
-        fx = model.symbolic_velocity(ca.reshape(x, 2, n_sheep).T, ca.reshape(d, 2, n_dogs).T,
-                                     gains)
+        fx = model.symbolic_velocity(ca.reshape(x, 2, n_sheep).T, ca.reshape(d, 2, n_dogs).T, gains)
         return ca.vec(fx.T)
 
-    k1 = f(xs, xd)
-    k2 = f(xs + 0.5 * h * k1, xd + 0.5 * h * u)
-    k3 = f(xs + 0.5 * h * k2, xd + 0.5 * h * u)
-    k4 = f(xs + h * k3, xd + h * u)
-    return ca.Function('sheep_rk4', [xs, xd, u, p, h], [xs + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return ca.Function('sheep_rk4', [xs, xd, u, p, h], [rk4_step(f, xs, xd, u, h)])
 
 
 class SheepIntegrator:
@@ -67,8 +74,9 @@ class SheepIntegrator:
     serves every run of a Monte Carlo cell.
     """
 
-    def __init__(self, model: SheepModel, n_sheep: int, n_dogs: int,
-                 compile: str | bool = 'auto') -> None:
+    def __init__(
+        self, model: SheepModel, n_sheep: int, n_dogs: int, compile: str | bool = 'auto'
+    ) -> None:
         self.function, self.compiled = maybe_compile(sheep_rk4(model, n_sheep, n_dogs), compile)
         self._buf = BufferedFunction(self.function)
         self.n_sheep, self.n_dogs = n_sheep, n_dogs
@@ -79,8 +87,9 @@ class SheepIntegrator:
         self.model = model
         self._buf.inputs[3][:] = model.gain_vector()
 
-    def advance(self, xs: np.ndarray, xd: np.ndarray, u: np.ndarray, dt: float,
-                substeps: int) -> tuple[np.ndarray, np.ndarray]:
+    def advance(
+        self, xs: np.ndarray, xd: np.ndarray, u: np.ndarray, dt: float, substeps: int
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Sheep and dogs after ``substeps`` RK4 steps of dt / substeps (dogs at velocity u)."""
         buf, h = self._buf, dt / substeps
         x_in, d_in = buf.inputs[0], buf.inputs[1]
@@ -94,7 +103,7 @@ class SheepIntegrator:
             x_in[:] = out
             d_in += step
         if not np.isfinite(x_in).all():
-            self.model.velocity(xs, xd)            # raises CoincidentAgentsError if that is why
+            self.model.velocity(xs, xd)  # raises CoincidentAgentsError if that is why
             raise CoincidentAgentsError('sheep state became non-finite (agents nearly coincide)')
         return x_in.reshape(-1, 2).copy(), d_in.reshape(-1, 2).copy()
 

@@ -55,7 +55,7 @@ def _context():
     if not sys.platform.startswith('linux'):
         return mp.get_context('spawn')
     ctx = mp.get_context('forkserver')
-    ctx.set_forkserver_preload(['herding_ros.study.tasks'])     # imported once, by the server
+    ctx.set_forkserver_preload(['herding_ros.study.tasks'])  # imported once, by the server
     return ctx
 
 
@@ -110,9 +110,11 @@ def _bounded(pool, fn: Callable, jobs: Iterator, window: int) -> Iterator:
         try:
             result = done.get(timeout=LIVENESS_PERIOD)
         except queue.Empty:
-            if _worker_pids(pool) != workers:       # the pool replaced a dead worker
-                raise WorkerDied('a study worker process died (see the system log for a '
-                                 'crash); the runs finished so far are kept') from None
+            if _worker_pids(pool) != workers:  # the pool replaced a dead worker
+                raise WorkerDied(
+                    'a study worker process died (see the system log for a '
+                    'crash); the runs finished so far are kept'
+                ) from None
             continue
         inflight -= 1
         if isinstance(result, BaseException):
@@ -132,7 +134,7 @@ class RayBackend:
 
     def __init__(self, workers: int = 1, address: str | None = None) -> None:
         try:
-            import ray  # noqa: PLC0415 - optional dependency
+            import ray
         except ImportError:
             raise BackendError('--backend ray needs Ray: pip install "ray>=2.9"') from None
         self.ray = ray
@@ -140,8 +142,12 @@ class RayBackend:
             if address:
                 ray.init(address=address, log_to_driver=False, ignore_reinit_error=True)
             else:
-                ray.init(num_cpus=int(workers), include_dashboard=False, log_to_driver=False,
-                         ignore_reinit_error=True)
+                ray.init(
+                    num_cpus=int(workers),
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    ignore_reinit_error=True,
+                )
         except Exception as exc:  # noqa: BLE001 - Ray raises many kinds; report one line
             raise BackendError(f'Ray could not start ({type(exc).__name__}: {exc})') from None
         self._call = ray.remote(_call)
@@ -222,8 +228,11 @@ class _RayGuard:
     def __init__(self, pids: list[int]) -> None:
         read, self._write = os.pipe()
         try:
-            self.process = subprocess.Popen([sys.executable, '-c', _WATCHDOG, *map(str, pids)],
-                                            stdin=read, start_new_session=True)
+            self.process = subprocess.Popen(
+                [sys.executable, '-c', _WATCHDOG, *map(str, pids)],
+                stdin=read,
+                start_new_session=True,
+            )
         finally:
             os.close(read)
 
@@ -245,8 +254,12 @@ def _guard_local_ray(ray) -> _RayGuard | None:
     node = getattr(node, '_global_node', None)
     if node is None:
         return None
-    pids = [info.process.pid for infos in node.all_processes.values() for info in infos
-            if getattr(info, 'process', None) is not None]
+    pids = [
+        info.process.pid
+        for infos in node.all_processes.values()
+        for info in infos
+        if getattr(info, 'process', None) is not None
+    ]
     return _RayGuard(pids) if pids else None
 
 

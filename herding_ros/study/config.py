@@ -15,27 +15,44 @@ from pathlib import Path
 
 import yaml
 
-from herding_ros.sim.scenario import Scenario, config_dir
+from herding_ros.sim.scenario import Scenario, config_dir, deep_merge, parse_set
 
 #: The study-only keys (each family's geometry) with the rule each value must meet.
 PAPER_GEOMETRY = {
-    'zone_radius': 'positive', 'dog_area': 'box', 'flock_distance': 'interval',
-    'flock_radius': 'positive', 'min_sheep_separation': 'nonnegative',
-    'min_dog_sheep_distance': 'nonnegative', 'min_dog_zone_clearance': 'nonnegative',
-    'transit_goal_distance': 'positive', 'two_zones_separation': 'positive',
+    'zone_radius': 'positive',
+    'dog_area': 'box',
+    'flock_distance': 'interval',
+    'flock_radius': 'positive',
+    'min_sheep_separation': 'nonnegative',
+    'min_dog_sheep_distance': 'nonnegative',
+    'min_dog_zone_clearance': 'nonnegative',
+    'transit_goal_distance': 'positive',
+    'two_zones_separation': 'positive',
 }
 ARENA_GEOMETRY = {
-    'placement_margin': 'nonnegative', 'zone_radius': 'interval', 'zone_count': 'count',
-    'goal_in_zone': 'probability', 'goal_beyond': 'nonnegative', 'flock_radius': 'positive',
-    'min_flock_zone_distance': 'nonnegative', 'min_sheep_separation': 'nonnegative',
-    'min_dog_separation': 'nonnegative', 'min_dog_sheep_distance': 'nonnegative',
-    'min_dog_zone_clearance': 'nonnegative', 'speed_ratio': 'positive',
+    'placement_margin': 'nonnegative',
+    'zone_radius': 'interval',
+    'zone_count': 'count',
+    'goal_in_zone': 'probability',
+    'goal_beyond': 'nonnegative',
+    'flock_radius': 'positive',
+    'min_flock_zone_distance': 'nonnegative',
+    'min_sheep_separation': 'nonnegative',
+    'min_dog_separation': 'nonnegative',
+    'min_dog_sheep_distance': 'nonnegative',
+    'min_dog_zone_clearance': 'nonnegative',
+    'speed_ratio': 'positive',
 }
 RECOVERY_GEOMETRY = {
-    'placement_margin': 'nonnegative', 'zone_radius': 'interval', 'inside_margin': 'nonnegative',
-    'goal_in_zone': 'probability', 'goal_beyond': 'nonnegative',
-    'min_sheep_separation': 'nonnegative', 'dog_distance': 'interval',
-    'min_dog_separation': 'nonnegative', 'min_dog_zone_clearance': 'nonnegative',
+    'placement_margin': 'nonnegative',
+    'zone_radius': 'interval',
+    'inside_margin': 'nonnegative',
+    'goal_in_zone': 'probability',
+    'goal_beyond': 'nonnegative',
+    'min_sheep_separation': 'nonnegative',
+    'dog_distance': 'interval',
+    'min_dog_separation': 'nonnegative',
+    'min_dog_zone_clearance': 'nonnegative',
     'speed_ratio': 'positive',
 }
 #: Study keys every family has, with their defaults (here and nowhere else).
@@ -43,39 +60,16 @@ COMMON_KEYS = {'model_error': 0.0}
 #: Largest model error F: R_S is drawn within +-F/2 of its value, so F < 2 keeps it > 0.
 MAX_MODEL_ERROR = 1.5
 #: Installed defaults and geometry rules per family.
-FAMILY_CONFIG = {'adversarial': ('montecarlo.yaml', PAPER_GEOMETRY),
-                 'transit': ('montecarlo.yaml', PAPER_GEOMETRY),
-                 'two-zones': ('montecarlo.yaml', PAPER_GEOMETRY),
-                 'arena': ('montecarlo_arena.yaml', ARENA_GEOMETRY),
-                 'recovery': ('montecarlo_recovery.yaml', RECOVERY_GEOMETRY)}
+FAMILY_CONFIG = {
+    'adversarial': ('montecarlo.yaml', PAPER_GEOMETRY),
+    'transit': ('montecarlo.yaml', PAPER_GEOMETRY),
+    'two-zones': ('montecarlo.yaml', PAPER_GEOMETRY),
+    'arena': ('montecarlo_arena.yaml', ARENA_GEOMETRY),
+    'recovery': ('montecarlo_recovery.yaml', RECOVERY_GEOMETRY),
+}
 #: Scenario fields a study sets per run, not from its config.
 PER_RUN = {'name', 'sheep', 'dogs', 'zones', 'pens', 'goal', 'controller', 'collision'}
 SCENARIO_KEYS = {f.name for f in fields(Scenario)} - PER_RUN
-
-
-def deep_merge(base: dict, update: dict) -> dict:
-    """``base`` with ``update`` merged in: nested mappings key by key, the rest replaced."""
-    out = dict(base)
-    for key, value in update.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
-def parse_set(text: str) -> dict:
-    """``a.b=value`` -> {'a': {'b': value}}; the value is read as YAML (numbers, null, lists)."""
-    key, sep, raw = text.partition('=')
-    if not sep or not key.strip():
-        raise ValueError(f'--set needs key=value, got {text!r}')
-    try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise ValueError(f'--set {key}: cannot read {raw!r} ({exc.problem})') from None
-    for part in reversed(key.strip().split('.')):
-        value = {part: value}
-    return value
 
 
 def load_config(paths=None, sets=(), family: str = 'adversarial') -> dict:
@@ -105,13 +99,19 @@ def load_config(paths=None, sets=(), family: str = 'adversarial') -> dict:
 def _known(user: dict, source: str, geometry: dict) -> None:
     unknown = sorted(set(user) - set(geometry) - SCENARIO_KEYS)
     if unknown:
-        raise ValueError(f'{source}: unknown study keys {unknown}; known: '
-                         f'{sorted(set(geometry) | SCENARIO_KEYS)}')
+        raise ValueError(
+            f'{source}: unknown study keys {unknown}; known: '
+            f'{sorted(set(geometry) | SCENARIO_KEYS)}'
+        )
 
 
 def _number(key: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value \
-            or value in (float('inf'), float('-inf')):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or value != value
+        or value in (float('inf'), float('-inf'))
+    ):
         raise ValueError(f'study key {key} must be a finite number, got {value!r}')
     return float(value)
 
@@ -130,15 +130,20 @@ def check_config(config: dict, geometry: dict = PAPER_GEOMETRY) -> None:
             if not 0 <= _number(key, value) <= 1:
                 raise ValueError(f'study key {key} must be in [0, 1], got {value!r}')
         elif rule == 'count':
-            if (not isinstance(value, list) or len(value) != 2
-                    or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
-                    or not 1 <= value[0] <= value[1]):
-                raise ValueError(f'study key {key} must be integers [low, high], '
-                                 f'1 <= low <= high, got {value!r}')
+            if (
+                not isinstance(value, list)
+                or len(value) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+                or not 1 <= value[0] <= value[1]
+            ):
+                raise ValueError(
+                    f'study key {key} must be integers [low, high], 1 <= low <= high, got {value!r}'
+                )
         elif rule == 'model_error':
             if not 0 <= _number(key, value) <= MAX_MODEL_ERROR:
-                raise ValueError(f'study key {key} must be in [0, {MAX_MODEL_ERROR}], '
-                                 f'got {value!r}')
+                raise ValueError(
+                    f'study key {key} must be in [0, {MAX_MODEL_ERROR}], got {value!r}'
+                )
         elif rule in ('positive', 'nonnegative'):
             v = _number(key, value)
             if v < 0 or (rule == 'positive' and v == 0):
@@ -151,12 +156,12 @@ def check_config(config: dict, geometry: dict = PAPER_GEOMETRY) -> None:
                 raise ValueError(f'study key {key} must be 0 <= low <= high, got {value!r}')
         elif rule == 'box':
             if not isinstance(value, list) or len(value) != 4:
-                raise ValueError(f'study key {key} must be [xmin, xmax, ymin, ymax], '
-                                 f'got {value!r}')
+                raise ValueError(f'study key {key} must be [xmin, xmax, ymin, ymax], got {value!r}')
             xmin, xmax, ymin, ymax = (_number(key, v) for v in value)
             if not (xmin < xmax and ymin < ymax):
-                raise ValueError(f'study key {key} needs xmin < xmax and ymin < ymax, '
-                                 f'got {value!r}')
+                raise ValueError(
+                    f'study key {key} needs xmin < xmax and ymin < ymax, got {value!r}'
+                )
 
 
 def scenario_keys(config: dict) -> dict:

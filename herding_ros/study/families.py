@@ -49,15 +49,18 @@ def true_model(nominal: Scenario, error: float, seed: int) -> Scenario:
     """
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x6D6F64656C]))
     spread = np.log1p(error)
-    k_s, k_g, k_d = (v * float(np.exp(rng.uniform(-spread, spread)))
-                     for v in (nominal.k_s, nominal.k_g, nominal.k_d))
+    k_s, k_g, k_d = (
+        v * float(np.exp(rng.uniform(-spread, spread)))
+        for v in (nominal.k_s, nominal.k_g, nominal.k_d)
+    )
     r_s = nominal.r_s * (1.0 + rng.uniform(-0.5 * error, 0.5 * error))
     radius = nominal.zones[0][2] if nominal.zones else 0.3
     rho, ang = error * radius * rng.uniform(), rng.uniform(0.0, 2.0 * np.pi)
     goal = (nominal.goal[0] + rho * np.cos(ang), nominal.goal[1] + rho * np.sin(ang))
     clearance = nominal.collision_radius or nominal.r_s
-    return nominal.with_(k_s=k_s, k_g=k_g, k_d=k_d, r_s=max(r_s, 1e-3), goal=goal,
-                         collision_radius=clearance)
+    return nominal.with_(
+        k_s=k_s, k_g=k_g, k_d=k_d, r_s=max(r_s, 1e-3), goal=goal, collision_radius=clearance
+    )
 
 
 def _place(rng, count, sample, ok) -> np.ndarray:
@@ -70,13 +73,22 @@ def _place(rng, count, sample, ok) -> np.ndarray:
         if ok(p, placed):
             placed.append(p)
     if len(placed) < count:
-        raise ValueError(f'could not place {count} agents with the configured spacing; '
-                         'enlarge the area or reduce the minimum distances')
+        raise ValueError(
+            f'could not place {count} agents with the configured spacing; '
+            'enlarge the area or reduce the minimum distances'
+        )
     return np.array(placed)
 
 
-def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: dict,
-                    controller: str = 'paper', collision: bool = True) -> Scenario:
+def random_scenario(
+    family: str,
+    n_sheep: int,
+    n_dogs: int,
+    seed: int,
+    config: dict,
+    controller: str = 'paper',
+    collision: bool = True,
+) -> Scenario:
     """Draw one initial state of ``family`` from ``seed`` with the study ``config``."""
     if family not in FAMILIES:
         raise ValueError(f'scenario family must be one of {FAMILIES}, got {family!r}')
@@ -87,12 +99,13 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
         return _arena(rng, n_sheep, n_dogs, seed, config, controller, collision)
     if family == 'recovery':
         if 'inside_margin' not in config:
-            raise ValueError("the recovery family needs its own config: "
-                             "load_config(family='recovery')")
+            raise ValueError(
+                "the recovery family needs its own config: load_config(family='recovery')"
+            )
         return _recovery(rng, n_sheep, n_dogs, seed, config, controller, collision)
     rp = float(config['zone_radius'])
     phi = rng.uniform(0.0, 2.0 * np.pi)
-    way = np.array([np.cos(phi), np.sin(phi)])    # from the protected zone towards the flock
+    way = np.array([np.cos(phi), np.sin(phi)])  # from the protected zone towards the flock
     if family == 'adversarial':
         zones = [(0.0, 0.0, rp)]
         goal = (0.0, 0.0)
@@ -116,8 +129,9 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
         rho, ang = r_flock * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
         return centre + rho * np.array([np.cos(ang), np.sin(ang)])
 
-    sheep = _place(rng, n_sheep, in_flock,
-                   lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl))
+    sheep = _place(
+        rng, n_sheep, in_flock, lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl)
+    )
     xmin, xmax, ymin, ymax = config['dog_area']
     clear_s = float(config['min_dog_sheep_distance'])
     clear_z = float(config['min_dog_zone_clearance'])
@@ -130,9 +144,16 @@ def random_scenario(family: str, n_sheep: int, n_dogs: int, seed: int, config: d
         return all(np.linalg.norm(p - q) >= sep for q in placed)
 
     dogs = _place(rng, n_dogs, lambda: rng.uniform([xmin, ymin], [xmax, ymax]), dog_ok)
-    return Scenario(**scenario_keys(config), name=f'{family}_{n_sheep}v{n_dogs}_{seed}',
-                    goal=goal, zones=zones, sheep=sheep, dogs=dogs, collision=collision,
-                    controller=controller)
+    return Scenario(
+        **scenario_keys(config),
+        name=f'{family}_{n_sheep}v{n_dogs}_{seed}',
+        goal=goal,
+        zones=zones,
+        sheep=sheep,
+        dogs=dogs,
+        collision=collision,
+        controller=controller,
+    )
 
 
 def _robot_keys(config: dict, seed: int) -> dict:
@@ -141,11 +162,12 @@ def _robot_keys(config: dict, seed: int) -> dict:
     sheep_cap = keys.get('sheep_max_speed')
     if sheep_cap is not None and config.get('speed_ratio') is not None:
         keys['dog_max_speed'] = float(config['speed_ratio']) * float(sheep_cap)
-    return {**keys, 'seed': int(seed) % (2 ** 63)}
+    return {**keys, 'seed': int(seed) % (2**63)}
 
 
-def _recovery(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str,
-              collision: bool) -> Scenario:
+def _recovery(
+    rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str, collision: bool
+) -> Scenario:
     """One zone on the table with every sheep inside it, dogs ``dog_distance`` away.
 
     The goal is the zone's centre (probability ``goal_in_zone``: the flock wants back
@@ -164,8 +186,10 @@ def _recovery(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controlle
     def in_zone():
         rho, ang = inner * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
         return centre + rho * np.array([np.cos(ang), np.sin(ang)])
-    sheep = _place(rng, n_sheep, in_zone,
-                   lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl))
+
+    sheep = _place(
+        rng, n_sheep, in_zone, lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl)
+    )
     flock = sheep.mean(axis=0)
     lo_d, hi_d = config['dog_distance']
     clear_z, sep_d = float(config['min_dog_zone_clearance']), float(config['min_dog_separation'])
@@ -175,22 +199,34 @@ def _recovery(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controlle
         return flock + rho * np.array([np.cos(ang), np.sin(ang)])
 
     def dog_ok(p, placed):
-        return (np.all(p >= box_lo) and np.all(p <= box_hi)
-                and np.hypot(*(p - centre)) > r + clear_z
-                and all(np.linalg.norm(p - q) >= sep_d for q in placed))
+        return (
+            np.all(p >= box_lo)
+            and np.all(p <= box_hi)
+            and np.hypot(*(p - centre)) > r + clear_z
+            and all(np.linalg.norm(p - q) >= sep_d for q in placed)
+        )
+
     dogs = _place(rng, n_dogs, around, dog_ok)
     goal = centre
     if rng.uniform() >= float(config['goal_in_zone']):
         way = centre - dogs.mean(axis=0)
         way /= max(np.linalg.norm(way), 1e-9)
         goal = np.clip(centre + way * (r + float(config['goal_beyond'])), box_lo, box_hi)
-    return Scenario(**_robot_keys(config, seed), name=f'recovery_{n_sheep}v{n_dogs}_{seed}',
-                    goal=tuple(map(float, goal)), zones=[(*map(float, centre), float(r))],
-                    sheep=sheep, dogs=dogs, collision=collision, controller=controller)
+    return Scenario(
+        **_robot_keys(config, seed),
+        name=f'recovery_{n_sheep}v{n_dogs}_{seed}',
+        goal=tuple(map(float, goal)),
+        zones=[(*map(float, centre), float(r))],
+        sheep=sheep,
+        dogs=dogs,
+        collision=collision,
+        controller=controller,
+    )
 
 
-def _arena(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str,
-           collision: bool) -> Scenario:
+def _arena(
+    rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str, collision: bool
+) -> Scenario:
     """A random layout on the table: zones inside it, flock and dogs anywhere on it.
 
     The goal is the centre of one zone (with probability ``goal_in_zone``) or a point
@@ -205,6 +241,7 @@ def _arena(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: 
 
     def free_zone(z, placed):
         return all(np.hypot(*(z[:2] - q[:2])) > z[2] + q[2] + 0.1 for q in placed)
+
     zones = []
     for _ in range(_MAX_TRIES):
         if len(zones) == count:
@@ -222,33 +259,53 @@ def _arena(rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: 
 
     def outside_zones(p, margin):
         return all(np.hypot(p[0] - x, p[1] - y) > r + margin for x, y, r in zones)
-    centre = _place(rng, 1, lambda: rng.uniform(box_lo, box_hi),
-                    lambda p, _: outside_zones(p, clear + r_flock))[0]
+
+    centre = _place(
+        rng, 1, lambda: rng.uniform(box_lo, box_hi), lambda p, _: outside_zones(p, clear + r_flock)
+    )[0]
 
     def in_flock():
         rho, ang = r_flock * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
         return centre + rho * np.array([np.cos(ang), np.sin(ang)])
-    sheep = _place(rng, n_sheep, in_flock,
-                   lambda p, pl: (np.all(p >= box_lo) and np.all(p <= box_hi)
-                                  and outside_zones(p, clear)
-                                  and all(np.linalg.norm(p - q) >= sep for q in pl)))
+
+    sheep = _place(
+        rng,
+        n_sheep,
+        in_flock,
+        lambda p, pl: (
+            np.all(p >= box_lo)
+            and np.all(p <= box_hi)
+            and outside_zones(p, clear)
+            and all(np.linalg.norm(p - q) >= sep for q in pl)
+        ),
+    )
     clear_s = float(config['min_dog_sheep_distance'])
 
     def dog_ok(p, placed):
-        return (np.linalg.norm(sheep - p, axis=1).min() >= clear_s
-                and outside_zones(p, float(config['min_dog_zone_clearance']))
-                and all(np.linalg.norm(p - q) >= sep_d for q in placed))
+        return (
+            np.linalg.norm(sheep - p, axis=1).min() >= clear_s
+            and outside_zones(p, float(config['min_dog_zone_clearance']))
+            and all(np.linalg.norm(p - q) >= sep_d for q in placed)
+        )
+
     sep_d = float(config['min_dog_separation'])
     dogs = _place(rng, n_dogs, lambda: rng.uniform(box_lo, box_hi), dog_ok)
     target = zones[int(rng.integers(len(zones)))]
     if rng.uniform() < float(config['goal_in_zone']):
         goal = target[:2]
-    else:                               # beyond the zone, seen from the flock, on the table
+    else:  # beyond the zone, seen from the flock, on the table
         way = target[:2] - sheep.mean(axis=0)
         way /= max(np.linalg.norm(way), 1e-9)
-        goal = np.clip(target[:2] + way * (target[2] + float(config['goal_beyond'])),
-                       box_lo, box_hi)
-    return Scenario(**_robot_keys(config, seed),
-                    name=f'arena_{n_sheep}v{n_dogs}_{seed}', goal=tuple(goal),
-                    zones=[tuple(map(float, z)) for z in zones], sheep=sheep, dogs=dogs,
-                    collision=collision, controller=controller)
+        goal = np.clip(
+            target[:2] + way * (target[2] + float(config['goal_beyond'])), box_lo, box_hi
+        )
+    return Scenario(
+        **_robot_keys(config, seed),
+        name=f'arena_{n_sheep}v{n_dogs}_{seed}',
+        goal=tuple(goal),
+        zones=[tuple(map(float, z)) for z in zones],
+        sheep=sheep,
+        dogs=dogs,
+        collision=collision,
+        controller=controller,
+    )

@@ -33,14 +33,20 @@ from herding_ros.study.families import DEFAULT_CELLS, FAMILIES, MODELS, PAPER_CE
 from herding_ros.study.results import iter_rows, summarise, variant
 from herding_ros.study.store import VERSION, FolderLock, StoreError, StudyStore
 from herding_ros.study.tables import tables_markdown, variants
-from herding_ros.study.tasks import Task, believed_and_true, iter_tasks, outcome_row, run_task, \
-    simulate_task
+from herding_ros.study.tasks import (
+    Task,
+    believed_and_true,
+    iter_tasks,
+    outcome_row,
+    run_task,
+    simulate_task,
+)
 
 #: Refused above these, by name: a typo must not start a study that cannot end.
 MAX_AGENTS = 1000
 MAX_RUNS = 1_000_000
 MAX_WORKERS = 1024
-MAX_SEED = 2 ** 63 - 1
+MAX_SEED = 2**63 - 1
 
 
 # -- progress ------------------------------------------------------------------------
@@ -62,8 +68,10 @@ class Progress:
         width = 30
         filled = int(width * done / self.total)
         eta = f'{left:5.0f}s' if math.isfinite(left) else '    ?'
-        self.stream.write(f'\r[{"#" * filled}{"-" * (width - filled)}] {done}/{self.total} runs'
-                          f'  {rate:5.1f} runs/s  ETA {eta}')
+        self.stream.write(
+            f'\r[{"#" * filled}{"-" * (width - filled)}] {done}/{self.total} runs'
+            f'  {rate:5.1f} runs/s  ETA {eta}'
+        )
         if done == self.total:
             self.stream.write('\n')
         self.stream.flush()
@@ -75,8 +83,14 @@ def _worker(job):
     return index, run_task(task, config)
 
 
-def run_study(tasks, config: dict, store: StudyStore, backend,
-              progress: Progress | None = None, window: int = 64) -> None:
+def run_study(
+    tasks,
+    config: dict,
+    store: StudyStore,
+    backend,
+    progress: Progress | None = None,
+    window: int = 64,
+) -> None:
     """Run every task the store has not recorded yet, recording each as it finishes."""
     jobs = ((i, t, config) for i, t in enumerate(tasks) if not store.finished(i))
     for index, row in backend.map_unordered(_worker, jobs, window):
@@ -90,7 +104,8 @@ def write_outputs(out: Path, summary, sheep, dogs, family, command, meta) -> Non
     with open(out / 'summary.json', 'w') as fh:
         json.dump({**meta, **summary}, fh, indent=2)
     (out / 'tables.md').write_text(tables_markdown(summary, sheep, dogs, family, command) + '\n')
-    from herding_ros.sim.plotting import plot_heatmaps  # noqa: PLC0415 - matplotlib is slow
+    from herding_ros.sim.plotting import plot_heatmaps
+
     panels = []
     for ctrl in variants(summary):
         for col in sorted({c['collision'] for c in summary['cells']}):
@@ -98,7 +113,7 @@ def write_outputs(out: Path, summary, sheep, dogs, family, command, meta) -> Non
             for c in summary['cells']:
                 if variant(c) == ctrl and c['collision'] == col:
                     grid[sheep.index(c['n_sheep']), dogs.index(c['n_dogs'])] = c['success_rate']
-            panels.append((f"{family}, {ctrl}, collision {'on' if col else 'off'}", grid))
+            panels.append((f'{family}, {ctrl}, collision {"on" if col else "off"}', grid))
     plot_heatmaps(panels, sheep, dogs, out / 'success_heatmap.png')
 
 
@@ -107,7 +122,9 @@ def _int_list(text: str) -> list[int]:
     try:
         values = [int(v) for v in text.split(',') if v.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f'expected comma-separated integers, got {text!r}') from None
+        raise argparse.ArgumentTypeError(
+            f'expected comma-separated integers, got {text!r}'
+        ) from None
     if not values:
         raise argparse.ArgumentTypeError('the grid is empty')
     if any(v < 1 or v > MAX_AGENTS for v in values):
@@ -124,18 +141,23 @@ def _bounded_int(lo: int, hi: int):
         if not lo <= value <= hi:
             raise argparse.ArgumentTypeError(f'must be {lo}..{hi}, got {value}')
         return value
+
     return parse
 
 
 def _choices(what: str, allowed) -> callable:
     """A parser of comma-separated names from ``allowed`` (e.g. controller kinds)."""
+
     def parse(text: str) -> list[str]:
         values = [v.strip() for v in text.split(',') if v.strip()]
         bad = [v for v in values if v not in allowed]
         if not values or bad:
-            raise argparse.ArgumentTypeError(f'unknown {what} {bad or text!r}; choose from '
-                                             f'{", ".join(allowed)} (comma-separated)')
+            raise argparse.ArgumentTypeError(
+                f'unknown {what} {bad or text!r}; choose from '
+                f'{", ".join(allowed)} (comma-separated)'
+            )
         return values
+
     return parse
 
 
@@ -155,8 +177,10 @@ def _model_error(text: str) -> float:
 
 def _cells_help(axis: int, noun: str) -> str:
     """``--sheep`` / ``--dogs`` help, from the families' default cells (one place)."""
+
     def counts(cells) -> str:
         return ','.join(map(str, cells[axis]))
+
     own = '; '.join(f'{family} {counts(cells)}' for family, cells in DEFAULT_CELLS.items())
     return f'{noun} counts (default: {counts(PAPER_CELLS)}; {own})'
 
@@ -167,34 +191,72 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--dogs', type=_int_list, default=None, help=_cells_help(1, 'dog'))
     p.add_argument('--runs', type=_bounded_int(1, MAX_RUNS), default=100, help='runs per cell')
     p.add_argument('--collision', choices=['on', 'off', 'both'], default='both')
-    p.add_argument('--controller', type=_controllers, default=['paper'],
-                   help=f'{", ".join(CONTROLLERS)}; comma-separated to compare')
+    p.add_argument(
+        '--controller',
+        type=_controllers,
+        default=['paper'],
+        help=f'{", ".join(CONTROLLERS)}; comma-separated to compare',
+    )
     p.add_argument('--scenario', choices=FAMILIES, default='adversarial')
-    p.add_argument('--model-error', type=_model_error, default=None, metavar='F',
-                   help="true sheep parameters drawn around the nominal ones (study key "
-                        "model_error): gains within a factor 1 + F, R_S within +-F/2, goal "
-                        "within F x R_p")
-    p.add_argument('--model', type=_models, default=None,
-                   help='what the controller knows of the sheep: known, nominal, adaptive '
-                        '(comma-separated; default: all three with --model-error, else known)')
-    p.add_argument('--config', action='append', default=None,
-                   help='YAML overriding config/montecarlo.yaml (repeat: merged in order)')
-    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
-                   help='one study key (dotted for nested: practical.nominal=guard); repeat')
+    p.add_argument(
+        '--model-error',
+        type=_model_error,
+        default=None,
+        metavar='F',
+        help='true sheep parameters drawn around the nominal ones (study key '
+        'model_error): gains within a factor 1 + F, R_S within +-F/2, goal '
+        'within F x R_p',
+    )
+    p.add_argument(
+        '--model',
+        type=_models,
+        default=None,
+        help='what the controller knows of the sheep: known, nominal, adaptive '
+        '(comma-separated; default: all three with --model-error, else known)',
+    )
+    p.add_argument(
+        '--config',
+        action='append',
+        default=None,
+        help='YAML overriding config/montecarlo.yaml (repeat: merged in order)',
+    )
+    p.add_argument(
+        '--set',
+        action='append',
+        default=[],
+        metavar='KEY=VALUE',
+        help='one study key (dotted for nested: practical.nominal=guard); repeat',
+    )
     p.add_argument('--seed', type=_bounded_int(0, MAX_SEED), default=0)
     p.add_argument('--workers', type=_bounded_int(1, MAX_WORKERS), default=1)
-    p.add_argument('--backend', choices=BACKENDS, default='local',
-                   help='local: this machine (process pool); ray: a Ray instance or cluster')
+    p.add_argument(
+        '--backend',
+        choices=BACKENDS,
+        default='local',
+        help='local: this machine (process pool); ray: a Ray instance or cluster',
+    )
     p.add_argument('--address', default=None, help='Ray cluster address (with --backend ray)')
     p.add_argument('--out', default='results')
     p.add_argument('--no-progress', action='store_true')
-    p.add_argument('--resume', metavar='DIR', default=None,
-                   help='finish the interrupted study in DIR (its own arguments are reused)')
-    p.add_argument('--render', metavar='DIR', default=None,
-                   help='rebuild summary.json, tables.md and the heatmap from DIR/results.csv')
-    p.add_argument('--replay', nargs=3, type=_bounded_int(0, MAX_SEED),
-                   metavar=('N_SHEEP', 'N_DOGS', 'SEED'),
-                   help='re-simulate one run (seed from results.csv) and draw it')
+    p.add_argument(
+        '--resume',
+        metavar='DIR',
+        default=None,
+        help='finish the interrupted study in DIR (its own arguments are reused)',
+    )
+    p.add_argument(
+        '--render',
+        metavar='DIR',
+        default=None,
+        help='rebuild summary.json, tables.md and the heatmap from DIR/results.csv',
+    )
+    p.add_argument(
+        '--replay',
+        nargs=3,
+        type=_bounded_int(0, MAX_SEED),
+        metavar=('N_SHEEP', 'N_DOGS', 'SEED'),
+        help='re-simulate one run (seed from results.csv) and draw it',
+    )
     return p
 
 
@@ -203,8 +265,9 @@ def check_runnable(parser, args, config: dict, collisions) -> None:
     for ctrl in args.controller:
         for model in args.model:
             for col in collisions:
-                task = Task(args.scenario, ctrl, max(args.sheep), max(args.dogs), col, 0,
-                            args.seed, model)
+                task = Task(
+                    args.scenario, ctrl, max(args.sheep), max(args.dogs), col, 0, args.seed, model
+                )
                 try:
                     believed_and_true(task, config)
                 except ValueError as exc:
@@ -222,8 +285,19 @@ def _stop_on_signals() -> dict:
 
 # -- what a study is -----------------------------------------------------------------
 #: The options that decide a study's rows; --resume refuses any of them changed.
-STUDY_OPTIONS = ('sheep', 'dogs', 'runs', 'collision', 'controller', 'scenario', 'model',
-                 'seed', 'config', 'set', 'model_error')
+STUDY_OPTIONS = (
+    'sheep',
+    'dogs',
+    'runs',
+    'collision',
+    'controller',
+    'scenario',
+    'model',
+    'seed',
+    'config',
+    'set',
+    'model_error',
+)
 #: The options that only say where and how fast the runs execute.
 RUN_OPTIONS = ('workers', 'backend', 'address', 'no_progress')
 
@@ -276,8 +350,11 @@ def _resume(parser, argv: list[str], folder: Path):
     config files now say something else than the study did."""
     flag = f'--resume {folder}'
     try:
-        store = StudyStore.open(folder) if StudyStore.has_study(folder) else \
-            _import_journal(parser, folder)
+        store = (
+            StudyStore.open(folder)
+            if StudyStore.has_study(folder)
+            else _import_journal(parser, folder)
+        )
     except StoreError as exc:
         parser.error(f'{flag}: {exc}')
     try:
@@ -296,20 +373,26 @@ def _check_resume(parser, argv: list[str], folder: Path, store: StudyStore):
     for key in STUDY_OPTIONS:
         if key in given and given[key] != stored['options'].get(key):
             name = '--' + key.replace('_', '-')
-            parser.error(f'{flag}: {name} {given[key]!r} differs from the study\'s '
-                         f'{stored["options"].get(key)!r} (a resumed study keeps its own '
-                         'options; start a new study in another --out to change them)')
+            parser.error(
+                f"{flag}: {name} {given[key]!r} differs from the study's "
+                f'{stored["options"].get(key)!r} (a resumed study keeps its own '
+                'options; start a new study in another --out to change them)'
+            )
     for key in RUN_OPTIONS:
         if key in given:
             setattr(args, key, given[key])
     if stored.get('version') not in (None, VERSION):
-        parser.error(f'{flag}: the study was made by herding_ros {stored["version"]}, this is '
-                     f'{VERSION}: its rows would mix two versions')
+        parser.error(
+            f'{flag}: the study was made by herding_ros {stored["version"]}, this is '
+            f'{VERSION}: its rows would mix two versions'
+        )
     now = _resolve(parser, args)
     change = _first_difference(stored['config'], now)
     if change:
-        parser.error(f'{flag}: the config files changed since the study began ({change}); '
-                     'restore them, or start a new study in another --out')
+        parser.error(
+            f'{flag}: the config files changed since the study began ({change}); '
+            'restore them, or start a new study in another --out'
+        )
     for key in STUDY_OPTIONS:
         setattr(args, key, stored['options'].get(key, getattr(args, key)))
     return args, stored['config'], store
@@ -326,10 +409,12 @@ def _import_journal(parser, folder: Path) -> StudyStore:
     _resolve(parser, args)
     fingerprint = {**_fingerprint(argv, args, config), 'version': None}
     store, dropped = StudyStore.import_csv_journal(folder, fingerprint)
-    print(f'herding_montecarlo: imported {store.recorded} runs from the CSV journal of an '
-          f'earlier version into {folder / "study.db"}'
-          + (f' ({dropped} damaged lines dropped; those runs are run again)' if dropped else ''),
-          file=sys.stderr)
+    print(
+        f'herding_montecarlo: imported {store.recorded} runs from the CSV journal of an '
+        f'earlier version into {folder / "study.db"}'
+        + (f' ({dropped} damaged lines dropped; those runs are run again)' if dropped else ''),
+        file=sys.stderr,
+    )
     return store
 
 
@@ -343,11 +428,15 @@ def _new_study(parser, argv: list[str], args, config: dict, out: Path) -> StudyS
         except StoreError:
             unfinished = False
         if unfinished:
-            parser.error(f'--out {out} holds an unfinished study: --resume {out} finishes it, '
-                         'or choose another --out')
+            parser.error(
+                f'--out {out} holds an unfinished study: --resume {out} finishes it, '
+                'or choose another --out'
+            )
     elif (out / 'pending.csv').exists():
-        parser.error(f'--out {out} holds an interrupted study of an earlier version: '
-                     f'--resume {out} finishes it, or choose another --out')
+        parser.error(
+            f'--out {out} holds an interrupted study of an earlier version: '
+            f'--resume {out} finishes it, or choose another --out'
+        )
     return StudyStore.create(out, _fingerprint(argv, args, config))
 
 
@@ -371,7 +460,7 @@ def main(argv: list[str] | None = None) -> int:
         require_writable(parser, '--out', out)
         lock = _lock(parser, out, f'--out {out}')
     store = None
-    try:                                  # the lock is released however this ends
+    try:  # the lock is released however this ends
         if args.resume:
             args, config, store = _resume(parser, argv, folder)
             argv = list(store.fingerprint['argv'])
@@ -405,10 +494,24 @@ def _run(parser, argv: list[str], args, config: dict, store: StudyStore) -> int:
         backend = make_backend(args.backend, args.workers, args.address)
     except BackendError as exc:
         parser.error(str(exc))
-    total = (len(args.controller) * len(args.model) * len(collisions) * len(args.sheep)
-             * len(args.dogs) * args.runs)
-    tasks = iter_tasks(args.sheep, args.dogs, args.runs, collisions, args.controller,
-                       args.scenario, args.seed, args.model)
+    total = (
+        len(args.controller)
+        * len(args.model)
+        * len(collisions)
+        * len(args.sheep)
+        * len(args.dogs)
+        * args.runs
+    )
+    tasks = iter_tasks(
+        args.sheep,
+        args.dogs,
+        args.runs,
+        collisions,
+        args.controller,
+        args.scenario,
+        args.seed,
+        args.model,
+    )
     progress = None if args.no_progress else Progress(total, store.recorded)
     start = time.perf_counter()
     saved = _stop_on_signals() if threading.current_thread() is threading.main_thread() else {}
@@ -431,14 +534,24 @@ def _run(parser, argv: list[str], args, config: dict, store: StudyStore) -> int:
     elapsed = time.perf_counter() - start
     store.export_results()
     summary = summarise(store.rows())
-    meta = {'command': command, 'scenario': args.scenario, 'seed': args.seed, 'runs': args.runs,
-            'workers': args.workers, 'backend': args.backend, 'resumed': bool(args.resume),
-            'elapsed_s': elapsed, 'runs_per_second': total / elapsed if elapsed > 0 else None,
-            'config': config}
+    meta = {
+        'command': command,
+        'scenario': args.scenario,
+        'seed': args.seed,
+        'runs': args.runs,
+        'workers': args.workers,
+        'backend': args.backend,
+        'resumed': bool(args.resume),
+        'elapsed_s': elapsed,
+        'runs_per_second': total / elapsed if elapsed > 0 else None,
+        'config': config,
+    }
     write_outputs(out, summary, args.sheep, args.dogs, args.scenario, command, meta)
     print(tables_markdown(summary, args.sheep, args.dogs, args.scenario, command))
-    print(f'{total} runs in {elapsed:.1f} s with {args.workers} worker(s) ({args.backend}); '
-          f'outputs in {out}/')
+    print(
+        f'{total} runs in {elapsed:.1f} s with {args.workers} worker(s) ({args.backend}); '
+        f'outputs in {out}/'
+    )
     return 0
 
 
@@ -450,8 +563,11 @@ def _stopped(store: StudyStore, total: int, why: str, code: int) -> int:
         exported = ''
     except OSError as exc:
         exported = f' (results.csv not exported: {exc.strerror or exc})'
-    print(f'{why}: {store.recorded} of {total} runs saved in {out}/{exported}; finish with: '
-          f'herding_montecarlo --resume {out}', file=sys.stderr)
+    print(
+        f'{why}: {store.recorded} of {total} runs saved in {out}/{exported}; finish with: '
+        f'herding_montecarlo --resume {out}',
+        file=sys.stderr,
+    )
     return code
 
 
@@ -477,7 +593,8 @@ def render(folder: Path, argv) -> int:
 
 def replay(parser, args, config, collisions, out: Path) -> int:
     """Re-simulate runs with the given seed, print their rows, draw their trajectories."""
-    from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415
+    from herding_ros.sim.plotting import plot_trajectory
+
     n, m, seed = args.replay
     if n < 1 or m < 1 or n > MAX_AGENTS or m > MAX_AGENTS:
         parser.error(f'--replay N_SHEEP and N_DOGS must be 1..{MAX_AGENTS}, got {n} {m}')
@@ -492,8 +609,10 @@ def replay(parser, args, config, collisions, out: Path) -> int:
                     parser.error(f'--replay {n} {m} {seed}: {exc}')
                 row = outcome_row(task, traj, policy)
                 variant = ctrl if model == 'known' else f'{ctrl}-{model}'
-                name = (f"replay_{args.scenario}_{variant}_{'col' if col else 'nocol'}_"
-                        f"{n}v{m}_{seed}.png")
+                name = (
+                    f'replay_{args.scenario}_{variant}_{"col" if col else "nocol"}_'
+                    f'{n}v{m}_{seed}.png'
+                )
                 path = plot_trajectory(scenario, traj, out / name)
                 print(json.dumps(row))
                 print(f'trajectory: {path}')

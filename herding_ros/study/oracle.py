@@ -49,7 +49,6 @@ reach of any controller whose last word is that barrier at gamma = 5
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import sys
@@ -90,11 +89,11 @@ TRACK_GAIN = 2.0
 class OraclePlan:
     """One planned defence and its replay."""
 
-    u: np.ndarray                # (K, m, 2) planned dog velocities, one per tick
-    planned_margin: float        # s of the program (> 0: the plan keeps every sheep out)
-    solver_status: str           # IPOPT's return status
-    solve_time: float            # seconds
-    replay: Trajectory           # the plan, then the practical controller, simulated
+    u: np.ndarray  # (K, m, 2) planned dog velocities, one per tick
+    planned_margin: float  # s of the program (> 0: the plan keeps every sheep out)
+    solver_status: str  # IPOPT's return status
+    solve_time: float  # seconds
+    replay: Trajectory  # the plan, then the practical controller, simulated
 
     @property
     def defended(self) -> bool:
@@ -126,6 +125,7 @@ def tick_map(scenario: Scenario, substeps: int = 1, block: int = 1) -> ca.Functi
 
         def step(x, d, u):
             return capped(x, d, u, gains, h, cap)
+
     x0, d0, u = ca.SX.sym('x', 2 * n), ca.SX.sym('d', 2 * m), ca.SX.sym('u', 2 * m)
     x, d = x0, d0
     for _ in range(substeps * block):
@@ -133,9 +133,15 @@ def tick_map(scenario: Scenario, substeps: int = 1, block: int = 1) -> ca.Functi
     return ca.Function('tick', [x0, d0, u], [x])
 
 
-def plan_defence(scenario: Scenario, horizon: float = 1.0, warm_start: np.ndarray | None = None,
-                 max_iter: int = 300, integrator=None, controller=None,
-                 plan_step: float | None = None) -> OraclePlan:
+def plan_defence(
+    scenario: Scenario,
+    horizon: float = 1.0,
+    warm_start: np.ndarray | None = None,
+    max_iter: int = 300,
+    integrator=None,
+    controller=None,
+    plan_step: float | None = None,
+) -> OraclePlan:
     """Plan the dogs over ``horizon`` s, then replay the plan and the practical controller.
 
     ``warm_start`` is a (>= K, m, 2) sequence of dog velocities to start IPOPT from
@@ -157,18 +163,18 @@ def plan_defence(scenario: Scenario, horizon: float = 1.0, warm_start: np.ndarra
     K = max(1, min(scenario.ticks // block, int(round(horizon / (dt * block)))))
     m = len(scenario.dogs)
     if warm_start is None:
-        warm_start = simulate(practical, practical.policy(controller),
-                              integrator).dog_velocity
+        warm_start = simulate(practical, practical.policy(controller), integrator).dog_velocity
     guess = np.zeros((K * block, m, 2))
-    guess[:min(K * block, len(warm_start))] = np.asarray(warm_start, dtype=float)[:K * block]
+    guess[: min(K * block, len(warm_start))] = np.asarray(warm_start, dtype=float)[: K * block]
     guess = guess.reshape(K, block, m, 2).mean(axis=1)
     start = time.perf_counter()
     u, margin, status = _solve(scenario, K, guess, max_iter, block)
     solve_time = time.perf_counter() - start
     u = np.repeat(u, block, axis=0)
     track = None if scenario.ideal else _planned_positions(scenario, u)
-    replay = simulate(practical, _PlanThenPolicy(u, practical.policy(controller), track),
-                      integrator)
+    replay = simulate(
+        practical, _PlanThenPolicy(u, practical.policy(controller), track), integrator
+    )
     return OraclePlan(u, margin, status, solve_time, replay)
 
 
@@ -190,10 +196,15 @@ def _planned_positions(scenario: Scenario, u: np.ndarray) -> np.ndarray:
     return np.concatenate([start, start + dt * np.cumsum(u, axis=0)])
 
 
-def best_defence(scenario: Scenario, horizons=(1.0,), integrator=None,
-                 controller=None, max_iter: int = 300,
-                 practical_run: np.ndarray | None = None,
-                 plan_step: float | None = None) -> tuple[OraclePlan, list[dict]]:
+def best_defence(
+    scenario: Scenario,
+    horizons=(1.0,),
+    integrator=None,
+    controller=None,
+    max_iter: int = 300,
+    practical_run: np.ndarray | None = None,
+    plan_step: float | None = None,
+) -> tuple[OraclePlan, list[dict]]:
     """Several starts of ``plan_defence``; the first plan that defends, else the best one.
 
     The program is nonconvex, and which horizon and warm start find a defence
@@ -205,20 +216,30 @@ def best_defence(scenario: Scenario, horizons=(1.0,), integrator=None,
     """
     practical = scenario.with_(controller='practical')
     starts = {
-        'practical': practical_run if practical_run is not None else simulate(
-            practical, practical.policy(controller), integrator).dog_velocity,
-        'parked': simulate(scenario, scenario.with_(controller="parked").policy(), integrator).dog_velocity,
+        'practical': practical_run
+        if practical_run is not None
+        else simulate(practical, practical.policy(controller), integrator).dog_velocity,
+        'parked': simulate(
+            scenario, scenario.with_(controller='parked').policy(), integrator
+        ).dog_velocity,
         'intercept': _intercept(scenario, integrator),
     }
     best, attempts = None, []
     for name, guess in starts.items():
         for horizon in horizons:
-            plan = plan_defence(scenario, horizon, guess, max_iter, integrator, controller,
-                                plan_step)
-            attempts.append({'warm_start': name, 'horizon': horizon, 'defended': plan.defended,
-                             'planned_margin': plan.planned_margin,
-                             'solver_status': plan.solver_status,
-                             'solve_time': plan.solve_time})
+            plan = plan_defence(
+                scenario, horizon, guess, max_iter, integrator, controller, plan_step
+            )
+            attempts.append(
+                {
+                    'warm_start': name,
+                    'horizon': horizon,
+                    'defended': plan.defended,
+                    'planned_margin': plan.planned_margin,
+                    'solver_status': plan.solver_status,
+                    'solve_time': plan.solve_time,
+                }
+            )
             if best is None or _rank(plan) > _rank(best):
                 best = plan
             if plan.defended:
@@ -264,24 +285,26 @@ def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int, block: 
     step = tick_map(scenario, 1, block)
     robots = not scenario.ideal
     vmax = float(scenario.dog_max_speed) * (ROBOT_PLAN_SPEED if robots else 1.0)
-    radius = (scenario.collision_clearance if robots
-              else scenario.collision_radius or scenario.r_s) + CLEARANCE
+    radius = (
+        scenario.collision_clearance if robots else scenario.collision_radius or scenario.r_s
+    ) + CLEARANCE
     radii = [r for _, _, r in scenario.zones + scenario.pens]
     target = min(TARGET_MARGIN, 0.5 * min(radii))
     x0, d0 = np.asarray(scenario.sheep, float).ravel(), np.asarray(scenario.dogs, float).ravel()
 
     opti = ca.Opti()
     U = opti.variable(2 * m, K)
-    X = opti.variable(2 * n, K)           # sheep after nodes 1 .. K
+    X = opti.variable(2 * n, K)  # sheep after nodes 1 .. K
     s = opti.variable()
-    D = opti.variable(2 * m, K)           # dogs after nodes 1 .. K (local: a sparse Hessian)
-    x_before = ca.horzcat(ca.DM(x0), X[:, :K - 1])
-    d_before = ca.horzcat(ca.DM(d0), D[:, :K - 1])
+    D = opti.variable(2 * m, K)  # dogs after nodes 1 .. K (local: a sparse Hessian)
+    x_before = ca.horzcat(ca.DM(x0), X[:, : K - 1])
+    d_before = ca.horzcat(ca.DM(d0), D[:, : K - 1])
     opti.subject_to(ca.vec(d_before + dt * U - D) == 0)
     opti.subject_to(ca.vec(step.map(K)(x_before, d_before, U) - X) == 0)
-    opti.subject_to(ca.vec(ca.sum1(ca.reshape(U, 2, m * K) ** 2)) <= vmax ** 2)
-    opti.subject_to(ca.vec(_tick_constraints(scenario, radius).map(K)(X, D, ca.repmat(s, 1, K)))
-                    >= 0)
+    opti.subject_to(ca.vec(ca.sum1(ca.reshape(U, 2, m * K) ** 2)) <= vmax**2)
+    opti.subject_to(
+        ca.vec(_tick_constraints(scenario, radius).map(K)(X, D, ca.repmat(s, 1, K))) >= 0
+    )
     if robots and scenario.arena is not None:
         xlo, xhi, ylo, yhi = ArenaWalls(scenario.arena, scenario.wall_margin).parameters()
         opti.subject_to(opti.bounded(xlo, ca.vec(D[0::2, :]), xhi))
@@ -289,7 +312,7 @@ def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int, block: 
     opti.subject_to(opti.bounded(-0.99 * min(radii), s, target))
     opti.minimize(-s)
     xg, dg, x_guess = x0, d0, []
-    for k in range(K):                    # the warm start's own sheep states
+    for k in range(K):  # the warm start's own sheep states
         xg = np.array(step(xg, dg, guess[k].ravel())).ravel()
         dg = dg + dt * guess[k].ravel()
         x_guess.append(xg)
@@ -297,16 +320,17 @@ def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int, block: 
     opti.set_initial(X, np.array(x_guess).T)
     opti.set_initial(D, (d0 + dt * np.cumsum(guess.reshape(K, 2 * m), axis=0)).T)
     opti.set_initial(s, 0.0)
-    opti.solver('ipopt', {'print_time': False},
-                {'print_level': 0, 'max_iter': int(max_iter), 'sb': 'yes'})
+    opti.solver(
+        'ipopt', {'print_time': False}, {'print_level': 0, 'max_iter': int(max_iter), 'sb': 'yes'}
+    )
     try:
         sol = opti.solve()
-    except RuntimeError:                  # not converged: the last iterate is still a plan
+    except RuntimeError:  # not converged: the last iterate is still a plan
         sol = opti.debug
     status = str(sol.stats().get('return_status', 'unknown'))
     u = np.array(sol.value(U)).reshape(2 * m, K).T.reshape(K, m, 2)
     if not np.isfinite(u).all():
-        u = guess                          # never replay NaN velocities
+        u = guess  # never replay NaN velocities
     return u, float(sol.value(s)), status
 
 
@@ -321,7 +345,7 @@ def _tick_constraints(scenario: Scenario, radius: float) -> ca.Function:
     for cx, cy, r in scenario.pens:
         rows.append(((r - s) ** 2 - (xs[0, :] - cx) ** 2 - (xs[1, :] - cy) ** 2).T)
     for j in range(m):
-        rows.append(((xs[0, :] - xd[0, j]) ** 2 + (xs[1, :] - xd[1, j]) ** 2 - radius ** 2).T)
+        rows.append(((xs[0, :] - xd[0, j]) ** 2 + (xs[1, :] - xd[1, j]) ** 2 - radius**2).T)
     return ca.Function('tick_constraints', [x, d, s], [ca.vertcat(*rows)])
 
 
@@ -352,14 +376,35 @@ class _PlanThenPolicy:
 
 
 # -- command line: the oracle on a finished study's lost runs --------------------------
-ORACLE_COLUMNS = ['scenario', 'n_sheep', 'n_dogs', 'run', 'seed', 'head_start',
-                  'practical_success', 'planned', 'defended', 'planned_margin',
-                  'closest_zone_margin', 'closest_dog_sheep', 'max_dog_speed', 'warm_start',
-                  'attempts', 'solve_time', 'error']
+ORACLE_COLUMNS = [
+    'scenario',
+    'n_sheep',
+    'n_dogs',
+    'run',
+    'seed',
+    'head_start',
+    'practical_success',
+    'planned',
+    'defended',
+    'planned_margin',
+    'closest_zone_margin',
+    'closest_dog_sheep',
+    'max_dog_speed',
+    'warm_start',
+    'attempts',
+    'solve_time',
+    'error',
+]
 
 
-def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
-               draw: Path | None = None, plan_step: float | None = None) -> dict:
+def oracle_row(
+    row: dict,
+    config: dict,
+    horizons=(1.0,),
+    max_iter: int = 300,
+    draw: Path | None = None,
+    plan_step: float | None = None,
+) -> dict:
     """The oracle's record of one practical run of a study (planned only if it was lost).
 
     ``draw``: a folder for a picture of every defended plan's replay; ``plan_step`` as
@@ -369,31 +414,53 @@ def oracle_row(row: dict, config: dict, horizons=(1.0,), max_iter: int = 300,
     out.update(practical_success=bool(row['success']), planned=False, defended=bool(row['success']))
     if row['success']:
         return out
-    task = Task(row['scenario'], 'practical', int(row['n_sheep']), int(row['n_dogs']), True,
-                int(row['run']), int(row['seed']))
+    task = Task(
+        row['scenario'],
+        'practical',
+        int(row['n_sheep']),
+        int(row['n_dogs']),
+        True,
+        int(row['run']),
+        int(row['seed']),
+    )
     try:
         scenario, traj, policy = simulate_task(task, config)
         integrator = COMPILED.integrator(scenario)
-        plan, attempts = best_defence(scenario, horizons, integrator, policy.controller, max_iter,
-                                      practical_run=traj.dog_velocity, plan_step=plan_step)
+        plan, attempts = best_defence(
+            scenario,
+            horizons,
+            integrator,
+            policy.controller,
+            max_iter,
+            practical_run=traj.dog_velocity,
+            plan_step=plan_step,
+        )
     except (ValueError, RuntimeError) as exc:
         return {**out, 'planned': True, 'defended': False, 'error': str(exc)}
     metrics = plan.replay.metrics
     chosen = next((a for a in attempts if a['defended']), attempts[-1])
     if draw is not None and plan.defended:
-        from herding_ros.sim.plotting import plot_trajectory  # noqa: PLC0415
-        plot_trajectory(scenario, plan.replay,
-                        Path(draw) / f'oracle_{task.scenario}_{task.n_sheep}v{task.n_dogs}_'
-                        f'{task.seed}.png',
-                        title=f'{task.scenario} {task.n_sheep} v {task.n_dogs}, seed {task.seed}: '
-                        f"planned {chosen['horizon']:g} s, then practical")
-    out.update(planned=True, defended=plan.defended, planned_margin=plan.planned_margin,
-               closest_zone_margin=metrics['closest_zone_margin'],
-               closest_dog_sheep=metrics['closest_dog_sheep'],
-               max_dog_speed=metrics['max_dog_speed'],
-               warm_start=chosen['warm_start'] if plan.defended else None,
-               attempts=len(attempts), solve_time=sum(a['solve_time'] for a in attempts),
-               error=metrics['error'])
+        from herding_ros.sim.plotting import plot_trajectory
+
+        plot_trajectory(
+            scenario,
+            plan.replay,
+            Path(draw) / f'oracle_{task.scenario}_{task.n_sheep}v{task.n_dogs}_{task.seed}.png',
+            title=f'{task.scenario} {task.n_sheep} v {task.n_dogs}, seed {task.seed}: '
+            f'planned {chosen["horizon"]:g} s, then practical',
+        )
+    out.update(
+        planned=True,
+        defended=plan.defended,
+        planned_margin=plan.planned_margin,
+        closest_zone_margin=metrics['closest_zone_margin'],
+        closest_dog_sheep=metrics['closest_dog_sheep'],
+        max_dog_speed=metrics['max_dog_speed'],
+        warm_start=chosen['warm_start'] if plan.defended else None,
+        attempts=len(attempts),
+        solve_time=sum(a['solve_time'] for a in attempts),
+        error=metrics['error'],
+    )
     return out
 
 
@@ -404,8 +471,9 @@ def oracle_table(rows: list[dict], others: dict | None = None) -> str:
     cells: dict = {}
     for r in rows:
         key = (int(r['n_sheep']), int(r['n_dogs']))
-        c = cells.setdefault(key, {'runs': 0, 'practical': 0, 'plan': 0,
-                                   **dict.fromkeys(others, 0)})
+        c = cells.setdefault(
+            key, {'runs': 0, 'practical': 0, 'plan': 0, **dict.fromkeys(others, 0)}
+        )
         c['runs'] += 1
         c['practical'] += bool(r['practical_success'])
         c['plan'] += bool(r['defended'])
@@ -417,20 +485,25 @@ def oracle_table(rows: list[dict], others: dict | None = None) -> str:
 
     def entry(n, m):
         c = cells.get((n, m))
-        return '-' if c is None else ' / '.join(str(c[k]) for k in names) + f" of {c['runs']}"
+        return '-' if c is None else ' / '.join(str(c[k]) for k in names) + f' of {c["runs"]}'
+
     label = ' / '.join(['practical', *others, 'practical or an oracle plan'])
     lines = [f'Runs won: {label}, of the runs tried', '']
     lines += grid(sheep, dogs, entry) + ['']
-    for side, keep in (('some dog can get there first', lambda h: h >= 0),
-                       ('no dog can', lambda h: h < 0)):
+    for side, keep in (
+        ('some dog can get there first', lambda h: h >= 0),
+        ('no dog can', lambda h: h < 0),
+    ):
         sel = [r for r in rows if r.get('head_start') is not None and keep(float(r['head_start']))]
-        keys = [(int(r['n_sheep']), int(r['n_dogs']), int(r['run'])) for r in sel] if others \
-            else []
-        extra = ''.join(f', {name} {sum(won.get(k, False) for k in keys)}'
-                        for name, won in others.items())
-        lines.append(f"Head start {side}: {len(sel)} runs, practical won "
-                     f"{sum(bool(r['practical_success']) for r in sel)}{extra}, practical or a "
-                     f"plan {sum(bool(r['defended']) for r in sel)}.")
+        keys = [(int(r['n_sheep']), int(r['n_dogs']), int(r['run'])) for r in sel] if others else []
+        extra = ''.join(
+            f', {name} {sum(won.get(k, False) for k in keys)}' for name, won in others.items()
+        )
+        lines.append(
+            f'Head start {side}: {len(sel)} runs, practical won '
+            f'{sum(bool(r["practical_success"]) for r in sel)}{extra}, practical or a '
+            f'plan {sum(bool(r["defended"]) for r in sel)}.'
+        )
     return '\n'.join(lines) + '\n'
 
 
@@ -441,32 +514,56 @@ def _oracle_worker(args):
 
 def main(argv: list[str] | None = None) -> int:
     p = OneLineParser(prog='herding_oracle', description=__doc__.split('\n')[0])
-    p.add_argument('--study', required=True,
-                   help='a herding_montecarlo output folder with practical, collision-on runs')
+    p.add_argument(
+        '--study',
+        required=True,
+        help='a herding_montecarlo output folder with practical, collision-on runs',
+    )
     p.add_argument('--sheep', type=_int_list, default=None, help='cells to plan (default: all)')
     p.add_argument('--dogs', type=_int_list, default=None)
     p.add_argument('--runs', type=int, default=None, help='the first RUNS runs of each cell')
-    p.add_argument('--head-start-only', action='store_true',
-                   help='only the runs in which some dog can get there first (head start >= 0): '
-                   'on the table a plan takes minutes')
-    p.add_argument('--horizon', type=float, action='append', default=None,
-                   help='planning horizon in s (repeat to try several; default 1.0)')
-    p.add_argument('--plan-step', type=float, default=None,
-                   help='seconds between planned velocity changes (default: one control tick '
-                   f'for the paper\'s agents, {ROBOT_PLAN_STEP:g} s for robots on the table)')
+    p.add_argument(
+        '--head-start-only',
+        action='store_true',
+        help='only the runs in which some dog can get there first (head start >= 0): '
+        'on the table a plan takes minutes',
+    )
+    p.add_argument(
+        '--horizon',
+        type=float,
+        action='append',
+        default=None,
+        help='planning horizon in s (repeat to try several; default 1.0)',
+    )
+    p.add_argument(
+        '--plan-step',
+        type=float,
+        default=None,
+        help='seconds between planned velocity changes (default: one control tick '
+        f"for the paper's agents, {ROBOT_PLAN_STEP:g} s for robots on the table)",
+    )
     p.add_argument('--max-iter', type=int, default=300)
     p.add_argument('--workers', type=int, default=1)
-    p.add_argument('--out', default=None, help='folder for oracle.csv, oracle.md (default: --study)')
-    p.add_argument('--draw', metavar='DIR', default=None,
-                   help='draw every defended plan (oracle_<family>_<n>v<m>_<seed>.png)')
+    p.add_argument(
+        '--out', default=None, help='folder for oracle.csv, oracle.md (default: --study)'
+    )
+    p.add_argument(
+        '--draw',
+        metavar='DIR',
+        default=None,
+        help='draw every defended plan (oracle_<family>_<n>v<m>_<seed>.png)',
+    )
     args = p.parse_args(argv)
     horizons = tuple(args.horizon or [1.0])
     if any(not (np.isfinite(h) and h > 0) for h in horizons):
         p.error(f'--horizon must be > 0, got {horizons}')
     if args.plan_step is not None and not (np.isfinite(args.plan_step) and args.plan_step > 0):
         p.error(f'--plan-step must be > 0, got {args.plan_step}')
-    for flag, value in (('--workers', args.workers), ('--max-iter', args.max_iter),
-                        ('--runs', args.runs)):
+    for flag, value in (
+        ('--workers', args.workers),
+        ('--max-iter', args.max_iter),
+        ('--runs', args.runs),
+    ):
         if value is not None and value < 1:
             p.error(f'{flag} must be >= 1, got {value}')
     study = Path(args.study)
@@ -475,27 +572,39 @@ def main(argv: list[str] | None = None) -> int:
         config = json.loads((study / 'summary.json').read_text())['config']
     except (OSError, KeyError, ValueError) as exc:
         p.error(f'--study: {exc}')
+
     def chosen(r):
-        return (r['collision'] and (r.get('model') or 'known') == 'known'
-                and (args.sheep is None or r['n_sheep'] in args.sheep)
-                and (args.dogs is None or r['n_dogs'] in args.dogs)
-                and (args.runs is None or r['run'] < args.runs)
-                and (not args.head_start_only
-                     or (r.get('head_start') is not None and r['head_start'] >= 0)))
+        return (
+            r['collision']
+            and (r.get('model') or 'known') == 'known'
+            and (args.sheep is None or r['n_sheep'] in args.sheep)
+            and (args.dogs is None or r['n_dogs'] in args.dogs)
+            and (args.runs is None or r['run'] < args.runs)
+            and (
+                not args.head_start_only
+                or (r.get('head_start') is not None and r['head_start'] >= 0)
+            )
+        )
+
     # The study's other controllers on the same runs, shown beside the plans.
     others: dict = {}
     for r in rows:
         if r['controller'] not in ('practical', 'parked', 'paper') and chosen(r):
-            others.setdefault(r['controller'], {})[(r['n_sheep'], r['n_dogs'], r['run'])] = \
-                bool(r['success'])
+            others.setdefault(r['controller'], {})[(r['n_sheep'], r['n_dogs'], r['run'])] = bool(
+                r['success']
+            )
     rows = [r for r in rows if r['controller'] == 'practical' and chosen(r)]
     if not rows:
-        p.error('no practical, collision-on runs of the study match '
-                '--sheep/--dogs/--runs/--head-start-only')
+        p.error(
+            'no practical, collision-on runs of the study match '
+            '--sheep/--dogs/--runs/--head-start-only'
+        )
     if args.draw:
         Path(args.draw).mkdir(parents=True, exist_ok=True)
-    jobs = [(i, r, config, horizons, args.max_iter, args.draw, args.plan_step)
-            for i, r in enumerate(rows)]
+    jobs = [
+        (i, r, config, horizons, args.max_iter, args.draw, args.plan_step)
+        for i, r in enumerate(rows)
+    ]
     start = time.perf_counter()
     results = map_in_order(_oracle_worker, jobs, args.workers, Progress(len(jobs)))
     elapsed = time.perf_counter() - start
@@ -509,8 +618,9 @@ def main(argv: list[str] | None = None) -> int:
     text = f'Command: `{command}`\n\n' + oracle_table(results, others)
     (out / 'oracle.md').write_text(text)
     print(text)
-    print(f'{sum(r["planned"] for r in results)} runs planned in {elapsed:.1f} s; '
-          f'outputs in {out}/')
+    print(
+        f'{sum(r["planned"] for r in results)} runs planned in {elapsed:.1f} s; outputs in {out}/'
+    )
     return 0
 
 

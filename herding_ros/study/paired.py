@@ -74,7 +74,7 @@ def _variants(path: Path) -> dict[str, dict]:
     by_variant: dict[str, dict] = {}
     for row in iter_rows(results):
         if row.get('error'):
-            continue                  # a failed run is no outcome to pair
+            continue  # a failed run is no outcome to pair
         key = (row['scenario'], row['n_sheep'], row['n_dogs'], row['collision'], row['seed'])
         by_variant.setdefault(variant(row), {})[key] = bool(row['success'])
     return by_variant
@@ -108,37 +108,58 @@ def paired_cells(baseline: dict, candidate: dict) -> list[PairedCell]:
 def markdown(cells: list[PairedCell], names: tuple[str, str], tolerance: float) -> str:
     """The per-cell table and a summary line."""
     base, cand = names
-    lines = [f'| cell | pairs | {base} % | {cand} % | difference (points) | 95 % interval | '
-             f'{base} only | {cand} only | verdict |', '|---|---|---|---|---|---|---|---|---|']
+    lines = [
+        f'| cell | pairs | {base} % | {cand} % | difference (points) | 95 % interval | '
+        f'{base} only | {cand} only | verdict |',
+        '|---|---|---|---|---|---|---|---|---|',
+    ]
     verdicts = [c.verdict(tolerance) for c in cells]
     for c, verdict in zip(cells, verdicts):
-        lines.append(f'| {c.n_sheep} v {c.n_dogs} | {c.pairs} | '
-                     f'{100 * c.baseline_wins / c.pairs:.1f} | '
-                     f'{100 * c.candidate_wins / c.pairs:.1f} | {c.difference:+.1f} | '
-                     f'{c.difference - c.half_width:+.1f} .. {c.difference + c.half_width:+.1f}'
-                     f' | {c.baseline_only} | {c.candidate_only} | {verdict} |')
-    pooled = PairedCell(0, 0, sum(c.pairs for c in cells), sum(c.baseline_wins for c in cells),
-                        sum(c.candidate_wins for c in cells),
-                        sum(c.baseline_only for c in cells),
-                        sum(c.candidate_only for c in cells))
-    lines += ['', f'{len(cells)} cells, tolerance {tolerance:g} points: within '
-              f"{verdicts.count('within') + verdicts.count('above')}, above "
-              f"{verdicts.count('above')}, unresolved {verdicts.count('unresolved')}, "
-              f"below {verdicts.count('below')}; pooled {pooled.difference:+.2f} points "
-              f'({pooled.difference - pooled.half_width:+.2f} .. '
-              f'{pooled.difference + pooled.half_width:+.2f}) over {pooled.pairs} pairs']
+        lines.append(
+            f'| {c.n_sheep} v {c.n_dogs} | {c.pairs} | '
+            f'{100 * c.baseline_wins / c.pairs:.1f} | '
+            f'{100 * c.candidate_wins / c.pairs:.1f} | {c.difference:+.1f} | '
+            f'{c.difference - c.half_width:+.1f} .. {c.difference + c.half_width:+.1f}'
+            f' | {c.baseline_only} | {c.candidate_only} | {verdict} |'
+        )
+    pooled = PairedCell(
+        0,
+        0,
+        sum(c.pairs for c in cells),
+        sum(c.baseline_wins for c in cells),
+        sum(c.candidate_wins for c in cells),
+        sum(c.baseline_only for c in cells),
+        sum(c.candidate_only for c in cells),
+    )
+    lines += [
+        '',
+        f'{len(cells)} cells, tolerance {tolerance:g} points: within '
+        f'{verdicts.count("within") + verdicts.count("above")}, above '
+        f'{verdicts.count("above")}, unresolved {verdicts.count("unresolved")}, '
+        f'below {verdicts.count("below")}; pooled {pooled.difference:+.2f} points '
+        f'({pooled.difference - pooled.half_width:+.2f} .. '
+        f'{pooled.difference + pooled.half_width:+.2f}) over {pooled.pairs} pairs',
+    ]
     return '\n'.join(lines) + '\n'
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog='herding_compare', description=__doc__.split('\n\n')[0])
     p.add_argument('baseline_study', type=Path)
-    p.add_argument('candidate_study', type=Path, nargs='?',
-                   help='default: the baseline study (two variants of one study)')
+    p.add_argument(
+        'candidate_study',
+        type=Path,
+        nargs='?',
+        help='default: the baseline study (two variants of one study)',
+    )
     p.add_argument('--baseline', default=None, help='baseline variant, as in tables.md')
     p.add_argument('--candidate', default=None, help='candidate variant, as in tables.md')
-    p.add_argument('--tolerance', type=float, default=2.0,
-                   help='points the candidate may fall below the baseline (default 2)')
+    p.add_argument(
+        '--tolerance',
+        type=float,
+        default=2.0,
+        help='points the candidate may fall below the baseline (default 2)',
+    )
     return p
 
 
@@ -150,8 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     other = args.candidate_study or args.baseline_study
     try:
         studies = {path: _variants(path) for path in {args.baseline_study, other}}
-        base_name, base = _pick(args.baseline_study, studies[args.baseline_study],
-                                args.baseline)
+        base_name, base = _pick(args.baseline_study, studies[args.baseline_study], args.baseline)
         cand_name, cand = _pick(other, studies[other], args.candidate)
     except (OSError, ValueError) as exc:
         parser.error(str(exc))

@@ -11,29 +11,80 @@ import csv
 from pathlib import Path
 from typing import Iterable, Iterator
 
-COLUMNS = ['scenario', 'controller', 'model', 'n_sheep', 'n_dogs', 'collision', 'run', 'seed',
-           'success', 'collided', 'breach_time', 'recovered_at', 'closest_zone_margin', 'closest_dog_sheep', 'qp_failures',
-           'max_dog_speed', 'dog_distance', 'max_slack', 'p1', 'p2', 'head_start',
-           'closest_dog_dog', 'closest_sheep_sheep', 'closest_wall', 'contacts_dog_dog',
-           'contacts_dog_sheep', 'contacts_sheep_sheep', 'contacts_dog_wall',
-           'contacts_sheep_wall', 'error']
+COLUMNS = [
+    'scenario',
+    'controller',
+    'model',
+    'n_sheep',
+    'n_dogs',
+    'collision',
+    'run',
+    'seed',
+    'success',
+    'collided',
+    'breach_time',
+    'recovered_at',
+    'closest_zone_margin',
+    'closest_dog_sheep',
+    'qp_failures',
+    'max_dog_speed',
+    'dog_distance',
+    'max_slack',
+    'p1',
+    'p2',
+    'head_start',
+    'closest_dog_dog',
+    'closest_sheep_sheep',
+    'closest_wall',
+    'contacts_dog_dog',
+    'contacts_dog_sheep',
+    'contacts_sheep_sheep',
+    'contacts_dog_wall',
+    'contacts_sheep_wall',
+    'error',
+]
 #: The contact counters a summary counts runs of (the robots' bodies, sim/contact.py).
-CONTACT_RUNS = ('contacts_dog_dog', 'contacts_dog_sheep', 'contacts_sheep_sheep',
-                'contacts_dog_wall', 'contacts_sheep_wall')
+CONTACT_RUNS = (
+    'contacts_dog_dog',
+    'contacts_dog_sheep',
+    'contacts_sheep_sheep',
+    'contacts_dog_wall',
+    'contacts_sheep_wall',
+)
 #: Breaches shallower than this (1 mm) are counted separately as grazes in summary.json:
 #: still failures, but they show where h -> 0 meets the sampling period.
 GRAZE = 1e-3
 #: The paper's Table I (no collision rows) and Table II (with), [n_sheep][n_dogs].
 PAPER_GRID = (2, 4, 6, 8, 10)
 PAPER_TABLES = {
-    False: {2: [100, 100, 100, 100, 100], 4: [100, 100, 100, 100, 100],
-            6: [100, 98, 100, 100, 100], 8: [100, 98, 100, 100, 98],
-            10: [100, 98, 98, 100, 96]},
-    True: {2: [72, 99, 99, 100, 100], 4: [62, 74, 90, 97, 100], 6: [28, 83, 99, 99, 100],
-           8: [63, 82, 100, 100, 100], 10: [70, 79, 90, 91, 94]},
+    False: {
+        2: [100, 100, 100, 100, 100],
+        4: [100, 100, 100, 100, 100],
+        6: [100, 98, 100, 100, 100],
+        8: [100, 98, 100, 100, 98],
+        10: [100, 98, 98, 100, 96],
+    },
+    True: {
+        2: [72, 99, 99, 100, 100],
+        4: [62, 74, 90, 97, 100],
+        6: [28, 83, 99, 99, 100],
+        8: [63, 82, 100, 100, 100],
+        10: [70, 79, 90, 91, 94],
+    },
 }
-_INT = ('n_sheep', 'n_dogs', 'run', 'seed', 'qp_failures', 'index', 'contacts_dog_dog',
-        'contacts_dog_sheep', 'contacts_sheep_sheep', 'contacts_dog_wall', 'contacts_sheep_wall')
+_INT = (
+    'n_sheep',
+    'n_dogs',
+    'run',
+    'seed',
+    'qp_failures',
+    'index',
+    'contacts_dog_dog',
+    'contacts_dog_sheep',
+    'contacts_sheep_sheep',
+    'contacts_dog_wall',
+    'contacts_sheep_wall',
+)
 _BOOL = ('success', 'collided', 'collision')
 _TEXT = ('scenario', 'controller', 'model', 'error')
 
@@ -80,31 +131,52 @@ def paper_value(collision: bool, n_sheep: int, n_dogs: int) -> int | None:
 def variant(cell: dict) -> str:
     """A cell's column name in the tables: the controller, with its model unless 'known'."""
     model = cell.get('model') or 'known'
-    return cell['controller'] if model == 'known' else f"{cell['controller']}-{model}"
+    return cell['controller'] if model == 'known' else f'{cell["controller"]}-{model}'
 
 
 def summarise(rows: Iterable[dict]) -> dict:
     """Success and collision rates per (controller, model, collision, n, m) cell, streaming."""
     cells: dict = {}
     for r in rows:
-        key = (r['controller'], r.get('model') or 'known', bool(r['collision']),
-               int(r['n_sheep']), int(r['n_dogs']))
-        c = cells.setdefault(key, {'runs': 0, 'success': 0, 'collided': 0, 'qp_failure_runs': 0,
-                                   **{k: 0 for k in CONTACT_RUNS},
-                                   'distance_sum': 0.0, 'distance_runs': 0, 'graze': 0,
-                                   'ahead': 0, 'ahead_success': 0, 'behind': 0,
-                                   'behind_success': 0})
+        key = (
+            r['controller'],
+            r.get('model') or 'known',
+            bool(r['collision']),
+            int(r['n_sheep']),
+            int(r['n_dogs']),
+        )
+        c = cells.setdefault(
+            key,
+            {
+                'runs': 0,
+                'success': 0,
+                'collided': 0,
+                'qp_failure_runs': 0,
+                **{k: 0 for k in CONTACT_RUNS},
+                'distance_sum': 0.0,
+                'distance_runs': 0,
+                'graze': 0,
+                'ahead': 0,
+                'ahead_success': 0,
+                'behind': 0,
+                'behind_success': 0,
+            },
+        )
         c['runs'] += 1
         c['success'] += bool(r['success'])
-        if r.get('head_start') is not None:       # older results.csv files lack the column
+        if r.get('head_start') is not None:  # older results.csv files lack the column
             side = 'ahead' if float(r['head_start']) >= 0 else 'behind'
             c[side] += 1
             c[f'{side}_success'] += bool(r['success'])
         margin = r.get('closest_zone_margin')
-        c['graze'] += (not r['success'] and not r.get('error') and margin is not None
-                       and float(margin) > -GRAZE)
+        c['graze'] += (
+            not r['success']
+            and not r.get('error')
+            and margin is not None
+            and float(margin) > -GRAZE
+        )
         c['collided'] += bool(r['collided'])
-        for k in CONTACT_RUNS:                 # runs with at least one contact of the class
+        for k in CONTACT_RUNS:  # runs with at least one contact of the class
             c[k] += bool(r.get(k))
         c['qp_failure_runs'] += bool(r.get('qp_failures'))
         if r.get('dog_distance') is not None:
@@ -112,17 +184,26 @@ def summarise(rows: Iterable[dict]) -> dict:
             c['distance_runs'] += 1
     out = []
     for (ctrl, model, col, n, m), c in sorted(cells.items()):
-        out.append({'controller': ctrl, 'model': model, 'collision': col, 'n_sheep': n, 'n_dogs': m,
-                    'runs': c['runs'], 'success_rate': 100.0 * c['success'] / c['runs'],
-                    'collision_rate': 100.0 * c['collided'] / c['runs'],
-                    'qp_failure_runs': c['qp_failure_runs'],
-                    **{f'{k}_runs': c[k] for k in CONTACT_RUNS},
-                    'graze_rate': 100.0 * c['graze'] / c['runs'],
-                    'mean_dog_distance': c['distance_sum'] / c['distance_runs']
-                    if c['distance_runs'] else None,
-                    'paper_success_rate': paper_value(col, n, m),
-                    # Runs where some dog can (ahead) or no dog can (behind) reach the flock's
-                    # entry point first, and how many of each the controller won (head_start.py).
-                    **{k: c[k] for k in ('ahead', 'ahead_success', 'behind', 'behind_success')}})
+        out.append(
+            {
+                'controller': ctrl,
+                'model': model,
+                'collision': col,
+                'n_sheep': n,
+                'n_dogs': m,
+                'runs': c['runs'],
+                'success_rate': 100.0 * c['success'] / c['runs'],
+                'collision_rate': 100.0 * c['collided'] / c['runs'],
+                'qp_failure_runs': c['qp_failure_runs'],
+                **{f'{k}_runs': c[k] for k in CONTACT_RUNS},
+                'graze_rate': 100.0 * c['graze'] / c['runs'],
+                'mean_dog_distance': c['distance_sum'] / c['distance_runs']
+                if c['distance_runs']
+                else None,
+                'paper_success_rate': paper_value(col, n, m),
+                # Runs where some dog can (ahead) or no dog can (behind) reach the flock's
+                # entry point first, and how many of each the controller won (head_start.py).
+                **{k: c[k] for k in ('ahead', 'ahead_success', 'behind', 'behind_success')},
+            }
+        )
     return {'cells': out}
-

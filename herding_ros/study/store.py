@@ -34,7 +34,7 @@ from herding_ros.study.results import COLUMNS, parse_row
 try:
     #: The installed package's version (setup.py), part of every study's fingerprint.
     VERSION = metadata.version('herding_ros')
-except metadata.PackageNotFoundError:         # a source tree that was never installed
+except metadata.PackageNotFoundError:  # a source tree that was never installed
     VERSION = 'unknown'
 DATABASE = 'study.db'
 LOCK = 'study.lock'
@@ -118,7 +118,7 @@ class StudyStore:
     def _connect(path: Path) -> sqlite3.Connection:
         db = sqlite3.connect(path, isolation_level=None)
         db.execute('PRAGMA journal_mode=WAL')
-        db.execute('PRAGMA synchronous=FULL')        # a committed run survives power loss
+        db.execute('PRAGMA synchronous=FULL')  # a committed run survives power loss
         return db
 
     @classmethod
@@ -132,9 +132,14 @@ class StudyStore:
             db.execute('BEGIN')
             db.execute('CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)')
             db.execute('CREATE TABLE runs (idx INTEGER PRIMARY KEY, row TEXT NOT NULL)')
-            db.executemany('INSERT INTO meta VALUES (?, ?)',
-                           [('layout', str(LAYOUT)), ('fingerprint', json.dumps(fingerprint)),
-                            ('complete', '0')])
+            db.executemany(
+                'INSERT INTO meta VALUES (?, ?)',
+                [
+                    ('layout', str(LAYOUT)),
+                    ('fingerprint', json.dumps(fingerprint)),
+                    ('complete', '0'),
+                ],
+            )
         store = cls(folder, db)
         store.export_fingerprint()
         return store
@@ -149,10 +154,11 @@ class StudyStore:
             db = cls._connect(path)
             meta = dict(db.execute('SELECT key, value FROM meta'))
             if meta.get('layout') != str(LAYOUT):
-                raise StoreError(f'{path} has layout {meta.get("layout")!r}; this version '
-                                 f'reads layout {LAYOUT}')
+                raise StoreError(
+                    f'{path} has layout {meta.get("layout")!r}; this version reads layout {LAYOUT}'
+                )
             store = cls(folder, db)
-            store.fingerprint          # noqa: B018 - readable or StoreError now
+            store.fingerprint  # noqa: B018 - readable or StoreError now
             return store
         except sqlite3.DatabaseError as exc:
             raise StoreError(f'{path} is not a readable study database ({exc})') from None
@@ -190,8 +196,10 @@ class StudyStore:
         """Record one finished run: one transaction, whole or not at all."""
         with self.db:
             self.db.execute('BEGIN')
-            self.db.execute('INSERT INTO runs VALUES (?, ?)',
-                            (int(index), json.dumps({k: row.get(k) for k in COLUMNS})))
+            self.db.execute(
+                'INSERT INTO runs VALUES (?, ?)',
+                (int(index), json.dumps({k: row.get(k) for k in COLUMNS})),
+            )
         self._done.add(int(index))
 
     def mark_complete(self) -> None:
@@ -213,6 +221,7 @@ class StudyStore:
             writer = csv.DictWriter(fh, fieldnames=COLUMNS)
             writer.writeheader()
             writer.writerows(self.rows())
+
         write_atomic(path, write)
         return path
 
@@ -252,8 +261,10 @@ class StudyStore:
         store = cls.create(folder, fingerprint)
         with store.db:
             store.db.execute('BEGIN')
-            store.db.executemany('INSERT INTO runs VALUES (?, ?)',
-                                 [(i, json.dumps(r)) for i, r in sorted(kept.items())])
+            store.db.executemany(
+                'INSERT INTO runs VALUES (?, ?)',
+                [(i, json.dumps(r)) for i, r in sorted(kept.items())],
+            )
         store._done = set(kept)
         pending.unlink(missing_ok=True)
         return store, dropped

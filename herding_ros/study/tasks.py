@@ -31,8 +31,9 @@ class Task:
     model: str = 'known'
 
 
-def iter_tasks(sheep, dogs, runs, collisions, controllers, family, seed,
-               models=('known',)) -> Iterator[Task]:
+def iter_tasks(
+    sheep, dogs, runs, collisions, controllers, family, seed, models=('known',)
+) -> Iterator[Task]:
     """All tasks in output order (controller, model, collision, sheep, dogs, run), one at a
     time.  A generator, so a study of any size never holds its task list in memory.
     """
@@ -62,9 +63,18 @@ class CompiledCache:
 
     def controller(self, scenario):
         """The scenario's HerdingController (None for kinds without a QP), per size."""
-        key = ('ctrl', scenario.controller, len(scenario.sheep), len(scenario.dogs),
-               scenario.collision, len(scenario.zones), len(scenario.pens),
-               scenario.dog_max_speed, scenario.models_sheep_cap, scenario.separation_radius)
+        key = (
+            'ctrl',
+            scenario.controller,
+            len(scenario.sheep),
+            len(scenario.dogs),
+            scenario.collision,
+            len(scenario.zones),
+            len(scenario.pens),
+            scenario.dog_max_speed,
+            scenario.models_sheep_cap,
+            scenario.separation_radius,
+        )
         return self.get(key, scenario.build_controller)
 
 
@@ -91,14 +101,22 @@ def believed_and_true(task: Task, config: dict):
     """
     if task.model not in MODELS:
         raise ValueError(f'model must be one of {", ".join(MODELS)}, got {task.model!r}')
-    nominal = random_scenario(task.scenario, task.n_sheep, task.n_dogs, task.seed, config,
-                              controller=task.controller, collision=task.collision)
+    nominal = random_scenario(
+        task.scenario,
+        task.n_sheep,
+        task.n_dogs,
+        task.seed,
+        config,
+        controller=task.controller,
+        collision=task.collision,
+    )
     error = float(config.get('model_error', 0.0))
     truth = true_model(nominal, error, task.seed) if error > 0 else nominal
-    if task.model == 'known':              # adaptive only if the config asks for it
+    if task.model == 'known':  # adaptive only if the config asks for it
         return truth, truth
-    return nominal.with_(adaptive=task.model == 'adaptive',
-                         collision_radius=truth.collision_radius), truth
+    return nominal.with_(
+        adaptive=task.model == 'adaptive', collision_radius=truth.collision_radius
+    ), truth
 
 
 def simulate_task(task: Task, config: dict):
@@ -112,7 +130,7 @@ def run_task(task: Task, config: dict) -> dict:
     """One CSV row: the task's identity, its outcome and the dogs' head start."""
     try:
         scenario, traj, policy = simulate_task(task, config)
-    except ValueError as exc:          # e.g. no admissible p1, p2 at this initial state
+    except ValueError as exc:  # e.g. no admissible p1, p2 at this initial state
         row = {c: None for c in COLUMNS}
         row.update(vars(task), success=False, collided=False, error=str(exc))
         return row
