@@ -21,33 +21,23 @@ from herding_ros.study import montecarlo
 
 GOLDEN = Path(__file__).resolve().parents[1] / 'test' / 'golden'
 FAMILIES = ('adversarial', 'transit', 'two-zones', 'arena', 'recovery')
-#: Two runs of 2 sheep against 1 and 2 dogs, every kind without a planner, 4 s each.
-GRID = [
-    '--sheep',
-    '2',
-    '--dogs',
-    '1,2',
-    '--runs',
-    '2',
-    '--collision',
-    'on',
-    '--seed',
-    '0',
-    '--controller',
-    'paper,parked,practical',
-    '--set',
-    'duration=4',
-    '--workers',
-    '1',
-    '--no-progress',
-]
+#: Two runs of 2 sheep against 1 and 2 dogs, every kind without a planner, 8 s each.
+GRID = (
+    '--sheep 2 --dogs 1,2 --runs 2 --collision on --seed 0 --controller paper,parked,practical '
+    '--set duration=8 --workers 1 --no-progress'
+).split()
+
+
+#: The open-plane families' dogs get a cap, which the practical controller needs.
+CAPPED = ('--set', 'dog_max_speed=1.0')
 
 
 def rows(family: str) -> bytes:
     """results.csv of the golden grid of ``family``, run now."""
+    extra = () if family in ('arena', 'recovery') else CAPPED
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / family
-        code = montecarlo.main(['--scenario', family, *GRID, '--out', str(out)])
+        code = montecarlo.main(['--scenario', family, *GRID, *extra, '--out', str(out)])
         if code:
             raise RuntimeError(f'the golden study of {family} exited {code}')
         return (out / 'results.csv').read_bytes()
