@@ -180,7 +180,7 @@ def test_core_points_in_the_zone_reached_first_and_shifted_towards_the_flock():
     towards = sheep.mean(axis=0) - (2.0, 0.0)
     centre = (2.0, 0.0) + 0.3 * towards / np.linalg.norm(towards)
     np.testing.assert_allclose(np.linalg.norm(shifted - centre, axis=1), 0.15)
-    with pytest.raises(ValueError, match="'nearest', 'first' or 'goal'"):
+    with pytest.raises(ValueError, match='core_zone must be one of first, goal, nearest'):
         PracticalSettings(core_zone='closest')
     with pytest.raises(ValueError, match='core_shift'):
         PracticalSettings.from_dict({'core_shift': float('nan')})

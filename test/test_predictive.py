@@ -30,7 +30,7 @@ def test_plan_sensitivities_match_finite_differences(cap):
     xs, xd = rng.uniform(-1, 1, (5, 2)), rng.uniform(-1, 1, (3, 2))
     planner = RecedingHorizonPlanner(5, 3, 1.0, collision_radius=0.2)
     planner.set_model(MODEL)
-    planner.sheep_max_speed = np.inf if cap is None else cap
+    planner.sheep_max_speed = cap
     U = rng.uniform(-1, 1, (10, 3, 2))
     X, _, S = planner.rollout(xs, xd, U)
     for j in (0, 7, 30, 59):

@@ -248,6 +248,31 @@ def test_rows_do_not_depend_on_the_workers(kind, tmp_path):
     assert [r['dog_distance'] for r in rows] == [repr(b['dog_distance']) for b in backwards]
 
 
+def _busy() -> None:
+    while True:
+        pass
+
+
+@pytest.mark.slow
+def test_a_predictive_study_beside_a_busy_cpu_gives_the_same_rows(tmp_path):
+    """Simulated loops bound the planner by iterations, never by the wall clock: two busy
+    processes on this machine's cores change nothing in results.csv."""
+    import multiprocessing
+
+    argv = PRACTICAL + ['--controller', 'predictive']
+    assert main(argv + ['--out', str(tmp_path / 'alone')]) == 0
+    hogs = [multiprocessing.Process(target=_busy, daemon=True) for _ in range(2)]
+    for h in hogs:
+        h.start()
+    try:
+        assert main(argv + ['--out', str(tmp_path / 'busy')]) == 0
+    finally:
+        for h in hogs:
+            h.terminate()
+    alone = (tmp_path / 'alone' / 'results.csv').read_bytes()
+    assert (tmp_path / 'busy' / 'results.csv').read_bytes() == alone
+
+
 HOSTILE = [
     ('substeps', '1e9'),
     ('substeps', '0'),
@@ -279,6 +304,13 @@ HOSTILE = [
     ('adaptive_window', '1e9'),
     ('seed', '-3'),
     ('collision_margin', '7'),
+    ('practical.gain', '-4'),
+    ('practical.standoff', '-1'),
+    ('practical.lookahead', '-3'),
+    ('practical.nominal', 'sideways'),
+    ('predictive.rho', '-1'),
+    ('predictive.blocks', '2.5'),
+    ('predictive.intercept', '1'),
 ]
 
 
@@ -288,7 +320,8 @@ def test_a_hostile_config_value_is_refused_by_name_before_any_run(key, value, tm
     with pytest.raises(SystemExit) as exc:
         main(SMALL + ['--set', f'{key}={value}', '--out', str(out)])
     err = capsys.readouterr().err.strip()
-    assert exc.value.code == 2 and len(err.splitlines()) == 1 and key in err, err
+    named = key.replace('.', ' ')  # practical.gain is named 'practical gain'
+    assert exc.value.code == 2 and len(err.splitlines()) == 1 and named in err, err
     assert not (out / 'study.db').exists()
 
 

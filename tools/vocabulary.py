@@ -9,7 +9,6 @@ cannot drift from the code.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import sys
 from pathlib import Path
 
@@ -77,26 +76,14 @@ def _cell(value) -> str:
     return '`' + (repr(value) if isinstance(value, str) else str(value)) + '`'
 
 
-def _comments(cls) -> dict[str, str]:
-    """The trailing comment of each field line of a dataclass (its documentation)."""
-    lines, _ = inspect.getsourcelines(cls)
-    out, last = {}, None
-    for line in lines:
-        text = line.strip()
-        if ':' in text and '#' in text and not text.startswith('#'):
-            last = text.split(':')[0].strip()
-            out[last] = text.split('#', 1)[1].strip()
-        elif text.startswith('#') and last:
-            out[last] += ' ' + text.lstrip('#').strip()
-    return out
-
-
 def _settings_table(cls) -> str:
-    docs = _comments(cls)
-    return ''.join(
-        f'| `{f.name}` | {docs.get(f.name, "")} | {_cell(f.default)} |\n'
-        for f in dataclasses.fields(cls)
-    )
+    """One row per field of a settings dataclass, from its ``setting`` metadata."""
+    rows = []
+    for f in dataclasses.fields(cls):
+        unit = f.metadata.get('unit')
+        doc = f.metadata.get('doc', '') + (f' [{unit}]' if unit else '')
+        rows.append(f'| `{f.name}` | {doc} | {_cell(f.default)} |\n')
+    return ''.join(rows)
 
 
 def main() -> None:

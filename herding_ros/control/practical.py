@@ -9,10 +9,9 @@ hold that is too late.  The practical controller keeps the paper's rows and adds
    barrier to bite.  Default ``core``: every dog heads for its
    place on a small ring (``core_radius`` x the zone radius, first place facing
    the flock) inside the zone the flock would reach first at its present mean
-   velocity (``core_zone``; the nearest zone when it heads for none: on the
-   speed-limited two-zones study this won 10 runs of 500 and lost none against
-   the nearest zone); from there the dogs'
-   1/r^2 repulsion covers every direction of approach, and the barrier rows
+   velocity (``core_zone``; the nearest zone when it heads for none; the
+   measured comparison with always the nearest zone is in docs/practical.md); from
+   there the dogs' 1/r^2 repulsion covers every direction of approach, and the barrier rows
    move them out towards the sheep that actually threaten.  ``guard`` (kept for
    comparison, measured worse): each dog is given a guard point between a
    threatening sheep and its zone, on the ray from the zone centre to the sheep,
@@ -31,9 +30,8 @@ hold that is too late.  The practical controller keeps the paper's rows and adds
 4. **Collision rows on the distance, not its square** (h = |x_S - x_D| - R):
    the same closing speed at contact, but the paper's squared form brakes a
    dog running at an oncoming sheep a metre away (closing speed capped at
-   gamma (d^2 - R^2) / 2d, 2.4 m/s at 1 m for gamma = 5, against 4.25 m/s).
-   On the speed-limited transit study (500 runs, all else equal) it took the
-   practical controller from 41 defended runs to 138.
+   gamma (d^2 - R^2) / 2d, 2.4 m/s at 1 m for gamma = 5, against 4.25 m/s;
+   the study's comparison is in docs/practical.md).
 5. **A margin against the sampling period**: the barrier uses the zone radius
    plus ``zone_margin`` (a pen minus it), the distance a sheep can travel in a
    few ticks.
@@ -53,7 +51,7 @@ from herding_ros.core.barriers import Pen, ProtectedZone
 from herding_ros.core.controller import OCTAGON_APOTHEM, ControlResult, HerdingController
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import SheepModel
-from herding_ros.core.validation import settings_from_dict
+from herding_ros.core.validation import check_settings, setting, settings_from_dict
 
 SLACK_PENALTY = 1e3
 #: Price of a hard (collision) row's slack when they cannot all hold: 100 x the herding rows'.
@@ -64,24 +62,58 @@ RELAX_PENALTY = 1e5
 class PracticalSettings:
     """Tuning of the practical controller (docs/practical.md; table in docs/vocabulary.md)."""
 
-    standoff: float = 0.3  # guard point this far from the guarded sheep [m]
-    guard_ring: float = 0.1  # never closer to a keep-out boundary than this [m]
-    reach: float = 1e9  # never farther out from a keep-out boundary than this [m]
-    #                              (default: unbounded; finite so it can be a ROS parameter)
-    lookahead: float = 0.5  # threat uses the margin this many seconds ahead [s]
-    gain: float = 4.0  # nominal velocity = gain * (guard - dog) [1/s]
-    zone_margin: float = 0.05  # barrier radius inflation against sampling [m]
-    cover_angle: float = 0.5  # sheep closer than this angle (rad, seen from the zone
-    #                              centre) count as one clump for one dog
-    nominal: str = 'core'  # 'core': a ring inside the threatened zone (core_zone), or
-    #                              'guard' points between threats and zones
-    core_radius: float = 0.1  # core ring radius as a fraction of the zone radius
-    core_shift: float = 0.0  # core ring moved this fraction of the zone radius towards
-    #                              the flock
-    core_zone: str = 'first'  # core ring in the zone the flock reaches 'first', the one
-    #                              on its way to its 'goal', or the 'nearest'
-    collision_form: str = 'distance'  # collision barrier: 'distance' or the paper's 'squared'
-    slack_penalty: float = SLACK_PENALTY  # price of the herding rows' slack
+    standoff: float = setting(0.3, 'guard point this far from the guarded sheep', 'm', 0.0, 10.0)
+    guard_ring: float = setting(
+        0.1, 'a guard point is never closer to a keep-out boundary than this', 'm', 0.0, 10.0
+    )
+    reach: float | None = setting(
+        None,
+        'a guard point is never farther out from a keep-out boundary than this '
+        '(None: no bound; 0 in ROS)',
+        'm',
+        1e-3,
+        1e4,
+    )
+    lookahead: float = setting(
+        0.5, 'a threat is the margin this many seconds ahead', 's', 0.0, 60.0
+    )
+    gain: float = setting(4.0, 'nominal velocity = gain x (target - dog)', '1/s', 1e-3, 1e3)
+    zone_margin: float = setting(
+        0.05, 'the barrier radius inflation against sampling', 'm', 0.0, 1.0
+    )
+    cover_angle: float = setting(
+        0.5,
+        'sheep closer than this angle, seen from the zone centre, count as one clump for one dog',
+        'rad',
+        0.0,
+        3.1416,
+    )
+    nominal: str = setting(
+        'core',
+        "'core': a ring inside the threatened zone (core_zone), or 'guard' points "
+        'between threats and zones',
+        choices=('core', 'guard'),
+    )
+    core_radius: float = setting(
+        0.1, 'core ring radius as a fraction of the zone radius', '', 0.0, 1.0
+    )
+    core_shift: float = setting(
+        0.0, 'core ring moved this fraction of the zone radius towards the flock', '', 0.0, 1.0
+    )
+    core_zone: str = setting(
+        'first',
+        "core ring in the zone the flock reaches 'first', the one on its way to its "
+        "'goal', or the 'nearest'",
+        choices=('first', 'goal', 'nearest'),
+    )
+    collision_form: str = setting(
+        'distance',
+        "collision barrier on the 'distance' or the paper's 'squared' distance",
+        choices=('distance', 'squared'),
+    )
+    slack_penalty: float = setting(
+        SLACK_PENALTY, "price of the herding rows' slack", '', 1e-6, 1e12
+    )
 
     @classmethod
     def from_dict(cls, values: dict | None) -> 'PracticalSettings':
@@ -89,14 +121,7 @@ class PracticalSettings:
         return settings_from_dict(cls, values, 'practical')
 
     def __post_init__(self) -> None:
-        if self.nominal not in ('core', 'guard'):
-            raise ValueError(f"practical nominal must be 'core' or 'guard', got {self.nominal!r}")
-        if not (np.isfinite(self.core_shift) and self.core_shift >= 0.0):
-            raise ValueError(f'practical core_shift must be finite and >= 0, got {self.core_shift}')
-        if self.core_zone not in ('nearest', 'first', 'goal'):
-            raise ValueError(
-                f"practical core_zone must be 'nearest', 'first' or 'goal', got {self.core_zone!r}"
-            )
+        check_settings(self, 'practical')
 
 
 def practical_controller(
@@ -156,7 +181,7 @@ def guard_points(
         along = np.clip(
             dist - settings.standoff,
             r + settings.guard_ring,
-            r + max(settings.reach, settings.guard_ring),
+            r + (np.inf if settings.reach is None else max(settings.reach, settings.guard_ring)),
         )
         pts = np.array([cx, cy]) + ray * along[:, None]
         for i in range(len(sheep_xy)):

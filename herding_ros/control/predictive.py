@@ -90,7 +90,7 @@ class PredictivePolicy:
             collision_radius(controller),
         )
         planner.set_geometry(list(zones), list(pens))
-        planner.sheep_max_speed = np.inf if sheep_max_speed is None else float(sheep_max_speed)
+        planner.sheep_max_speed = None if sheep_max_speed is None else float(sheep_max_speed)
         self.last_plan = None
 
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:

@@ -16,7 +16,7 @@ A kind with a QP builds its HerdingController once per problem size
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any, Callable
 
 import numpy as np
@@ -44,6 +44,8 @@ from herding_ros.core.validation import (
     check_nonnegative,
     check_points,
     check_positive,
+    check_settings,
+    setting,
 )
 
 _MODEL = SheepModel()
@@ -51,19 +53,8 @@ SHEEP_MODES = ('virtual', 'robot')
 WALLS = ('auto', 'on', 'off')
 
 
-def _field(
-    default,
-    doc: str,
-    unit: str = '',
-    lo: float | None = None,
-    hi: float | None = None,
-    factory: Callable | None = None,
-):
-    """A dataclass field carrying its documentation, unit and admissible range."""
-    meta = {'doc': doc, 'unit': unit, 'range': (lo, hi)}
-    if factory is not None:
-        return field(default_factory=factory, metadata=meta)
-    return field(default=default, metadata=meta)
+#: ControlSpec and Scenario fields are settings (core/validation.py): one validation path.
+_field = setting
 
 
 #: At most this many zones (and as many pens): a table holds a handful, and the rows,
@@ -353,20 +344,10 @@ class ControlSpec:
                     )
 
     def _check_declared_ranges(self) -> None:
-        """Every field that declares a range holds a number in it (None and 'auto' are the
-        fields' own sentinels), before any other check reads it: a YAML '1e9' (a string)
-        or a duration of 1e300 is named here instead of hanging or failing later."""
-        for f in fields(self):
-            lo, hi = f.metadata.get('range', (None, None))
-            value = getattr(self, f.name)
-            if lo is None or hi is None or value is None or value == 'auto':
-                continue
-            if (
-                isinstance(value, (bool, np.bool_))
-                or not isinstance(value, (int, float))
-                or not lo <= value <= hi
-            ):
-                raise ValueError(f'{f.name} must be a number in [{lo:g}, {hi:g}], got {value!r}')
+        """Every field within what its metadata declares, before any other check reads
+        it: a YAML '1e9' (a string) or a duration of 1e300 is named here instead of
+        hanging or failing later."""
+        check_settings(self)
 
     def _check_declared_range(self, name: str) -> None:
         """A number field within the range its field metadata declares (the one place

@@ -25,7 +25,7 @@ from herding_ros.core.barriers import (
 )
 from herding_ros.core.flock_rows import FlockRows, PerSheepRows
 from herding_ros.core.graph_rows import GraphRows
-from herding_ros.core.limits import UNBOUNDED_SPEED, cap_speed
+from herding_ros.core.limits import UNBOUNDED_SPEED, cap_speed, compiled_cap
 from herding_ros.core.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
 from herding_ros.core.qp import INF, BarrierQP
 from herding_ros.core.validation import check_points, check_positive
@@ -369,7 +369,7 @@ class HerdingController:
     def sheep_max_speed(self, value: float | None) -> None:
         self._sheep_max_speed = None if value is None else check_positive('sheep_max_speed', value)
         if self.capped_model:
-            self._p[-1] = UNBOUNDED_SPEED if value is None else self._sheep_max_speed
+            self._p[-1] = compiled_cap(self._sheep_max_speed)
 
     def set_collision_radius(self, radius: float) -> None:
         """Change the dog-sheep collision radius (collision rows on) without rebuilding."""

@@ -7,12 +7,25 @@ the norm of each row is scaled down to the cap, its direction kept.
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
 #: The cap that stands for "none" where a cap must be a number (a compiled function's
-#: parameter): faster than any agent here, so the saturation never acts.
+#: parameter): faster than any agent here, so the saturation never acts.  Everywhere
+#: else "no cap" is None (and 0 in a ROS parameter, which cannot be None).
 UNBOUNDED_SPEED = 1e9
+
+
+def compiled_cap(cap: float | None) -> float:
+    """A cap as a compiled function's parameter: None (no cap) is UNBOUNDED_SPEED; a cap
+    is a finite positive number (inf is not how "no cap" is written)."""
+    if cap is None:
+        return UNBOUNDED_SPEED
+    if not (math.isfinite(cap) and cap > 0):
+        raise ValueError(f'a speed cap must be None (no cap) or a finite number > 0, got {cap!r}')
+    return float(cap)
 
 
 def cap_speed(u: np.ndarray, max_speed: float | None) -> np.ndarray:

@@ -33,11 +33,11 @@ import casadi as ca
 import numpy as np
 
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
-from herding_ros.core.limits import UNBOUNDED_SPEED, cap_speed, cap_speed_symbolic
+from herding_ros.core.limits import cap_speed, cap_speed_symbolic, compiled_cap
 from herding_ros.core.model import SheepModel
 from herding_ros.core.portable import proxsuite
 from herding_ros.core.rk4 import rk4_step
-from herding_ros.core.validation import settings_from_dict
+from herding_ros.core.validation import check_settings, setting, settings_from_dict
 
 INF = 1e20
 #: ProxSuite iterations per plan step (a bounded time per tick).
@@ -50,23 +50,58 @@ BIG = 100.0
 class PredictiveSettings:
     """Horizon, weights and budget of the receding-horizon planner (docs/predictive.md)."""
 
-    blocks: int = 10  # piecewise-constant velocity blocks over the horizon
-    block_time: float = 0.1  # length of one block [s]  (horizon = blocks x block_time)
-    samples_per_block: int = 2  # RK4 steps of the sheep model per block (margins sampled)
-    target: float = 0.05  # margin the plan aims for; beyond it nothing is gained [m]
-    rho: float = 0.05  # price of leaving the practical pre-positioning [1/(m/s)^2]
-    trust: float = 0.5  # trust region per iteration, fraction of dog_max_speed
-    clearance: float = 0.005  # planned dog-sheep distance above the collision radius [m]
-    collision_price: float = 100.0  # price of a metre of planned collision (soft rows)
-    margin_rows: int = 24  # lowest sampled margins linearised per iteration
-    collision_rows: int = 16  # closest dog-sheep pairs linearised per iteration
-    iterations: int = 1  # QP iterations per tick at most (real-time iteration: 1)
-    intercept: bool = True  # also try every dog racing to the most threatening sheep
-    budget: float = 0.012  # planning time per tick [s]; past it the tick keeps the
-    #                               shifted previous plan
-    collision_gain: float = 20.0  # highest gain of the collision barrier, in the plan and,
-    #                               as far as the plan's first step needs it, in the filter
-    #                               (there at most half the control rate)
+    blocks: int = setting(
+        10, 'piecewise-constant velocity blocks over the horizon', '', 1, 1000, integer=True
+    )
+    block_time: float = setting(
+        0.1, 'length of one block (horizon = blocks x block_time)', 's', 1e-3, 60.0
+    )
+    samples_per_block: int = setting(
+        2, 'RK4 steps of the sheep model per block (margins sampled)', '', 1, 100, integer=True
+    )
+    target: float = setting(
+        0.05, 'margin the plan aims for; beyond it nothing is gained', 'm', 0.0, 10.0
+    )
+    rho: float = setting(
+        0.05, 'price of leaving the practical pre-positioning', '1/(m/s)^2', 1e-9, 1e9
+    )
+    trust: float = setting(
+        0.5, 'trust region per iteration, fraction of dog_max_speed', '', 1e-3, 10.0
+    )
+    clearance: float = setting(
+        0.005, 'planned dog-sheep distance above the collision radius', 'm', 0.0, 1.0
+    )
+    collision_price: float = setting(
+        100.0, 'price of a metre of planned collision (soft rows)', '', 1e-6, 1e12
+    )
+    margin_rows: int = setting(
+        24, 'lowest sampled margins linearised per iteration', '', 1, 10000, integer=True
+    )
+    collision_rows: int = setting(
+        16, 'closest dog-sheep pairs linearised per iteration', '', 0, 10000, integer=True
+    )
+    iterations: int = setting(
+        1, 'QP iterations per tick at most (real-time iteration: 1)', '', 1, 1000, integer=True
+    )
+    intercept: bool = setting(
+        True, 'also try every dog racing to the most threatening sheep', choices=(True, False)
+    )
+    budget: float = setting(
+        0.012,
+        'planning time per tick on the live node; past it the tick keeps the shifted '
+        'previous plan (simulated loops count iterations only)',
+        's',
+        1e-12,
+        10.0,
+    )
+    collision_gain: float = setting(
+        20.0,
+        'highest gain of the collision barrier, in the plan and, as far as the '
+        "plan's first step needs it, in the filter (there at most half the control rate)",
+        '',
+        1e-3,
+        1e3,
+    )
 
     @classmethod
     def from_dict(cls, values: dict | None) -> 'PredictiveSettings':
@@ -74,36 +109,7 @@ class PredictiveSettings:
         return settings_from_dict(cls, values, 'predictive')
 
     def __post_init__(self) -> None:
-        for name in ('blocks', 'samples_per_block', 'margin_rows', 'iterations'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or int(value) != value or value < 1:
-                raise ValueError(f'predictive {name} must be a positive integer, got {value!r}')
-        if (
-            isinstance(self.collision_rows, bool)
-            or int(self.collision_rows) != self.collision_rows
-            or self.collision_rows < 0
-        ):
-            raise ValueError(
-                f'predictive collision_rows must be an integer >= 0, got {self.collision_rows!r}'
-            )
-        for name in ('block_time', 'rho', 'trust', 'collision_price', 'budget', 'collision_gain'):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or not np.isfinite(value)
-                or value <= 0
-            ):
-                raise ValueError(f'predictive {name} must be a number > 0, got {value!r}')
-        for name in ('target', 'clearance'):
-            value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or not np.isfinite(value)
-                or value < 0
-            ):
-                raise ValueError(f'predictive {name} must be a number >= 0, got {value!r}')
+        check_settings(self, 'predictive')
 
     @property
     def horizon(self) -> float:
@@ -214,7 +220,7 @@ class RecedingHorizonPlanner:
         self.zones = np.zeros((0, 3))
         self.pens = np.zeros((0, 3))
         self.set_model(SheepModel())
-        self.sheep_max_speed = np.inf
+        self.sheep_max_speed: float | None = None  # None: the paper's unbounded sheep
 
     # -- configuration ------------------------------------------------------------------
     def set_model(self, model: SheepModel) -> None:
@@ -266,7 +272,7 @@ class RecedingHorizonPlanner:
         return xs.reshape(K + 1, self.n, 2), ds.reshape(K + 1, self.m, 2), None
 
     def _vmax_sheep(self) -> float:
-        return self.sheep_max_speed if np.isfinite(self.sheep_max_speed) else UNBOUNDED_SPEED
+        return compiled_cap(self.sheep_max_speed)
 
     def _step_with_jacobian(self, x, d, u):
         """One RK4 step (the compiled step's arithmetic) and its exact derivatives

@@ -370,8 +370,8 @@ class BarrierQP:
         microseconds.  Otherwise ProxSuite solves the tick.
         """
         # Last tick's active rows alone, when there are any: the flock moves little in one
-        # tick, so they are usually this tick's active set too (measured on the 10 x 10
-        # benchmark: 211 of 218 such ticks), while rows violated at u_nom are often
+        # tick, so they are usually this tick's active set too (docs/performance.md),
+        # while rows violated at u_nom are often
         # satisfied once the active ones hold.  Missing rows are added one per step.
         work = (
             sorted(self._last_active) if self._last_active else (r < 0).nonzero()[0].tolist()
@@ -435,15 +435,15 @@ class BarrierQP:
         active and adds the ``GENERATION_STEP`` worst violations.  Keeping the
         active rows keeps the relaxation's optimum, so its cost never decreases
         and the rounds cannot undo each other; dropping the others keeps every
-        subset small (ProxSuite's time per iteration grows with the row count:
-        measured 0.6 ms at 40 rows, 3.4 ms at 140 on a 100 x 20 tick).
+        subset small (ProxSuite's time per iteration grows with the row count;
+        docs/performance.md).
 
         After ``MAX_ROUNDS`` the set only grows (twice the step per round), and
         the whole candidate set is solved at once only if it has at most
         ``MAX_WORKING_SET`` rows.  A working set that would outgrow that limit
         ends the tick unsolved (status ``'max_rounds'``) rather than hand
         ProxSuite a dense QP of thousands of rows (with slack, as many
-        variables: 160 s for 2,100 soft rows, measured).
+        variables, which takes minutes).
         Soft rows need this: every row with a positive slack at the optimum must
         be in the set, so the set can need dozens of rounds.
         """

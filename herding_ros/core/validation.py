@@ -7,6 +7,8 @@ robot; these helpers turn such inputs into ValueErrors at the boundary.
 from __future__ import annotations
 
 import math
+from dataclasses import field, fields
+from typing import Callable
 
 import numpy as np
 
@@ -71,3 +73,51 @@ def settings_from_dict(cls, values: dict | None, label: str):
             f'unknown {label} settings {unknown}; known: {sorted(cls.__dataclass_fields__)}'
         )
     return cls(**values)
+
+
+def setting(
+    default,
+    doc: str,
+    unit: str = '',
+    lo: float | None = None,
+    hi: float | None = None,
+    factory: Callable | None = None,
+    *,
+    choices: tuple | None = None,
+    integer: bool = False,
+):
+    """A settings dataclass field carrying its documentation, unit and what it admits
+    (a range, a set of words, integers only): ``check_settings`` reads it, and so do the
+    ROS parameters and docs/vocabulary.md, so each rule is written once, here."""
+    meta = {'doc': doc, 'unit': unit, 'range': (lo, hi), 'choices': choices, 'integer': integer}
+    if factory is not None:
+        return field(default_factory=factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def check_settings(obj, label: str = '') -> None:
+    """Every field of the dataclass ``obj`` within what its ``setting`` declares; a
+    ValueError naming the first that is not.  None and 'auto' are fields' own sentinels
+    (no cap, chosen at run time); a bool is not a number."""
+    for f in fields(obj):
+        meta, value = f.metadata, getattr(obj, f.name)
+        name = f'{label} {f.name}'.strip()
+        choices = meta.get('choices')
+        if choices is not None:
+            flag = isinstance(choices[0], bool)  # True / False: a bool, not 1 / 0
+            if value not in choices or (flag and not isinstance(value, (bool, np.bool_))):
+                raise ValueError(
+                    f'{name} must be one of {", ".join(map(str, choices))}, got {value!r}'
+                )
+            continue
+        lo, hi = meta.get('range', (None, None))
+        if lo is None or hi is None or value is None or value == 'auto':
+            continue
+        if (
+            isinstance(value, (bool, np.bool_))
+            or not isinstance(value, (int, float))
+            or not lo <= value <= hi
+        ):
+            raise ValueError(f'{name} must be a number in [{lo:g}, {hi:g}], got {value!r}')
+        if meta.get('integer') and int(value) != value:
+            raise ValueError(f'{name} must be an integer in [{lo:g}, {hi:g}], got {value!r}')

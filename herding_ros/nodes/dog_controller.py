@@ -42,6 +42,7 @@ from herding_ros.nodes.parameters import (
     PARAMETER_NAMES,
     declare_spec,
     field_value,
+    nested_value,
     parameter_table,
 )
 from herding_ros.nodes.pose_tracker import PoseTracker
@@ -282,7 +283,7 @@ class DogController(Node):
                         )
                 elif name.split('.', 1)[0] in NESTED and '.' in name:
                     group, key = name.split('.', 1)
-                    spec_changes.setdefault(group, {})[key] = value
+                    spec_changes.setdefault(group, {})[key] = nested_value(group, key, value)
                 elif name in SPEC_NAMES:
                     spec_changes[name] = field_value(name, value)
                 else:

@@ -125,6 +125,15 @@ def field_value(name: str, value):
 NESTED = {'practical': PracticalSettings, 'predictive': PredictiveSettings}
 
 
+def nested_value(group: str, key: str, value):
+    """A ``<group>.<key>`` ROS value as the settings field takes it: 0 is "none" for a
+    field whose default is None (ROS has no None), the same at start-up and live."""
+    f = NESTED[group].__dataclass_fields__.get(key)
+    if f is not None and f.default is None and value == 0:
+        return None
+    return value
+
+
 def declare_nested(node: Node, field_name: str) -> dict:
     """``<field>.<name>`` for every field of its settings class (a mapping in YAML).
 
@@ -134,17 +143,24 @@ def declare_nested(node: Node, field_name: str) -> dict:
     cls = NESTED[field_name]
     values = {}
     for f in dataclasses.fields(cls):
-        values[f.name] = declare(
+        raw = declare(
             node,
             f'{field_name}.{f.name}',
-            f.default,
-            f'{field_name} controller: {cls.__name__}.{f.name} (docs/{field_name}.md)',
+            0.0 if f.default is None else f.default,
+            f'{field_name} controller: {f.metadata.get("doc", f.name)}'
+            + (' (0 = none)' if f.default is None else ''),
         )
+        values[f.name] = nested_value(field_name, f.name, raw)
     try:
         cls(**values)
     except ValueError as exc:
         raise ValueError(f'parameter {field_name}.*: {exc}') from None
     return values
+
+
+def _ros_values(values: dict):
+    """(name, value) pairs with None written as ROS writes "none": 0."""
+    return ((k, 0.0 if v is None else v) for k, v in values.items())
 
 
 def parameter_table() -> list:
@@ -181,7 +197,7 @@ def spec_parameters(spec: ControlSpec, names: Iterable[str] | None = None) -> di
             out.update(
                 {
                     f'{f.name}.{k}': v
-                    for k, v in dataclasses.asdict(NESTED[f.name].from_dict(value)).items()
+                    for k, v in _ros_values(dataclasses.asdict(NESTED[f.name].from_dict(value)))
                 }
             )
         elif value is None:
