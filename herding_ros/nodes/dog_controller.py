@@ -384,9 +384,7 @@ class DogController(Node):
 
     def status(self) -> dict:
         """What ``herding_ctl status`` prints: state, controller, rate, poses, diagnostic."""
-        stale = self.sheep.stale(self.params['pose_timeout']) + self.dogs.stale(
-            self.params['pose_timeout']
-        )
+        stale = self._stale()
         return {
             'node': self.get_fully_qualified_name(),
             'kind': 'dog_controller',
@@ -420,33 +418,48 @@ class DogController(Node):
             self._tick_cost = cost if not self._tick_cost else 0.95 * self._tick_cost + 0.05 * cost
 
     def _tick(self) -> None:
+        """Stopped (disabled, stale poses), or poses -> policy -> checked commands."""
         self.ticks += 1
-        p = self.params
         self._measure_loop()
         if not self.enabled:
-            self.publish_zero()
-            self.state = 'DISABLED: every dog stopped'
-            if not self.sheep.stale(p['pose_timeout']) + self.dogs.stale(p['pose_timeout']):
-                self._read_poses()  # drawn while stopped
-            if self.ticks % max(1, int(self.spec.control_rate)) == 0:
-                self._diagnose(
-                    DiagnosticStatus.WARN, 'disabled: every dog stopped', {'enabled': False}
-                )
-            self._publish_markers()
-            return
+            self._stop_disabled()
+        elif self._poses_fresh():
+            out, poses = self._control()
+            if out is not None:
+                self._send(out, *poses)
+        self._publish_markers()
+
+    def _stale(self) -> list[str]:
+        timeout = self.params['pose_timeout']
+        return self.sheep.stale(timeout) + self.dogs.stale(timeout)
+
+    def _stop_disabled(self) -> None:
+        self.publish_zero()
+        self.state = 'DISABLED: every dog stopped'
+        if not self._stale():
+            self._read_poses()  # drawn while stopped
+        if self.ticks % max(1, int(self.spec.control_rate)) == 0:
+            self._diagnose(DiagnosticStatus.WARN, 'disabled: every dog stopped', {'enabled': False})
+
+    def _poses_fresh(self) -> bool:
+        """True when every pose is fresh; otherwise every dog is stopped, and why is said."""
         if self.ticks % max(1, int(self.spec.control_rate)) == 1:  # once a second
             self.sheep.refresh_publishers()
             self.dogs.refresh_publishers()
-        stale = self.sheep.stale(p['pose_timeout']) + self.dogs.stale(p['pose_timeout'])
-        if stale:
-            self.stale_ticks += 1
-            self.status_counts['stale'] += 1
-            self.log('warning', f'stale or missing poses {stale}: dogs stopped', 'stale')
-            self.publish_zero()
-            self._diagnose_due(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
-            self.state = f'STALE POSES {stale}: dogs stopped'
-            self._publish_markers()  # the zones, before any pose
-            return
+        stale = self._stale()
+        if not stale:
+            return True
+        self.stale_ticks += 1
+        self.status_counts['stale'] += 1
+        self.log('warning', f'stale or missing poses {stale}: dogs stopped', 'stale')
+        self.publish_zero()
+        self._diagnose_due(DiagnosticStatus.WARN, f'stale poses: {stale}', {})
+        self.state = f'STALE POSES {stale}: dogs stopped'
+        return False
+
+    def _control(self):
+        """(this tick's ControlResult, (dog points, dog poses)); (None, None) when the policy
+        gave no command, after stopping every dog and saying why."""
         sheep_poses, sheep_xy, dog_poses, dog_xy = self._read_poses()
         self._report_intrusions(sheep_xy)
         try:
@@ -460,15 +473,17 @@ class DogController(Node):
                 )
             if self.spec.adaptive:
                 self.policy.observe(self.get_clock().now().nanoseconds * 1e-9, sheep_xy, dog_xy)
-            out = self.policy(sheep_xy, dog_xy)
+            return self.policy(sheep_xy, dog_xy), (dog_xy, dog_poses)
         except ValueError as exc:  # includes coincident agents
             self.failures += 1
             self.log('error', f'no command this tick: {exc}', 'no_command')
             self.publish_zero()
             self._diagnose_due(DiagnosticStatus.ERROR, str(exc), {})
             self.state = f'NO COMMAND: {exc}'
-            self._publish_markers()
-            return
+            return None, None
+
+    def _checked(self, out) -> np.ndarray:
+        """The result's velocities, zero if it gave no certified answer; counted, logged."""
         self.status_counts[out.status] += 1
         if out.plan_status:
             self.plan_counts[out.plan_status] += 1
@@ -481,13 +496,18 @@ class DogController(Node):
         u = np.asarray(out.u, dtype=float)
         if not out.ok or not np.isfinite(u).all():
             self.failures += 1
-            u = np.zeros_like(u)
             self.log('error', f'QP {out.status}: every dog stopped this tick', 'qp_failed')
-        elif out.status in ('relaxed', 'collision_only'):
+            return np.zeros_like(u)
+        if out.status in ('relaxed', 'collision_only'):
             self.log('warning', f'QP {out.status}: the hard rows could not all hold', 'qp_relaxed')
-        # The last check: no dog is sent off the table, whatever the controller said.
+        return u
+
+    def _send(self, out, dog_xy: np.ndarray, dog_poses: np.ndarray) -> None:
+        """The geofence (the last check: no dog is sent off the table, whatever the
+        controller said), the offset-point map, one command per dog, the diagnostic."""
+        p = self.params
         u, fenced = geofence(
-            u,
+            self._checked(out),
             dog_xy,
             dog_poses,
             self.spec.arena,
@@ -505,42 +525,43 @@ class DogController(Node):
             )
             self.commands.send(k, v, w)
         self.last_result = out
+        relaxed = out.status in ('relaxed', 'collision_only')
         level = (
             DiagnosticStatus.ERROR
             if not out.ok
             else DiagnosticStatus.WARN
-            if out.status in ('relaxed', 'collision_only')
+            if relaxed
             else DiagnosticStatus.OK
         )
-        self._diagnose_due(
-            level,
-            out.status,
-            lambda: {
-                'qp_status': out.status,
-                'solve_time_us': f'{out.solve_time * 1e6:.1f}',
-                'min_barrier': f'{out.min_barrier:.6g}',
-                'max_slack': f'{out.max_slack:.6g}',
-                'qp_failures': self.failures,
-                'geofenced_commands': self.geofenced,
-                'dropped_poses': self.sheep.dropped + self.dogs.dropped,
-                'implausible_poses': self.sheep.implausible + self.dogs.implausible,
-                **(
-                    {
-                        'plan_status': out.plan_status,
-                        'plan_status_counts': dict(self.plan_counts),
-                        'collision_gain': f'{out.collision_gain:.3g}',
-                    }
-                    if out.plan_status
-                    else {}
-                ),
-                'intruding_sheep': len(self._intruders),
-                **self._estimate_values(),
-            },
-        )
+        self._diagnose_due(level, out.status, lambda: self._tick_values(out))
         self.state = f'{self.spec.controller}: {out.status}' + (
             f', expelling {len(self._intruders)} sheep' if self._intruders else ''
         )
-        self._publish_markers()
+
+    def _tick_values(self, out) -> dict:
+        """The diagnostic's values of a commanded tick."""
+        plan = (
+            {
+                'plan_status': out.plan_status,
+                'plan_status_counts': dict(self.plan_counts),
+                'collision_gain': f'{out.collision_gain:.3g}',
+            }
+            if out.plan_status
+            else {}
+        )
+        return {
+            'qp_status': out.status,
+            'solve_time_us': f'{out.solve_time * 1e6:.1f}',
+            'min_barrier': f'{out.min_barrier:.6g}',
+            'max_slack': f'{out.max_slack:.6g}',
+            'qp_failures': self.failures,
+            'geofenced_commands': self.geofenced,
+            'dropped_poses': self.sheep.dropped + self.dogs.dropped,
+            'implausible_poses': self.sheep.implausible + self.dogs.implausible,
+            **plan,
+            'intruding_sheep': len(self._intruders),
+            **self._estimate_values(),
+        }
 
     def _estimate_values(self) -> dict:
         """The sheep-model estimate, its uncertainty and margin (estimate_model only)."""
