@@ -125,6 +125,16 @@ class RosHarness:
                 return True
         return until is None
 
+    def call_enable(self, node, value: bool):
+        """The reply of ``node``'s ``~/enable`` service to ``value`` (simulated time)."""
+        from std_srvs.srv import SetBool
+
+        client = self.node.create_client(SetBool, f'{node.get_fully_qualified_name()}/enable')
+        assert self.advance(2.0, until=client.service_is_ready)
+        future = client.call_async(SetBool.Request(data=value))
+        assert self.advance(2.0, until=future.done)
+        return future.result()
+
     def close(self) -> None:
         self.executor.shutdown()
         for n in self.nodes:

@@ -366,23 +366,13 @@ def test_herding_sim_gives_the_node_the_scenario_under_the_same_names(ros):
     assert dataclasses.asdict(node.spec.settings)['core_zone'] == 'nearest'
 
 
-def _call_enable(ros, node, value: bool):
-    from std_srvs.srv import SetBool
-
-    client = ros.node.create_client(SetBool, f'{node.get_fully_qualified_name()}/enable')
-    assert ros.advance(2.0, until=client.service_is_ready)
-    future = client.call_async(SetBool.Request(data=value))
-    assert ros.advance(2.0, until=future.done)
-    return future.result()
-
-
 def test_enable_service_stops_and_restarts_the_dogs(ros):
     node = ros.add(DogController, **PARAMS)
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     diags = ros.collect(DiagnosticArray, '/diagnostics')
     ros.advance(0.4, every=feed(ros))
     assert any(c.linear.x != 0 or c.angular.z != 0 for c in cmds)
-    reply = _call_enable(ros, node, False)
+    reply = ros.call_enable(node, False)
     assert reply.success and 'disabled' in reply.message
     del cmds[:]
     ros.advance(1.2, every=feed(ros))
@@ -390,7 +380,7 @@ def test_enable_service_stops_and_restarts_the_dogs(ros):
     states = [kv.value for d in diags for s in d.status for kv in s.values if kv.key == 'enabled']
     assert 'False' in states
     assert all(s.name == 'herding_ros: /dog_controller' for d in diags for s in d.status)
-    assert _call_enable(ros, node, True).success
+    assert ros.call_enable(node, True).success
     del cmds[:]
     ros.advance(0.4, every=feed(ros))
     assert any(c.linear.x != 0 or c.angular.z != 0 for c in cmds)
@@ -401,7 +391,7 @@ def test_start_disabled_sends_only_zero_until_enabled(ros):
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     ros.advance(0.6, every=feed(ros))
     assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
-    assert _call_enable(ros, node, True).success
+    assert ros.call_enable(node, True).success
     del cmds[:]
     ros.advance(0.4, every=feed(ros))
     assert any(c.linear.x != 0 or c.angular.z != 0 for c in cmds)

@@ -7,7 +7,6 @@ import threading
 
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from std_srvs.srv import SetBool
 from visualization_msgs.msg import MarkerArray
 
 from herding_ros.nodes.dog_controller import DogController
@@ -25,14 +24,6 @@ PARAMS = dict(
 )
 
 
-def _call_enable(ros, node, value: bool):
-    client = ros.node.create_client(SetBool, f'{node.get_fully_qualified_name()}/enable')
-    assert ros.advance(2.0, until=client.service_is_ready)
-    future = client.call_async(SetBool.Request(data=value))
-    assert ros.advance(2.0, until=future.done)
-    return future.result()
-
-
 def test_a_late_enable_with_a_sheep_inside_drives_the_dog_instead_of_stranding_it(ros):
     """The sheep walked into the zone while the dogs were disabled: on enable the
     controller names it and commands the dog (no 'no command' tick)."""
@@ -45,7 +36,7 @@ def test_a_late_enable_with_a_sheep_inside_drives_the_dog_instead_of_stranding_i
 
     ros.advance(0.5, every=feed)
     assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
-    assert _call_enable(ros, node, True).success
+    assert ros.call_enable(node, True).success
     del cmds[:]
     ros.advance(1.0, every=feed)
     assert node.failures == 0
@@ -69,7 +60,7 @@ def test_sheep_simulator_holds_still_until_enabled(ros):
     ros.advance(0.5, every=dog)
     assert poses and pose_from_msg(poses[-1]).x == 1.0  # disabled: held still
     assert not node.status()['enabled'] and 'DISABLED' in node.status()['state']
-    assert _call_enable(ros, node, True).success
+    assert ros.call_enable(node, True).success
     ros.advance(0.5, every=dog)
     assert pose_from_msg(poses[-1]).x < 0.99  # enabled: walks to the goal
     assert poses[-1].header.frame_id == 'map'
@@ -92,7 +83,7 @@ def test_sheep_robots_get_zero_while_disabled(ros):
 
     ros.advance(0.4, every=feed)
     assert any(c.linear.x > 0 for c in cmds)
-    assert _call_enable(ros, node, False).success
+    assert ros.call_enable(node, False).success
     del cmds[:]
     ros.advance(0.4, every=feed)
     assert cmds and all(c.linear.x == 0 and c.angular.z == 0 for c in cmds)
@@ -139,7 +130,7 @@ def test_markers_show_the_state_in_the_frame_asked_for(ros):
     spaces = {m.ns for ma in marks for m in ma.markers}
     assert {'dogs', 'sheep'} <= spaces  # robots drawn while disabled
     assert {m.header.frame_id for ma in marks for m in ma.markers} == {'vicon_world'}
-    _call_enable(ros, node, True)
+    ros.call_enable(node, True)
     del marks[:]
     ros.advance(0.8, every=feed)
     states = [m.text for ma in marks for m in ma.markers if m.ns == 'state']

@@ -63,6 +63,12 @@ def true_model(nominal: Scenario, error: float, seed: int) -> Scenario:
     )
 
 
+def _in_disc(rng, centre: np.ndarray, radius: float) -> np.ndarray:
+    """A point uniform in the disc (radius first, then angle: the streams depend on it)."""
+    rho, ang = radius * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+    return centre + rho * np.array([np.cos(ang), np.sin(ang)])
+
+
 def _place(rng, count, sample, ok) -> np.ndarray:
     """Rejection sampling: ``count`` points from ``sample()`` each passing ``ok(p, placed)``."""
     placed: list[np.ndarray] = []
@@ -126,8 +132,7 @@ def random_scenario(
     sep = float(config['min_sheep_separation'])
 
     def in_flock():
-        rho, ang = r_flock * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
-        return centre + rho * np.array([np.cos(ang), np.sin(ang)])
+        return _in_disc(rng, centre, r_flock)
 
     sheep = _place(
         rng, n_sheep, in_flock, lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl)
@@ -184,8 +189,7 @@ def _recovery(
     sep = float(config['min_sheep_separation'])
 
     def in_zone():
-        rho, ang = inner * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
-        return centre + rho * np.array([np.cos(ang), np.sin(ang)])
+        return _in_disc(rng, centre, inner)
 
     sheep = _place(
         rng, n_sheep, in_zone, lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl)
@@ -265,8 +269,7 @@ def _arena(
     )[0]
 
     def in_flock():
-        rho, ang = r_flock * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
-        return centre + rho * np.array([np.cos(ang), np.sin(ang)])
+        return _in_disc(rng, centre, r_flock)
 
     sheep = _place(
         rng,
