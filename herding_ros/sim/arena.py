@@ -230,119 +230,131 @@ class RobotBodies:
 
 def simulate_arena(scenario, policy):
     """Run ``policy`` on a non-ideal scenario; returns a Trajectory with its metrics."""
-    rng = np.random.default_rng(scenario.seed)
-    model, d = scenario.model, scenario.offset_distance
-    dt = 1.0 / scenario.control_rate
-    ticks, sub = scenario.ticks, scenario.substeps
-    h = dt / sub
-    n, m = len(scenario.sheep), len(scenario.dogs)
-    dog_robot, sheep_robot = scenario.dog_mode == 'robot', scenario.sheep_mode == 'robot'
-    dog_th, sheep_th = initial_headings(scenario)
-    dogs = _poses(np.asarray(scenario.dogs, float), dog_th, d if dog_robot else 0.0)
-    sheep = _poses(np.asarray(scenario.sheep, float), sheep_th, d if sheep_robot else 0.0)
-    if not dog_robot:
-        dogs[:, 2] = 0.0
-    if not sheep_robot:
-        sheep[:, 2] = 0.0
-    bounds = scenario.arena
-    bodies = RobotBodies(scenario, dogs, sheep)
-    truth = np.r_[dogs, sheep]
-    mocap = MotionCapture(scenario, rng, truth)
-    link = CommandLink(m + n, scenario.cmd_latency, scenario.cmd_drop, rng)
-    wheels = np.zeros((m + n, 2))
-    point_u = np.zeros((m, 2))  # point dogs' velocity as delivered
-    max_change = None if scenario.max_acceleration is None else scenario.max_acceleration * h
+    return ArenaRun(scenario, policy).run()
 
-    controller = getattr(policy, 'controller', None)  # its collision rows see bodies
 
-    times = np.arange(ticks + 1) * dt
-    sheep_rec = np.empty((ticks + 1, n, 2))
-    dog_rec = np.empty((ticks + 1, m, 2))
-    vel = np.zeros((ticks, m, 2))
-    sheep_rec[0], dog_rec[0] = sheep[:, :2], dogs[:, :2]
-    traj = Trajectory(times, sheep_rec, dog_rec, vel)
-    done, top_sheep = ticks, 0.0
-    mocap.capture(0.0, np.r_[dogs, sheep])
-    for k in range(ticks):
-        t = k * dt
-        seen = mocap.read(t)
-        seen_dogs, seen_sheep = seen[:m], seen[m:]
-        dog_pts = offset_points(seen_dogs, d) if dog_robot else seen_dogs[:, :2]
-        sheep_pts = offset_points(seen_sheep, d) if sheep_robot else seen_sheep[:, :2]
-        if controller is not None:
-            controller.set_bodies(
-                body_offsets(seen_sheep, d if sheep_robot else 0.0),
-                body_offsets(seen_dogs, d if dog_robot else 0.0),
-            )
-        try:
-            out = policy(sheep_pts, dog_pts)
-            u = cap_speed(np.asarray(out.u, dtype=float).reshape(m, 2), scenario.dog_max_speed)
-            if not np.isfinite(u).all():
-                u = np.zeros((m, 2))
-            if dog_robot:  # dog_controller's last check, as on the table
-                u = geofence(
-                    u,
-                    dog_pts,
-                    seen_dogs,
-                    bounds,
-                    scenario.wall_margin,
-                    scenario.robot_radius + GEOFENCE_CLEARANCE,
-                )[0]
-            cmd = np.zeros((m + n, 2))
-            if dog_robot:
-                cmd[:m] = wheel_commands(
-                    u, seen_dogs[:, 2], d, scenario.wheel_base, scenario.wheel_max_speed
-                )
-            else:
-                cmd[:m] = u  # a point dog's "wheels" are its velocity
-            if sheep_robot:
-                u_s = cap_speed(model.velocity(sheep_pts, dog_pts), scenario.sheep_max_speed)
-                u_s = bumper(
-                    u_s,
-                    seen_sheep,
-                    np.r_[seen_sheep[:, :2], seen_dogs[:, :2]],
-                    scenario.sheep_reach,
-                )
-                cmd[m:] = wheel_commands(
-                    u_s, seen_sheep[:, 2], d, scenario.wheel_base, scenario.wheel_max_speed
-                )
-            link.send(t, cmd)
-            for s in range(sub):
-                ts = t + s * h
-                link.deliver(ts)
-                if dog_robot:
-                    wheels[:m] = _follow(wheels[:m], link.target[:m], max_change)
-                    _drive(dogs, wheels[:m], scenario.wheel_base, h)
-                else:
-                    point_u = link.target[:m].copy()
-                    dogs[:, :2] += h * point_u
-                dog_now = offset_points(dogs, d) if dog_robot else dogs[:, :2]
-                if sheep_robot:
-                    wheels[m:] = _follow(wheels[m:], link.target[m:], max_change)
-                    _drive(sheep, wheels[m:], scenario.wheel_base, h)
-                else:
-                    sheep[:, :2] = sheep_rk4_capped(
-                        model, sheep[:, :2], dog_now, h, scenario.sheep_max_speed
-                    )
-                bodies.resolve(dogs, sheep)
-                mocap.capture(ts + h, np.r_[dogs, sheep])
-            if not np.isfinite(sheep).all():
-                raise CoincidentAgentsError('sheep state became non-finite')
-        except CoincidentAgentsError as exc:
-            traj.error = f'tick {k}: {exc}'
-            done = k
-            break
-        traj.record(out)
-        step = dogs[:, :2] - dog_rec[k]
-        vel[k] = step / dt
-        top_sheep = max(
-            top_sheep, float(np.linalg.norm(sheep[:, :2] - sheep_rec[k], axis=1).max()) / dt
+class ArenaRun:
+    """One run of the arena loop: the true robots, the motion capture, the command link."""
+
+    def __init__(self, scenario, policy) -> None:
+        self.scenario, self.policy = scenario, policy
+        self.model = scenario.model
+        self.rng = np.random.default_rng(scenario.seed)
+        self.d = scenario.offset_distance
+        self.dt = 1.0 / scenario.control_rate
+        self.h = self.dt / scenario.substeps
+        self.n, self.m = len(scenario.sheep), len(scenario.dogs)
+        self.dog_robot = scenario.dog_mode == 'robot'
+        self.sheep_robot = scenario.sheep_mode == 'robot'
+        dog_th, sheep_th = initial_headings(scenario)
+        d = self.d
+        self.dogs = _poses(np.asarray(scenario.dogs, float), dog_th, d if self.dog_robot else 0.0)
+        self.sheep = _poses(
+            np.asarray(scenario.sheep, float), sheep_th, d if self.sheep_robot else 0.0
         )
-        sheep_rec[k + 1], dog_rec[k + 1] = sheep[:, :2], dogs[:, :2]
-    traj.contacts = bodies.counts()
-    finish(scenario, traj, done)
-    traj.metrics.update(max_sheep_speed=top_sheep, off_table=_off_table(traj, bounds))
-    return traj
+        if not self.dog_robot:
+            self.dogs[:, 2] = 0.0
+        if not self.sheep_robot:
+            self.sheep[:, 2] = 0.0
+        self.bodies = RobotBodies(scenario, self.dogs, self.sheep)
+        self.mocap = MotionCapture(scenario, self.rng, np.r_[self.dogs, self.sheep])
+        self.link = CommandLink(self.m + self.n, scenario.cmd_latency, scenario.cmd_drop, self.rng)
+        self.wheels = np.zeros((self.m + self.n, 2))
+        acc = scenario.max_acceleration
+        self.max_change = None if acc is None else acc * self.h
+        self.controller = getattr(policy, 'controller', None)  # its collision rows see bodies
+
+    def run(self):
+        sc, m, n, dt = self.scenario, self.m, self.n, self.dt
+        ticks = sc.ticks
+        sheep_rec = np.empty((ticks + 1, n, 2))
+        dog_rec = np.empty((ticks + 1, m, 2))
+        vel = np.zeros((ticks, m, 2))
+        sheep_rec[0], dog_rec[0] = self.sheep[:, :2], self.dogs[:, :2]
+        traj = Trajectory(np.arange(ticks + 1) * dt, sheep_rec, dog_rec, vel)
+        done, top_sheep = ticks, 0.0
+        self.mocap.capture(0.0, np.r_[self.dogs, self.sheep])
+        for k in range(ticks):
+            try:
+                out = self._tick(k * dt)
+            except CoincidentAgentsError as exc:
+                traj.error = f'tick {k}: {exc}'
+                done = k
+                break
+            traj.record(out)
+            vel[k] = (self.dogs[:, :2] - dog_rec[k]) / dt
+            step = np.linalg.norm(self.sheep[:, :2] - sheep_rec[k], axis=1).max()
+            top_sheep = max(top_sheep, float(step) / dt)
+            sheep_rec[k + 1], dog_rec[k + 1] = self.sheep[:, :2], self.dogs[:, :2]
+        traj.contacts = self.bodies.counts()
+        finish(sc, traj, done)
+        traj.metrics.update(max_sheep_speed=top_sheep, off_table=_off_table(traj, sc.arena))
+        return traj
+
+    def _tick(self, t: float):
+        """The policy on the newest frames, the commands sent, the tick's physics."""
+        m, d = self.m, self.d
+        seen = self.mocap.read(t)
+        seen_dogs, seen_sheep = seen[:m], seen[m:]
+        dog_pts = offset_points(seen_dogs, d) if self.dog_robot else seen_dogs[:, :2]
+        sheep_pts = offset_points(seen_sheep, d) if self.sheep_robot else seen_sheep[:, :2]
+        if self.controller is not None:
+            self.controller.set_bodies(
+                body_offsets(seen_sheep, d if self.sheep_robot else 0.0),
+                body_offsets(seen_dogs, d if self.dog_robot else 0.0),
+            )
+        out = self.policy(sheep_pts, dog_pts)
+        cmd = np.zeros((m + self.n, 2))
+        cmd[:m] = self._dog_commands(out, dog_pts, seen_dogs)
+        if self.sheep_robot:
+            cmd[m:] = self._sheep_commands(sheep_pts, dog_pts, seen_sheep, seen_dogs)
+        self.link.send(t, cmd)
+        self._physics(t)
+        if not np.isfinite(self.sheep).all():
+            raise CoincidentAgentsError('sheep state became non-finite')
+        return out
+
+    def _dog_commands(self, out, dog_pts, seen_dogs) -> np.ndarray:
+        """Capped, geofenced (dog_controller's last check, as on the table), as wheels."""
+        sc = self.scenario
+        u = cap_speed(np.asarray(out.u, dtype=float).reshape(self.m, 2), sc.dog_max_speed)
+        if not np.isfinite(u).all():
+            u = np.zeros((self.m, 2))
+        if not self.dog_robot:
+            return u  # a point dog's "wheels" are its velocity
+        clearance = sc.robot_radius + GEOFENCE_CLEARANCE
+        u = geofence(u, dog_pts, seen_dogs, sc.arena, sc.wall_margin, clearance)[0]
+        return wheel_commands(u, seen_dogs[:, 2], self.d, sc.wheel_base, sc.wheel_max_speed)
+
+    def _sheep_commands(self, sheep_pts, dog_pts, seen_sheep, seen_dogs) -> np.ndarray:
+        """sheepdynamics at the sheep robots' offset points, capped, bumpered, as wheels."""
+        sc = self.scenario
+        u_s = cap_speed(self.model.velocity(sheep_pts, dog_pts), sc.sheep_max_speed)
+        others = np.r_[seen_sheep[:, :2], seen_dogs[:, :2]]
+        u_s = bumper(u_s, seen_sheep, others, sc.sheep_reach)
+        return wheel_commands(u_s, seen_sheep[:, 2], self.d, sc.wheel_base, sc.wheel_max_speed)
+
+    def _physics(self, t: float) -> None:
+        """The tick's sub-steps: wheels, arcs or RK4, contacts, motion-capture frames."""
+        sc, m, h, link = self.scenario, self.m, self.h, self.link
+        for s in range(sc.substeps):
+            ts = t + s * h
+            link.deliver(ts)
+            if self.dog_robot:
+                self.wheels[:m] = _follow(self.wheels[:m], link.target[:m], self.max_change)
+                _drive(self.dogs, self.wheels[:m], sc.wheel_base, h)
+            else:
+                self.dogs[:, :2] += h * link.target[:m].copy()
+            dog_now = offset_points(self.dogs, self.d) if self.dog_robot else self.dogs[:, :2]
+            if self.sheep_robot:
+                self.wheels[m:] = _follow(self.wheels[m:], link.target[m:], self.max_change)
+                _drive(self.sheep, self.wheels[m:], sc.wheel_base, h)
+            else:
+                self.sheep[:, :2] = sheep_rk4_capped(
+                    self.model, self.sheep[:, :2], dog_now, h, sc.sheep_max_speed
+                )
+            self.bodies.resolve(self.dogs, self.sheep)
+            self.mocap.capture(ts + h, np.r_[self.dogs, self.sheep])
 
 
 def sheep_rk4_capped(
