@@ -27,12 +27,16 @@ from herding_ros.core.design import check_design, intrusions
 from herding_ros.core.limits import GEOFENCE_CLEARANCE, geofence
 from herding_ros.core.unicycle import body_offsets, offset_point_command, offset_points
 from herding_ros.nodes.messages import (
+    COMMANDS,
+    SWITCH,
+    TOPICS,
     Commands,
     LogThrottle,
     MarkerBoard,
     check_range,
     check_templates,
     declare,
+    declare_all,
     diagnostic,
     diagnostic_values,
     refuse_unknown,
@@ -177,30 +181,7 @@ class DogController(Node):
         d = {}
         d['sheep_names'] = declare(self, 'sheep_names', ['sheep1'], 'names of the sheep robots')
         d['dog_names'] = declare(self, 'dog_names', ['dog1'], 'names of the dog robots')
-        d['pose_topic'] = declare(
-            self,
-            'pose_topic',
-            '/vicon/{name}/{name}',
-            'pose topic template; {name} is replaced by a robot name',
-        )
-        d['pose_type'] = declare(
-            self,
-            'pose_type',
-            'PoseStamped',
-            'PoseStamped (ros2-vicon-receiver) or TransformStamped (vicon_bridge)',
-        )
-        d['cmd_vel_topic'] = declare(
-            self, 'cmd_vel_topic', '/{name}/cmd_vel', 'velocity command topic template for each dog'
-        )
-        d['cmd_vel_type'] = declare(
-            self, 'cmd_vel_type', 'Twist', "Twist, or TwistStamped (Jazzy's diff_drive_controller)"
-        )
-        d['cmd_vel_frame_id'] = declare(
-            self, 'cmd_vel_frame_id', 'base_link', "a TwistStamped command's header.frame_id"
-        )
-        d['frame_id'] = declare(
-            self, 'frame_id', 'map', 'frame of the poses and markers (ros2-vicon-receiver: map)'
-        )
+        d.update(declare_all(self, TOPICS + COMMANDS + SWITCH))
         d['max_linear_speed'] = declare(
             self, 'max_linear_speed', 0.5, "the dog robot's cap on |v| [m/s]", 1e-3, 10.0
         )
@@ -226,18 +207,6 @@ class DogController(Node):
             1e-3,
             1e3,
         )
-        d['start_enabled'] = declare(
-            self,
-            'start_enabled',
-            True,
-            'command the dogs from the start (false: zero Twists until '
-            '~/enable is called with true; recommended on hardware)',
-        )
-        if d['pose_type'] not in ('PoseStamped', 'TransformStamped'):
-            raise ValueError(
-                f'parameter pose_type must be PoseStamped or TransformStamped, '
-                f'got {d["pose_type"]!r}'
-            )
         for key in ('sheep_names', 'dog_names'):
             if not d[key] or len(set(d[key])) != len(d[key]) or not all(d[key]):
                 raise ValueError(f'parameter {key} must be non-empty, unique names')

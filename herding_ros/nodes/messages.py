@@ -170,6 +170,44 @@ class Commands:
         return [pub.wait_for_all_acked(Duration(seconds=seconds)) for pub in self.pubs]
 
 
+#: Parameters several nodes share, each with its default in this one place: the topics
+#: and frames of motion capture and of the robots' commands, and the start switch.
+TOPICS = (
+    ('pose_topic', '/vicon/{name}/{name}', 'pose topic template; {name} is a robot name'),
+    (
+        'pose_type',
+        'PoseStamped',
+        'PoseStamped (ros2-vicon-receiver) or TransformStamped (vicon_bridge)',
+    ),
+    ('frame_id', 'map', 'frame of the poses and markers (ros2-vicon-receiver: map)'),
+)
+COMMANDS = (
+    ('cmd_vel_topic', '/{name}/cmd_vel', 'velocity command topic template for each robot'),
+    ('cmd_vel_type', 'Twist', "Twist, or TwistStamped (Jazzy's diff_drive_controller)"),
+    ('cmd_vel_frame_id', 'base_link', "a TwistStamped command's header.frame_id"),
+)
+SWITCH = (
+    (
+        'start_enabled',
+        True,
+        'act from the start (false: the robots are held still until '
+        '~/enable is called with true; recommended on hardware)',
+    ),
+)
+
+
+def declare_all(node: Node, rows) -> dict:
+    """``declare`` for each (name, default, description[, lo, hi]) row; name -> value.
+    A pose_type outside POSE_TYPES is refused here, for every node that reads poses."""
+    values = {row[0]: declare(node, *row) for row in rows}
+    if 'pose_type' in values and values['pose_type'] not in POSE_TYPES:
+        raise ValueError(
+            f'parameter pose_type must be PoseStamped or TransformStamped, '
+            f'got {values["pose_type"]!r}'
+        )
+    return values
+
+
 def check_templates(params: dict, n_pose: int, n_cmd: int) -> None:
     """Refuse templates without ``{name}`` when several robots would share one topic."""
     for key, count in (('pose_topic', n_pose), ('cmd_vel_topic', n_cmd)):

@@ -26,9 +26,12 @@ from rclpy.qos import qos_profile_sensor_data
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.unicycle import diff_drive_limit, unicycle_step
 from herding_ros.nodes.messages import (
+    COMMANDS,
     POSE_TYPES,
+    TOPICS,
     check_templates,
     declare,
+    declare_all,
     flat_points,
     pose_msg,
     refuse_unknown,
@@ -58,16 +61,7 @@ class MockVicon(Node):
         p['initial_poses'] = declare(
             self, 'initial_poses', [0.0, 0.0, 0.0], 'flat [x, y, theta, ...] in m and rad'
         )
-        p['pose_topic'] = declare(self, 'pose_topic', '/vicon/{name}/{name}', 'pose topic template')
-        p['pose_type'] = declare(
-            self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped'
-        )
-        p['cmd_vel_topic'] = declare(
-            self, 'cmd_vel_topic', '/{name}/cmd_vel', 'Twist topic template'
-        )
-        p['frame_id'] = declare(
-            self, 'frame_id', 'map', 'frame of published poses (ros2-vicon-receiver: map)'
-        )
+        p.update(declare_all(self, TOPICS + COMMANDS[:1]))
         p['nan_probability'] = declare(
             self, 'nan_probability', 0.0, 'probability a frame carries NaN (occlusion)', 0.0, 1.0
         )
@@ -97,8 +91,6 @@ class MockVicon(Node):
         p['robot_radius'] = declare(self, 'robot_radius', 0.07, "robot body's radius [m]", 0.0, 1.0)
         p['seed'] = declare(self, 'seed', 0, 'random seed of noise and drops', 0, 2**31 - 1)
         self.arena = check_bounds('parameter arena', p['arena']) if p['arena'] else None
-        if p['pose_type'] not in POSE_TYPES:
-            raise ValueError(f'parameter pose_type must be one of {sorted(POSE_TYPES)}')
         refuse_unknown(self)
         check_templates(p, len(p['robot_names']), len(p['robot_names']))
         self.p = p

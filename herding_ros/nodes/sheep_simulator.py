@@ -31,10 +31,14 @@ from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import SheepModel
 from herding_ros.core.unicycle import bumper, offset_point_command, offset_points
 from herding_ros.nodes.messages import (
+    COMMANDS,
     POSE_TYPES,
+    SWITCH,
+    TOPICS,
     Commands,
     check_templates,
     declare,
+    declare_all,
     flat_points,
     pose_msg,
     refuse_unknown,
@@ -58,28 +62,7 @@ class SheepSimulator(Node):
         p['initial_positions'] = declare(
             self, 'initial_positions', [1.0, 0.0], 'virtual sheep start, flat [x, y, ...] in m'
         )
-        p['pose_topic'] = declare(self, 'pose_topic', '/vicon/{name}/{name}', 'pose topic template')
-        p['pose_type'] = declare(
-            self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped'
-        )
-        p['cmd_vel_topic'] = declare(
-            self, 'cmd_vel_topic', '/{name}/cmd_vel', 'velocity command topic template (robot mode)'
-        )
-        p['cmd_vel_type'] = declare(
-            self, 'cmd_vel_type', 'Twist', "Twist, or TwistStamped (Jazzy's diff_drive_controller)"
-        )
-        p['cmd_vel_frame_id'] = declare(
-            self, 'cmd_vel_frame_id', 'base_link', "a TwistStamped command's header.frame_id"
-        )
-        p['frame_id'] = declare(
-            self, 'frame_id', 'map', 'frame of published poses (ros2-vicon-receiver: map)'
-        )
-        p['start_enabled'] = declare(
-            self,
-            'start_enabled',
-            True,
-            'move the sheep from the start (false: hold still until ~/enable is called with true)',
-        )
+        p.update(declare_all(self, TOPICS + COMMANDS + SWITCH))
         p.update(
             declare_spec(
                 self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed', 'robot_radius')
@@ -114,8 +97,6 @@ class SheepSimulator(Node):
         p['pose_timeout'] = declare(self, 'pose_timeout', 0.5, 'stale pose age [s]', 1e-3, 60.0)
         if p['mode'] not in ('virtual', 'robot'):
             raise ValueError(f'parameter mode must be virtual or robot, got {p["mode"]!r}')
-        if p['pose_type'] not in POSE_TYPES:
-            raise ValueError(f'parameter pose_type must be one of {sorted(POSE_TYPES)}')
         refuse_unknown(self)
         check_templates(
             p,
