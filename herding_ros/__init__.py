@@ -5,7 +5,7 @@ Layers, arrows pointing down only: ``nodes`` (rclpy) -> ``study`` -> ``sim`` ->
 Everything but ``nodes`` is plain Python on numpy, casadi and proxsuite.
 """
 
-from herding_ros.control.registry import CONTROLLERS, ControlSpec, make_policy
+from herding_ros.control.registry import KINDS, ControlSpec, make_policy
 from herding_ros.core.barriers import (
     CustomBarrier,
     DogDogSeparation,
@@ -22,7 +22,7 @@ from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
 from herding_ros.sim.simulation import simulate
 
 __all__ = [
-    'CONTROLLERS',
+    'KINDS',
     'CoincidentAgentsError',
     'ControlResult',
     'ControlSpec',

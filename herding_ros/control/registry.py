@@ -554,7 +554,6 @@ KINDS: dict[str, ControllerKind] = {
         ),
     ),
 }
-CONTROLLERS = tuple(KINDS)
 
 
 def kind(name: str) -> ControllerKind:

@@ -26,7 +26,7 @@ import numpy as np
 import yaml
 
 from herding_ros.cli import OneLineParser, require_writable
-from herding_ros.control.registry import CONTROLLERS
+from herding_ros.control.registry import KINDS
 from herding_ros.study.backends import BACKENDS, BackendError, WorkerDied, make_backend
 from herding_ros.study.config import MAX_MODEL_ERROR, load_config
 from herding_ros.study.families import DEFAULT_CELLS, FAMILIES, MODELS, PAPER_CELLS
@@ -161,7 +161,7 @@ def _choices(what: str, allowed) -> callable:
     return parse
 
 
-_controllers = _choices('controller', CONTROLLERS)
+_controllers = _choices('controller', tuple(KINDS))
 _models = _choices('model', MODELS)
 
 
@@ -195,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
         '--controller',
         type=_controllers,
         default=['paper'],
-        help=f'{", ".join(CONTROLLERS)}; comma-separated to compare',
+        help=f'{", ".join(KINDS)}; comma-separated to compare',
     )
     p.add_argument('--scenario', choices=FAMILIES, default='adversarial')
     p.add_argument(

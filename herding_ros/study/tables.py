@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from herding_ros.control.registry import CONTROLLERS
+from herding_ros.control.registry import KINDS
 from herding_ros.study.families import MODELS
 from herding_ros.study.results import CONTACT_RUNS, GRAZE, paper_value, variant
 
@@ -95,7 +95,7 @@ def _head_start_lines(cells: dict, controllers: list[str], col: bool, sheep, dog
 def variants(summary: dict) -> list[str]:
     """The table columns (``results.variant``) in registry order, then model order."""
     order = {
-        variant(c): (CONTROLLERS.index(c['controller']), MODELS.index(c.get('model') or 'known'))
+        variant(c): (list(KINDS).index(c['controller']), MODELS.index(c.get('model') or 'known'))
         for c in summary['cells']
     }
     return sorted(order, key=order.get)
