@@ -45,7 +45,7 @@ def main() -> int:
         t0 = time.perf_counter()
         est.update(t, xs, xd)
         times.append(time.perf_counter() - t0)
-    times = np.array(times[est.window :]) * 1e6
+    times = np.array(times[est.frames :]) * 1e6
     model = SheepModel()
     base = []
     for _, xs, xd in frames[:1000]:

@@ -252,7 +252,7 @@ def test_the_velocity_window_is_the_adaptive_window_in_ticks():
         policy = make_policy(
             _spec(adaptive=True, adaptive_window=window, control_rate=rate), sheep, dogs
         )
-        assert policy.estimator.window == frames
+        assert policy.estimator.frames == frames
 
 
 def test_trusted_keeps_each_gain_within_the_trust_factor():

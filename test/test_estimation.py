@@ -55,7 +55,7 @@ def test_the_regressor_reproduces_the_model():
 
 def test_exact_recovery_on_noise_free_data():
     est = SheepModelEstimator(
-        4, 2, prior=SheepModel(), prior_std=10.0, noise_std=1e-4, window=5
+        4, 2, prior=SheepModel(), prior_std=10.0, noise_std=1e-4, frames=5
     )  # short: little truncation error
     for t, xs, xd in _flock(1):
         est.update(t, xs, xd)
@@ -129,7 +129,7 @@ def test_bad_frames_are_refused_and_counted_and_shapes_checked():
     assert est.rejected == 4
     with pytest.raises(ValueError, match='sheep_xy'):
         est.update(0.2, xs[:1], xd)
-    for kwargs in ({'window': 4}, {'forgetting': 0.0}, {'prior_std': -1.0}):
+    for kwargs in ({'frames': 4}, {'forgetting': 0.0}, {'prior_std': -1.0}):
         with pytest.raises(ValueError):
             SheepModelEstimator(2, 1, **kwargs)
     fresh = SheepModelEstimator(2, 1)
@@ -162,7 +162,7 @@ def test_sheep_robots_at_their_speed_cap_are_left_out_of_the_fit():
     fits = {}
     for cap in (None, 0.8):
         est = SheepModelEstimator(
-            4, 2, prior=SheepModel(), prior_std=10.0, noise_std=1e-4, window=5, max_speed=cap
+            4, 2, prior=SheepModel(), prior_std=10.0, noise_std=1e-4, frames=5, max_speed=cap
         )
         for t, xs, xd in frames:
             est.update(t, xs, xd)

@@ -11,8 +11,8 @@ tool = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(tool)
 
 
-def test_a_short_study_prints_its_window_and_distribution(capsys):
-    assert tool.main(['--runs', '2', '--seconds', '1', '--window', '7', '--sheep', '3']) == 0
+def test_a_short_study_prints_its_frames_and_distribution(capsys):
+    assert tool.main(['--runs', '2', '--seconds', '1', '--frames', '7', '--sheep', '3']) == 0
     out = capsys.readouterr().out
     assert out.startswith('2 runs, 1 s each, 7-frame fit: worst gain error median ')
     assert 'within 5 % in ' in out and out.rstrip().endswith('of 2')
@@ -20,7 +20,7 @@ def test_a_short_study_prints_its_window_and_distribution(capsys):
 
 def test_bad_arguments_exit_2_with_one_line_naming_them(capsys):
     bad = [
-        ['--window', '4'],
+        ['--frames', '4'],
         ['--sheep', '0'],
         ['--noise', '-1'],
         ['--runs', '0'],
@@ -30,5 +30,5 @@ def test_bad_arguments_exit_2_with_one_line_naming_them(capsys):
         assert tool.main(argv) == 2, argv
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == len(bad) and all(line.startswith('estimation_accuracy: ') for line in err)
-    assert 'window' in err[0] and 'sheep' in err[1] and 'noise' in err[2] and 'runs' in err[3]
+    assert 'frames' in err[0] and 'sheep' in err[1] and 'noise' in err[2] and 'runs' in err[3]
     assert 'gain-scale' in err[4]

@@ -95,8 +95,8 @@ def test_the_standalone_estimator_works_without_dogs_and_says_k_d_is_unknown(ros
         ({'k_g': -1.0}, 'k_g'),
         ({'sheep_mode': 'horse'}, 'sheep_mode'),
         ({'estimat_rate': 5.0}, 'estimat_rate'),
-        ({'velocity_window': 4}, 'velocity_window'),
-        ({'velocity_window': 12}, 'velocity_window'),
+        ({'velocity_frames': 4}, 'velocity_frames'),
+        ({'velocity_frames': 12}, 'velocity_frames'),
     ],
 )
 def test_bad_estimator_parameters_are_refused_by_name(ros, override, match):

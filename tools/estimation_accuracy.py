@@ -1,6 +1,6 @@
 """Print the SheepModelEstimator's accuracy: 2 mm motion-capture noise at 100 Hz, dogs moving.
 
-    .venv/bin/python tools/estimation_accuracy.py [--runs 100 --seconds 3 --window 11
+    .venv/bin/python tools/estimation_accuracy.py [--runs 100 --seconds 3 --frames 11
                                                    --noise 0.002 --sheep 4 --gain-scale 1]
 
 Each run: 4 sheep following a true model (gains off the nominal), 2 dogs circling them,
@@ -33,7 +33,7 @@ def _run(argv: list[str] | None) -> int:
     ap.add_argument('--runs', type=int, default=100)
     ap.add_argument('--seconds', type=float, default=3.0)
     ap.add_argument(
-        '--window',
+        '--frames',
         type=int,
         default=None,
         help="frames of the velocity fit (odd, >= 5; default: the estimator's)",
@@ -49,9 +49,9 @@ def _run(argv: list[str] | None) -> int:
             f'--noise must be >= 0, --sheep >= 1, --gain-scale > 0, got {args.noise}, '
             f'{args.sheep}, {args.gain_scale}'
         )
-    window = {} if args.window is None else {'window': args.window}
+    frames = {} if args.frames is None else {'frames': args.frames}
     try:
-        SheepModelEstimator(4, 2, **window)
+        SheepModelEstimator(4, 2, **frames)
     except ValueError as exc:
         ap.error(str(exc))
     scale = args.gain_scale
@@ -66,7 +66,7 @@ def _run(argv: list[str] | None) -> int:
     worst = []
     for seed in range(args.runs):
         rng = np.random.default_rng(1000 + seed)
-        est = SheepModelEstimator(n, 2, prior=SheepModel(), noise_std=0.01, **window)
+        est = SheepModelEstimator(n, 2, prior=SheepModel(), noise_std=0.01, **frames)
         for t, xs, xd in _flock(seed, seconds=args.seconds, n=n, model=true):
             est.update(
                 t + rng.uniform(-2e-4, 2e-4),
@@ -77,7 +77,7 @@ def _run(argv: list[str] | None) -> int:
         worst.append(max(abs(getattr(m, k) / getattr(true, k) - 1) for k in ('k_s', 'k_g', 'k_d')))
     worst = np.array(worst) * 100
     print(
-        f'{args.runs} runs, {args.seconds:g} s each, {est.window}-frame fit: worst gain error '
+        f'{args.runs} runs, {args.seconds:g} s each, {est.frames}-frame fit: worst gain error '
         f'median {np.median(worst):.2f} %, 95th percentile {np.percentile(worst, 95):.2f} %, '
         f'max {worst.max():.2f} %; within 5 % in {int((worst < 5).sum())} of {args.runs}'
     )

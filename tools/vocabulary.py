@@ -65,6 +65,7 @@ ROBOT = """
 | `p1: 0`, `p2: 0` (dog_controller, "choose") | `p1: auto`, `p2: auto` (the default everywhere) |
 | `HerdingController(speed_limit=)` | `HerdingController(dog_max_speed=)` |
 | `HerdingController(max_speed=)` (per-component box) | `HerdingController(velocity_box=)` |
+| `SheepModelEstimator(window=)`, sheep_estimator `velocity_window` (frames) | `frames=`, `velocity_frames` (`window` meant frames here, seconds in `adaptive_window`) |
 | `herding_ros.CONTROLLERS` (the kinds' names) | `herding_ros.KINDS` (the registry itself; its keys are the names) |
 | `PracticalSettings.reach = 1e9` (unbounded) | `reach = None` (0 in ROS): one way to say "no bound" |
 | `max_linear_speed` as the practical controller's planning cap | `dog_max_speed` |

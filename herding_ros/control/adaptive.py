@@ -101,13 +101,13 @@ class AdaptivePolicy:
         zone_stds: float,
     ) -> None:
         self.inner, self.controller, self.prior = inner, controller, prior
-        # The velocity window in ticks (odd, at least 5): the first estimate comes this
+        # The velocity fit's frames, one per tick (odd, at least 5): the first estimate comes this
         # late, and a race to a flock is often decided within half a second.
-        window = max(5, 2 * int(round(0.5 * adaptive_window * control_rate)) + 1)
+        frames = max(5, 2 * int(round(0.5 * adaptive_window * control_rate)) + 1)
         # Sheep robots at their speed cap say nothing about the gains (the estimator leaves
         # those frames out).
         self.estimator = SheepModelEstimator(
-            n_sheep, n_dogs, prior=prior, window=window, max_speed=controller.sheep_max_speed
+            n_sheep, n_dogs, prior=prior, frames=frames, max_speed=controller.sheep_max_speed
         )
         self.dt = 1.0 / float(control_rate)
         self.adaptive_margin = float(adaptive_margin)

@@ -10,7 +10,7 @@ sheep's velocity is y_i = Phi_i theta with a 2 x 6 regressor Phi_i built from th
 positions alone, and theta follows from least squares.
 
 Velocities come from the poses by a local quadratic fit (a Savitzky-Golay filter on
-irregular time stamps) over the last ``window`` samples, evaluated at the window's
+irregular time stamps) over the last ``frames`` samples, evaluated at the window's
 centre, where the regressor uses the fit's smoothed positions: with 2 mm noise at
 100 Hz and the default 11 frames (0.1 s) the velocity error is about 19 mm/s per axis.
 A longer window is quieter but worse: a flock's motion is not quadratic over 0.2 s, and
@@ -38,7 +38,7 @@ from herding_ros.core.model import SheepModel
 PARAMETERS = ('k_s', 'k_s_r_s3', 'k_g', 'k_g_goal_x', 'k_g_goal_y', 'k_d')
 
 #: Frames of the velocity fit (odd, at least 5): 0.1 s at 100 Hz (see the module docstring).
-WINDOW = 11
+FRAMES = 11
 #: With ``max_speed``, a sheep seen faster than this fraction of it is taken as running at
 #: its cap: its velocity is then the cap along the model's direction, not Phi theta.  0.8
 #: leaves 3 standard deviations of the fit's velocity noise (2 mm, 100 Hz) below a 0.3 m/s cap.
@@ -157,7 +157,7 @@ class SheepModelEstimator:
         n_dogs: int,
         prior: SheepModel | None = None,
         prior_std: float = 0.5,
-        window: int = WINDOW,
+        frames: int = FRAMES,
         forgetting: float = 1.0,
         noise_std: float = 0.01,
         max_speed: float | None = None,
@@ -166,8 +166,8 @@ class SheepModelEstimator:
             raise ValueError(f'n_sheep must be a positive integer, got {n_sheep!r}')
         if int(n_dogs) != n_dogs or n_dogs < 0:
             raise ValueError(f'n_dogs must be a non-negative integer, got {n_dogs!r}')
-        if int(window) != window or window < 5 or window % 2 == 0:
-            raise ValueError(f'window must be an odd integer >= 5, got {window!r}')
+        if int(frames) != frames or frames < 5 or frames % 2 == 0:
+            raise ValueError(f'frames must be an odd integer >= 5, got {frames!r}')
         if not 0.0 < forgetting <= 1.0:
             raise ValueError(f'forgetting must be in (0, 1], got {forgetting!r}')
         if not (prior_std > 0 and noise_std > 0):
@@ -179,7 +179,7 @@ class SheepModelEstimator:
         self.saturated = 0  # sheep-frames left out at the cap
         self.n, self.m = int(n_sheep), int(n_dogs)
         self.prior = prior if prior is not None else SheepModel()
-        self.window, self.forgetting, self.noise_std = int(window), float(forgetting), noise_std
+        self.frames, self.forgetting, self.noise_std = int(frames), float(forgetting), noise_std
         theta0 = theta_of(self.prior)
         # Prior spread relative to each value (goal terms relative to k_G times 1 m).
         scale = np.maximum(np.abs(theta0), [1e-2, 1e-5, 1e-2, self.prior.k_g, self.prior.k_g, 1e-3])
@@ -187,10 +187,10 @@ class SheepModelEstimator:
         self._theta0 = theta0
         self._info = np.zeros((6, 6))
         self._rhs = np.zeros(6)
-        # Ring buffers of the last ``window`` frames (oldest at ``_head`` once full).
-        self._times = np.zeros(self.window)
-        self._pos = np.zeros((self.window, 2 * self.n))
-        self._dogs = np.zeros((self.window, 2 * self.m))
+        # Ring buffers of the last ``frames`` frames (oldest at ``_head`` once full).
+        self._times = np.zeros(self.frames)
+        self._pos = np.zeros((self.frames, 2 * self.n))
+        self._dogs = np.zeros((self.frames, 2 * self.m))
         self._count = 0
         self._head = 0
         self._weights = None
@@ -222,16 +222,16 @@ class SheepModelEstimator:
             return False
         slot = self._head
         self._times[slot], self._pos[slot], self._dogs[slot] = t, xs.ravel(), xd.ravel()
-        self._head = (slot + 1) % self.window
-        self._count = min(self._count + 1, self.window)
+        self._head = (slot + 1) % self.frames
+        self._count = min(self._count + 1, self.frames)
         self._last_t = float(t)
-        if self._count == self.window:
+        if self._count == self.frames:
             self._accumulate()
         return True
 
     def _accumulate(self) -> None:
-        order = (np.arange(self.window) + self._head) % self.window  # oldest first
-        c = order[self.window // 2]
+        order = (np.arange(self.frames) + self._head) % self.frames  # oldest first
+        c = order[self.frames // 2]
         tau = self._times[order] - self._times[c]
         span = max(tau[-1] - tau[0], 1e-9)
         s = tau / span

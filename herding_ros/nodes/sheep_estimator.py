@@ -16,7 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
 from herding_ros.control.registry import ControlSpec
-from herding_ros.core.estimation import WINDOW, SheepModelEstimator
+from herding_ros.core.estimation import FRAMES, SheepModelEstimator
 from herding_ros.core.unicycle import offset_points
 from herding_ros.nodes.messages import (
     check_templates,
@@ -73,10 +73,10 @@ class SheepEstimator(Node):
             'report_period': declare(
                 self, 'report_period', 5.0, 'seconds between logged estimates', 0.1, 3600.0
             ),
-            'velocity_window': declare(
+            'velocity_frames': declare(
                 self,
-                'velocity_window',
-                WINDOW,
+                'velocity_frames',
+                FRAMES,
                 'frames of the velocity fit (odd): fewer follow a '
                 'turning flock, more average more noise',
                 5,
@@ -103,11 +103,11 @@ class SheepEstimator(Node):
                 len(p['sheep_names']),
                 len(p['dog_names']),
                 prior=spec.model,
-                window=p['velocity_window'],
+                frames=p['velocity_frames'],
                 max_speed=spec.sheep_max_speed,
             )
         except ValueError as exc:
-            raise ValueError(f'parameter velocity_window: {exc}') from None
+            raise ValueError(f'parameter velocity_frames: {exc}') from None
         self.sheep = PoseTracker(
             self, p['sheep_names'], p['pose_topic'], p['pose_type'], self.sheep_robots
         )

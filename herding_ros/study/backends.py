@@ -1,7 +1,7 @@
 """Where the study's runs execute: this machine's processes, or a Ray cluster.
 
 Both backends take a function and an iterable of jobs and yield results as they
-finish, in any order, with at most ``window`` jobs handed out at a time: the task
+finish, in any order, with at most ``in_flight`` jobs handed out at a time: the task
 stream is consumed lazily, so memory stays bounded whatever the study's size.
 The study puts the rows back into task order (results.Journal), so every backend
 writes the same results.csv.
@@ -65,14 +65,14 @@ class LocalBackend:
     def __init__(self, workers: int = 1) -> None:
         self.workers = int(workers)
 
-    def map_unordered(self, fn: Callable, jobs: Iterable, window: int) -> Iterator:
+    def map_unordered(self, fn: Callable, jobs: Iterable, in_flight: int) -> Iterator:
         if self.workers <= 1:
             for job in jobs:
                 yield fn(job)
             return
         pool = _context().Pool(self.workers, initializer=_worker_signals)
         try:
-            yield from _bounded(pool, fn, iter(jobs), window)
+            yield from _bounded(pool, fn, iter(jobs), in_flight)
             pool.close()
         finally:
             pool.terminate()
@@ -89,8 +89,8 @@ def _worker_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def _bounded(pool, fn: Callable, jobs: Iterator, window: int) -> Iterator:
-    """apply_async with at most ``window`` jobs in flight; results as they finish."""
+def _bounded(pool, fn: Callable, jobs: Iterator, in_flight: int) -> Iterator:
+    """apply_async with at most ``in_flight`` jobs in flight; results as they finish."""
     done: queue.Queue = queue.Queue()
     inflight = 0
 
@@ -104,7 +104,7 @@ def _bounded(pool, fn: Callable, jobs: Iterator, window: int) -> Iterator:
         return True
 
     workers = _worker_pids(pool)
-    while inflight < window and submit():
+    while inflight < in_flight and submit():
         pass
     while inflight:
         try:
@@ -153,10 +153,10 @@ class RayBackend:
         self._call = ray.remote(_call)
         self._guard = None if address else _guard_local_ray(ray)
 
-    def map_unordered(self, fn: Callable, jobs: Iterable, window: int) -> Iterator:
+    def map_unordered(self, fn: Callable, jobs: Iterable, in_flight: int) -> Iterator:
         ray, pending = self.ray, []
         for job in jobs:
-            if len(pending) >= window:
+            if len(pending) >= in_flight:
                 ready, pending = ray.wait(pending, num_returns=1)
                 yield from ray.get(ready)
             pending.append(self._call.remote(fn, job))

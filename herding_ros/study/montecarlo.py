@@ -89,11 +89,11 @@ def run_study(
     store: StudyStore,
     backend,
     progress: Progress | None = None,
-    window: int = 64,
+    in_flight: int = 64,
 ) -> None:
     """Run every task the store has not recorded yet, recording each as it finishes."""
     jobs = ((i, t, config) for i, t in enumerate(tasks) if not store.finished(i))
-    for index, row in backend.map_unordered(_worker, jobs, window):
+    for index, row in backend.map_unordered(_worker, jobs, in_flight):
         store.add(index, row)
         if progress is not None:
             progress(store.recorded)
@@ -517,7 +517,7 @@ def _run(parser, argv: list[str], args, config: dict, store: StudyStore) -> int:
     saved = _stop_on_signals() if threading.current_thread() is threading.main_thread() else {}
     stopped = None
     try:
-        run_study(tasks, config, store, backend, progress, window=16 * args.workers)
+        run_study(tasks, config, store, backend, progress, in_flight=16 * args.workers)
     except KeyboardInterrupt:
         stopped = ('\ninterrupted', 130)
     except WorkerDied as exc:
