@@ -66,6 +66,7 @@ ROBOT = """
 | `HerdingController(speed_limit=)` | `HerdingController(dog_max_speed=)` |
 | `HerdingController(max_speed=)` (per-component box) | `HerdingController(velocity_box=)` |
 | `SheepModelEstimator(window=)`, sheep_estimator `velocity_window` (frames) | `frames=`, `velocity_frames` (`window` meant frames here, seconds in `adaptive_window`) |
+| `HerdingController.solve(collision_gain=(low, high))` | `solve(collision_gains=(low, high))`: a range; `collision_gain` stays one gain (the setting, the result) |
 | `herding_ros.CONTROLLERS` (the kinds' names) | `herding_ros.KINDS` (the registry itself; its keys are the names) |
 | `PracticalSettings.reach = 1e9` (unbounded) | `reach = None` (0 in ROS): one way to say "no bound" |
 | `max_linear_speed` as the practical controller's planning cap | `dog_max_speed` |

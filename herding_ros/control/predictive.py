@@ -109,7 +109,7 @@ class PredictivePolicy:
         # The filter admits the approach the plan checked at collision_gain, no faster one.
         top = self.filter_gain_limit()
         out = self.controller.solve(
-            sheep, dogs, u_nominal=u_nom, collision_gain=(min(self.controller.gamma, top), top)
+            sheep, dogs, u_nominal=u_nom, collision_gains=(min(self.controller.gamma, top), top)
         )
         return replace(out, solve_time=time.perf_counter() - start, plan_status=plan.status)
 

@@ -707,11 +707,11 @@ class HerdingController:
         return failed, failed.status
 
     def solve(
-        self, sheep_xy, dog_xy, u_nominal=None, collision_gain: tuple[float, float] | None = None
+        self, sheep_xy, dog_xy, u_nominal=None, collision_gains: tuple[float, float] | None = None
     ) -> ControlResult:
         """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``.
 
-        ``collision_gain`` (low, high): the collision rows' gain for this tick is the
+        ``collision_gains`` (low, high): the collision rows' gain for this tick is the
         least one in [low, high] under which ``u_nominal``'s approach keeps them (plus
         10 %), ``high`` if it needs more (the QP then slows that approach); the other
         first-order rows (walls, the dogs' separation) keep gamma.  The predictive
@@ -727,8 +727,8 @@ class HerdingController:
             if u_nom.size != 2 * self.n_dogs or not np.isfinite(u_nom).all():
                 raise ValueError(f'u_nominal must be {self.n_dogs} finite [vx, vy] rows')
         gain = self.gamma
-        if collision_gain is not None and self.collision_barrier is not None:
-            gain = self._admit_approach(A, b, h, u_nom, *collision_gain)
+        if collision_gains is not None and self.collision_barrier is not None:
+            gain = self._admit_approach(A, b, h, u_nom, *collision_gains)
         if len(self._speed_b):
             self._A_qp[: self.n_rows], self._b_qp[: self.n_rows] = A, b
             A, b = self._A_qp, self._b_qp
