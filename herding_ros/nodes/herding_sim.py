@@ -226,79 +226,13 @@ def run_arena(
     if own:
         context = Context()
         rclpy.init(context=context)
-    params = node_parameters(scenario)
-    nodes = []
     executor = SingleThreadedExecutor(context=context)
+    nodes: list = []  # filled as they are made, so a failed start destroys what it made
     try:
-        vicon = MockVicon(context=context, parameter_overrides=overrides(params['mock_vicon']))
-        shepherd = SheepSimulator(
-            context=context, parameter_overrides=overrides(params['sheep_simulator'])
-        )
-        controller = DogController(
-            context=context, parameter_overrides=overrides(params['dog_controller'])
-        )
-        clock_node = Node('herding_clock', context=context)
-        clock_pub = clock_node.create_publisher(Clock, '/clock', 10)
-        nodes = [vicon, shepherd, controller, clock_node]
-        recorder = None
-        if bag is not None:
-            recorder = BagRecorder(
-                Node(
-                    'herding_bag',
-                    context=context,
-                    parameter_overrides=[Parameter('use_sim_time', value=True)],
-                ),
-                bag,
-            )
-            nodes.append(recorder.node)
-            recorder.subscribe_all()
-        for n in nodes:
-            executor.add_node(n)
-        truth = TrueState(
-            vicon, shepherd, len(scenario.sheep), len(scenario.dogs), scenario.sheep_mode == 'robot'
-        )
-        record_every = max(1, int(round(1.0 / (RECORD_RATE * step))))
-        start = time.perf_counter()
-        steps = int(round(scenario.duration / step))
-        foreign: set = set()
-        for k in range(steps + 1):
-            ns = int(round(k * step * 1e9))
-            msg = Clock()
-            msg.clock.sec, msg.clock.nanosec = divmod(ns, 1_000_000_000)
-            clock_pub.publish(msg)
-            drain(executor)
-            if k % record_every == 0:
-                truth.sample(k * step)
-            if k % 200 == 0:
-                foreign |= foreign_publishers(clock_node, params)
-            if math.isfinite(realtime_factor):
-                ahead = k * step / realtime_factor - (time.perf_counter() - start)
-                if ahead > 0:
-                    time.sleep(ahead)
-        wall = time.perf_counter() - start
-        if recorder is not None:
-            recorder.close()
-        traj = _trajectory(truth.samples, len(scenario.sheep), len(scenario.dogs))
-        m, n = len(scenario.dogs), len(scenario.sheep)
-        traj.contacts = class_counts(
-            vicon.bodies, np.arange(m), m + np.arange(n) if scenario.sheep_mode == 'robot' else []
-        )
-        commanded = controller.ticks - controller.stale_ticks - controller.failures
-        if traj.error is None and commanded <= 0:
-            traj.error = (
-                f'no control: the dogs got no command in {controller.ticks} ticks '
-                f'({controller.stale_ticks} with stale or missing poses)'
-            )
-        metrics = outcome_metrics(scenario, traj, controller.failures, 0.0)
-        metrics.update(
-            controller_ticks=controller.ticks,
-            stale_ticks=controller.stale_ticks,
-            samples=len(truth.samples),
-            foreign_publishers=sorted(foreign),
-            bag_messages=recorder.count if recorder else None,
-        )
-        traj.metrics = metrics
-        controller.on_shutdown()
+        run = _Run(scenario, context, executor, bag, nodes)
+        wall, foreign = run.spin(scenario.duration, step, realtime_factor)
+        traj, metrics = run.measure(foreign)
+        run.controller.on_shutdown()
         return ArenaResult(traj, metrics, wall)
     finally:
         executor.shutdown()
@@ -306,6 +240,97 @@ def run_arena(
             n.destroy_node()
         if own:
             rclpy.try_shutdown(context=context)
+
+
+class _Run:
+    """The nodes of one herding_sim run on one executor, the clock that drives them and
+    the true states sampled from the simulators."""
+
+    def __init__(
+        self, scenario: Scenario, context, executor, bag: Path | None, nodes: list
+    ) -> None:
+        self.scenario, self.executor = scenario, executor
+        self.params = params = node_parameters(scenario)
+        self.nodes = nodes
+        self.vicon = self._add(
+            MockVicon(context=context, parameter_overrides=overrides(params['mock_vicon']))
+        )
+        self.shepherd = self._add(
+            SheepSimulator(
+                context=context, parameter_overrides=overrides(params['sheep_simulator'])
+            )
+        )
+        self.controller = self._add(
+            DogController(context=context, parameter_overrides=overrides(params['dog_controller']))
+        )
+        self.clock_node = self._add(Node('herding_clock', context=context))
+        self.clock_pub = self.clock_node.create_publisher(Clock, '/clock', 10)
+        self.recorder = None
+        if bag is not None:
+            sim_time = [Parameter('use_sim_time', value=True)]
+            self.recorder = BagRecorder(
+                self._add(Node('herding_bag', context=context, parameter_overrides=sim_time)), bag
+            )
+            self.recorder.subscribe_all()
+        self.truth = TrueState(
+            self.vicon,
+            self.shepherd,
+            len(scenario.sheep),
+            len(scenario.dogs),
+            scenario.sheep_mode == 'robot',
+        )
+
+    def _add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin(self, duration: float, step: float, realtime_factor: float) -> tuple[float, set]:
+        """Simulated time in ``step`` s; (wall seconds, foreign publishers seen)."""
+        record_every = max(1, int(round(1.0 / (RECORD_RATE * step))))
+        start = time.perf_counter()
+        foreign: set = set()
+        for k in range(int(round(duration / step)) + 1):
+            msg = Clock()
+            msg.clock.sec, msg.clock.nanosec = divmod(int(round(k * step * 1e9)), 1_000_000_000)
+            self.clock_pub.publish(msg)
+            drain(self.executor)
+            if k % record_every == 0:
+                self.truth.sample(k * step)
+            if k % 200 == 0:
+                foreign |= foreign_publishers(self.clock_node, self.params)
+            if math.isfinite(realtime_factor):
+                ahead = k * step / realtime_factor - (time.perf_counter() - start)
+                if ahead > 0:
+                    time.sleep(ahead)
+        if self.recorder is not None:
+            self.recorder.close()
+        return time.perf_counter() - start, foreign
+
+    def measure(self, foreign: set):
+        """(trajectory, metrics) of the true states; a run without a command is 'no control'."""
+        sc, controller = self.scenario, self.controller
+        m, n = len(sc.dogs), len(sc.sheep)
+        traj = _trajectory(self.truth.samples, n, m)
+        traj.contacts = class_counts(
+            self.vicon.bodies, np.arange(m), m + np.arange(n) if sc.sheep_mode == 'robot' else []
+        )
+        commanded = controller.ticks - controller.stale_ticks - controller.failures
+        if traj.error is None and commanded <= 0:
+            traj.error = (
+                f'no control: the dogs got no command in {controller.ticks} ticks '
+                f'({controller.stale_ticks} with stale or missing poses)'
+            )
+        metrics = outcome_metrics(sc, traj, controller.failures, 0.0)
+        metrics.update(
+            controller_ticks=controller.ticks,
+            stale_ticks=controller.stale_ticks,
+            samples=len(self.truth.samples),
+            foreign_publishers=sorted(foreign),
+            bag_messages=self.recorder.count if self.recorder else None,
+        )
+        traj.metrics = metrics
+        return traj, metrics
 
 
 def foreign_publishers(node: Node, params: dict) -> set:
