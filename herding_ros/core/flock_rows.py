@@ -113,7 +113,26 @@ class PerSheepRows:
         self._vel = self._mapped(
             vel.map('flock_velocity_map', 'serial', n, [0, 1, 3], []), compile_mode
         )
-        # Pass 2: rows of sheep i for every zone and pen, from h(x_i) by autodiff.
+        has_herd = self._build_herding(xs_v, xd_v, g, compile_mode)
+        self._pairs = {}
+        if collision:
+            self._pairs['collision'] = self._collision_rows(xd_v, collision_form, compile_mode)
+        n_sep = m * (m - 1) // 2
+        if separation and n_sep:
+            self._pairs['dog_separation'] = self._separation_rows(n_sep, compile_mode)
+        pairs = [
+            (label, count)
+            for label, count in (('collision', n * m), ('dog_separation', n_sep))
+            if label in self._pairs
+        ]
+        parts = [self._vel, *self._pairs.values()] + ([self._herd] if has_herd else [])
+        self.compiled = all(compiled for _, compiled in parts)
+        self._vel[0].inputs[2][:] = np.eye(n).ravel()
+        self._allocate(pairs)
+
+    def _build_herding(self, xs_v, xd_v, g, compile_mode) -> bool:
+        """Pass 2: rows of sheep i for every zone and pen, from h(x_i) by autodiff."""
+        n, m, n_zones, n_pens = self.n, self.m, self.nz, self.np_
         xi, fi, pair_q = ca.SX.sym('xi', 2), ca.SX.sym('fi', 2), ca.SX.sym('pair', 2 * n)
         F = ca.SX.sym('F', 2 * n)
         zp, pp = ca.SX.sym('zp', 3 * n_zones), ca.SX.sym('pp', 3 * n_pens)
@@ -121,27 +140,31 @@ class PerSheepRows:
         hs = [ca.sumsqr(xi - zp[3 * z : 3 * z + 2]) - zp[3 * z + 2] ** 2 for z in range(n_zones)]
         hs += [pp[3 * z + 2] ** 2 - ca.sumsqr(xi - pp[3 * z : 3 * z + 2]) for z in range(n_pens)]
         self.n_herd = len(hs) * n
-        if hs:
-            h = ca.vertcat(*hs)
-            hd = ca.jtimes(h, xi, fi)  # dh/dx_i . f_i
-            w = _flock_acceleration(xi, fi, xs_v, F, pair_q, xd_v, g)
-            hdd0 = ca.jtimes(hd, xi, fi) + ca.jtimes(hd, fi, w)
-            # d hd / d x_D = (d hd / d f_i)(d f_i / d x_D); only the dogs' term of f_i moves.
-            push = _dog_push(xi, ca.reshape(xd_v, 2, m), g[2])
-            A = -0.5 * ca.jacobian(hd, fi) @ ca.jacobian(push, xd_v)
-            b = 0.5 * (hdd0 + alpha * hd + beta * h)
-            rows = ca.Function(
-                'flock_herd_rows',
-                [xi, fi, pair_q, xs_v, F, xd_v, g, zp, pp, alpha, beta],
-                [ca.densify(A.T), ca.densify(b), ca.densify(h), ca.densify(hd), ca.densify(hdd0)],
-            )
-            self._herd = self._mapped(
-                rows.map('flock_herd_map', 'serial', n, [3, 4, 5, 6, 7, 8, 9, 10], []), compile_mode
-            )
-            # The pair quantities of pass 1 are read by pass 2 in place, not copied.
-            self._herd[0].bind_input(2, self._vel[0].outputs[1])
-        # Collision rows of sheep i against every dog (m rows, each with one 2-wide block),
-        # and one dog-dog pair per call for the separation rows.
+        if not hs:
+            return False
+        h = ca.vertcat(*hs)
+        hd = ca.jtimes(h, xi, fi)  # dh/dx_i . f_i
+        w = _flock_acceleration(xi, fi, xs_v, F, pair_q, xd_v, g)
+        hdd0 = ca.jtimes(hd, xi, fi) + ca.jtimes(hd, fi, w)
+        # d hd / d x_D = (d hd / d f_i)(d f_i / d x_D); only the dogs' term of f_i moves.
+        push = _dog_push(xi, ca.reshape(xd_v, 2, m), g[2])
+        A = -0.5 * ca.jacobian(hd, fi) @ ca.jacobian(push, xd_v)
+        b = 0.5 * (hdd0 + alpha * hd + beta * h)
+        rows = ca.Function(
+            'flock_herd_rows',
+            [xi, fi, pair_q, xs_v, F, xd_v, g, zp, pp, alpha, beta],
+            [ca.densify(A.T), ca.densify(b), ca.densify(h), ca.densify(hd), ca.densify(hdd0)],
+        )
+        self._herd = self._mapped(
+            rows.map('flock_herd_map', 'serial', n, [3, 4, 5, 6, 7, 8, 9, 10], []), compile_mode
+        )
+        # The pair quantities of pass 1 are read by pass 2 in place, not copied.
+        self._herd[0].bind_input(2, self._vel[0].outputs[1])
+        return True
+
+    def _collision_rows(self, xd_v, collision_form: str, compile_mode):
+        """Collision rows of sheep i against every dog (m rows, each one 2-wide block)."""
+        m = self.m
         x_one, f_one = ca.SX.sym('x_one', 2), ca.SX.sym('f_one', 2)
         radius, gamma = ca.SX.sym('radius'), ca.SX.sym('gamma')
         xd_cols = ca.reshape(xd_v, 2, m)
@@ -155,36 +178,32 @@ class PerSheepRows:
         blocks = -0.5 * ca.vertcat(
             *[ca.jacobian(hc[k], xd_v[2 * k : 2 * k + 2]).T for k in range(m)]
         )
-        self._pairs = {}
-        if collision:
-            col = ca.Function(
-                'flock_collision_rows',
-                [x_one, xd_v, f_one, radius, gamma],
-                [blocks, 0.5 * (hc_d + gamma * hc), hc, hc_d],
-            )
-            self._pairs['collision'] = self._mapped(
-                col.map('flock_collision_map', 'serial', n, [1, 3, 4], []), compile_mode
-            )
+        col = ca.Function(
+            'flock_collision_rows',
+            [x_one, xd_v, f_one, radius, gamma],
+            [blocks, 0.5 * (hc_d + gamma * hc), hc, hc_d],
+        )
+        return self._mapped(
+            col.map('flock_collision_map', 'serial', self.n, [1, 3, 4], []), compile_mode
+        )
+
+    def _separation_rows(self, n_sep: int, compile_mode):
+        """One dog-dog pair per call, mapped over every pair."""
         a_s, a_d = ca.SX.sym('a_s', 2), ca.SX.sym('a_d', 2)
+        radius, gamma = ca.SX.sym('radius'), ca.SX.sym('gamma')
         hp = ca.sumsqr(a_s - a_d) - radius**2
         pair = ca.Function(
             'flock_pair_row',
             [a_s, a_d, radius, gamma],
             [-0.5 * ca.jacobian(hp, a_d).T, 0.5 * gamma * hp, hp],
         )
-        n_sep = m * (m - 1) // 2
-        if separation and n_sep:
-            self._pairs['dog_separation'] = self._mapped(
-                pair.map('flock_separation_map', 'serial', n_sep, [2, 3], []), compile_mode
-            )
-        pairs = [
-            (label, count)
-            for label, count in (('collision', n * m), ('dog_separation', n_sep))
-            if label in self._pairs
-        ]
-        parts = [self._vel, *self._pairs.values()] + ([self._herd] if hs else [])
-        self.compiled = all(compiled for _, compiled in parts)
-        self._vel[0].inputs[2][:] = np.eye(n).ravel()
+        return self._mapped(
+            pair.map('flock_separation_map', 'serial', n_sep, [2, 3], []), compile_mode
+        )
+
+    def _allocate(self, pairs) -> None:
+        """The row arrays, their layout, and the collision block's strided view."""
+        n, m = self.n, self.m
         self.n_rows = self.n_herd + sum(c for _, c in pairs)
         self.A = np.zeros((self.n_rows, 2 * m))
         self.b = np.zeros(self.n_rows)
@@ -192,10 +211,10 @@ class PerSheepRows:
         self.hd = np.zeros(self.n_rows)
         self.hdd0 = np.zeros(self.n_rows)
         slices, start = {}, 0
-        for z in range(n_zones):
+        for z in range(self.nz):
             slices[f'zone{z}'] = slice(start, start + n)
             start += n
-        for z in range(n_pens):
+        for z in range(self.np_):
             slices[f'pen{z}'] = slice(start, start + n)
             start += n
         for label, count in pairs:
@@ -206,7 +225,7 @@ class PerSheepRows:
         self._sep_pairs = np.triu_indices(m, 1)  # same order as DogDogSeparation
         col = self.layout.slices.get('collision', slice(0, 0))
         self._col_view = None
-        if collision:
+        if self.collision:
             # Row (i, k) of the collision block is non-zero only in dog k's two columns: a
             # strided view of those "diagonal" entries lets one copy fill every row.
             full = self.A[col].reshape(n, m, m, 2)
