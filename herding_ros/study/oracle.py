@@ -512,7 +512,8 @@ def _oracle_worker(args):
     return index, oracle_row(row, config, horizons, max_iter, draw, plan_step)
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> OneLineParser:
+    """herding_oracle's options."""
     p = OneLineParser(prog='herding_oracle', description=__doc__.split('\n')[0])
     p.add_argument(
         '--study',
@@ -553,7 +554,11 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help='draw every defended plan (oracle_<family>_<n>v<m>_<seed>.png)',
     )
-    args = p.parse_args(argv)
+    return p
+
+
+def _check(p, args) -> tuple:
+    """The horizons; every bad option ends here with one line, exit 2."""
     horizons = tuple(args.horizon or [1.0])
     if any(not (np.isfinite(h) and h > 0) for h in horizons):
         p.error(f'--horizon must be > 0, got {horizons}')
@@ -566,12 +571,11 @@ def main(argv: list[str] | None = None) -> int:
     ):
         if value is not None and value < 1:
             p.error(f'{flag} must be >= 1, got {value}')
-    study = Path(args.study)
-    try:
-        rows = read_rows(study / 'results.csv')
-        config = json.loads((study / 'summary.json').read_text())['config']
-    except (OSError, KeyError, ValueError) as exc:
-        p.error(f'--study: {exc}')
+    return horizons
+
+
+def _chosen_rows(p, args, rows: list) -> tuple[list, dict]:
+    """(the practical runs to plan, the study's other controllers' outcomes on them)."""
 
     def chosen(r):
         return (
@@ -599,6 +603,20 @@ def main(argv: list[str] | None = None) -> int:
             'no practical, collision-on runs of the study match '
             '--sheep/--dogs/--runs/--head-start-only'
         )
+    return rows, others
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
+    args = p.parse_args(argv)
+    horizons = _check(p, args)
+    study = Path(args.study)
+    try:
+        rows = read_rows(study / 'results.csv')
+        config = json.loads((study / 'summary.json').read_text())['config']
+    except (OSError, KeyError, ValueError) as exc:
+        p.error(f'--study: {exc}')
+    rows, others = _chosen_rows(p, args, rows)
     if args.draw:
         Path(args.draw).mkdir(parents=True, exist_ok=True)
     jobs = [
