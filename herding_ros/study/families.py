@@ -99,43 +99,42 @@ def random_scenario(
     if family not in FAMILIES:
         raise ValueError(f'scenario family must be one of {FAMILIES}, got {family!r}')
     rng = np.random.default_rng(seed)
-    if family == 'arena':
-        if 'placement_margin' not in config:
-            raise ValueError("the arena family needs its own config: load_config(family='arena')")
-        return _arena(rng, n_sheep, n_dogs, seed, config, controller, collision)
-    if family == 'recovery':
-        if 'inside_margin' not in config:
+    table = {'arena': ('placement_margin', _arena), 'recovery': ('inside_margin', _recovery)}
+    if family in table:
+        key, draw = table[family]
+        if key not in config:
             raise ValueError(
-                "the recovery family needs its own config: load_config(family='recovery')"
+                f"the {family} family needs its own config: load_config(family='{family}')"
             )
-        return _recovery(rng, n_sheep, n_dogs, seed, config, controller, collision)
+        return draw(rng, n_sheep, n_dogs, seed, config, controller, collision)
+    return _open_plane(rng, family, n_sheep, n_dogs, seed, config, controller, collision)
+
+
+def _open_plane(
+    rng,
+    family: str,
+    n_sheep: int,
+    n_dogs: int,
+    seed: int,
+    config: dict,
+    controller: str,
+    collision: bool,
+) -> Scenario:
+    """The paper's families: zones, goal and flock along one random direction, dogs in
+    ``dog_area`` (the draws in this order: the streams depend on it)."""
     rp = float(config['zone_radius'])
     phi = rng.uniform(0.0, 2.0 * np.pi)
     way = np.array([np.cos(phi), np.sin(phi)])  # from the protected zone towards the flock
-    if family == 'adversarial':
-        zones = [(0.0, 0.0, rp)]
-        goal = (0.0, 0.0)
-        origin = np.zeros(2)
-    elif family == 'transit':
-        zones = [(0.0, 0.0, rp)]
-        goal = tuple(-way * float(config['transit_goal_distance']))
-        origin = np.zeros(2)
-    else:
-        half = 0.5 * float(config['two_zones_separation'])
-        zone_a, zone_b = way * half, -way * half
-        zones = [(*zone_a, rp), (*zone_b, rp)]
-        goal = tuple(zone_b)
-        origin = zone_a
+    zones, goal, origin = _open_plane_zones(family, way, rp, config)
     lo, hi = config['flock_distance']
     centre = origin + way * rng.uniform(lo, hi)
     r_flock = float(config['flock_radius'])
     sep = float(config['min_sheep_separation'])
-
-    def in_flock():
-        return _in_disc(rng, centre, r_flock)
-
     sheep = _place(
-        rng, n_sheep, in_flock, lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl)
+        rng,
+        n_sheep,
+        lambda: _in_disc(rng, centre, r_flock),
+        lambda p, pl: all(np.linalg.norm(p - q) >= sep for q in pl),
     )
     xmin, xmax, ymin, ymax = config['dog_area']
     clear_s = float(config['min_dog_sheep_distance'])
@@ -159,6 +158,17 @@ def random_scenario(
         collision=collision,
         controller=controller,
     )
+
+
+def _open_plane_zones(family: str, way: np.ndarray, rp: float, config: dict):
+    """(zones, goal, where the flock's distance is measured from) of a paper family."""
+    if family == 'adversarial':
+        return [(0.0, 0.0, rp)], (0.0, 0.0), np.zeros(2)
+    if family == 'transit':
+        return [(0.0, 0.0, rp)], tuple(-way * float(config['transit_goal_distance'])), np.zeros(2)
+    half = 0.5 * float(config['two_zones_separation'])
+    zone_a, zone_b = way * half, -way * half
+    return [(*zone_a, rp), (*zone_b, rp)], tuple(zone_b), zone_a
 
 
 def _robot_keys(config: dict, seed: int) -> dict:
