@@ -200,6 +200,8 @@ def test_herding_ctl_with_no_node_exits_2_with_one_line(graph, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'no herding node answers' in err[0]
     assert _ctl(graph, '--timeout', '0', 'status') == 2
+    assert _ctl(graph, '--timeout', '1', 'set', 'no such node', 'k', '1') == 2
+    assert 'is not a node name' in capsys.readouterr().err
 
 
 # -- ranges that are physical ----------------------------------------------------------------

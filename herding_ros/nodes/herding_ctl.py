@@ -26,6 +26,7 @@ import rclpy
 import yaml
 from rcl_interfaces.srv import SetParameters
 from rclpy.context import Context
+from rclpy.exceptions import InvalidServiceNameException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
@@ -153,7 +154,10 @@ def _set(ctl: Client, target: str, key: str, text: str, timeout: float, namespac
     )
     param = _parameter(key, text)
     request = SetParameters.Request(parameters=[param.to_parameter_msg()])
-    reply = _call(ctl, SetParameters, f'{name}/set_parameters', request, timeout)
+    try:
+        reply = _call(ctl, SetParameters, f'{name}/set_parameters', request, timeout)
+    except InvalidServiceNameException:
+        raise ValueError(f'{target!r} is not a node name') from None
     if reply is None:
         print(
             f'herding_ctl: no node {name} answers (is it running, on this ROS_DOMAIN_ID?)',
