@@ -182,6 +182,20 @@ def run(
     robot_proc = subprocess.Popen(
         [sys.executable, __file__, '--robot', '/d0/cmd_vel'], stdout=subprocess.PIPE, text=True
     )
+    try:
+        return _measure(
+            feeder_proc, robot_proc, sheep, dogs, rate, controller, seconds, executor_kind, extra
+        )
+    finally:  # whatever happened, no helper process outlives the measurement
+        for proc in (robot_proc, feeder_proc):
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+
+
+def _measure(
+    feeder_proc, robot_proc, sheep, dogs, rate, controller, seconds, executor_kind, extra
+) -> dict:
     context = Context()
     rclpy.init(context=context)
     params = [
@@ -200,7 +214,7 @@ def run(
     params += [Parameter(name, value=value) for name, value in extra]
     node = DogController(context=context, parameter_overrides=params)
     stamps, sent = [], []
-    node.cmd_pubs[0] = StampedPublisher(node.cmd_pubs[0], sent)
+    node.commands.pubs[0] = StampedPublisher(node.commands.pubs[0], sent)
     node.create_subscription(Twist, '/d0/cmd_vel', lambda _: stamps.append(time.time()), 10)
     executor = make_executor(executor_kind, context)
     executor.add_node(node)
