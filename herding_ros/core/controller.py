@@ -452,14 +452,24 @@ class HerdingController:
                 raise ValueError(f'a margin of pen {k} reaches its radius {pen.radius:g} m')
         self.zone_margins = eps
 
+    def _disc_rows(self):
+        """(row slice, radius, is a zone) of each zone's block of rows, then each pen's."""
+        for k, disc in enumerate(self.zones + self.pens):
+            zone = k < len(self.zones)
+            label = f'zone{k}' if zone else f'pen{k - len(self.zones)}'
+            yield self.rows.slices[label], disc.radius, zone
+
+    def _moved_edge(self, r: float, eps, zone: bool):
+        """What a row's b loses when its disc's edge moves ``eps`` towards the sheep's side
+        (a zone grows to R + eps, a pen shrinks to R - eps): h = |x - c|^2 - R^2 enters the
+        row only through beta h (hd and hdd do not depend on R)."""
+        lost = (r + eps) ** 2 - r**2 if zone else r**2 - (r - eps) ** 2
+        return 0.5 * (self.p1 * self.p2) * lost
+
     def _tighten_zones(self, b: np.ndarray) -> None:
         """Subtract each sheep's zone margin from its zone and pen rows' b."""
-        beta = self.p1 * self.p2
-        for k, disc in enumerate(self.zones + self.pens):
-            eps, r = self.zone_margins[k], disc.radius
-            label = f'zone{k}' if k < len(self.zones) else f'pen{k - len(self.zones)}'
-            lost = (r + eps) ** 2 - r**2 if k < len(self.zones) else r**2 - (r - eps) ** 2
-            b[self.rows.slices[label]] -= 0.5 * beta * lost
+        for k, (sl, r, zone) in enumerate(self._disc_rows()):
+            b[sl] -= self._moved_edge(r, self.zone_margins[k], zone)
 
     def _pairs(self, sheep_xy, dog_xy) -> np.ndarray:
         """(n, m, 2) sheep minus dog, between body centres when the rows use bodies."""
@@ -545,31 +555,26 @@ class HerdingController:
     def _recovery_rows(self, b: np.ndarray, h: np.ndarray) -> None:
         """Rows of sheep on the wrong side of a disc (h < 0).
 
-        With soft herding rows (``slack_penalty``) a row is aimed at RECOVERY_CLEARANCE beyond the edge: b drops by
-        beta ((R + c)^2 - R^2) / 2 as for a zone margin.  A hard row is left out
+        With soft herding rows (``slack_penalty``) a row is aimed at RECOVERY_CLEARANCE
+        beyond the edge: b drops by beta ((R + c)^2 - R^2) / 2 as for a zone margin.  A hard row is left out
         (b = INF): near a zone's centre dh/dx vanishes and a min |u|^2 QP would meet
         it only with an unbounded command; its sheep is already inside, so the
         policy's nominal brings it out (control/recovery.py) while every other row
         keeps its guarantee.  Rows with h >= 0, i.e. every row of a run that never
         breaches, are untouched.
         """
-        beta = self.p1 * self.p2
-        for k, disc in enumerate(self.zones + self.pens):
-            label = f'zone{k}' if k < len(self.zones) else f'pen{k - len(self.zones)}'
-            sl = self.rows.slices[label]
+        if not (h[: self.n_sheep * (len(self.zones) + len(self.pens))] < 0).any():
+            return  # the zones' and pens' blocks come first; every sheep where it belongs
+        for sl, r, zone in self._disc_rows():
             inside = h[sl] < 0
             if not inside.any():
                 continue
-            r = disc.radius
-            if k < len(self.zones):
-                lost = (r + RECOVERY_CLEARANCE) ** 2 - r**2
-            else:
-                lost = r**2 - max(r - RECOVERY_CLEARANCE, 0.5 * r) ** 2
             rows = b[sl]
             if self.slack_penalty is None:  # the QP holds these rows hard
                 rows[inside] = INF
-            else:
-                rows[inside] -= 0.5 * beta * lost
+            else:  # a pen's edge moves in by at most half its radius
+                eps = RECOVERY_CLEARANCE if zone else min(RECOVERY_CLEARANCE, 0.5 * r)
+                rows[inside] -= self._moved_edge(r, eps, zone)
 
     def set_bodies(self, sheep_offsets, dog_offsets) -> None:
         """Where each robot's body centre is, from its controlled point (used when
