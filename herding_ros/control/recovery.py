@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from herding_ros.core.design import wrong_side
 from herding_ros.core.limits import cap_speed
 
 
@@ -33,19 +34,14 @@ class Recovery:
     ) -> dict[int, np.ndarray]:
         """{dog index: target} for the dogs assigned to intruders, deepest sheep first,
         each taking the nearest free dog, ``reach`` behind its sheep; no intruder: empty."""
-        wanted = []
-        for discs, sign in ((zones, 1.0), (pens, -1.0)):
-            for disc in discs:
-                c, r = np.asarray(disc.center, dtype=float), disc.radius
-                for i, p in enumerate(sheep_xy):
-                    depth = sign * (r - np.hypot(*(p - c)))
-                    if depth > 0:
-                        wanted.append((depth, i, c, sign))
+        discs = [(*disc.center, disc.radius) for disc in [*zones, *pens]]
+        wanted = wrong_side(discs[: len(zones)], discs[len(zones) :], sheep_xy)
         free = list(range(len(dog_xy)))
         out: dict[int, np.ndarray] = {}
-        for _, i, c, sign in sorted(wanted, key=lambda w: -w[0]):
+        for i, z, _ in sorted(wanted, key=lambda w: -w[2]):
             if not free:
                 break
+            c, sign = np.asarray(discs[z][:2]), 1.0 if z < len(zones) else -1.0
             p = sheep_xy[i]
             k = free[int(np.argmin([np.hypot(*(dog_xy[j] - p)) for j in free]))]
             free.remove(k)

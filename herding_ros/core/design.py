@@ -76,16 +76,26 @@ def check_design(
     return DesignReport(p1_lower, p2_lower, violations, recovering)
 
 
+def wrong_side(zones, pens, sheep_xy) -> list[tuple[int, int, float]]:
+    """(sheep index, disc index, depth [m]) for every sheep on the wrong side of a disc
+    (x, y, r): inside a zone, or outside a pen; discs are numbered zones first, then pens."""
+    xs = np.asarray(sheep_xy, dtype=float).reshape(-1, 2)
+    out = []
+    for k, (x, y, r) in enumerate([*zones, *pens]):
+        sign = 1.0 if k < len(zones) else -1.0
+        depth = sign * (r - np.hypot(xs[:, 0] - x, xs[:, 1] - y))
+        out += [(int(i), k, float(depth[i])) for i in np.flatnonzero(depth > 0)]
+    return out
+
+
 def intrusions(zones, pens, sheep_xy) -> list[tuple[int, str, float]]:
     """(sheep index, 'zone k' or 'pen k', depth [m]) for every sheep on the wrong side
     of a disc given as (x, y, r): the words an operator needs when dogs must expel."""
-    xs = np.asarray(sheep_xy, dtype=float).reshape(-1, 2)
-    out = []
-    for word, discs, sign in (('zone', zones, 1.0), ('pen', pens, -1.0)):
-        for k, (x, y, r) in enumerate(discs):
-            depth = sign * (r - np.hypot(xs[:, 0] - x, xs[:, 1] - y))
-            out += [(int(i), f'{word} {k}', float(depth[i])) for i in np.flatnonzero(depth > 0)]
-    return out
+    n = len(zones)
+    return [
+        (i, f'zone {k}' if k < n else f'pen {k - n}', depth)
+        for i, k, depth in wrong_side(zones, pens, sheep_xy)
+    ]
 
 
 def choose_p1_p2(
