@@ -40,7 +40,6 @@ from herding_ros.core.controller import COLLISION, GAMMA, HerdingController
 from herding_ros.core.design import choose_p1_p2
 from herding_ros.core.model import SheepModel
 from herding_ros.core.validation import (
-    check_finite,
     check_nonnegative,
     check_points,
     check_positive,
@@ -303,9 +302,9 @@ class ControlSpec:
         if self.arena is not None:
             self.arena = check_bounds('arena', self.arena)
         check_nonnegative('wall_margin', self.wall_margin)
-        self._check_declared_range('collision_lookahead')
+        self._as_float('collision_lookahead')
         if self.collision_margin != 'auto':
-            self._check_declared_range('collision_margin')
+            self._as_float('collision_margin')
         if self.walls == 'on' and self.arena is None:
             raise ValueError("walls 'on' needs an arena [xmin, xmax, ymin, ymax]")
         self.zones = discs('zones', self.zones)
@@ -320,9 +319,9 @@ class ControlSpec:
                 raise ValueError(f'{name} must be true or false, got {value!r}')
             setattr(self, name, bool(value))
         self.adaptive_margin = check_nonnegative('adaptive_margin', self.adaptive_margin)
-        self._check_declared_range('adaptive_window')
-        self._check_declared_range('adaptive_collision_margin')
-        self._check_declared_range('adaptive_zone_stds')
+        self._as_float('adaptive_window')
+        self._as_float('adaptive_collision_margin')
+        self._as_float('adaptive_zone_stds')
         if not isinstance(self.practical, dict):
             raise ValueError(f'practical must be a mapping of settings, got {self.practical!r}')
         if not isinstance(self.predictive, dict):
@@ -349,14 +348,10 @@ class ControlSpec:
         hanging or failing later."""
         check_settings(self)
 
-    def _check_declared_range(self, name: str) -> None:
-        """A number field within the range its field metadata declares (the one place
-        of that range, which the ROS parameters and docs/vocabulary.md show too)."""
-        lo, hi = next(f for f in fields(self) if f.name == name).metadata['range']
-        value = check_finite(name, getattr(self, name))
-        if not lo <= value <= hi:
-            raise ValueError(f'{name} must be in [{lo:g}, {hi:g}], got {getattr(self, name)!r}')
-        setattr(self, name, value)
+    def _as_float(self, name: str) -> None:
+        """A number field (its range already checked by ``check_settings``) as a float, so
+        an integer from YAML or ROS compares equal to the same spec written with floats."""
+        setattr(self, name, float(getattr(self, name)))
 
     @property
     def model(self) -> SheepModel:
