@@ -28,6 +28,7 @@ from herding_ros.core.limits import GEOFENCE_CLEARANCE, geofence
 from herding_ros.core.unicycle import body_offsets, offset_point_command, offset_points
 from herding_ros.nodes.messages import (
     COMMANDS,
+    ROBOT_LIMITS,
     SWITCH,
     TOPICS,
     Commands,
@@ -55,12 +56,16 @@ from herding_ros.nodes.runner import run_node
 #: Markers are for eyes: a few frames a second, whatever the control rate (Hz).
 MARKER_RATE = 5.0
 #: Node parameters that may change while the node runs, with their admissible ranges.
-LIVE = {
-    'max_linear_speed': (1e-3, 10.0),
-    'max_angular_speed': (1e-3, 100.0),
-    'pose_timeout': (1e-3, 60.0),
-    'max_pose_speed': (1e-3, 1e3),
-}
+#: The pose filter's speed limit: a pose implying faster motion is not believed.
+MAX_POSE_SPEED = (
+    'max_pose_speed',
+    5.0,
+    'a pose implying faster motion is dropped as implausible [m/s] (so are poses more than '
+    '1 m off the arena)',
+    1e-3,
+    1e3,
+)
+LIVE = {name: (lo, hi) for name, _, _, lo, hi in (*ROBOT_LIMITS, MAX_POSE_SPEED)}
 #: Safety limits a live change may only tighten (lower than at start-up): anyone on the
 #: domain can set parameters, and loosening one must need someone at the robot's side.
 TIGHTEN_ONLY = ('max_linear_speed', 'max_angular_speed', 'pose_timeout')
@@ -182,15 +187,7 @@ class DogController(Node):
         d['sheep_names'] = declare(self, 'sheep_names', ['sheep1'], 'names of the sheep robots')
         d['dog_names'] = declare(self, 'dog_names', ['dog1'], 'names of the dog robots')
         d.update(declare_all(self, TOPICS + COMMANDS + SWITCH))
-        d['max_linear_speed'] = declare(
-            self, 'max_linear_speed', 0.5, "the dog robot's cap on |v| [m/s]", 1e-3, 10.0
-        )
-        d['max_angular_speed'] = declare(
-            self, 'max_angular_speed', 4.0, "the dog robot's cap on |omega| [rad/s]", 1e-3, 100.0
-        )
-        d['pose_timeout'] = declare(
-            self, 'pose_timeout', 0.5, 'zero Twist when a pose is older [s]', 1e-3, 60.0
-        )
+        d.update(declare_all(self, ROBOT_LIMITS))
         d['arena_bounds'] = declare(
             self,
             'arena_bounds',
@@ -198,15 +195,7 @@ class DogController(Node):
             'poses outside [xmin, xmax, ymin, ymax] are dropped as '
             'implausible ([] = the arena widened by 1 m, if any)',
         )
-        d['max_pose_speed'] = declare(
-            self,
-            'max_pose_speed',
-            5.0,
-            'a pose implying faster motion is dropped as implausible '
-            '[m/s] (so are poses more than 1 m off the arena)',
-            1e-3,
-            1e3,
-        )
+        d.update(declare_all(self, (MAX_POSE_SPEED,)))
         for key in ('sheep_names', 'dog_names'):
             if not d[key] or len(set(d[key])) != len(d[key]) or not all(d[key]):
                 raise ValueError(f'parameter {key} must be non-empty, unique names')

@@ -196,6 +196,15 @@ SWITCH = (
 )
 
 
+#: The robot-side limits of every node that commands robots (dog_controller, and
+#: sheep_simulator in robot mode), and the pose age past which those robots stop.
+ROBOT_LIMITS = (
+    ('max_linear_speed', 0.5, "the robot's cap on |v| of every command [m/s]", 1e-3, 10.0),
+    ('max_angular_speed', 4.0, "the robot's cap on |omega| of every command [rad/s]", 1e-3, 100.0),
+    ('pose_timeout', 0.5, 'zero commands when a pose is older than this [s]', 1e-3, 60.0),
+)
+
+
 def declare_all(node: Node, rows) -> dict:
     """``declare`` for each (name, default, description[, lo, hi]) row; name -> value.
     A pose_type outside POSE_TYPES is refused here, for every node that reads poses."""

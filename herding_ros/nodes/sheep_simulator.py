@@ -33,6 +33,7 @@ from herding_ros.core.unicycle import bumper, offset_point_command, offset_point
 from herding_ros.nodes.messages import (
     COMMANDS,
     POSE_TYPES,
+    ROBOT_LIMITS,
     SWITCH,
     TOPICS,
     Commands,
@@ -88,13 +89,7 @@ class SheepSimulator(Node):
         p['offset_distance'] = declare(
             self, 'offset_distance', 0.06, 'sheep robots offset point (robot mode) [m]', 1e-3, 1.0
         )
-        p['max_linear_speed'] = declare(
-            self, 'max_linear_speed', 0.5, 'robot mode |v| cap', 1e-3, 10.0
-        )
-        p['max_angular_speed'] = declare(
-            self, 'max_angular_speed', 4.0, 'robot mode |w| cap', 1e-3, 100.0
-        )
-        p['pose_timeout'] = declare(self, 'pose_timeout', 0.5, 'stale pose age [s]', 1e-3, 60.0)
+        p.update(declare_all(self, ROBOT_LIMITS))  # robot mode
         if p['mode'] not in ('virtual', 'robot'):
             raise ValueError(f'parameter mode must be virtual or robot, got {p["mode"]!r}')
         refuse_unknown(self)
