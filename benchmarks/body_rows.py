@@ -4,7 +4,7 @@
 
 Times one practical-controller tick (rows + QP, ``HerdingController.solve``) on the same
 random states (flock 1-2 m out, dogs 0.4-0.9 m, random headings) with the paper's rows
-between offset points (baseline) and with ``set_bodies`` (rows between body centres,
+between offset points (baseline) and with ``BodyRows`` placed (rows between body centres,
 ``DogSheepCollision.body_rows``), in the same process; prints medians and the ratio.
 """
 
@@ -15,7 +15,8 @@ import time
 
 import numpy as np
 
-from herding_ros.control.registry import ControlSpec, build_controller, configure
+from herding_ros.control.registry import ControlSpec, build_controller, make_policy
+from herding_ros.core.row_modifiers import BodyRows
 from herding_ros.core.unicycle import body_offsets, offset_points
 
 
@@ -27,17 +28,19 @@ def tick_times(n: int, m: int, states: int, bodies: bool) -> np.ndarray:
     sheep = np.c_[rng.uniform(1.0, 2.0, (states, n, 2)), rng.uniform(-np.pi, np.pi, (states, n, 1))]
     dogs = np.c_[rng.uniform(0.4, 0.9, (states, m, 2)), rng.uniform(-np.pi, np.pi, (states, m, 1))]
     ctrl = build_controller(spec, n, m)
-    configure(
-        ctrl,
+    make_policy(
         spec,
         offset_points(sheep[0], spec.offset_distance),
         offset_points(dogs[0], spec.offset_distance),
+        ctrl,
     )
+    bodies = ctrl.find(BodyRows)
     out, d_off = [], spec.offset_distance
     for s, d in zip(sheep, dogs):
         xs, xd = offset_points(s, d_off), offset_points(d, d_off)
         t0 = time.perf_counter()
-        ctrl.set_bodies(body_offsets(s, d_off), body_offsets(d, d_off))
+        if bodies is not None:
+            bodies.place(body_offsets(s, d_off), body_offsets(d, d_off))
         ctrl.solve(xs, xd)
         out.append(time.perf_counter() - t0)
     return np.array(out) * 1e6

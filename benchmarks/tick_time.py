@@ -54,7 +54,7 @@ def time_ours(ctrl, traj) -> np.ndarray:
 def time_naive(sc, ctrl, traj) -> np.ndarray:
     from herding_ros.core.controller import HerdingController
 
-    vm = HerdingController(
+    vm = HerdingController.of(
         sc.model,
         len(sc.sheep),
         len(sc.dogs),
@@ -64,7 +64,7 @@ def time_naive(sc, ctrl, traj) -> np.ndarray:
         p2=ctrl.p2,
         gamma=ctrl.gamma,
         compile=False,
-        rows='graph',
+        builder='graph',
     )
     fn, p = vm._builder._tick.function, vm._p.copy()
     k = 2 * len(sc.dogs)

@@ -13,10 +13,11 @@ from herding_ros.core.barriers import (
     Pen,
     ProtectedZone,
 )
-from herding_ros.core.controller import ControlResult, HerdingController
+from herding_ros.core.controller import HerdingController
 from herding_ros.core.estimation import SheepModelEstimator
 from herding_ros.core.model import CoincidentAgentsError, SheepModel
 from herding_ros.core.planner import PredictiveSettings, RecedingHorizonPlanner
+from herding_ros.core.result import ControlResult
 from herding_ros.core.unicycle import offset_point, offset_point_command, unicycle_step
 from herding_ros.sim.scenario import Scenario, default_arena, load_scenario
 from herding_ros.sim.simulation import simulate

@@ -9,6 +9,7 @@ import pytest
 from herding_ros import SheepModel
 from herding_ros.control.adaptive import TRUST, AdaptivePolicy, trusted
 from herding_ros.control.registry import ControlSpec, make_policy
+from herding_ros.core.row_modifiers import VelocityErrorMargin, ZoneMargins
 from herding_ros.sim.simulation import sheep_step
 from herding_ros.study.config import load_config
 from herding_ros.study.families import MODELS, random_scenario, run_seed, true_model
@@ -81,6 +82,13 @@ def _sigma_along(sheep, dogs, cov):
     return np.sqrt(np.einsum('ika,iab,ikb->ik', unit, cov, unit)).reshape(-1)
 
 
+def _error_rows(controller) -> VelocityErrorMargin:
+    """Give the controller's run a VelocityErrorMargin (c = 2) and return it."""
+    error = VelocityErrorMargin(2.0)
+    controller.use([error])
+    return error
+
+
 def test_the_collision_rows_give_up_c_sigma_along_each_pair_near_contact():
     """Row (i, k) loses 0.5 m phi of b (distance form): m = min(c sigma_ik, gamma R), sigma_ik
     the sheep's velocity std along its line to dog k, phi = 1 up to a clearance of m / gamma,
@@ -93,7 +101,8 @@ def test_the_collision_rows_give_up_c_sigma_along_each_pair_near_contact():
         controller = policy.controller
         exact = controller.all_constraints(sheep, dogs)[1].copy()
         policy(sheep, dogs)
-        cov, confidence, residual = controller.velocity_error
+        error = controller.find(VelocityErrorMargin)
+        (cov, residual), confidence = error.error, error.confidence
         assert confidence == c and cov.shape == (3, 2, 2) and residual is None  # first tick
         assert np.diagonal(cov, axis1=1, axis2=2).max() > 0
         b = controller.all_constraints(sheep, dogs)[1]
@@ -110,7 +119,7 @@ def test_the_collision_rows_give_up_c_sigma_along_each_pair_near_contact():
             others[rows] &= label not in ('collision',) and not label.startswith('zone')
         assert others.any() and np.array_equal(b[others], exact[others])
         assert controller.collision_barrier.radius == radius  # the radius itself stays
-        assert controller.collision_extra(sheep, dogs) == pytest.approx(2 * expected)
+        assert error.extra(controller, sheep, dogs) == pytest.approx(2 * expected)
 
 
 def test_the_robust_rows_keep_the_true_sheep_out_of_contact():
@@ -122,7 +131,7 @@ def test_the_robust_rows_keep_the_true_sheep_out_of_contact():
     sl = controller.rows.slices['collision']
     exact_A, exact_b = (a[sl].copy() for a in controller.all_constraints(sheep, dogs))
     cov = np.tile(np.eye(2) * 0.04, (3, 1, 1))  # 0.2 m/s each way
-    controller.set_sheep_velocity_error(cov, 2.0)
+    _error_rows(controller).update(cov)
     A, b = (a[sl] for a in controller.all_constraints(sheep, dogs))
     radius, gamma = controller.collision_barrier.radius, controller.gamma
     dist, m, fade = _margin_and_fade(sheep, dogs, controller, 0.4)
@@ -151,7 +160,7 @@ def test_a_well_known_sheep_keeps_its_rows_while_a_poorly_known_one_gives_up_its
     exact = _collision_b(controller, sheep, dogs).copy()
     cov = np.zeros((3, 2, 2))
     cov[1] = np.diag([0.04, 0.01])  # sheep 1 only: 0.2 m/s in x, 0.1 m/s in y
-    controller.set_sheep_velocity_error(cov, 2.0)
+    _error_rows(controller).update(cov)
     shift = (exact - _collision_b(controller, sheep, dogs)).reshape(3, 2)
     assert np.array_equal(shift[[0, 2]], np.zeros((2, 2)))
     m = 2.0 * _sigma_along(sheep, dogs, cov)
@@ -168,7 +177,7 @@ def test_the_squared_form_scales_the_tightening_by_the_pair_distance():
     assert controller.collision_barrier.form == 'squared'
     exact = _collision_b(controller, sheep, dogs).copy()
     cov = np.tile(np.eye(2) * 0.01, (3, 1, 1))  # 0.1 m/s each way
-    controller.set_sheep_velocity_error(cov, 2.0)
+    _error_rows(controller).update(cov)
     dist, m, fade = _margin_and_fade(sheep, dogs, controller, 0.2)
     assert exact - _collision_b(controller, sheep, dogs) == pytest.approx(dist * m * fade)
 
@@ -182,10 +191,11 @@ def test_an_observed_residual_towards_a_dog_is_given_up_and_one_away_is_not():
     exact = _collision_b(controller, sheep, dogs).copy()
     unit = (sheep[1] - dogs[1]) / np.linalg.norm(sheep[1] - dogs[1])
     cov = np.zeros((3, 2, 2))
+    error = _error_rows(controller)
     for sign, costs in ((-1.0, True), (1.0, False)):
         residual = np.zeros((3, 2))
         residual[1] = sign * 0.5 * unit  # 0.5 m/s at / away from dog 1
-        controller.set_sheep_velocity_error(cov, 2.0, residual)
+        error.update(cov, residual)
         shift = exact - _collision_b(controller, sheep, dogs)
         toward = np.maximum(
             -np.einsum(
@@ -200,7 +210,7 @@ def test_an_observed_residual_towards_a_dog_is_given_up_and_one_away_is_not():
         assert shift == pytest.approx(0.5 * m * fade)
         assert (shift[3] == pytest.approx(0.25)) == costs  # row (1, 1): 0.5 m/s, phi = 1
     with pytest.raises(ValueError, match='residual must be 3 finite'):
-        controller.set_sheep_velocity_error(cov, 2.0, np.zeros((2, 2)))
+        error.update(cov, np.zeros((2, 2)))
 
 
 def test_the_policy_observes_the_models_velocity_error_over_each_tick():
@@ -215,7 +225,7 @@ def test_the_policy_observes_the_models_velocity_error_over_each_tick():
     expected = (moved - sheep) / dt - 0.5 * (
         model.velocity(sheep, dogs) + model.velocity(moved, dogs)
     )
-    assert policy.controller.velocity_error[2] == pytest.approx(expected)
+    assert policy.controller.find(VelocityErrorMargin).error[1] == pytest.approx(expected)
 
 
 def test_the_next_run_on_a_reused_controller_starts_without_the_estimate():
@@ -223,21 +233,24 @@ def test_the_next_run_on_a_reused_controller_starts_without_the_estimate():
     spec = _spec(adaptive=True, collision=True)
     policy = make_policy(spec, sheep, dogs)
     policy(sheep, dogs)
-    assert policy.controller.velocity_error is not None
-    assert policy.controller.zone_margins is not None
+    assert policy.controller.find(VelocityErrorMargin).error is not None
+    assert policy.controller.find(ZoneMargins).margins is not None
     again = make_policy(_spec(collision=True), sheep, dogs, controller=policy.controller)
-    assert again.controller.velocity_error is None and again.controller.zone_margins is None
+    assert again.controller.find(VelocityErrorMargin) is None
+    assert again.controller.find(ZoneMargins) is None
 
 
 def test_a_bad_velocity_error_is_refused_by_name():
     sheep, dogs = _state()
     controller = make_policy(_spec(collision=True), sheep, dogs).controller
-    with pytest.raises(ValueError, match='covariance must be 3 finite 2 x 2'):
-        controller.set_sheep_velocity_error(np.zeros((2, 2, 2)))
-    with pytest.raises(ValueError, match='covariance must be 3 finite 2 x 2'):
-        controller.set_sheep_velocity_error(np.full((3, 2, 2), np.nan))
+    error = _error_rows(controller)
+    error.update(np.zeros((2, 2, 2)))  # two sheep's, for rows of three
+    with pytest.raises(ValueError, match='covariance is for 2 sheep, the rows for 3'):
+        controller.solve(sheep, dogs)
+    with pytest.raises(ValueError, match='covariance must be finite 2 x 2'):
+        error.update(np.full((3, 2, 2), np.nan))
     with pytest.raises(ValueError, match='confidence'):
-        controller.set_sheep_velocity_error(np.zeros((3, 2, 2)), -1.0)
+        VelocityErrorMargin(-1.0)
 
 
 def test_the_velocity_window_is_the_adaptive_window_in_ticks():
@@ -291,7 +304,7 @@ def test_the_controller_learns_the_true_gains_and_the_margin_shrinks(stds):
     assert np.mean(margins[-20:]) < 0.5 * max(margins[:20])
     # The discs stay the practical ones; each sheep's rows carry its own margin.
     assert ctrl.zones[0].radius == pytest.approx(0.3 + spec.settings.zone_margin)
-    assert ctrl.zone_margins.max() == policy.margin
+    assert ctrl.find(ZoneMargins).margins.max() == policy.margin
 
 
 @pytest.mark.parametrize('stds', [0.0, 0.01, 1.5])
@@ -308,16 +321,18 @@ def test_the_zone_margin_is_the_error_towards_each_zone_capped(stds):
         )
         ctrl = policy.controller
         policy(sheep, dogs)
-        assert ctrl.zone_margins.any() == (stds > 0)  # no residual yet: the spread alone
+        assert ctrl.find(ZoneMargins).margins.any() == (
+            stds > 0
+        )  # no residual yet: the spread alone
         moved = sheep + np.array([[-0.05, 0.0], [0.0, 0.0], [0.004, 0.0]])  # 0: in, fast
         policy(moved, dogs)
-        cov, _, residual = ctrl.velocity_error
+        cov, residual = ctrl.find(VelocityErrorMargin).error
         inwards = -moved / np.linalg.norm(moved, axis=1, keepdims=True)
         sigma = np.sqrt(np.einsum('ia,iab,ib->i', inwards, cov, inwards))
         closing = np.sum(inwards * residual, axis=1)
         radius = ctrl.zones[0].radius
         expected = np.minimum(seconds * (stds * sigma + np.maximum(closing, 0.0)), 0.5 * radius)
-        assert ctrl.zone_margins[0] == pytest.approx(expected, abs=1e-12)
+        assert ctrl.find(ZoneMargins).margins[0] == pytest.approx(expected, abs=1e-12)
         assert (closing > 0).any() and (closing < 0).any()
         assert (expected == 0.5 * radius).any() == (seconds == 100.0)
 

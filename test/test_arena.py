@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from herding_ros import Scenario, load_scenario, simulate
-from herding_ros.core.controller import ControlResult
+from herding_ros.core.result import ControlResult
+from herding_ros.core.row_modifiers import BodyRows
 from herding_ros.sim.arena import MotionCapture
 from herding_ros.sim.scenario import config_dir
 
@@ -227,7 +228,7 @@ def _pair_controller(form='squared'):
     from herding_ros.core.controller import HerdingController
     from herding_ros.core.model import SheepModel
 
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         SheepModel(),
         2,
         2,
@@ -237,7 +238,7 @@ def _pair_controller(form='squared'):
         dog_max_speed=0.3,
         relax_penalty=1e4,
     )
-    ctrl.use_bodies = True
+    ctrl.use([BodyRows()])
     return ctrl
 
 
@@ -247,7 +248,7 @@ def test_body_rows_are_the_compiled_rows_when_nothing_is_shifted_or_fleeing(form
     xs = np.array([[1.0, 0.2], [1.2, -0.3]])
     xd = np.array([[0.7, 0.1], [0.9, -0.5]])
     A0, b0 = ctrl.all_constraints(xs, xd)
-    ctrl.set_bodies(np.zeros((2, 2)), np.zeros((2, 2)))
+    ctrl.find(BodyRows).place(np.zeros((2, 2)), np.zeros((2, 2)))
     A1, b1 = ctrl.all_constraints(xs, xd)
     sl = ctrl.rows.slices['collision']
     np.testing.assert_allclose(A1, A0, atol=1e-12)  # same gradients everywhere
@@ -276,23 +277,29 @@ def test_body_rows_see_bodies_that_touch_while_their_offset_points_are_apart():
     assert np.linalg.norm(xs[0] - xd[0]) == pytest.approx(0.20)
     paper = ctrl.solve(xs, xd)
     assert paper.min_collision_barrier > 0  # the points are clear
-    ctrl.set_bodies(body_offsets(sheep, d), body_offsets(dogs, d))
+    ctrl.find(BodyRows).place(body_offsets(sheep, d), body_offsets(dogs, d))
     out = ctrl.solve(xs, xd)
     assert out.min_collision_barrier == pytest.approx(0.08**2 - 0.15**2)
     assert out.u[0] @ (xd[0] - xs[0]) > 0  # the dog moves off the sheep
-    ctrl.set_bodies(None, None)
+    ctrl.find(BodyRows).place(None, None)
     assert ctrl.solve(xs, xd).min_collision_barrier == pytest.approx(paper.min_collision_barrier)
 
 
-def test_set_bodies_checks_shapes_and_is_ignored_unless_asked():
+def test_body_rows_check_shapes_and_are_only_where_a_run_asks():
     ctrl = _pair_controller()
-    with pytest.raises(ValueError, match='dog_offsets'):
-        ctrl.set_bodies(np.zeros((2, 2)), np.zeros((3, 2)))
+    xs, xd = np.array([[1.0, 0.2], [1.2, -0.3]]), np.array([[0.7, 0.1], [0.9, -0.5]])
+    ctrl.find(BodyRows).place(np.zeros((2, 2)), np.zeros((3, 2)))  # three dogs' offsets
+    with pytest.raises(
+        ValueError, match='body offsets are for 2 sheep and 3 dogs, the rows for 2 and 2'
+    ):
+        ctrl.solve(xs, xd)
     with pytest.raises(ValueError, match='sheep_offsets'):
-        ctrl.set_bodies(np.full((2, 2), np.nan), np.zeros((2, 2)))
-    ctrl.use_bodies = False
-    ctrl.set_bodies(np.ones((2, 2)), np.ones((2, 2)))
-    assert ctrl.bodies is None
+        ctrl.find(BodyRows).place(np.full((2, 2), np.nan), np.zeros((2, 2)))
+    ctrl.find(BodyRows).place(None, None)
+    paper = ctrl.all_constraints(xs, xd)[1]
+    ctrl.use([])  # a run of point agents: no body rows
+    assert ctrl.find(BodyRows) is None
+    np.testing.assert_array_equal(ctrl.all_constraints(xs, xd)[1], paper)
 
 
 def test_collision_bodies_option_by_kind_and_bad_values_by_name():
@@ -345,7 +352,7 @@ def test_capped_model_reaches_the_rows_of_a_study_run_and_bad_values_are_named()
         ctrl = policy.controller
         assert ctrl.capped_model == (capped == 'true') and ctrl.sheep_max_speed == 0.3
         if ctrl.capped_model:
-            assert ctrl._p[-1] == 0.3
+            assert ctrl.buffers.p[-1] == 0.3
         margins[capped] = traj.metrics['closest_zone_margin']
     assert abs(margins['true'] - margins['false']) > 1e-3
 
@@ -420,7 +427,7 @@ def test_body_rows_credit_a_capped_sheep_robot_at_most_its_cap():
     from herding_ros.core.controller import HerdingController
     from herding_ros.core.model import SheepModel
 
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         SheepModel(goal=(-3.0, 0.0)),
         2,
         1,
@@ -430,10 +437,10 @@ def test_body_rows_credit_a_capped_sheep_robot_at_most_its_cap():
         dog_max_speed=0.3,
         relax_penalty=1e4,
     )
-    ctrl.use_bodies = True
+    ctrl.use([BodyRows()])
     xs = np.array([[-0.13, 0.0], [0.30, 0.0]])  # behind (touching), ahead
     xd = np.array([[0.06, 0.0]])  # offset point; centre at 0
-    ctrl.set_bodies(np.zeros((2, 2)), np.array([[-0.06, 0.0]]))
+    ctrl.find(BodyRows).place(np.zeros((2, 2)), np.array([[-0.06, 0.0]]))
     assert np.linalg.norm(ctrl.model.velocity(xs, xd)[1]) > 2.0
     uncapped = ctrl.solve(xs, xd)
     assert uncapped.status != 'solved'

@@ -25,7 +25,7 @@ def test_rows_match_finite_differences(n, m, n_zones, collision, separation, see
     ]
     pens = [Pen((0.1, 0.0), 2.5)]
     custom = [CustomBarrier(lambda xs, xd: 2.0 - xs[:, 0] - 0.5 * xs[:, 1] ** 2)]
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         model,
         n,
         m,
@@ -63,7 +63,7 @@ def test_capped_model_rows_match_finite_differences_of_capped_sheep(
     zones = [
         ProtectedZone(tuple(rng.uniform(-1, 1, 2)), rng.uniform(0.1, 0.4)) for _ in range(n_zones)
     ]
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         model,
         n,
         m,
@@ -92,7 +92,7 @@ def test_capped_model_rows_match_finite_differences_of_capped_sheep(
     got = 2.0 * (b - A @ u.ravel())
     np.testing.assert_allclose(got, expected, rtol=2e-4, atol=2e-4 * (1 + np.abs(expected).max()))
     # ... and they are not the unbounded model's rows, which this state tells apart.
-    plain = HerdingController(
+    plain = HerdingController.of(
         model,
         n,
         m,
@@ -117,17 +117,17 @@ def test_capped_model_rows_match_finite_differences_of_capped_sheep(
 
 def test_capped_model_needs_the_single_graph():
     with pytest.raises(ValueError, match='capped model'):
-        HerdingController(
+        HerdingController.of(
             SheepModel(),
             3,
             2,
             zones=[ProtectedZone((0, 0), 0.3)],
             capped_model=True,
-            rows='per_sheep',
+            builder='per_sheep',
             compile=False,
         )
     with pytest.raises(ValueError, match='sheep_max_speed'):
-        HerdingController(
+        HerdingController.of(
             SheepModel(), 3, 2, zones=[ProtectedZone((0, 0), 0.3)], capped_model=True, compile=False
         ).sheep_max_speed = -1.0
 
@@ -137,7 +137,7 @@ def test_paper_rows_closed_form_herdingcon1_and_collisioncon1():
     rng = np.random.default_rng(7)
     model = SheepModel(goal=(0.0, 0.0))
     zone = ProtectedZone((0.1, -0.2), 0.3)
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         model, 2, 2, zones=[zone], p1=2.0, p2=3.0, gamma=1.5, collision=True, compile=False
     )
     xs, xd = rng.uniform(-1.5, 1.5, (2, 2)), rng.uniform(-1.5, 1.5, (2, 2))
@@ -180,7 +180,7 @@ def test_paper_rows_closed_form_herdingcon1_and_collisioncon1():
 
 
 def test_constraints_exclude_dog_dog_rows():
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         SheepModel(),
         3,
         3,
@@ -198,8 +198,8 @@ def test_constraints_exclude_dog_dog_rows():
 def test_compiled_and_virtual_machine_rows_agree():
     pytest.importorskip('shutil').which('gcc') or pytest.skip('no C compiler on this machine')
     kw = dict(zones=[ProtectedZone((0, 0), 0.3)], collision=True)
-    vm = HerdingController(SheepModel(), 4, 3, compile=False, **kw)
-    cc = HerdingController(SheepModel(), 4, 3, compile=True, **kw)
+    vm = HerdingController.of(SheepModel(), 4, 3, compile=False, **kw)
+    cc = HerdingController.of(SheepModel(), 4, 3, compile=True, **kw)
     assert cc.compiled and not vm.compiled
     rng = np.random.default_rng(3)
     xs, xd = rng.uniform(-2, 2, (4, 2)), rng.uniform(-2, 2, (3, 2))
@@ -230,8 +230,8 @@ def test_per_sheep_builder_matches_single_graph(n, m, n_zones, n_pens, collision
         gamma=1.3,
         collision_form=form,
     )
-    graph = HerdingController(model, n, m, rows='graph', compile=False, **kw)
-    mapped = HerdingController(model, n, m, rows='per_sheep', compile=False, **kw)
+    graph = HerdingController.of(model, n, m, builder='graph', compile=False, **kw)
+    mapped = HerdingController.of(model, n, m, builder='per_sheep', compile=False, **kw)
     assert graph.n_rows == mapped.n_rows
     np.testing.assert_array_equal(graph.rows.degree, mapped.rows.degree)
     for _ in range(3):
@@ -247,12 +247,12 @@ def test_per_sheep_builder_matches_single_graph(n, m, n_zones, n_pens, collision
 
 def test_per_sheep_builder_rejects_custom_barriers():
     with pytest.raises(ValueError, match='custom'):
-        HerdingController(
+        HerdingController.of(
             SheepModel(),
             2,
             1,
             barriers=[CustomBarrier(lambda xs, xd: xs[:, 0])],
-            rows='per_sheep',
+            builder='per_sheep',
             compile=False,
         )
 
@@ -278,7 +278,7 @@ def test_wall_rows_keep_dogs_inside_and_match_finite_differences():
     from herding_ros.core.barriers import ArenaWalls
 
     walls = ArenaWalls((-1.0, 1.0, -1.0, 1.0), margin=0.1)
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         SheepModel(),
         1,
         1,
@@ -291,7 +291,7 @@ def test_wall_rows_keep_dogs_inside_and_match_finite_differences():
     sheep, dog = np.array([[-0.5, -0.5]]), np.array([[0.8, 0.0]])  # 0.1 m from the wall
     A, b = ctrl.all_constraints(sheep, dog)
     sl = ctrl.rows.slices['walls']
-    assert sl.stop - sl.start == 4 and not ctrl.soft[sl].any()
+    assert sl.stop - sl.start == 4 and not ctrl.rows.soft[sl].any()
     res = ctrl.solve(sheep, dog, u_nominal=[[10.0, 0.0]])  # straight at x = 1
     assert res.ok and res.u[0, 0] == pytest.approx(5.0 * (0.9 - 0.8), abs=1e-6)
     h, hd, _ = ctrl.barrier_values(sheep, dog)

@@ -13,6 +13,7 @@ from herding_ros import (
     SheepModel,
 )
 from herding_ros.core.qp import BarrierQP
+from herding_ros.core.row_modifiers import ZoneMargins
 
 ZONE = [ProtectedZone((0.0, 0.0), 0.3)]
 
@@ -38,7 +39,7 @@ def _approaching_state(rng, n, m):
 @pytest.mark.parametrize('seed', range(4))
 def test_solution_is_feasible_and_min_norm(n, m, collision, seed):
     rng = np.random.default_rng(seed)
-    ctrl = HerdingController(SheepModel(), n, m, zones=ZONE, collision=collision, compile=False)
+    ctrl = HerdingController.of(SheepModel(), n, m, zones=ZONE, collision=collision, compile=False)
     xs, xd = _approaching_state(rng, n, m)
     A, b = ctrl.constraints(xs, xd)
     res = ctrl.solve(xs, xd)
@@ -54,7 +55,7 @@ def test_solution_is_feasible_and_min_norm(n, m, collision, seed):
 
 
 def test_inactive_rows_skip_the_solver_and_return_zero():
-    ctrl = HerdingController(SheepModel(goal=(3.0, 3.0)), 2, 1, zones=ZONE, compile=False)
+    ctrl = HerdingController.of(SheepModel(goal=(3.0, 3.0)), 2, 1, zones=ZONE, compile=False)
     res = ctrl.solve([[1.0, 1.0], [1.2, 1.1]], [[-1.0, -1.0]])
     assert res.ok and not res.solver_called and np.all(res.u == 0)
 
@@ -62,7 +63,7 @@ def test_inactive_rows_skip_the_solver_and_return_zero():
 def test_infeasible_problem_gives_zero_fallback_and_status():
     never = CustomBarrier(lambda xs, xd: -10.0 - xs[:, 0])
     # k_D = 0: sheep ignore dogs, so the row is 0 u <= b with b < 0.
-    ctrl = HerdingController(SheepModel(k_d=0.0), 1, 1, barriers=[never], compile=False)
+    ctrl = HerdingController.of(SheepModel(k_d=0.0), 1, 1, barriers=[never], compile=False)
     res = ctrl.solve([[1.0, 0.0]], [[-1.0, 0.0]])
     assert not res.ok and res.fallback and res.status != 'solved'
     assert np.all(res.u == 0) and np.all(np.isfinite(res.u))
@@ -92,10 +93,10 @@ def test_box_limits_and_nominal_velocity():
 
 def test_warm_started_ticks_agree_with_fresh_solves():
     rng = np.random.default_rng(5)
-    ctrl = HerdingController(SheepModel(), 3, 2, zones=ZONE, collision=True, compile=False)
+    ctrl = HerdingController.of(SheepModel(), 3, 2, zones=ZONE, collision=True, compile=False)
     for _ in range(20):
         xs, xd = _approaching_state(rng, 3, 2)
-        fresh = HerdingController(SheepModel(), 3, 2, zones=ZONE, collision=True, compile=False)
+        fresh = HerdingController.of(SheepModel(), 3, 2, zones=ZONE, collision=True, compile=False)
         a, b = ctrl.solve(xs, xd), fresh.solve(xs, xd)
         assert a.status == b.status
         np.testing.assert_allclose(a.u, b.u, atol=1e-5)
@@ -111,13 +112,13 @@ def test_warm_started_ticks_agree_with_fresh_solves():
     ],
 )
 def test_bad_positions_raise_named_errors(xs, xd, match):
-    ctrl = HerdingController(SheepModel(), 2, 1, zones=ZONE, collision=True, compile=False)
+    ctrl = HerdingController.of(SheepModel(), 2, 1, zones=ZONE, collision=True, compile=False)
     with pytest.raises(ValueError, match=match):
         ctrl.solve(xs, xd)
 
 
 def test_coincident_dog_and_sheep_raise():
-    ctrl = HerdingController(SheepModel(), 2, 1, zones=ZONE, collision=True, compile=False)
+    ctrl = HerdingController.of(SheepModel(), 2, 1, zones=ZONE, collision=True, compile=False)
     with pytest.raises(CoincidentAgentsError, match='coincide'):
         ctrl.constraints([[1.0, 0], [2, 0]], [[1.0, 0]])
 
@@ -140,7 +141,7 @@ def test_bad_parameters_raise_named_errors(kwargs, match):
     args = dict(n_sheep=2, n_dogs=2, zones=ZONE, compile=False)
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
-        HerdingController(SheepModel(), **args)
+        HerdingController.of(SheepModel(), **args)
 
 
 @pytest.mark.parametrize(
@@ -158,13 +159,13 @@ def test_bad_zones_raise(center, radius, match):
 
 
 def test_set_gains_changes_rows_without_rebuild():
-    ctrl = HerdingController(SheepModel(), 1, 1, zones=ZONE, p1=1.0, p2=1.0, compile=False)
+    ctrl = HerdingController.of(SheepModel(), 1, 1, zones=ZONE, p1=1.0, p2=1.0, compile=False)
     xs, xd = [[1.0, 0.2]], [[1.5, 0.0]]
     b1 = ctrl.constraints(xs, xd)[1]
-    fn = ctrl._builder._tick
+    fn = ctrl.buffers.builder._tick
     ctrl.set_gains(p1=2.0, p2=3.0)
     b2 = ctrl.constraints(xs, xd)[1]
-    assert ctrl._builder._tick is fn and not np.allclose(b1, b2)
+    assert ctrl.buffers.builder._tick is fn and not np.allclose(b1, b2)
     with pytest.raises(ValueError, match='p2'):
         ctrl.set_gains(p2=float('nan'))
 
@@ -273,7 +274,7 @@ def test_row_screening_is_exact_with_slack_box_and_nominal(seed):
 @pytest.mark.parametrize('angle', np.linspace(0.0, 2 * np.pi, 17)[:-1])
 def test_speed_limit_octagon_keeps_speed_in_every_direction(angle):
     """A far-away nominal in any direction: |u| <= limit, and at least 92 % of it is usable."""
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         SheepModel(),
         1,
         2,
@@ -294,9 +295,9 @@ def test_speed_limit_octagon_keeps_speed_in_every_direction(angle):
 
 def test_bad_speed_limit_and_collision_form_raise():
     with pytest.raises(ValueError, match='dog_max_speed'):
-        HerdingController(SheepModel(), 1, 1, zones=ZONE, dog_max_speed=-1.0, compile=False)
+        HerdingController.of(SheepModel(), 1, 1, zones=ZONE, dog_max_speed=-1.0, compile=False)
     with pytest.raises(ValueError, match='collision form'):
-        HerdingController(
+        HerdingController.of(
             SheepModel(), 1, 1, zones=ZONE, collision=True, collision_form='cubic', compile=False
         )
 
@@ -308,9 +309,9 @@ def test_set_zones_moves_the_rows_like_a_fresh_controller():
     a = [ProtectedZone((0.5, 0.1), 0.3), ProtectedZone((-0.4, 0.2), 0.25)]
     b = [ProtectedZone((-0.7, 0.6), 0.2), ProtectedZone((0.3, -0.9), 0.35)]
     for rows in ('graph', 'per_sheep'):
-        moved = HerdingController(SheepModel(), 3, 2, zones=a, rows=rows, **kw)
+        moved = HerdingController.of(SheepModel(), 3, 2, zones=a, builder=rows, **kw)
         moved.set_zones(b)
-        fresh = HerdingController(SheepModel(), 3, 2, zones=b, rows=rows, **kw)
+        fresh = HerdingController.of(SheepModel(), 3, 2, zones=b, builder=rows, **kw)
         for got, want in zip(moved.all_constraints(xs, xd), fresh.all_constraints(xs, xd)):
             np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError, match='built for 2 zones'):
@@ -363,17 +364,17 @@ def test_reported_barrier_minima_are_those_of_the_rows(rows, pens, collision):
 
     rng = np.random.default_rng(7)
     pen = [Pen((0.0, 0.0), 2.0)] if pens else []
-    ctrl = HerdingController(
-        SheepModel(), 4, 3, zones=ZONE, pens=pen, collision=collision, compile=False, rows=rows
+    ctrl = HerdingController.of(
+        SheepModel(), 4, 3, zones=ZONE, pens=pen, collision=collision, compile=False, builder=rows
     )
     for _ in range(3):
         xs, xd = _approaching_state(rng, 4, 3)
         h, _, _ = ctrl.barrier_values(xs, xd)
         res = ctrl.solve(xs, xd)
-        assert res.min_barrier == pytest.approx(h[ctrl.soft].min(), rel=1e-12)
+        assert res.min_barrier == pytest.approx(h[ctrl.rows.soft].min(), rel=1e-12)
         if collision:
             assert res.min_collision_barrier == pytest.approx(
-                h[ctrl.collision_rows].min(), rel=1e-12
+                h[ctrl.rows.slices['collision']].min(), rel=1e-12
             )
         else:
             assert res.min_collision_barrier == np.inf
@@ -499,20 +500,22 @@ def test_a_sheeps_zone_margin_gives_its_rows_the_grown_disc_and_leaves_the_other
         [ProtectedZone((0.0, 0.0), 0.3), ProtectedZone((2.0, 2.0), 0.5)],
         [Pen((0.0, 0.5), 3.0)],
     )
-    ctrl = HerdingController(
-        SheepModel(), 3, 2, zones=zones, pens=pens, collision=True, compile=False, rows=rows
+    ctrl = HerdingController.of(
+        SheepModel(), 3, 2, zones=zones, pens=pens, collision=True, compile=False, builder=rows
     )
     A0, b0 = ctrl.all_constraints(sheep, dogs)
     h0 = ctrl.barrier_values(sheep, dogs)[0]
     eps = np.array([[0.0, 0.1, 0.0], [0.05, 0.0, 0.0], [0.0, 0.0, 0.2]])
-    ctrl.set_zone_margins(eps)
+    margins = ZoneMargins()
+    ctrl.use([margins])
+    margins.update(eps)
     A, b = ctrl.all_constraints(sheep, dogs)
     assert np.array_equal(A, A0) and np.array_equal(ctrl.barrier_values(sheep, dogs)[0], h0)
     grown = [
         [ProtectedZone(z.center, z.radius + e) for z, e in zip(zones, eps[:2, i])] for i in range(3)
     ]
     for i in range(3):
-        ref = HerdingController(
+        ref = HerdingController.of(
             SheepModel(),
             3,
             2,
@@ -520,7 +523,7 @@ def test_a_sheeps_zone_margin_gives_its_rows_the_grown_disc_and_leaves_the_other
             pens=[Pen(pens[0].center, pens[0].radius - eps[2, i])],
             collision=True,
             compile=False,
-            rows=rows,
+            builder=rows,
         )
         ref.set_gains(p1=ctrl.p1, p2=ctrl.p2)
         b_ref = ref.all_constraints(sheep, dogs)[1]
@@ -532,16 +535,23 @@ def test_a_sheeps_zone_margin_gives_its_rows_the_grown_disc_and_leaves_the_other
     assert sorted(changed) == sorted(
         [starts['zone0'].start + 1, starts['zone1'].start, starts['pen0'].start + 2]
     )
-    ctrl.set_zone_margins(None)
+    margins.update(None)
     assert np.array_equal(ctrl.all_constraints(sheep, dogs)[1], b0)
 
 
 def test_bad_zone_margins_are_refused_by_name():
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         SheepModel(), 2, 1, zones=ZONE, pens=[Pen((0.0, 0.0), 2.0)], compile=False
     )
-    for bad in (np.zeros((1, 2)), np.full((2, 2), np.nan), -np.ones((2, 2))):
-        with pytest.raises(ValueError, match='zone margins must be 2 x 2 finite'):
-            ctrl.set_zone_margins(bad)
-    with pytest.raises(ValueError, match='a margin of pen 0 reaches its radius 2 m'):
-        ctrl.set_zone_margins(np.array([[0.0, 0.0], [0.0, 2.0]]))
+    margins = ZoneMargins()
+    ctrl.use([margins])
+    for bad in (np.zeros(2), np.full((2, 2), np.nan), -np.ones((2, 2))):
+        with pytest.raises(ValueError, match='zone margins must be a .discs, sheep. array'):
+            margins.update(bad)
+    xs, xd = [[1.0, 0.2], [1.2, 0.0]], [[1.5, 0.0]]
+    margins.update(np.zeros((1, 2)))  # one disc short: refused where the rows are known
+    with pytest.raises(ValueError, match='zone margins must be 2 x 2'):
+        ctrl.solve(xs, xd)
+    margins.update(np.array([[0.0, 0.0], [0.0, 2.0]]))
+    with pytest.raises(ValueError, match='a margin of a pen reaches its radius 2 m'):
+        ctrl.solve(xs, xd)

@@ -8,7 +8,9 @@ from herding_ros.core.design import check_design, choose_p1_p2
 
 
 def _ctrl():
-    return HerdingController(SheepModel(), 2, 2, zones=[ProtectedZone((0, 0), 0.3)], compile=False)
+    return HerdingController.of(
+        SheepModel(), 2, 2, zones=[ProtectedZone((0, 0), 0.3)], compile=False
+    )
 
 
 XS = np.array([[1.0, 0.1], [1.1, -0.2]])

@@ -9,7 +9,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from visualization_msgs.msg import MarkerArray
 
-from herding_ros.core.controller import ControlResult
+from herding_ros.core.result import ControlResult
+from herding_ros.core.row_modifiers import BodyRows
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import MarkerBoard, pose_msg
 
@@ -245,7 +246,8 @@ def test_practical_controller_option(ros):
     node = ros.add(DogController, **PARAMS, controller='practical', dog_max_speed=0.4)
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     ros.advance(1.0, every=feed(ros))
-    assert node.controller.dog_max_speed == 0.4 and node.controller.slack_penalty
+    assert node.controller.qp_settings.dog_max_speed == 0.4
+    assert node.controller.qp_settings.slack_penalty
     assert cmds and max(abs(c.linear.x) for c in cmds) <= 0.4 + 1e-9
     assert any(c.linear.x != 0 for c in cmds)
 
@@ -258,9 +260,9 @@ def test_the_collision_rows_are_told_where_the_dog_bodies_are(ros, bodies):
     cmds = ros.collect(Twist, '/d1/cmd_vel')
     assert ros.advance(1.0, until=lambda: len(cmds) > 5, every=feed(ros))
     if bodies == 'off':
-        assert node.controller.bodies is None
+        assert node.controller.find(BodyRows) is None
         return
-    sheep_offsets, dog_offsets = node.controller.bodies
+    sheep_offsets, dog_offsets = node.controller.find(BodyRows).offsets
     np.testing.assert_allclose(sheep_offsets, 0.0)  # virtual sheep: points
     np.testing.assert_allclose(dog_offsets, [[0.06, 0.0]], atol=1e-9)  # facing -x
     from rclpy.parameter import Parameter
@@ -268,7 +270,7 @@ def test_the_collision_rows_are_told_where_the_dog_bodies_are(ros, bodies):
     [ok] = node.set_parameters([Parameter('collision_bodies', value='off')])  # live
     assert ok.successful
     ros.advance(0.2, every=feed(ros))
-    assert node.controller.bodies is None
+    assert node.controller.find(BodyRows) is None
     [bad] = node.set_parameters([Parameter('collision_bodies', value='maybe')])
     assert not bad.successful and 'collision_bodies' in bad.reason
 
@@ -285,13 +287,13 @@ def test_a_capped_model_keeps_its_cap_in_the_rows_and_refuses_to_lose_it_live(ro
         capped_model=True,
     )
     assert ros.advance(1.0, until=lambda: node.policy is not None, every=feed(ros))
-    assert node.controller.capped_model and node.controller._p[-1] == 0.3
+    assert node.controller.capped_model and node.controller.buffers.p[-1] == 0.3
     from rclpy.parameter import Parameter
 
     [ok] = node.set_parameters([Parameter('sheep_max_speed', value=0.5)])
     assert ok.successful
     assert ros.advance(1.0, until=lambda: node.policy is not None, every=feed(ros))
-    assert node.controller._p[-1] == 0.5
+    assert node.controller.buffers.p[-1] == 0.5
     [bad] = node.set_parameters([Parameter('sheep_max_speed', value=0.0)])
     assert not bad.successful and 'sheep_max_speed' in bad.reason
     [bad] = node.set_parameters([Parameter('capped_model', value=False)])
@@ -315,11 +317,11 @@ def test_the_collision_margin_is_a_live_parameter(ros):
     assert node.controller.collision_barrier.radius == pytest.approx(radius + 0.05)
     [bad] = node.set_parameters([Parameter('collision_margin', value=-0.1)])
     assert not bad.successful and 'collision_margin' in bad.reason
-    assert node.controller.body_lookahead == pytest.approx(0.02)  # the default
+    assert node.controller.find(BodyRows).lookahead == pytest.approx(0.02)  # the default
     [ok] = node.set_parameters([Parameter('collision_lookahead', value=0.04)])
     assert ok.successful
     assert ros.advance(1.0, until=lambda: node.policy is not None, every=feed(ros))
-    assert node.controller.body_lookahead == pytest.approx(0.04)
+    assert node.controller.find(BodyRows).lookahead == pytest.approx(0.04)
     [bad] = node.set_parameters([Parameter('collision_lookahead', value=-0.01)])
     assert not bad.successful
 

@@ -39,7 +39,7 @@ def test_no_arena_no_change():
 def test_the_arena_loop_fences_its_robot_dogs_as_the_node_does():
     """A policy that drives a dog straight at a wall: in the core loop it stops short of
     touching (the same geofence as dog_controller), and a sheep robot is unaffected."""
-    from herding_ros.core.controller import ControlResult
+    from herding_ros.core.result import ControlResult
     from herding_ros.sim.scenario import default_arena
     from herding_ros.sim.simulation import simulate
 

@@ -109,9 +109,9 @@ def test_relaxed_fallback_when_collision_rows_cannot_hold():
     from herding_ros.core.controller import HerdingController
 
     model, sheep, dog, kw = _charging_sheep()
-    strict = HerdingController(model, 1, 1, **kw).solve(sheep, dog)
+    strict = HerdingController.of(model, 1, 1, **kw).solve(sheep, dog)
     assert not strict.ok and strict.fallback and np.all(strict.u == 0.0)
-    relaxed = HerdingController(model, 1, 1, relax_penalty=1e5, **kw).solve(sheep, dog)
+    relaxed = HerdingController.of(model, 1, 1, relax_penalty=1e5, **kw).solve(sheep, dog)
     assert relaxed.ok and relaxed.status == 'relaxed' and not relaxed.fallback
     u = relaxed.u[0]
     assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 0.05 + 1e-7)
@@ -193,7 +193,7 @@ def test_collision_only_fallback_when_the_relaxed_qp_fails_too(monkeypatch):
     from herding_ros.core.qp import QPOutcome
 
     model = SheepModel(goal=(0.0, 0.0))
-    ctrl = HerdingController(
+    ctrl = HerdingController.of(
         model,
         1,
         1,

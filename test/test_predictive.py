@@ -10,6 +10,7 @@ from herding_ros.control.predictive import PredictivePolicy, PredictiveSettings
 from herding_ros.control.registry import KINDS, ControlSpec
 from herding_ros.core.barriers import ArenaWalls
 from herding_ros.core.planner import RecedingHorizonPlanner
+from herding_ros.core.row_modifiers import BodyRows, CollisionGainWindow
 from herding_ros.sim.simulation import simulate
 from herding_ros.study.config import load_config
 from herding_ros.study.families import random_scenario, run_seed
@@ -122,7 +123,7 @@ def _gain_controllers(rows, bodies, gammas=(5.0, 12.0)):
     walls = None if rows == 'per_sheep' else ArenaWalls((-3.0, 3.0, -3.0, 3.0))
     out = []
     for gamma in gammas:
-        ctrl = HerdingController(
+        ctrl = HerdingController.of(
             MODEL,
             3,
             2,
@@ -131,30 +132,40 @@ def _gain_controllers(rows, bodies, gammas=(5.0, 12.0)):
             collision_form='distance',
             walls=walls,
             gamma=gamma,
-            rows=rows,
+            builder=rows,
         )
-        ctrl.use_bodies = bodies
-        ctrl.set_bodies(np.full((3, 2), 0.03), np.full((2, 2), -0.04))
+        ctrl.use([BodyRows(), CollisionGainWindow()] if bodies else [CollisionGainWindow()])
+        if bodies:
+            ctrl.find(BodyRows).place(np.full((3, 2), 0.03), np.full((2, 2), -0.04))
         out.append(ctrl)
     return out
 
 
+def _in_window(ctrl, xs, xd, u_nominal, window=(5.0, 40.0)):
+    """One solve with the gain window set for it, then none."""
+    ctrl.find(CollisionGainWindow).window = window
+    try:
+        return ctrl.solve(xs, xd, u_nominal)
+    finally:
+        ctrl.find(CollisionGainWindow).window = None
+
+
 @pytest.mark.parametrize('rows, bodies', [('graph', False), ('per_sheep', False), ('graph', True)])
 def test_a_collision_gain_range_admits_the_nominal_approach_and_no_faster_one(rows, bodies):
-    """solve(..., collision_gains=(low, high)): the collision rows (compiled, per sheep, or
+    """A CollisionGainWindow (low, high): the collision rows (compiled, per sheep, or
     between bodies) get the least gain in the range that the nominal's approach needs,
     the walls keep gamma, and the command keeps the rows at the gain it reports."""
     base, built = _gain_controllers(rows, bodies)
     xs = np.array([[1.0, 0.0], [-1.5, 2.0], [2.0, -2.0]])
     xd = np.array([[0.2, 0.0], [-1.5, -1.0]])
     still = np.zeros((2, 2))
-    assert base.solve(xs, xd, still, collision_gains=(5.0, 40.0)).collision_gain == 5.0
+    assert _in_window(base, xs, xd, still).collision_gain == 5.0
     assert base.solve(xs, xd, still).collision_gain == 5.0
     sl = base.rows.slices['collision']
     seen = []
     for speed in (0.5, 2.0, 4.0, 6.0, 60.0):
         toward = np.array([[speed, 0.0], [0.0, 0.0]])  # dog 0 runs at sheep 0
-        out = base.solve(xs, xd, toward, collision_gains=(5.0, 40.0))
+        out = _in_window(base, xs, xd, toward)
         gain = out.collision_gain
         seen.append(gain)
         assert 5.0 <= gain <= 40.0
@@ -176,7 +187,7 @@ def test_a_collision_gain_range_admits_the_nominal_approach_and_no_faster_one(ro
         assert not np.allclose(built.all_constraints(xs, xd)[1][rest], b0[rest])
         near = np.array([[0.2, 0.0], [-1.5, -2.7]])  # dog 1 near the wall y = -3
         into = np.array([[60.0, 0.0], [0.0, -60.0]])
-        out = base.solve(xs, near, into, collision_gains=(5.0, 40.0))
+        out = _in_window(base, xs, near, into)
         Aw, bw = base.all_constraints(xs, near)
         walls = base.rows.slices['walls']
         assert out.collision_gain == 40.0

@@ -5,8 +5,8 @@ import pytest
 
 from herding_ros import HerdingController, Pen, ProtectedZone, SheepModel
 from herding_ros.control.recovery import Recovery
-from herding_ros.core.controller import RECOVERY_CLEARANCE
 from herding_ros.core.design import intrusions
+from herding_ros.core.row_modifiers import RECOVERY_CLEARANCE
 from herding_ros.sim.outcome import Trajectory, outcome_metrics
 from herding_ros.sim.scenario import default_arena
 from herding_ros.sim.simulation import simulate
@@ -15,7 +15,7 @@ ZONE = ProtectedZone((0.0, 0.0), 0.3)
 
 
 def _ctrl(**options):
-    return HerdingController(SheepModel(), 1, 1, zones=[ZONE], compile=False, **options)
+    return HerdingController.of(SheepModel(), 1, 1, zones=[ZONE], compile=False, **options)
 
 
 def test_recovery_targets_stand_behind_the_sheep_seen_from_its_way_out():
@@ -52,16 +52,13 @@ def test_rows_of_a_sheep_inside_aim_past_the_edge_or_give_way_and_constraints_st
     np.testing.assert_allclose(out.u, [[-0.3, 0.0]], atol=1e-6)  # its row gave way
     soft = _ctrl(slack_penalty=1e3)
     _, b_paper = soft.constraints(xs, xd)
-    A, b, h = soft._evaluate(xs, xd)
-    b = b.copy()
-    soft._recovery_rows(b, h)  # what solve() does to the QP's rows
+    tick = soft._evaluate(xs, xd, qp=True)  # the QP's rows, as solve() sees them
+    b, h = tick.b.copy(), tick.h
     lowered = soft.p1 * soft.p2 * ((0.3 + RECOVERY_CLEARANCE) ** 2 - 0.3**2) / 2
     assert h[0] < 0 and b[0] == pytest.approx(b_paper[0] - lowered)
     assert b[1] == pytest.approx(b_paper[1])  # the collision row is untouched
     np.testing.assert_allclose(soft.all_constraints(xs, xd)[1], b_paper)  # reports: the paper's
-    A, b, h = hard._evaluate(xs, xd)
-    b = b.copy()
-    hard._recovery_rows(b, h)
+    b = hard._evaluate(xs, xd, qp=True).b
     assert b[0] >= 1e19  # left out (INF) in a QP that holds its rows hard
 
 

@@ -33,7 +33,7 @@ def test_det_JD_is_minus_two_kd_squared_over_r_to_the_sixth(seed):
 def test_AH_never_vanishes_for_one_dog_one_sheep():
     rng = np.random.default_rng(11)
     model = SheepModel()
-    ctrl = HerdingController(model, 1, 1, zones=[ProtectedZone((0, 0), 0.3)], compile=False)
+    ctrl = HerdingController.of(model, 1, 1, zones=[ProtectedZone((0, 0), 0.3)], compile=False)
     smallest = np.inf
     for _ in range(2000):
         xs = rng.uniform(-3, 3, (1, 2))

@@ -28,9 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from herding_ros.cli import OneLineParser, exit_code
 from herding_ros.control.registry import make_policy
-from herding_ros.core.controller import OCTAGON_APOTHEM
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.planner import PredictiveSettings
+from herding_ros.core.row_modifiers import OCTAGON_APOTHEM
 from herding_ros.sim.simulation import simulate
 from herding_ros.study.oracle import best_defence
 from herding_ros.study.tasks import COMPILED, Task, believed_and_true, simulate_task

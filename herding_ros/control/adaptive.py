@@ -39,10 +39,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from herding_ros.core.controller import ControlResult, HerdingController
+from herding_ros.core.controller import HerdingController
 from herding_ros.core.estimation import SheepModelEstimator
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import CoincidentAgentsError, SheepModel
+from herding_ros.core.result import ControlResult
+from herding_ros.core.row_modifiers import VelocityErrorMargin, ZoneMargins
 
 #: Each gain the controller uses stays within this factor of the prior's.
 TRUST = 4.0
@@ -117,6 +119,10 @@ class AdaptivePolicy:
         self._last: tuple[np.ndarray, np.ndarray] | None = None
         self._external = False
         self.margin = 0.0
+        # The rows' parts this policy owns and feeds each tick, then the kind's own.
+        self.velocity_error = VelocityErrorMargin(collision_margin)
+        self.zone_margin_rows = ZoneMargins()
+        self.modifiers = (self.velocity_error, self.zone_margin_rows, *inner.modifiers)
 
     def observe(self, t: float, sheep_xy, dog_xy) -> bool:
         """Feed one frame of poses (time ``t`` in s) from outside the control loop."""
@@ -175,7 +181,6 @@ class AdaptivePolicy:
         cov = velocity_covariance(self.estimator, sheep, dogs)
         margins = self.zone_margins(sheep, cov, residual)
         self.margin = float(margins.max(initial=0.0))
-        self.controller.set_zone_margins(margins)
-        if self.controller.collision_barrier is not None:
-            self.controller.set_sheep_velocity_error(cov, self.collision_margin, residual)
+        self.zone_margin_rows.update(margins)
+        self.velocity_error.update(cov, residual)
         return self.inner(sheep_xy, dog_xy)

@@ -6,7 +6,8 @@ import numpy as np
 
 from herding_ros.control.recovery import Recovery
 from herding_ros.core.barriers import Pen, ProtectedZone
-from herding_ros.core.controller import ControlResult, HerdingController
+from herding_ros.core.controller import HerdingController
+from herding_ros.core.result import ControlResult
 
 
 def paper_geometry(zones, pens, settings=None):
@@ -23,7 +24,7 @@ def paper_controller(
     the paper's dogs are unbounded single integrators (a simulator may still cap them).
     """
     zone_objects, pen_objects = paper_geometry(zones, pens)
-    return HerdingController(
+    return HerdingController.of(
         model, n_sheep, n_dogs, zones=zone_objects, pens=pen_objects, **options
     )
 
@@ -34,6 +35,8 @@ class PaperPolicy:
     While a sheep is on the wrong side of a disc the QP is min |u - u_rec|^2 with
     ``Recovery``'s nominal, the only state in which this differs from the paper's.
     """
+
+    modifiers: tuple = ()  # no row modifiers of its own
 
     def __init__(
         self,

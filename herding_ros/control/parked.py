@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from herding_ros.core.controller import ControlResult
 from herding_ros.core.limits import cap_speed
+from herding_ros.core.result import ControlResult
 
 
 class ParkedPolicy:
@@ -19,6 +19,8 @@ class ParkedPolicy:
     direction from the centre (their angular order kept, so their paths do not
     cross): robots cannot all stand on one point.
     """
+
+    modifiers: tuple = ()  # no QP
 
     def __init__(
         self,

@@ -48,9 +48,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from herding_ros.core.barriers import Pen, ProtectedZone
-from herding_ros.core.controller import OCTAGON_APOTHEM, ControlResult, HerdingController
+from herding_ros.core.controller import HerdingController
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.model import SheepModel
+from herding_ros.core.result import ControlResult
+from herding_ros.core.row_modifiers import OCTAGON_APOTHEM
 from herding_ros.core.validation import check_settings, setting, settings_from_dict
 
 SLACK_PENALTY = 1e3
@@ -139,7 +141,7 @@ def practical_controller(
         raise ValueError('the practical controller needs a dog speed limit (dog_max_speed)')
     settings = settings or PracticalSettings()
     zone_objects, pen_objects = practical_geometry(zones, pens, settings)
-    return HerdingController(
+    return HerdingController.of(
         model,
         n_sheep,
         n_dogs,
@@ -295,6 +297,8 @@ def assign(dogs_xy: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 class PracticalPolicy:
     """Guard-point nominal + CBF-QP with box, slack and margin; see the module docstring."""
+
+    modifiers: tuple = ()  # no row modifiers of its own: its options are the QP's
 
     def __init__(
         self,

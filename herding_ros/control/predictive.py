@@ -32,9 +32,11 @@ from dataclasses import replace
 import numpy as np
 
 from herding_ros.control.practical import PracticalPolicy, PracticalSettings, practical_controller
-from herding_ros.core.controller import OCTAGON_APOTHEM, ControlResult, HerdingController
+from herding_ros.core.controller import HerdingController
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.planner import PredictiveSettings, RecedingHorizonPlanner, compiled_steps
+from herding_ros.core.result import ControlResult
+from herding_ros.core.row_modifiers import OCTAGON_APOTHEM, CollisionGainWindow, VelocityErrorMargin
 
 
 def predictive_controller(
@@ -92,6 +94,9 @@ class PredictivePolicy:
         planner.set_geometry(list(zones), list(pens))
         planner.sheep_max_speed = None if sheep_max_speed is None else float(sheep_max_speed)
         self.last_plan = None
+        # The filter admits the approach the plan checked, no faster one.
+        self.window = CollisionGainWindow()
+        self.modifiers = (*self.practical.modifiers, self.window)
 
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
         start = time.perf_counter()
@@ -100,17 +105,16 @@ class PredictivePolicy:
         # An adaptive estimate's velocity error widens the plan's clearance by the distance
         # the filter's rows give up at the pair they cost most (at most doubling it).
         radius = collision_radius(self.controller)
-        extra = self.controller.collision_extra(sheep, dogs).max(initial=0.0)
+        error = self.controller.find(VelocityErrorMargin)
+        extra = 0.0 if error is None else error.extra(self.controller, sheep, dogs).max(initial=0.0)
         self.planner.collision_radius = radius + min(extra / self.controller.gamma, radius)
         u_ref = self.practical.nominal(sheep, dogs)
         plan = self.planner.plan(sheep, dogs, u_ref, self.dt)
         self.last_plan = plan
         u_nom = cap_speed(plan.u[0], OCTAGON_APOTHEM * self.dog_max_speed)
-        # The filter admits the approach the plan checked at collision_gain, no faster one.
         top = self.filter_gain_limit()
-        out = self.controller.solve(
-            sheep, dogs, u_nominal=u_nom, collision_gains=(min(self.controller.gamma, top), top)
-        )
+        self.window.window = (min(self.controller.gamma, top), top)
+        out = self.controller.solve(sheep, dogs, u_nominal=u_nom)
         return replace(out, solve_time=time.perf_counter() - start, plan_status=plan.status)
 
     def filter_gain_limit(self) -> float:

@@ -39,6 +39,7 @@ from herding_ros.core.barriers import TABLE, ArenaWalls, check_bounds
 from herding_ros.core.controller import COLLISION, GAMMA, HerdingController
 from herding_ros.core.design import choose_p1_p2
 from herding_ros.core.model import SheepModel
+from herding_ros.core.row_modifiers import BodyRows, RecoveryRows, RowModifier
 from herding_ros.core.validation import (
     check_nonnegative,
     check_points,
@@ -595,24 +596,27 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
     """Apply the spec's model, zones, collision radius and p1, p2 ('auto': chosen here).
 
     A controller is reused for every run of a size, so everything a run may change
-    (goal, gains, zone and pen positions) is set here, before p1 and p2 are chosen.
+    (goal, gains, zone and pen positions) is set here, before p1 and p2 are chosen;
+    the run's row modifiers are given by ``make_policy`` once its policy exists.
     """
     controller.set_model(spec.model)
     controller.set_zones(*kind(spec.controller).geometry(spec.zones, spec.pens, spec.settings))
     if controller.collision_barrier is not None:
         controller.set_collision_radius(spec.collision_clearance)
-    controller.set_sheep_velocity_error(None)  # an adaptive run's estimate dies with it
-    controller.set_zone_margins(None)
-    controller.use_bodies, controller.bodies = spec.uses_bodies, None
     controller.sheep_max_speed = spec.sheep_max_speed
-    controller.body_lookahead = spec.collision_lookahead
     p1, p2 = spec.p1, spec.p2
     if 'auto' in (p1, p2):
         a1, a2 = choose_p1_p2(controller, sheep_xy, dog_xy)
         p1 = a1 if p1 == 'auto' else p1
         p2 = a2 if p2 == 'auto' else p2
     controller.set_gains(p1=p1, p2=p2, gamma=spec.gamma)
-    controller.reset()
+
+
+def run_modifiers(spec: ControlSpec, policy) -> list[RowModifier]:
+    """The run's row modifiers in order: body rows (robots), the policy's own (an
+    adaptive estimate's margins, a planner's gain window), recovery last."""
+    bodies = [BodyRows(spec.collision_lookahead)] if spec.uses_bodies else []
+    return [*bodies, *policy.modifiers, RecoveryRows()]
 
 
 def make_policy(
@@ -641,4 +645,6 @@ def make_policy(
             spec.adaptive_collision_margin,
             spec.adaptive_zone_stds,
         )
+    if controller is not None:
+        controller.use(run_modifiers(spec, policy))
     return policy

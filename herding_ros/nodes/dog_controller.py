@@ -25,6 +25,7 @@ from herding_ros.control.registry import ControlSpec, build_controller, make_pol
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.design import check_design, intrusions
 from herding_ros.core.limits import GEOFENCE_CLEARANCE, geofence
+from herding_ros.core.row_modifiers import BodyRows
 from herding_ros.core.unicycle import body_offsets, offset_point_command, offset_points
 from herding_ros.nodes.messages import (
     COMMANDS,
@@ -423,9 +424,10 @@ class DogController(Node):
         try:
             if self.policy is None:
                 self._start_policy(sheep_xy, dog_xy)
-            if self.controller is not None:  # where the bodies are
+            bodies = None if self.controller is None else self.controller.find(BodyRows)
+            if bodies is not None:  # where the bodies are
                 d = self.spec.offset_distance
-                self.controller.set_bodies(
+                bodies.place(
                     body_offsets(sheep_poses, d if self.sheep_robots else 0.0),
                     body_offsets(dog_poses, d),
                 )

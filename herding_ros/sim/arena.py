@@ -15,7 +15,7 @@
    robots do the same with ``sheepdynamics`` at their offset points, from the
    same frames, capped at ``sheep_max_speed``, and stop short of a body within
    ``sheep_reach`` ahead of them (``unicycle.bumper``: they still turn).  The
-   controller is told where the robots' bodies are (``HerdingController.set_bodies``,
+   controller is told where the robots' bodies are (``row_modifiers.BodyRows.place``,
    from the seen headings).  Robot dogs' velocities then pass dog_controller's last
    check, the geofence (``core.limits.geofence``): no command drives a dog off the table.
    Commands reach the wheels ``cmd_latency`` later; one is lost with probability
@@ -41,6 +41,7 @@ import numpy as np
 from herding_ros.core.limits import GEOFENCE_CLEARANCE, cap_speed, geofence
 from herding_ros.core.model import CoincidentAgentsError
 from herding_ros.core.rk4 import rk4_step
+from herding_ros.core.row_modifiers import BodyRows
 from herding_ros.core.unicycle import (
     accelerate_wheels,
     body_offsets,
@@ -298,8 +299,9 @@ class ArenaRun:
         seen_dogs, seen_sheep = seen[:m], seen[m:]
         dog_pts = offset_points(seen_dogs, d) if self.dog_robot else seen_dogs[:, :2]
         sheep_pts = offset_points(seen_sheep, d) if self.sheep_robot else seen_sheep[:, :2]
-        if self.controller is not None:
-            self.controller.set_bodies(
+        bodies = None if self.controller is None else self.controller.find(BodyRows)
+        if bodies is not None:
+            bodies.place(
                 body_offsets(seen_sheep, d if self.sheep_robot else 0.0),
                 body_offsets(seen_dogs, d if self.dog_robot else 0.0),
             )

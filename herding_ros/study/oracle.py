@@ -61,9 +61,9 @@ import numpy as np
 
 from herding_ros.cli import OneLineParser
 from herding_ros.core.barriers import ArenaWalls
-from herding_ros.core.controller import ControlResult
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.planner import planner_step
+from herding_ros.core.result import ControlResult
 from herding_ros.sim.head_start import flock_arrival
 from herding_ros.sim.scenario import Scenario
 from herding_ros.sim.simulation import Trajectory, sheep_rk4, simulate
