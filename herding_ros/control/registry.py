@@ -36,7 +36,8 @@ from herding_ros.control.predictive import (
     predictive_controller,
 )
 from herding_ros.core.barriers import TABLE, ArenaWalls, check_bounds
-from herding_ros.core.controller import COLLISION, GAMMA, HerdingController
+from herding_ros.core.controller import HerdingController
+from herding_ros.core.controller_settings import COLLISION, GAMMA
 from herding_ros.core.design import choose_p1_p2
 from herding_ros.core.model import SheepModel
 from herding_ros.core.row_modifiers import BodyRows, RecoveryRows, RowModifier

@@ -10,9 +10,8 @@ goes beyond the paper's rows is an ordered list of row modifiers
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import fields
 from typing import Sequence
 
 import numpy as np
@@ -25,6 +24,7 @@ from herding_ros.core.barriers import (
     Pen,
     ProtectedZone,
 )
+from herding_ros.core.controller_settings import Gains, QPSettings, RowSet
 from herding_ros.core.limits import compiled_cap
 from herding_ros.core.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
 from herding_ros.core.qp import INF, BarrierQP
@@ -38,66 +38,7 @@ from herding_ros.core.row_modifiers import (
     Tick,
     shift_collision_gain,
 )
-from herding_ros.core.validation import check_points, check_positive
-
-#: The collision barrier's gain and whether its rows are on: the defaults of every
-#: controller kind, the study and dog_controller (ControlSpec reads them from here).
-GAMMA = 5.0
-COLLISION = True
-
-
-@dataclass(frozen=True)
-class RowSet:
-    """Which barrier rows the QP holds: one block of n rows per keep-out zone
-    (``herdingcon1``), then per pen (keep-in, Fig. 1b), then custom barriers, then the
-    n*m dog-sheep rows of ``allcol`` when ``collision`` is on; four wall rows per dog
-    with ``walls``; dog-dog rows (the paper's footnote) when ``dog_separation`` is a
-    radius.  ``capped_model``: the rows' sheep model saturates each sheep's speed at
-    ``sheep_max_speed``, as sheep robots do.  ``builder``: 'graph' (one compiled
-    graph), 'per_sheep' (mapped per-sheep functions, for large flocks) or 'auto'."""
-
-    zones: Sequence[ProtectedZone] = ()
-    pens: Sequence[Pen] = ()
-    barriers: Sequence[Barrier] = ()
-    collision: bool = COLLISION
-    collision_radius: float | None = None
-    collision_form: str = 'squared'
-    dog_separation: float | None = None
-    walls: ArenaWalls | None = None
-    capped_model: bool = False
-    builder: str = 'auto'
-
-
-@dataclass(frozen=True)
-class Gains:
-    """p1, p2 of the zone rows (alpha = p1 + p2, beta = p1 p2) and the collision gain."""
-
-    p1: float = 3.0
-    p2: float = 3.0
-    gamma: float = GAMMA
-
-
-@dataclass(frozen=True)
-class QPSettings:
-    """Options of the QP beyond the paper's min |u - u_nom|^2, all off by default.
-
-    ``velocity_box``: a box on every velocity component; ``dog_max_speed``: each dog's
-    speed as the inscribed octagon (``SpeedOctagon``); ``slack_penalty``: soft herding
-    rows at this price; ``relax_penalty``: when the hard rows cannot all hold, solve
-    again with them soft at this much higher price and return that least-violating
-    command (status 'relaxed') instead of stopping every dog.
-    """
-
-    velocity_box: float | None = None
-    dog_max_speed: float | None = None
-    slack_penalty: float | None = None
-    relax_penalty: float | None = None
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if value is not None:
-                object.__setattr__(self, f.name, check_positive(f.name, value))
+from herding_ros.core.validation import check_positive
 
 
 def _typed(item, kind, what):
@@ -289,28 +230,10 @@ class HerdingController:
         return xs[:, None, :] - xd[None, :, :]
 
     # -- evaluation --------------------------------------------------------------
-    def _positions(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
-        """Validated flat copies [x1, y1, x2, ...] of the positions (fast path for arrays)."""
-        for out, value, name, count in (
-            (self.buffers.xs, sheep_xy, 'sheep_xy', self.n_sheep),
-            (self.buffers.xd, dog_xy, 'dog_xy', self.n_dogs),
-        ):
-            if (
-                type(value) is np.ndarray
-                and value.dtype == np.float64
-                and value.shape == (count, 2)
-            ):
-                out[:] = value.reshape(-1)
-                if not math.isfinite(out @ out):
-                    check_points(name, value, count)  # raises, naming the bad row
-            else:
-                out[:] = check_points(name, value, count).reshape(-1)
-        return self.buffers.xs, self.buffers.xd
-
     def _evaluate(self, sheep_xy, dog_xy, u_nom=None, qp: bool = False) -> Tick:
         """Rows for one state with the modifiers of that stage; the arrays are the
         builder's and are overwritten by the next call."""
-        xs, xd = self._positions(sheep_xy, dog_xy)
+        xs, xd = self.buffers.write_positions(sheep_xy, dog_xy)
         A, b, h, finite, self._min_soft, min_collision = self.buffers.builder.evaluate()
         if not finite:
             self._raise_coincident(xs.reshape(-1, 2), xd.reshape(-1, 2))
@@ -349,7 +272,7 @@ class HerdingController:
 
     def barrier_values(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """h, hd and hdd (dogs at rest) for every row, e.g. for the p1/p2 conditions."""
-        self._positions(sheep_xy, dog_xy)
+        self.buffers.write_positions(sheep_xy, dog_xy)
         return tuple(out.copy() for out in self.buffers.builder.values())  # reads the buffers
 
     def _relaxed(self, A, b, u_nom, failed):

@@ -10,6 +10,7 @@ above ``PER_SHEEP_ABOVE``.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -18,6 +19,7 @@ from herding_ros.core.barriers import Barrier
 from herding_ros.core.flock_rows import FlockRows, PerSheepRows
 from herding_ros.core.graph_rows import GraphRows
 from herding_ros.core.limits import UNBOUNDED_SPEED
+from herding_ros.core.validation import check_points
 
 if TYPE_CHECKING:
     from herding_ros.core.controller import HerdingController
@@ -125,3 +127,21 @@ class RowBuffers:
             'collision': p[sl['collision']][0] if 'collision' in sl else 0.0,
             'dog_separation': p[sl['dog_separation']][0] if 'dog_separation' in sl else 0.0,
         }
+
+    def write_positions(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
+        """Validated flat copies [x1, y1, x2, ...] of the positions (fast path for arrays)."""
+        for out, value, name, count in (
+            (self.xs, sheep_xy, 'sheep_xy', self.ctrl.n_sheep),
+            (self.xd, dog_xy, 'dog_xy', self.ctrl.n_dogs),
+        ):
+            if (
+                type(value) is np.ndarray
+                and value.dtype == np.float64
+                and value.shape == (count, 2)
+            ):
+                out[:] = value.reshape(-1)
+                if not math.isfinite(out @ out):
+                    check_points(name, value, count)  # raises, naming the bad row
+            else:
+                out[:] = check_points(name, value, count).reshape(-1)
+        return self.xs, self.xd
