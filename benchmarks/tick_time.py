@@ -96,7 +96,7 @@ def main() -> None:
         ours = time_ours(ctrl, traj)
         solver = sum(1 for xs, xd in zip(traj.sheep[:-1], traj.dogs[:-1]) if ctrl.solve(xs, xd).ok)
         print(
-            f'{n:3d} sheep x {m:2d} dogs ({ctrl.n_rows} rows, builder={ctrl.row_builder}, '
+            f'{n:3d} sheep x {m:2d} dogs ({ctrl.n_rows} rows, builder={ctrl.buffers.kind}, '
             f'compiled={ctrl.compiled}, build {build:.1f} s, {len(ours)} ticks, '
             f'{solver} solved by the paper QP, driver success={traj.metrics["success"]})'
         )

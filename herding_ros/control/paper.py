@@ -48,6 +48,9 @@ class PaperPolicy:
         self.dog_max_speed = dog_max_speed
         self.recovery = recovery
 
+    def nominal(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> np.ndarray | None:
+        """The QP's nominal: the recovery's while a sheep is on the wrong side, else none."""
+        return self.recovery.nominal(self.controller, sheep_xy, dog_xy, self.dog_max_speed)
+
     def __call__(self, sheep_xy: np.ndarray, dog_xy: np.ndarray) -> ControlResult:
-        u_rec = self.recovery.nominal(self.controller, sheep_xy, dog_xy, self.dog_max_speed)
-        return self.controller.solve(sheep_xy, dog_xy, u_rec)
+        return self.controller.solve(sheep_xy, dog_xy, self.nominal(sheep_xy, dog_xy))

@@ -302,15 +302,21 @@ class HerdingController:
             raise ValueError(f'u_nominal must be {self.n_dogs} finite [vx, vy] rows')
         return u_nom
 
-    def solve(self, sheep_xy, dog_xy, u_nominal=None) -> ControlResult:
-        """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``."""
-        t0 = time.perf_counter()
-        u_nom = self._nominal(u_nominal)
-        tick = self._evaluate(sheep_xy, dog_xy, u_nom, qp=True)
+    def qp_rows(self, sheep_xy, dog_xy, u_nominal=None) -> tuple[Tick, np.ndarray, np.ndarray]:
+        """(tick, A, b): every row the QP holds this tick, the octagon's last (views,
+        overwritten by the next call); ``tick`` carries h and the nominal."""
+        tick = self._evaluate(sheep_xy, dog_xy, self._nominal(u_nominal), qp=True)
         A, b = tick.A, tick.b
         if self.octagon is not None:
             self._A_qp[: self.n_rows], self._b_qp[: self.n_rows] = A, b
             A, b = self._A_qp, self._b_qp
+        return tick, A, b
+
+    def solve(self, sheep_xy, dog_xy, u_nominal=None) -> ControlResult:
+        """One control tick: rows, QP, fallback.  Never returns a non-finite ``u``."""
+        t0 = time.perf_counter()
+        tick, A, b = self.qp_rows(sheep_xy, dog_xy, u_nominal)
+        u_nom = tick.u_nominal
         out = self._qp.solve(A, b, u_nom)
         status = out.status
         if status != 'solved' and self._relaxed_qp is not None:

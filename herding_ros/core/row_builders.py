@@ -11,7 +11,6 @@ above ``PER_SHEEP_ABOVE``.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,16 +20,13 @@ from herding_ros.core.graph_rows import GraphRows
 from herding_ros.core.limits import UNBOUNDED_SPEED
 from herding_ros.core.validation import check_points
 
-if TYPE_CHECKING:
-    from herding_ros.core.controller import HerdingController
-
 #: Problems with n (n + m) above this use the per-sheep mapped row builder (flock_rows.py).
 PER_SHEEP_ABOVE = 400
 
 BUILDERS = ('auto', 'graph', 'per_sheep')
 
 
-def labelled_barriers(ctrl: HerdingController) -> list[tuple[str, Barrier]]:
+def labelled_barriers(ctrl) -> list[tuple[str, Barrier]]:
     """Every barrier of the controller with the label of its block of rows, in row order."""
     out = [(f'zone{i}', z) for i, z in enumerate(ctrl.zones)]
     out += [(f'pen{i}', z) for i, z in enumerate(ctrl.pens)]
@@ -44,7 +40,7 @@ def labelled_barriers(ctrl: HerdingController) -> list[tuple[str, Barrier]]:
     return out
 
 
-def choose_builder(ctrl: HerdingController, builder: str) -> str:
+def choose_builder(ctrl, builder: str) -> str:
     """'graph' or 'per_sheep' for this controller ('auto': by problem size)."""
     if builder not in BUILDERS:
         raise ValueError(f"builder must be 'auto', 'graph' or 'per_sheep', got {builder!r}")
@@ -63,7 +59,7 @@ def choose_builder(ctrl: HerdingController, builder: str) -> str:
 class RowBuffers:
     """The buffers the compiled rows read and the builder that reads them."""
 
-    def __init__(self, ctrl: HerdingController, builder: str, compile_mode) -> None:
+    def __init__(self, ctrl, builder: str, compile_mode) -> None:
         self.ctrl = ctrl
         self.kind = choose_builder(ctrl, builder)
         labelled = labelled_barriers(ctrl)

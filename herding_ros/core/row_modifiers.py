@@ -20,15 +20,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar
 
 import numpy as np
 
 from herding_ros.core.limits import cap_speed
 from herding_ros.core.qp import INF
-
-if TYPE_CHECKING:
-    from herding_ros.core.controller import HerdingController
 
 #: How far beyond a zone's edge (inside a pen's) the rows of a sheep that is on the
 #: wrong side aim it [m].  The paper's rows at h < 0 only ask h to approach 0 from
@@ -50,7 +47,7 @@ class Tick:
     ``min_collision`` and ``collision_gain`` are what the tick reports.
     """
 
-    ctrl: HerdingController
+    ctrl: object  # the HerdingController (not imported: it imports this module)
     A: np.ndarray
     b: np.ndarray
     h: np.ndarray
@@ -184,7 +181,7 @@ class VelocityErrorMargin(RowModifier):
                 )
         self.error = (cov, residual)
 
-    def extra(self, ctrl: HerdingController, sheep_xy, dog_xy) -> np.ndarray:
+    def extra(self, ctrl, sheep_xy, dog_xy) -> np.ndarray:
         """Per collision row (sheep-major), the velocity the row gives up [m/s]:
         min(c sigma_ik, gamma R) phi_ik plus the residual's part towards the dog, with
         sigma_ik sheep i's error along its line to dog k and
@@ -193,7 +190,7 @@ class VelocityErrorMargin(RowModifier):
             return np.zeros(ctrl.n_sheep * ctrl.n_dogs)
         return self._margin(ctrl, sheep_xy, dog_xy)[0]
 
-    def _margin(self, ctrl: HerdingController, sheep_xy, dog_xy):
+    def _margin(self, ctrl, sheep_xy, dog_xy):
         cov, residual = self.error
         if len(cov) != ctrl.n_sheep:
             raise ValueError(f'covariance is for {len(cov)} sheep, the rows for {ctrl.n_sheep}')
@@ -333,7 +330,7 @@ class CollisionGainWindow(RowModifier):
         shift_collision_gain(ctrl, tick.b, tick.h, tick.collision_gain)
 
 
-def shift_collision_gain(ctrl: HerdingController, b: np.ndarray, h: np.ndarray, gain: float):
+def shift_collision_gain(ctrl, b: np.ndarray, h: np.ndarray, gain: float):
     """Rewrite the collision rows' b from gamma to ``gain`` (b = (hd + gain h) / 2)."""
     sl = ctrl.rows.slices['collision']
     b[sl] += 0.5 * (gain - ctrl.gamma) * h[sl]

@@ -1,0 +1,222 @@
+"""The centralized CBF-QP split among the dogs: each dog solves a QP over its own velocity.
+
+The paper's QP is min sum_k |u_k - n_k|^2 subject to rows A u <= b over every dog's
+velocity.  Most rows involve one dog only: its collision rows (a sheep's modelled
+motion does not depend on the other dogs' commands), its walls, its speed octagon
+and box.  Those are the dog's **local rows**: it holds them exactly, on any
+network, after any number of iterations.  The zone and pen rows of a sheep involve
+every dog (each dog's push enters the sheep's acceleration): they are the
+**coupled rows**.  Rows shared by a few dogs for safety (dog-dog separation) are
+**split**: each of the k dogs in the row holds its own part against b / k, the
+equal split of decentralized safety certificates, so teammates stay apart even when
+no message arrives (more conservative than the centralized row).
+
+How the coupled rows are agreed on (``SharingADMM``) is the sharing form of ADMM
+(Boyd et al., Distributed Optimization and Statistical Learning via ADMM, sec. 7.3):
+with x_k = C_k u_k, dog k's contribution to the coupled rows (C_k its columns of
+the normalised coupled rows) and g the rows' indicator (hard rows) or slack price
+(soft rows) of the sum, the problem is min sum_k f_k(x_k) + g(sum_k x_k), and one
+iteration is
+
+    u_k  <- argmin_{u in U_k} |u - n_k|^2 + rho/2 |C_k u - C_k u_k + xbar - zbar + w|^2
+    zbar <- argmin_z g(N z) + N rho/2 |z - w - xbar|^2        (row by row, closed form)
+    w    <- w + xbar - zbar
+
+with N dogs, xbar the mean contribution and U_k the dog's local rows.  ADMM
+converges to the centralized optimum (the problem is convex and the local QPs are
+solved exactly); each iteration a dog needs only its teammates' proposals u_j (it
+sees every pose, so it computes every C_j itself).  Best-response iterations
+(Jacobi, Gauss-Seidel: each dog optimal with the others' proposals held fixed) do
+not: they stop at the first point where no dog alone can do better, e.g. u = (2, 0)
+for min u1^2 + u2^2 s.t. u1 + u2 >= 2, cost 4 against the optimum's 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from herding_ros.core.qp import INF
+
+#: Normalised rows are held to this (m/s): below the centralized QP's own tolerance.
+FEASIBLE = 1e-9
+
+#: ADMM penalty: the local objective's Hessian is 2 I; rho of the same order keeps
+#: both residuals falling together on the unit-norm rows.
+RHO = 2.0
+#: Residual balancing: rho is rebalanced when one residual is this many times the other,
+#: within this range (a soft row's high slack price wants a high rho).
+BALANCE = 10.0
+RHO_RANGE = (0.1, 1e3)
+#: ... for this many rounds after a reset, then held (a rho that keeps moving can undo
+#: ADMM's convergence).
+BALANCED_ROUNDS = 100
+#: Over-relaxation of the sharing step (Boyd et al. sec. 3.4.3): 1.5-1.8 is faster than 1.
+RELAX = 1.6
+
+
+@dataclass
+class TeamRows:
+    """One tick's rows split among the dogs (normalised to unit norm, as the QP does).
+
+    ``coupled`` (R, 2m), ``b`` (R,), ``price`` (R,) slack price (0: hard) of the
+    coupled rows; per dog k, ``local[k]`` = (G, h) of its local rows over u_k.
+    ``nominal`` (m, 2) the nominal inside the box (the QP's ``u_nom``).
+    """
+
+    coupled: np.ndarray
+    b: np.ndarray
+    price: np.ndarray
+    local: list[tuple[np.ndarray, np.ndarray]]
+    nominal: np.ndarray
+
+    @property
+    def n_dogs(self) -> int:
+        return len(self.local)
+
+    def columns(self, k: int) -> np.ndarray:
+        """Dog k's columns C_k of the coupled rows."""
+        return self.coupled[:, 2 * k : 2 * k + 2]
+
+    def violation(self, u: np.ndarray) -> float:
+        """Largest violation of a hard coupled row by u (m, 2) [m/s]."""
+        excess = self.coupled @ u.reshape(-1) - self.b
+        hard = (self.price == 0) & (self.b < INF / 2)
+        return float(max(excess[hard].max(initial=0.0), 0.0))
+
+
+def split_rows(
+    A: np.ndarray,
+    b: np.ndarray,
+    price: np.ndarray,
+    n_dogs: int,
+    split: np.ndarray | None = None,
+    box: float | None = None,
+    nominal: np.ndarray | None = None,
+) -> TeamRows:
+    """Sort the rows A u <= b (row slack ``price``, 0 for hard) by the dogs they involve.
+
+    ``split`` marks rows (hard) that every dog in them holds for its share b / k.
+    ``box`` bounds each velocity component (four local rows per dog).
+    """
+    A, b = np.asarray(A, float), np.asarray(b, float)
+    norms = np.linalg.norm(A, axis=1)
+    live = (norms > 1e-12) & (b < INF / 2)
+    scale = 1.0 / np.where(live, norms, 1.0)
+    An, bn = A * scale[:, None], b * scale
+    touched = np.abs(An).reshape(len(A), n_dogs, 2).max(axis=2) > 0
+    count = touched.sum(axis=1)
+    split = np.zeros(len(A), bool) if split is None else np.asarray(split, bool)
+    is_local = live & ((count == 1) & (price == 0) | split)
+    is_coupled = live & ~is_local
+    local = []
+    for k in range(n_dogs):
+        rows = is_local & touched[:, k]
+        G = An[rows, 2 * k : 2 * k + 2]
+        h = np.where(split[rows], bn[rows] / np.maximum(count[rows], 1), bn[rows])
+        if box is not None:
+            G = np.vstack([G, np.eye(2), -np.eye(2)])
+            h = np.r_[h, np.full(4, box)]
+        local.append((G, h))
+    u_nom = np.zeros((n_dogs, 2)) if nominal is None else np.asarray(nominal, float).reshape(-1, 2)
+    if box is not None:
+        u_nom = np.clip(u_nom, -box, box)
+    coupled = An[is_coupled]
+    prices = np.asarray(price, float)[is_coupled] / 1.0
+    return TeamRows(coupled, bn[is_coupled], prices, local, u_nom)
+
+
+def local_qp(H: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+    """argmin 1/2 u'Hu - q'u s.t. G u <= h over u in R^2, exactly; None if infeasible.
+
+    In the plane the optimum's active set has at most two independent rows, so it is
+    the best feasible point among: the free optimum, the optimum on each row's line
+    and each pair of rows' intersection.
+    """
+    Hi = np.linalg.inv(H)
+    u0 = Hi @ q
+    if len(h) == 0 or (G @ u0 <= h + FEASIBLE).all():
+        return u0
+    Hg = G @ Hi  # (R, 2): rows of G H^-1
+    denom = np.einsum('ij,ij->i', Hg, G)
+    on_line = u0[None, :] - Hg * ((G @ u0 - h) / denom)[:, None]
+    i, j = np.triu_indices(len(h), 1)
+    det = G[i, 0] * G[j, 1] - G[i, 1] * G[j, 0]
+    ok = np.abs(det) > 1e-12
+    i, j, det = i[ok], j[ok], det[ok]
+    vx = (h[i] * G[j, 1] - h[j] * G[i, 1]) / det
+    vy = (G[i, 0] * h[j] - G[j, 0] * h[i]) / det
+    points = np.vstack([on_line, np.c_[vx, vy]])
+    feasible = (points @ G.T <= h + FEASIBLE).all(axis=1)
+    if not feasible.any():
+        return None
+    points = points[feasible]
+    cost = 0.5 * np.einsum('ij,jk,ik->i', points, H, points) - points @ q
+    return points[int(np.argmin(cost))]
+
+
+def share(a: np.ndarray, b: np.ndarray, price: np.ndarray, n: int, rho: float) -> np.ndarray:
+    """zbar of ADMM's sharing step, row by row: argmin_z g(n z) + n rho/2 (z - a)^2.
+
+    Hard rows: the sum at most b (z <= b / n).  Soft rows: the slack t = n z - b costs
+    price (t^2 + t) for t > 0, the QP's slack cost on unit-norm rows.
+    """
+    t_free = n * a - b
+    soft = price > 0
+    c = rho / n
+    t_soft = np.maximum((c * t_free - price) / np.where(soft, 2 * price + c, 1.0), 0.0)
+    t = np.where(soft, np.where(t_free <= 0, t_free, t_soft), np.minimum(t_free, 0.0))
+    t = np.where(b >= INF / 2, t_free, t)
+    return (t + b) / n
+
+
+class SharingADMM:
+    """One dog's copy of the team's ADMM state: its view of every proposal, zbar, w.
+
+    Each dog keeps its own copy; on a perfect network every copy is the same.  The
+    state carries from tick to tick (warm start): the rows change little in one tick.
+    """
+
+    def __init__(self, k: int, n_dogs: int, n_rows: int) -> None:
+        self.k, self.n_dogs, self.rho = k, n_dogs, RHO
+        self.proposals = np.zeros((n_dogs, 2))
+        self.zbar = np.zeros(n_rows)
+        self.w = np.zeros(n_rows)
+        self.rounds = 0
+
+    def reset(self) -> None:
+        self.rho, self.rounds = RHO, 0
+        self.proposals[:] = 0.0
+        self.zbar[:] = 0.0
+        self.w[:] = 0.0
+
+    def propose(self, rows: TeamRows) -> np.ndarray | None:
+        """This dog's u_k from its view (None: its local rows cannot all hold)."""
+        k, C = self.k, rows.columns(self.k)
+        xbar = rows.coupled @ self.proposals.reshape(-1) / self.n_dogs
+        v = C @ self.proposals[k] - xbar + self.zbar - self.w
+        H = 2.0 * np.eye(2) + self.rho * C.T @ C
+        q = 2.0 * rows.nominal[k] + self.rho * C.T @ v
+        return local_qp(H, q, *rows.local[k])
+
+    def agree(self, rows: TeamRows, proposals: np.ndarray) -> None:
+        """The sharing and dual steps once the round's proposals are in, then rho
+        rebalanced (Boyd et al. sec. 3.4.1): doubled while the rows' residual is ten
+        times the dual one, halved in the opposite case, w rescaled with it.  Every copy
+        sees the same residuals on a perfect network, so the copies stay equal."""
+        self.proposals[:] = proposals
+        xbar = rows.coupled @ proposals.reshape(-1) / self.n_dogs
+        zbar_old = self.zbar
+        relaxed = RELAX * xbar + (1.0 - RELAX) * zbar_old
+        self.zbar = share(self.w + relaxed, rows.b, rows.price, self.n_dogs, self.rho)
+        self.w = self.w + relaxed - self.zbar
+        self.rounds += 1
+        if self.rounds > BALANCED_ROUNDS:
+            return
+        primal = np.linalg.norm(xbar - self.zbar)
+        dual = self.rho * np.linalg.norm(self.zbar - zbar_old)
+        if primal > BALANCE * dual and self.rho < RHO_RANGE[1]:
+            self.rho, self.w = 2.0 * self.rho, 0.5 * self.w
+        elif dual > BALANCE * primal and self.rho > RHO_RANGE[0]:
+            self.rho, self.w = 0.5 * self.rho, 2.0 * self.w
