@@ -66,7 +66,7 @@ def time_naive(sc, ctrl, traj) -> np.ndarray:
         compile=False,
         builder='graph',
     )
-    fn, p = vm._builder._tick.function, vm._p.copy()
+    fn, p = vm.buffers.builder._tick.function, vm.buffers.p.copy()
     k = 2 * len(sc.dogs)
     out = []
     for xs, xd in zip(traj.sheep[:-1], traj.dogs[:-1]):
