@@ -35,6 +35,12 @@ from herding_ros.control.predictive import (
     PredictiveSettings,
     predictive_controller,
 )
+from herding_ros.control.team import (
+    AllocatedPolicy,
+    DistributedPolicy,
+    TeamNetwork,
+    TeamNetworkSettings,
+)
 from herding_ros.core.barriers import TABLE, ArenaWalls, check_bounds
 from herding_ros.core.controller import HerdingController
 from herding_ros.core.controller_settings import COLLISION, GAMMA
@@ -274,8 +280,39 @@ class ControlSpec:
         10.0,
     )
 
+    team_controller: str = _field(
+        'paper',
+        'team kinds (distributed, allocated): the centralized kind whose rows and '
+        "nominal the dogs split, 'paper' or 'practical'",
+        choices=('paper', 'practical'),
+    )
+    team_iterations: int = _field(
+        20,
+        'distributed: ADMM rounds per tick, each one proposal per dog on the team network',
+        '',
+        1,
+        100000,
+        integer=True,
+    )
+    comm_latency: float = _field(0.0, 'team network: delay of each proposal', 's', 0.0, 10.0)
+    comm_drop: float = _field(
+        0.0, 'team network: probability that a proposal is lost, in [0, 1)', '', 0.0, 1.0
+    )
+    comm_rate: float | None = _field(
+        None,
+        'team network: most proposals a dog sends per second (None: no limit; 0 in ROS)',
+        'Hz',
+        0.0,
+        1e6,
+    )
+    seed: int = _field(0, 'random stream of noise and drops', '', 0, 2**63 - 1)
+
     def __post_init__(self) -> None:
         self._check_declared_ranges()
+        if self.comm_rate == 0:  # ROS writes "no limit" as 0
+            self.comm_rate = None
+        if not self.comm_drop < 1.0:
+            raise ValueError(f'comm_drop must be in [0, 1), got {self.comm_drop!r}')
         for name in ('k_s', 'k_g', 'k_d'):
             check_nonnegative(name, getattr(self, name))
         for name in ('r_s', 'control_rate', 'gamma', 'offset_distance'):
@@ -330,6 +367,13 @@ class ControlSpec:
             raise ValueError(f'predictive must be a mapping of settings, got {self.predictive!r}')
         kind(self.controller).check(self)
 
+    @property
+    def rows_kind(self) -> 'ControllerKind':
+        """The kind whose rows, nominal and settings this spec's controller runs: its own,
+        or for a team kind the centralized kind the dogs split (``team_controller``)."""
+        k = kind(self.controller)
+        return kind(self.team_controller) if k.team is not None else k
+
     def _check_on_table(self) -> None:
         """With an arena, every zone's and pen's centre lies on the table: a disc off it
         is a typo (its sheep could never reach it; its rows would never bind)."""
@@ -362,11 +406,11 @@ class ControlSpec:
     @property
     def settings(self):
         """The controller kind's own settings object (PracticalSettings, or None)."""
-        return kind(self.controller).settings_from(self)
+        return self.rows_kind.settings_from(self)
 
     def _switch(self, name: str) -> bool:
         """An 'on' / 'off' / 'auto' field, 'auto' resolved by the controller kind."""
-        return {'on': True, 'off': False, 'auto': kind(self.controller).arena_rows_default}[
+        return {'on': True, 'off': False, 'auto': self.rows_kind.arena_rows_default}[
             getattr(self, name)
         ]
 
@@ -475,6 +519,7 @@ class ControllerKind:
     arena_rows_default: bool = False  # wall rows and body rows unless told otherwise
     can_adapt: bool = False
     keeps_dogs_apart: bool = True  # 'auto' dog separation for robot dogs
+    team: type | None = None  # a team kind's per-dog policy (control/team.py)
 
     def settings_from(self, spec: ControlSpec):
         if self.settings_type is None:
@@ -497,6 +542,8 @@ class ControllerKind:
             )
         if self.needs_speed_limit and spec.dog_max_speed is None:
             raise ValueError(f'controller {self.name!r} needs dog_max_speed (a number in m/s)')
+        if self.team is not None:
+            kind(spec.team_controller).check(spec)
 
 
 KINDS: dict[str, ControllerKind] = {
@@ -543,6 +590,20 @@ KINDS: dict[str, ControllerKind] = {
         arena_rows_default=True,
         can_adapt=True,
     ),
+    'distributed': ControllerKind(
+        'distributed',
+        'one QP per dog; the dogs agree on the zone rows by ADMM over the team network '
+        "(team_controller's rows, team_iterations rounds per tick; docs/team.md)",
+        policy=None,
+        team=DistributedPolicy,
+    ),
+    'allocated': ControllerKind(
+        'allocated',
+        'each sheep allocated to one dog, which alone keeps it out with its own QP '
+        "(team_controller's rows; docs/team.md)",
+        policy=None,
+        team=AllocatedPolicy,
+    ),
     'parked': ControllerKind(
         'parked',
         'baseline: dogs drive to the zone nearest the flock and stay (no QP)',
@@ -570,7 +631,7 @@ def build_controller(
     spec: ControlSpec, n_sheep: int, n_dogs: int, compile: str | bool = 'auto'
 ) -> HerdingController | None:
     """The HerdingController of ``spec.controller`` for n sheep and m dogs (None: no QP)."""
-    k = kind(spec.controller)
+    k = spec.rows_kind
     if k.build is None:
         return None
     return k.build(
@@ -601,7 +662,7 @@ def configure(controller: HerdingController, spec: ControlSpec, sheep_xy, dog_xy
     the run's row modifiers are given by ``make_policy`` once its policy exists.
     """
     controller.set_model(spec.model)
-    controller.set_zones(*kind(spec.controller).geometry(spec.zones, spec.pens, spec.settings))
+    controller.set_zones(*spec.rows_kind.geometry(spec.zones, spec.pens, spec.settings))
     if controller.collision_barrier is not None:
         controller.set_collision_radius(spec.collision_clearance)
     controller.sheep_max_speed = spec.sheep_max_speed
@@ -620,19 +681,37 @@ def run_modifiers(spec: ControlSpec, policy) -> list[RowModifier]:
     return [*bodies, *policy.modifiers, RecoveryRows()]
 
 
+def team_policy(k: ControllerKind, base, controller, spec: ControlSpec, members):
+    """A team kind's policy around its base kind's: in simulation (``members`` None)
+    every dog, talking over the seeded TeamNetwork; over ROS the given members, who
+    hear their teammates through ``TeamPolicy.hear``."""
+    policy = k.team(base, controller, spec.team_iterations, spec.control_rate, members)
+    if members is None:
+        network = TeamNetworkSettings(spec.comm_latency, spec.comm_drop, spec.comm_rate)
+        policy.network = TeamNetwork(controller.n_dogs, network, spec.seed)
+    return policy
+
+
 def make_policy(
-    spec: ControlSpec, sheep_xy, dog_xy, controller: HerdingController | None = None
+    spec: ControlSpec,
+    sheep_xy,
+    dog_xy,
+    controller: HerdingController | None = None,
+    team_members=None,
 ) -> Callable:
     """The per-tick policy of ``spec.controller`` (controller built here when not given).
 
-    ``sheep_xy`` and ``dog_xy`` are the state at which 'auto' gains are chosen.
+    ``sheep_xy`` and ``dog_xy`` are the state at which 'auto' gains are chosen;
+    ``team_members``: the dogs a team kind's policy runs here (None: all, simulated).
     """
-    k = kind(spec.controller)
-    if k.build is not None:
+    k, rows = kind(spec.controller), spec.rows_kind
+    if rows.build is not None:
         if controller is None:
             controller = build_controller(spec, len(sheep_xy), len(dog_xy))
         configure(controller, spec, sheep_xy, dog_xy)
-    policy = k.policy(controller, spec)
+    policy = rows.policy(controller, spec)
+    if k.team is not None:
+        policy = team_policy(k, policy, controller, spec, team_members)
     if spec.adaptive:
         policy = AdaptivePolicy(
             policy,

@@ -88,6 +88,9 @@ def outcome_metrics(scenario, traj: Trajectory, qp_failures: int, max_slack: flo
         'dog_distance': float((speeds.sum(axis=0) / scenario.control_rate).mean())
         if speeds.size
         else 0.0,
+        # The team's total effort, sum over dogs and ticks of |u| dt [m]: what the
+        # centralized QP minimises tick by tick ("budget efficiency").
+        'dog_effort': float(speeds.sum() / scenario.control_rate),
         'error': traj.error,
     }
 

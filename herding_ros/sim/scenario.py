@@ -61,7 +61,6 @@ class Scenario(ControlSpec):
     cmd_drop: float = _field(
         0.0, 'probability that a command is lost (the robot keeps the last one)', '', 0.0, 1.0
     )
-    seed: int = _field(0, 'random stream of noise and drops', '', 0, 2**63 - 1)
     recovery_limit: float = _field(
         15.0,
         'a run whose sheep start on the wrong side of a '

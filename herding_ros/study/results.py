@@ -29,6 +29,7 @@ COLUMNS = [
     'qp_failures',
     'max_dog_speed',
     'dog_distance',
+    'dog_effort',
     'max_slack',
     'p1',
     'p2',
@@ -155,6 +156,8 @@ def summarise(rows: Iterable[dict]) -> dict:
                 **{k: 0 for k in CONTACT_RUNS},
                 'distance_sum': 0.0,
                 'distance_runs': 0,
+                'effort_sum': 0.0,
+                'effort_runs': 0,
                 'graze': 0,
                 'ahead': 0,
                 'ahead_success': 0,
@@ -182,6 +185,9 @@ def summarise(rows: Iterable[dict]) -> dict:
         if r.get('dog_distance') is not None:
             c['distance_sum'] += float(r['dog_distance'])
             c['distance_runs'] += 1
+        if r.get('dog_effort') not in (None, ''):  # older results.csv files lack the column
+            c['effort_sum'] += float(r['dog_effort'])
+            c['effort_runs'] += 1
     out = []
     for (ctrl, model, col, n, m), c in sorted(cells.items()):
         out.append(
@@ -200,6 +206,7 @@ def summarise(rows: Iterable[dict]) -> dict:
                 'mean_dog_distance': c['distance_sum'] / c['distance_runs']
                 if c['distance_runs']
                 else None,
+                'mean_dog_effort': c['effort_sum'] / c['effort_runs'] if c['effort_runs'] else None,
                 'paper_success_rate': paper_value(col, n, m),
                 # Runs where some dog can (ahead) or no dog can (behind) reach the flock's
                 # entry point first, and how many of each the controller won (head_start.py).
