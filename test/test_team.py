@@ -1,0 +1,197 @@
+"""Dogs that decide for themselves: distributed (ADMM) and allocated kinds, the team network."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from herding_ros import ControlSpec, make_policy
+from herding_ros.control.registry import build_controller
+from herding_ros.control.team import TeamNetwork, TeamNetworkSettings, allocate
+from herding_ros.core.team_qp import local_qp, split_rows
+from herding_ros.study.montecarlo import main as montecarlo
+
+
+def _state(rng, n, m):
+    """Sheep 0.45-0.9 m from the zone at the origin, dogs around them: a herding state
+    (near the zone, so that its rows bind)."""
+    r, a = rng.uniform(0.45, 0.9, n), rng.uniform(-np.pi, np.pi, n)
+    sheep = np.c_[r * np.cos(a), r * np.sin(a)]
+    dogs = sheep.mean(axis=0) + rng.uniform(-0.8, 0.8, (m, 2))
+    return sheep, dogs
+
+
+def _solved_pairs(spec_kw, n, m, count, seed):
+    """States where the centralized QP is solved with some row active and commands a dog
+    can drive (at most 2 m/s: ADMM's rounds grow with the command's size), and its answer."""
+    rng = np.random.default_rng(seed)
+    spec = ControlSpec(controller='paper', **spec_kw)
+    ctrl = build_controller(spec, n, m, compile=False)
+    out = []
+    while len(out) < count:
+        sheep, dogs = _state(rng, n, m)
+        central = make_policy(spec, sheep, dogs, ctrl)
+        try:
+            res = central(sheep, dogs)
+        except ValueError:
+            continue
+        if res.status == 'solved' and res.solver_called and np.abs(res.u).max() <= 2.0:
+            out.append((sheep, dogs, res.u))
+    return out
+
+
+@pytest.mark.parametrize('n, m', [(3, 2), (3, 3), (5, 3)])
+def test_distributed_with_enough_rounds_is_the_centralized_qp(n, m):
+    """Perfect network, many ADMM rounds: within 1e-6 (relative to the command's size)."""
+    kw = dict(p1=3.0, p2=3.0, collision=True, dog_separation=None)  # no shared safety rows
+    spec = ControlSpec(controller='distributed', team_iterations=4000, **kw)
+    ctrl = build_controller(spec, n, m, compile=False)
+    for sheep, dogs, u in _solved_pairs(kw, n, m, 3, seed=n * 10 + m):
+        out = make_policy(spec, sheep, dogs, ctrl)(sheep, dogs)
+        assert out.ok and out.status == 'solved'
+        assert np.abs(out.u - u).max() <= 1e-6 * max(1.0, np.abs(u).max())
+
+
+def test_distributed_practical_rows_match_the_centralized_practical_qp():
+    """Soft zone rows (slack priced as the QP prices it), octagon and box local."""
+    rng = np.random.default_rng(3)
+    kw = dict(dog_max_speed=0.3, p1=3.0, p2=3.0, dog_separation=None)
+    checked = 0
+    practical = ControlSpec(controller='practical', **kw)
+    spec = ControlSpec(
+        controller='distributed', team_controller='practical', team_iterations=4000, **kw
+    )
+    ctrl = build_controller(practical, 3, 2, compile=False)
+    while checked < 3:
+        sheep, dogs = _state(rng, 3, 2)
+        central = make_policy(practical, sheep, dogs, ctrl)(sheep, dogs)
+        if central.status != 'solved' or not central.solver_called:
+            continue
+        out = make_policy(spec, sheep, dogs, ctrl)(sheep, dogs)
+        assert np.abs(out.u - central.u).max() <= 1e-6
+        checked += 1
+
+
+def test_each_dog_holds_its_own_rows_after_a_single_round():
+    """One round, a lossy network: every dog's command keeps its collision rows and its
+    speed box exactly (only the shared zone rows wait for agreement)."""
+    rng = np.random.default_rng(5)
+    spec = ControlSpec(
+        controller='distributed',
+        team_controller='practical',
+        dog_max_speed=0.3,
+        team_iterations=1,
+        comm_drop=0.5,
+        comm_latency=0.1,
+    )
+    sheep, dogs = _state(rng, 4, 3)
+    policy = make_policy(spec, sheep, dogs)
+    ctrl = policy.controller
+    for _ in range(5):
+        out = policy(sheep, dogs)
+        A, b = ctrl.all_constraints(sheep, dogs)
+        sl = ctrl.rows.slices['collision']
+        assert (A[sl] @ out.u.ravel() - b[sl]).max() <= 1e-7
+        assert np.abs(out.u).max() <= ctrl.velocity_box + 1e-12
+        dogs = dogs + 0.02 * out.u
+
+
+def test_local_qp_is_exact_in_the_plane():
+    """Against brute force on a fine grid of the feasible set."""
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        H = np.diag(rng.uniform(1, 3, 2))
+        q = rng.normal(size=2)
+        G = rng.normal(size=(5, 2))
+        h = rng.uniform(0.1, 1.0, 5)  # the origin is feasible
+        u = local_qp(H, q, G, h)
+        assert (G @ u <= h + 1e-9).all()
+        grid = np.stack(np.meshgrid(*[np.linspace(-3, 3, 301)] * 2), -1).reshape(-1, 2)
+        grid = grid[(grid @ G.T <= h).all(axis=1)]
+        cost = 0.5 * np.einsum('ij,jk,ik->i', grid, H, grid) - grid @ q
+        assert 0.5 * u @ H @ u - q @ u <= cost.min() + 1e-9
+    assert (
+        local_qp(np.eye(2), np.zeros(2), np.array([[1.0, 0], [-1.0, 0]]), np.array([-1.0, -1.0]))
+        is None
+    )
+
+
+def test_split_rows_hold_each_dogs_share():
+    """A dog-dog row a1 u1 + a2 u2 <= b becomes a_k u_k <= b / 2 for each dog (rows at
+    unit norm, as the QP holds them)."""
+    A = np.array([[1.0, 0.0, -1.0, 0.0]])
+    rows = split_rows(A, np.array([0.4]), np.zeros(1), 2, split=np.array([True]))
+    assert rows.coupled.shape[0] == 0
+    for k, sign in ((0, 1.0), (1, -1.0)):
+        G, h = rows.local[k]
+        np.testing.assert_allclose(G * np.sqrt(2), [[sign, 0.0]])
+        np.testing.assert_allclose(h * np.sqrt(2), [0.2])
+
+
+def test_the_team_network_delays_drops_and_limits_by_seed():
+    perfect = TeamNetwork(2, TeamNetworkSettings())
+    perfect.send(0, 0.0, np.array([1.0, 2.0]))
+    assert perfect.view(1, 0.0)[0][1].tolist() == [1.0, 2.0]
+    late = TeamNetwork(2, TeamNetworkSettings(latency=0.05))
+    late.send(0, 0.0, np.array([1.0, 2.0]))
+    assert late.view(1, 0.04)[0] is None and late.view(1, 0.05)[0] is not None
+    slow = TeamNetwork(2, TeamNetworkSettings(rate=10.0))
+    slow.send(0, 0.0, np.array([1.0, 0.0]))
+    slow.send(0, 0.05, np.array([2.0, 0.0]))  # within 1/rate: not sent
+    assert slow.view(1, 0.06)[0][1][0] == 1.0
+    heard = []
+    for seed in (1, 1, 2):
+        lossy = TeamNetwork(2, TeamNetworkSettings(drop=0.5), seed)
+        got = 0
+        for r in range(200):
+            lossy.send(0, r * 0.01, np.array([float(r), 0.0]))
+            got += lossy.view(1, r * 0.01)[0] is not None and lossy.view(1, r * 0.01)[0][1][0] == r
+        heard.append(got)
+    assert heard[0] == heard[1] != heard[2] and 60 < heard[0] < 140
+
+
+def test_allocation_gives_each_sheep_one_dog_and_groups_when_sheep_outnumber_dogs():
+    rng = np.random.default_rng(0)
+    sheep, dogs = rng.uniform(-1, 1, (3, 2)), rng.uniform(-1, 1, (4, 2))
+    alloc = allocate(sheep, dogs, None)
+    assert len(set(alloc.tolist())) == 3
+    sheep = rng.uniform(-1, 1, (7, 2))
+    alloc = allocate(sheep, dogs, None)
+    assert np.bincount(alloc, minlength=4).max() <= 2 and (alloc >= 0).all()
+    assert allocate(sheep + 1e-3, dogs, alloc).tolist() == alloc.tolist()  # kept
+
+
+@pytest.mark.parametrize('kind', ['distributed', 'allocated'])
+def test_team_kinds_run_a_study_with_the_dog_effort_column(tmp_path, kind):
+    out = tmp_path / kind
+    code = montecarlo(
+        [
+            '--sheep', '2', '--dogs', '2', '--runs', '2', '--set', 'duration=4',
+            '--controller', f'paper,{kind}', '--seed', '0', '--workers', '1', '--out', str(out),
+        ]
+    )  # fmt: skip
+    assert code == 0
+    rows = list(csv.DictReader(open(out / 'results.csv')))
+    assert {r['controller'] for r in rows} == {'paper', kind}
+    assert all(float(r['dog_effort']) > 0 for r in rows)
+
+
+@pytest.mark.parametrize(
+    'setting, word',
+    [
+        ('team_iterations=0', 'team_iterations'),
+        ('team_iterations=2.5', 'team_iterations'),
+        ('comm_drop=1', 'comm_drop'),
+        ('comm_drop=-0.1', 'comm_drop'),
+        ('comm_latency=-1', 'comm_latency'),
+        ('team_controller=predictive', 'team_controller'),
+    ],
+)
+def test_bad_team_settings_are_refused_by_name(tmp_path, capsys, setting, word):
+    with pytest.raises(SystemExit) as exc:
+        montecarlo(
+            ['--sheep', '2', '--dogs', '2', '--runs', '1', '--controller', 'distributed',
+             '--set', setting, '--out', str(tmp_path / 'x')]
+        )  # fmt: skip
+    assert exc.value.code == 2
+    assert word in capsys.readouterr().err
