@@ -11,6 +11,7 @@ r_s: 0.15
 goal: [0.0, 0.0]
 zones: [[0.0, 0.0, 0.3]]
 pens: []
+arena: null              # the paper's simulations run on an open plane
 sheep: [[1.3, 0.75], [1.5, 0.55], [1.25, 0.45]]
 dogs: [[-0.9, 1.1], [0.2, -1.3], [1.6, -0.6]]
 duration: 20.0

@@ -10,6 +10,7 @@ r_s: 0.15
 goal: [0.0, 0.0]
 zones: [[0.0, 0.0, 0.3]]
 pens: []
+arena: null              # the paper's simulations run on an open plane
 sheep: [[-1.4, 0.6], [-1.2, 0.8], [-1.55, 0.85], [-1.3, 0.35], [-1.6, 0.45]]
 dogs: [[0.9, 1.2], [-0.4, -1.4], [1.3, -0.5]]
 duration: 20.0

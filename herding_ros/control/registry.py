@@ -305,7 +305,7 @@ class ControlSpec:
         0.0,
         1e6,
     )
-    seed: int = _field(0, 'random stream of noise and drops', '', 0, 2**63 - 1)
+    seed: int = _field(0, 'random stream of noise and drops', '', 0, 2**63 - 1, integer=True)
 
     def __post_init__(self) -> None:
         self._check_declared_ranges()

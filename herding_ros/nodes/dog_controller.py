@@ -21,7 +21,13 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
-from herding_ros.control.registry import ControlSpec, build_controller, make_policy, spec_fields
+from herding_ros.control.registry import (
+    ControlSpec,
+    build_controller,
+    kind,
+    make_policy,
+    spec_fields,
+)
 from herding_ros.core.barriers import check_bounds
 from herding_ros.core.design import check_design, intrusions
 from herding_ros.core.limits import GEOFENCE_CLEARANCE, geofence
@@ -53,6 +59,7 @@ from herding_ros.nodes.parameters import (
 )
 from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
+from herding_ros.nodes.team_link import TEAM, TeamLink, controlled_indices
 
 #: Markers are for eyes: a few frames a second, whatever the control rate (Hz).
 MARKER_RATE = 5.0
@@ -146,9 +153,15 @@ class DogController(Node):
             bounds,
             p['pose_timeout'],
         )
+        # The dogs this process commands; a team kind also talks to its teammates.
         self.commands = Commands(
-            self, p['cmd_vel_topic'], p['dog_names'], p['cmd_vel_type'], p['cmd_vel_frame_id']
+            self, p['cmd_vel_topic'], self.own_names, p['cmd_vel_type'], p['cmd_vel_frame_id']
         )
+        self.team = None
+        if kind(spec.controller).team is not None:
+            self.team = TeamLink(
+                self, p['dog_names'], self.members, p['team_topic'], p['team_timeout']
+            )
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.marker_pub = self.create_publisher(MarkerArray, 'herding/markers', 10)
         self.board = self._board()
@@ -197,6 +210,7 @@ class DogController(Node):
             'implausible ([] = the arena widened by 1 m, if any)',
         )
         d.update(declare_all(self, (MAX_POSE_SPEED,)))
+        d.update(declare_all(self, TEAM))
         for key in ('sheep_names', 'dog_names'):
             if not d[key] or len(set(d[key])) != len(d[key]) or not all(d[key]):
                 raise ValueError(f'parameter {key} must be non-empty, unique names')
@@ -205,6 +219,8 @@ class DogController(Node):
         if set(d['sheep_names']) & set(d['dog_names']):
             raise ValueError('a robot cannot be both a sheep and a dog')
         check_templates(d, len(d['sheep_names']) + len(d['dog_names']), len(d['dog_names']))
+        self.members = controlled_indices(d['dog_names'], d['controlled_dogs'])
+        self.own_names = [d['dog_names'][k] for k in self.members]
         values = declare_spec(self)
         try:
             self.spec = ControlSpec(**values)
@@ -433,6 +449,8 @@ class DogController(Node):
                 )
             if self.spec.adaptive:
                 self.policy.observe(self.get_clock().now().nanoseconds * 1e-9, sheep_xy, dog_xy)
+            if self.team is not None:
+                self.team.update(self.policy)
             return self.policy(sheep_xy, dog_xy), (dog_xy, dog_poses)
         except ValueError as exc:  # includes coincident agents
             self.failures += 1
@@ -475,7 +493,9 @@ class DogController(Node):
             self.spec.robot_radius + GEOFENCE_CLEARANCE,
         )
         self.geofenced += int(fenced.sum())
-        for k in range(len(p['dog_names'])):
+        if self.team is not None:
+            self.team.publish(u)
+        for j, k in enumerate(self.members):
             v, w = offset_point_command(
                 u[k],
                 dog_poses[k, 2],
@@ -483,7 +503,7 @@ class DogController(Node):
                 p['max_linear_speed'],
                 p['max_angular_speed'],
             )
-            self.commands.send(k, v, w)
+            self.commands.send(j, v, w)
         self.last_result = out
         relaxed = out.status in ('relaxed', 'collision_only')
         level = (
@@ -591,7 +611,8 @@ class DogController(Node):
 
     def _start_policy(self, sheep_xy, dog_xy) -> None:
         """The policy, once every pose is known: 'auto' gains come from this state."""
-        self.policy = make_policy(self.spec, sheep_xy, dog_xy, self.controller)
+        members = self.members if self.team is not None else None
+        self.policy = make_policy(self.spec, sheep_xy, dog_xy, self.controller, members)
         planner = getattr(getattr(self.policy, 'inner', self.policy), 'planner', None)
         if planner is not None and not self.get_parameter('use_sim_time').value:
             planner.clock = time.perf_counter  # the time budget is real on a live table
@@ -679,7 +700,7 @@ class DogController(Node):
 
     def stop_summary(self) -> str:
         """Which dogs got their final zero (acknowledged by their subscribers)."""
-        names = self.params['dog_names']
+        names = self.own_names
         acked = getattr(self, '_acked', [False] * len(names))
         missed = [n for n, ok in zip(names, acked) if not ok]
         return f'final zero Twist sent to {", ".join(names)}' + (

@@ -38,6 +38,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from herding_ros.cli import OneLineParser, require_writable
+from herding_ros.control.registry import kind as controller_kind
 from herding_ros.nodes.bag import BagRecorder
 from herding_ros.nodes.dog_controller import DogController
 from herding_ros.nodes.messages import topic_for
@@ -232,7 +233,8 @@ def run_arena(
         run = _Run(scenario, context, executor, bag, nodes)
         wall, foreign = run.spin(scenario.duration, step, realtime_factor)
         traj, metrics = run.measure(foreign)
-        run.controller.on_shutdown()
+        for controller in run.controllers:
+            controller.on_shutdown()
         return ArenaResult(traj, metrics, wall)
     finally:
         executor.shutdown()
@@ -260,9 +262,8 @@ class _Run:
                 context=context, parameter_overrides=overrides(params['sheep_simulator'])
             )
         )
-        self.controller = self._add(
-            DogController(context=context, parameter_overrides=overrides(params['dog_controller']))
-        )
+        self.controllers = [self._add(node) for node in dog_controllers(scenario, params, context)]
+        self.controller = self.controllers[0]
         self.clock_node = self._add(Node('herding_clock', context=context))
         self.clock_pub = self.clock_node.create_publisher(Clock, '/clock', 10)
         self.recorder = None
@@ -315,13 +316,14 @@ class _Run:
         traj.contacts = class_counts(
             self.vicon.bodies, np.arange(m), m + np.arange(n) if sc.sheep_mode == 'robot' else []
         )
-        commanded = controller.ticks - controller.stale_ticks - controller.failures
+        failures = sum(c.failures for c in self.controllers)
+        commanded = min(c.ticks - c.stale_ticks - c.failures for c in self.controllers)
         if traj.error is None and commanded <= 0:
             traj.error = (
                 f'no control: the dogs got no command in {controller.ticks} ticks '
                 f'({controller.stale_ticks} with stale or missing poses)'
             )
-        metrics = outcome_metrics(sc, traj, controller.failures, 0.0)
+        metrics = outcome_metrics(sc, traj, failures, 0.0)
         metrics.update(
             controller_ticks=controller.ticks,
             stale_ticks=controller.stale_ticks,
@@ -331,6 +333,22 @@ class _Run:
         )
         traj.metrics = metrics
         return traj, metrics
+
+
+def dog_controllers(scenario: Scenario, params: dict, context) -> list:
+    """One dog_controller for the team, or with a team kind one per dog (each in the
+    dog's namespace, commanding that dog alone and talking on the team topic)."""
+    base = params['dog_controller']
+    if controller_kind(scenario.controller).team is None:
+        return [DogController(context=context, parameter_overrides=overrides(base))]
+    return [
+        DogController(
+            context=context,
+            namespace=name,
+            parameter_overrides=overrides({**base, 'controlled_dogs': [name]}),
+        )
+        for name in base['dog_names']
+    ]
 
 
 def foreign_publishers(node: Node, params: dict) -> set:

@@ -266,7 +266,8 @@ def declare(
             raise ValueError(f'parameter {name} must be a number, got {value!r}')
         value = float(value)
     elif isinstance(default, list):
-        value = _as_list(name, value, strings=name.endswith('names'))
+        strings = name.endswith('names') or any(isinstance(v, str) for v in default)
+        value = _as_list(name, value, strings=strings)
     elif type(value) is not type(default):
         raise ValueError(
             f'parameter {name} must be of type {type(default).__name__}, got {value!r}'

@@ -202,6 +202,8 @@ def spec_parameters(spec: ControlSpec, names: Iterable[str] | None = None) -> di
             )
         elif value is None:
             out[f.name] = 0.0
+        elif f.metadata.get('integer') and isinstance(_default(f), int):
+            out[f.name] = int(value)
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             out[f.name] = float(value)
         else:
