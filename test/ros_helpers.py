@@ -60,6 +60,12 @@ class RosHarness:
         self.nodes.append(node)
         return node
 
+    def remove(self, node) -> None:
+        """Take a node out and destroy it, as if its process had ended."""
+        self.executor.remove_node(node)
+        self.nodes.remove(node)
+        node.destroy_node()
+
     def collect(self, msg_type, topic: str, sensor: bool = False) -> list:
         box = self.inbox.setdefault(topic, [])
         qos = qos_profile_sensor_data if sensor else 10

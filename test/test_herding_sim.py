@@ -11,6 +11,7 @@ import rclpy
 from rclpy.context import Context
 from rosgraph_msgs.msg import Clock
 
+from herding_ros.nodes import herding_sim
 from herding_ros.nodes.herding_sim import (
     build_parser,
     main,
@@ -256,3 +257,21 @@ def test_bag_records_every_topic_and_reads_back(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:  # never overwrite a bag
         main(['--duration', '1', '--out', str(tmp_path), '--bag', str(bag)])
     assert exc.value.code == 2
+
+
+def test_a_team_kind_runs_one_dog_controller_per_dog(monkeypatch):
+    """herding_sim --controller distributed: one node per dog, each commanding its own."""
+    made = []
+    real = herding_sim.dog_controllers
+
+    def spy(*args):
+        nodes = real(*args)
+        made.extend(nodes)
+        return nodes
+
+    monkeypatch.setattr(herding_sim, 'dog_controllers', spy)
+    scenario = default_arena().with_(duration=1.0, controller='distributed')
+    result = herding_sim.run_arena(scenario)
+    assert [n.own_names for n in made] == [['dog1'], ['dog2']]
+    assert result.metrics['controller_ticks'] > 0 and result.metrics['error'] is None
+    assert all(n.ticks > 0 and n.failures == 0 for n in made)
