@@ -63,10 +63,14 @@ ROBOT = """
 | `frame_id` default `world` (mock_vicon, sheep_simulator) | `map` (ros2-vicon-receiver's) |
 | `collision_avoidance` (dog_controller) | `collision` |
 | `p1: 0`, `p2: 0` (dog_controller, "choose") | `p1: auto`, `p2: auto` (the default everywhere) |
-| `HerdingController(speed_limit=)` | `HerdingController(dog_max_speed=)` |
-| `HerdingController(max_speed=)` (per-component box) | `HerdingController(velocity_box=)` |
+| `HerdingController(speed_limit=)` | `HerdingController.of(dog_max_speed=)` |
+| `HerdingController(max_speed=)` (per-component box) | `HerdingController.of(velocity_box=)` |
 | `SheepModelEstimator(window=)`, sheep_estimator `velocity_window` (frames) | `frames=`, `velocity_frames` (`window` meant frames here, seconds in `adaptive_window`) |
-| `HerdingController.solve(collision_gain=(low, high))` | `solve(collision_gains=(low, high))`: a range; `collision_gain` stays one gain (the setting, the result) |
+| `HerdingController.solve(collision_gain=(low, high))`, then `solve(collision_gains=)` | `CollisionGainWindow.window = (low, high)`, a row modifier the predictive policy owns; `collision_gain` stays one gain (the setting, the result) |
+| `HerdingController(model, n, m, zones=..., dog_max_speed=..., ...)` (21 keywords) | `HerdingController(model, n, m, RowSet(...), Gains(...), QPSettings(...), modifiers, compile)`, or `HerdingController.of(model, n, m, **the same keywords)` |
+| `HerdingController(rows='graph' / 'per_sheep')` | `builder='graph' / 'per_sheep'` (`rows` is the RowSet group) |
+| `set_sheep_velocity_error`, `set_zone_margins`, `set_bodies`, `use_bodies`, `body_lookahead` | row modifiers `VelocityErrorMargin.update`, `ZoneMargins.update`, `BodyRows.place`, `BodyRows(lookahead)`, given to a run by `HerdingController.use` (`core/row_modifiers.py`) |
+| `herding_ros.core.controller.ControlResult`, `RECOVERY_CLEARANCE`, `OCTAGON_APOTHEM` | `herding_ros.core.result.ControlResult`, `herding_ros.core.row_modifiers.RECOVERY_CLEARANCE`, `.OCTAGON_APOTHEM` |
 | `herding_ros.CONTROLLERS` (the kinds' names) | `herding_ros.KINDS` (the registry itself; its keys are the names) |
 | `PracticalSettings.reach = 1e9` (unbounded) | `reach = None` (0 in ROS): one way to say "no bound" |
 | `max_linear_speed` as the practical controller's planning cap | `dog_max_speed` |

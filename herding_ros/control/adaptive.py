@@ -9,7 +9,7 @@ phi_i Sigma phi_i^T with the posterior covariance Sigma), and the error actually
 (``residual``: over each tick the sheep's displacement against the model's
 prediction, a disturbance observer).
 
-* Zones and pens, per sheep (``HerdingController.set_zone_margins``): sheep i is kept
+* Zones and pens, per sheep (the ``ZoneMargins`` row modifier): sheep i is kept
   a margin farther from each zone (deeper inside each pen)
 
       margin_iz = adaptive_margin x (c_z sigma_iz + max(0, residual_i . d_iz))
@@ -19,7 +19,7 @@ prediction, a disturbance observer).
   ``adaptive_margin`` the time in seconds over which that velocity error is allowed
   to accumulate into position.  Per sheep and along its own line, so that one
   poorly known sheep far from a zone does not widen the zone for the whole flock.
-* Collision rows, per pair (``HerdingController.set_sheep_velocity_error``): each row
+* Collision rows, per pair (the ``VelocityErrorMargin`` row modifier): each row
   near contact gives up c standard deviations of the error along the pair's own line
   (c = ``adaptive_collision_margin``) plus the residual's part closing on the dog: a
   robust barrier row that fades out beyond contact, so that a race to the flock is

@@ -130,17 +130,42 @@ def split_rows(
 def local_qp(H: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
     """argmin 1/2 u'Hu - q'u s.t. G u <= h over u in R^2, exactly; None if infeasible.
 
-    In the plane the optimum's active set has at most two independent rows, so it is
-    the best feasible point among: the free optimum, the optimum on each row's line
-    and each pair of rows' intersection.
+    In the plane the optimum's active set has at most two independent rows, so the
+    optimum over a set of rows is the best feasible point among the free optimum, the
+    optimum on each row's line and each pair of rows' corner (``_best_of``).  Rows are
+    generated: start from the rows the free optimum breaks, add the ones the answer
+    breaks; an answer that keeps every row is the optimum of all of them (it is
+    optimal for fewer rows).
     """
-    Hi = np.linalg.inv(H)
+    det = H[0, 0] * H[1, 1] - H[0, 1] * H[1, 0]
+    Hi = np.array([[H[1, 1], -H[0, 1]], [-H[1, 0], H[0, 0]]]) / det  # 2 x 2: by hand
+    u = Hi @ q
+    if len(h) == 0:
+        return u
+    subset = np.zeros(len(h), bool)
+    for _ in range(len(h)):
+        broken = G @ u > h + FEASIBLE
+        if not broken.any():
+            return u
+        if (broken & subset).any():
+            return None  # the generated rows alone admit no point
+        subset |= broken
+        u = _best_of(H, Hi, q, G[subset], h[subset])
+        if u is None:
+            return None
+    return u
+
+
+def _best_of(H, Hi, q, G, h) -> np.ndarray | None:
+    """The enumeration of ``local_qp`` over the rows (G, h)."""
     u0 = Hi @ q
-    if len(h) == 0 or (G @ u0 <= h + FEASIBLE).all():
+    if (G @ u0 <= h + FEASIBLE).all():
         return u0
     Hg = G @ Hi  # (R, 2): rows of G H^-1
     denom = np.einsum('ij,ij->i', Hg, G)
     on_line = u0[None, :] - Hg * ((G @ u0 - h) / denom)[:, None]
+    if len(h) == 1:  # the common case: one broken row, the optimum on its line
+        return on_line[0]
     i, j = np.triu_indices(len(h), 1)
     det = G[i, 0] * G[j, 1] - G[i, 1] * G[j, 0]
     ok = np.abs(det) > 1e-12
