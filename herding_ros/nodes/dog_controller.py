@@ -132,27 +132,8 @@ class DogController(Node):
         self.policy = None  # made at the first full set of poses ('auto' gains)
         # Sheep robots are seen at the point they steer (their offset point): need headings.
         self.sheep_robots = spec.sheep_mode == 'robot'
-        bounds = plausible_bounds(p['arena_bounds'], spec.arena)
-        self.sheep = PoseTracker(
-            self,
-            p['sheep_names'],
-            p['pose_topic'],
-            p['pose_type'],
-            self.sheep_robots,
-            p['max_pose_speed'],
-            bounds,
-            p['pose_timeout'],
-        )
-        self.dogs = PoseTracker(
-            self,
-            p['dog_names'],
-            p['pose_topic'],
-            p['pose_type'],
-            True,
-            p['max_pose_speed'],
-            bounds,
-            p['pose_timeout'],
-        )
+        self.sheep = self._tracker(p['sheep_names'], self.sheep_robots)
+        self.dogs = self._tracker(p['dog_names'], True)
         # The dogs this process commands; a team kind also talks to its teammates.
         self.commands = Commands(
             self, p['cmd_vel_topic'], self.own_names, p['cmd_vel_type'], p['cmd_vel_frame_id']
@@ -193,6 +174,21 @@ class DogController(Node):
             f'herding {len(p["sheep_names"])} sheep with {len(p["dog_names"])} dogs at '
             f'{spec.control_rate:g} Hz, controller={spec.controller}, zones={self.zones}, '
             f'pens={self.pens}, compiled={compiled}'
+        )
+
+    def _tracker(self, names: list[str], headings: bool) -> PoseTracker:
+        """The pose subscriptions of these robots (``headings``: seen at their offset point)."""
+        p = self.params
+        bounds = plausible_bounds(p['arena_bounds'], self.spec.arena)
+        return PoseTracker(
+            self,
+            names,
+            p['pose_topic'],
+            p['pose_type'],
+            headings,
+            p['max_pose_speed'],
+            bounds,
+            p['pose_timeout'],
         )
 
     def _declare_parameters(self) -> dict:

@@ -135,6 +135,50 @@ def variant(cell: dict) -> str:
     return cell['controller'] if model == 'known' else f'{cell["controller"]}-{model}'
 
 
+def _empty_cell() -> dict:
+    """A cell's counters before its first run."""
+    return {
+        'runs': 0,
+        'success': 0,
+        'collided': 0,
+        'qp_failure_runs': 0,
+        **{k: 0 for k in CONTACT_RUNS},
+        'distance_sum': 0.0,
+        'distance_runs': 0,
+        'effort_sum': 0.0,
+        'effort_runs': 0,
+        'graze': 0,
+        'ahead': 0,
+        'ahead_success': 0,
+        'behind': 0,
+        'behind_success': 0,
+    }
+
+
+def _count(c: dict, r: dict) -> None:
+    """Add one results.csv row to its cell's counters."""
+    c['runs'] += 1
+    c['success'] += bool(r['success'])
+    if r.get('head_start') is not None:  # older results.csv files lack the column
+        side = 'ahead' if float(r['head_start']) >= 0 else 'behind'
+        c[side] += 1
+        c[f'{side}_success'] += bool(r['success'])
+    margin = r.get('closest_zone_margin')
+    c['graze'] += (
+        not r['success'] and not r.get('error') and margin is not None and float(margin) > -GRAZE
+    )
+    c['collided'] += bool(r['collided'])
+    for k in CONTACT_RUNS:  # runs with at least one contact of the class
+        c[k] += bool(r.get(k))
+    c['qp_failure_runs'] += bool(r.get('qp_failures'))
+    if r.get('dog_distance') is not None:
+        c['distance_sum'] += float(r['dog_distance'])
+        c['distance_runs'] += 1
+    if r.get('dog_effort') not in (None, ''):  # older results.csv files lack the column
+        c['effort_sum'] += float(r['dog_effort'])
+        c['effort_runs'] += 1
+
+
 def summarise(rows: Iterable[dict]) -> dict:
     """Success and collision rates per (controller, model, collision, n, m) cell, streaming."""
     cells: dict = {}
@@ -146,48 +190,7 @@ def summarise(rows: Iterable[dict]) -> dict:
             int(r['n_sheep']),
             int(r['n_dogs']),
         )
-        c = cells.setdefault(
-            key,
-            {
-                'runs': 0,
-                'success': 0,
-                'collided': 0,
-                'qp_failure_runs': 0,
-                **{k: 0 for k in CONTACT_RUNS},
-                'distance_sum': 0.0,
-                'distance_runs': 0,
-                'effort_sum': 0.0,
-                'effort_runs': 0,
-                'graze': 0,
-                'ahead': 0,
-                'ahead_success': 0,
-                'behind': 0,
-                'behind_success': 0,
-            },
-        )
-        c['runs'] += 1
-        c['success'] += bool(r['success'])
-        if r.get('head_start') is not None:  # older results.csv files lack the column
-            side = 'ahead' if float(r['head_start']) >= 0 else 'behind'
-            c[side] += 1
-            c[f'{side}_success'] += bool(r['success'])
-        margin = r.get('closest_zone_margin')
-        c['graze'] += (
-            not r['success']
-            and not r.get('error')
-            and margin is not None
-            and float(margin) > -GRAZE
-        )
-        c['collided'] += bool(r['collided'])
-        for k in CONTACT_RUNS:  # runs with at least one contact of the class
-            c[k] += bool(r.get(k))
-        c['qp_failure_runs'] += bool(r.get('qp_failures'))
-        if r.get('dog_distance') is not None:
-            c['distance_sum'] += float(r['dog_distance'])
-            c['distance_runs'] += 1
-        if r.get('dog_effort') not in (None, ''):  # older results.csv files lack the column
-            c['effort_sum'] += float(r['dog_effort'])
-            c['effort_runs'] += 1
+        _count(cells.setdefault(key, _empty_cell()), r)
     out = []
     for (ctrl, model, col, n, m), c in sorted(cells.items()):
         out.append(
