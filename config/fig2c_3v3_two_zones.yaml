@@ -8,10 +8,10 @@ k_g: 1.0
 k_d: 0.08
 r_s: 0.15
 goal: [0.0, 0.0]
-zones: [[0.0, 0.0, 0.3], [1.0, 0.9, 0.25]]   # A (the goal's), B beside the flock's way
+zones: [[0.0, 0.0, 0.3], [0.8, -0.7, 0.25]]   # A (the goal's), B beside the flock's way
 pens: []
 arena: null              # the paper's simulations run on an open plane
-sheep: [[2.0, 1.1], [2.2, 0.9], [1.95, 0.8]]
+sheep: [[1.6, -0.3], [1.8, -0.1], [1.7, -0.45]]
 dogs: [[-0.8, 1.2], [0.3, -1.2], [2.2, -0.6]]
 duration: 20.0
 p1: auto

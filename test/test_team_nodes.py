@@ -5,24 +5,18 @@ import math
 
 import pytest
 from geometry_msgs.msg import Twist, TwistStamped
+from test_dog_controller import PARAMS
 
 from herding_ros.nodes.dog_controller import DogController
 
-TEAM = dict(
-    sheep_names=['s1', 's2'],
-    dog_names=['d1', 'd2'],
-    zones=[0.0, 0.0, 0.3],
-    goal=[0.0, 0.0],
-    control_rate=50.0,
-    max_linear_speed=0.4,
-    max_angular_speed=3.0,
-    p1=3.0,
-    p2=3.0,
-    controller='distributed',
-    dog_max_speed=0.3,
-    team_controller='practical',
-    team_timeout=0.2,
-)
+TEAM = {
+    **PARAMS,  # dog_controller's test parameters, with two dogs of a team kind
+    'dog_names': ['d1', 'd2'],
+    'controller': 'distributed',
+    'dog_max_speed': 0.3,
+    'team_controller': 'practical',
+    'team_timeout': 0.2,
+}
 
 
 def feed(ros):
