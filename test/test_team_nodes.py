@@ -59,6 +59,7 @@ def test_a_silent_teammate_is_lost_and_the_other_defends_alone(ros):
     assert ros.advance(2.0, until=lambda: one.team.lost == {1}, every=feed(ros))
     assert ros.advance(1.0, until=lambda: len(d1) > before + 20, every=feed(ros))
     assert one.policy.lost == {1}
+    assert one.status()['lost_teammates'] == ['d2'] and one.status()['commands'] == ['d1']
     assert all(math.isfinite(c.linear.x) for c in d1[before:])
     assert any(c.linear.x != 0 for c in d1[before:])  # d1 keeps defending
 

@@ -370,6 +370,8 @@ class DogController(Node):
             'qp_failures': self.failures,
             'geofenced_commands': self.geofenced,
             'last_diagnostic': ' '.join(self._last_diagnostic).strip(),
+            'commands': self.own_names,
+            'lost_teammates': [] if self.team is None else self.team.lost_names(),
         }
 
     def _on_status(self, request, response):

@@ -58,7 +58,6 @@ class TeamLink:
         self.proposals = np.zeros((len(dog_names), 2))
         self.heard_at = {k: None for k in self.teammates}  # node clock [s]
         self.lost: set[int] = set(self.teammates)  # not heard yet: defend without them
-        self.started = self._now()
         self.pub = node.create_publisher(TwistStamped, topic, 10)
         self.sub = node.create_subscription(TwistStamped, topic, self._on_proposal, 10)
 
@@ -79,13 +78,7 @@ class TeamLink:
     def update(self, policy) -> None:
         """Hand the heard proposals to the policy; find who is lost, say who changed."""
         now = self._now()
-        lost = {
-            k
-            for k, t in self.heard_at.items()
-            if (t is None and now - self.started > self.timeout)
-            or (t is not None and now - t > self.timeout)
-            or t is None
-        }
+        lost = {k for k, t in self.heard_at.items() if t is None or now - t > self.timeout}
         for k in sorted(lost - self.lost):
             self.node.get_logger().warning(
                 f'teammate {self.names[k]} silent for more than {self.timeout:g} s: '
@@ -98,6 +91,10 @@ class TeamLink:
             for k in self.teammates:
                 policy.hear(k, self.proposals[k])
             policy.lost = set(lost)
+
+    def lost_names(self) -> list[str]:
+        """The teammates this process defends without (``~/status``)."""
+        return [self.names[k] for k in sorted(self.lost)]
 
     def publish(self, u: np.ndarray) -> None:
         """This process's dogs' proposals (the commands it just sent)."""
