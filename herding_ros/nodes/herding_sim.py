@@ -474,29 +474,8 @@ def scenario_from_args(parser, args) -> Scenario:
         parser.error(str(exc))
 
 
-def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not args.realtime_factor >= MIN_REALTIME_FACTOR:
-        parser.error(
-            f'--realtime-factor must be >= {MIN_REALTIME_FACTOR:g} (inf for as fast as '
-            f'possible), got {args.realtime_factor!r}'
-        )
-    scenario = scenario_from_args(parser, args)
-    out = Path(args.out)
-    require_writable(parser, '--out', out)  # before the run, so its outcome is never lost
-    if args.bag and Path(args.bag).exists():
-        parser.error(f'--bag {args.bag}: already exists (rosbag2 writes a new folder)')
-    if not args.visible:
-        isolate()
-    try:
-        result = run_arena(scenario, args.realtime_factor, bag=Path(args.bag) if args.bag else None)
-    except ValueError as exc:
-        parser.error(str(exc))
-    from herding_ros.sim.plotting import plot_trajectory
-
-    png = plot_trajectory(scenario, result.trajectory, out / f'{scenario.name}.png')
-    csv_path = write_csv(out / f'{scenario.name}.csv', result.trajectory)
+def report(scenario: Scenario, result: ArenaResult) -> dict:
+    """Print the run's outcome for a person, line by line; its metrics (with the head start)."""
     m = result.metrics
     print(
         f'scenario {scenario.name}: {len(scenario.sheep)} sheep, {len(scenario.dogs)} dogs, '
@@ -544,6 +523,33 @@ def main(argv=None) -> int:
             else f"{lead:+.2f} s ({'some' if lead >= 0 else 'no'} dog can reach the flock's way in first)"
         )
     )
+    return m
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not args.realtime_factor >= MIN_REALTIME_FACTOR:
+        parser.error(
+            f'--realtime-factor must be >= {MIN_REALTIME_FACTOR:g} (inf for as fast as '
+            f'possible), got {args.realtime_factor!r}'
+        )
+    scenario = scenario_from_args(parser, args)
+    out = Path(args.out)
+    require_writable(parser, '--out', out)  # before the run, so its outcome is never lost
+    if args.bag and Path(args.bag).exists():
+        parser.error(f'--bag {args.bag}: already exists (rosbag2 writes a new folder)')
+    if not args.visible:
+        isolate()
+    try:
+        result = run_arena(scenario, args.realtime_factor, bag=Path(args.bag) if args.bag else None)
+    except ValueError as exc:
+        parser.error(str(exc))
+    from herding_ros.sim.plotting import plot_trajectory
+
+    png = plot_trajectory(scenario, result.trajectory, out / f'{scenario.name}.png')
+    csv_path = write_csv(out / f'{scenario.name}.csv', result.trajectory)
+    m = report(scenario, result)
     print(f'  picture: {png}\n  positions: {csv_path}')
     print(json.dumps({k: v for k, v in m.items()}, default=str))
     if m['foreign_publishers']:
