@@ -227,6 +227,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar='KEY=VALUE',
         help='one study key (dotted for nested: practical.nominal=guard); repeat',
     )
+    _add_run_options(p)
+    return p
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """How a study runs and what it does with an earlier one: seed, workers, backend,
+    output, resume, render and replay."""
     p.add_argument('--seed', type=_bounded_int(0, MAX_SEED), default=0)
     p.add_argument('--workers', type=_bounded_int(1, MAX_WORKERS), default=1)
     p.add_argument(
@@ -257,7 +264,6 @@ def build_parser() -> argparse.ArgumentParser:
         metavar=('N_SHEEP', 'N_DOGS', 'SEED'),
         help='re-simulate one run (seed from results.csv) and draw it',
     )
-    return p
 
 
 def check_runnable(parser, args, config: dict, collisions) -> None:
