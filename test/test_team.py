@@ -195,3 +195,20 @@ def test_bad_team_settings_are_refused_by_name(tmp_path, capsys, setting, word):
         )  # fmt: skip
     assert exc.value.code == 2
     assert word in capsys.readouterr().err
+
+
+def test_the_perfect_network_shortcut_is_every_copy_agreeing_on_its_own():
+    """One sharing step copied to every dog equals every dog's own step on a network
+    that delivers everything at once (a rate no round reaches)."""
+    rng = np.random.default_rng(8)
+    sheep, dogs = _state(rng, 3, 3)
+    kw = dict(controller='distributed', p1=3.0, p2=3.0, dog_separation=None, team_iterations=30)
+    u = []
+    for extra in ({}, {'comm_rate': 1e6}):
+        policy = make_policy(ControlSpec(**kw, **extra), sheep, dogs)
+        xd = dogs.copy()
+        for _ in range(3):
+            out = policy(sheep, xd)
+            xd = xd + 0.02 * out.u
+        u.append(out.u)
+    np.testing.assert_array_equal(u[0], u[1])

@@ -178,17 +178,27 @@ class DistributedPolicy(TeamPolicy):
                 self.copies[k] = SharingADMM(k, self.controller.n_dogs, len(rows.b))
         own = np.zeros((self.controller.n_dogs, 2))
         failed = False
+        # A perfect network among every dog: each copy gets the same proposals, so every
+        # copy stays the first one's (one sharing step per round instead of m).
+        same = self.network is not None and self.network.settings == TeamNetworkSettings()
+        same = same and len(self.members) == self.controller.n_dogs
         for r in range(self.iterations):
             t = t0 + r * self.dt / self.iterations
             for k in self.members:
                 u_k = self.copies[k].propose(rows)
                 failed |= u_k is None
                 own[k] = 0.0 if u_k is None else u_k
-                if self.network is not None:
+                if self.network is not None and not same:
                     self.network.send(k, t, own[k])
+            if same:
+                first = self.copies[self.members[0]]
+                first.agree(rows, own)
+                for k in self.members[1:]:
+                    self.copies[k].follow(first)
+                continue
             for k in self.members:
                 self.copies[k].agree(rows, self._view(k, t, own))
-        u = self._view(self.members[0], t0, own)
+        u = own.copy() if same else self._view(self.members[0], t0, own)
         u[self.members] = own[self.members]
         status = 'infeasible' if failed else 'solved'
         return self._result(tick, u, status, rows.violation(u), self.iterations)

@@ -70,6 +70,7 @@ class TeamRows:
     price: np.ndarray
     local: list[tuple[np.ndarray, np.ndarray]]
     nominal: np.ndarray
+    _grams: np.ndarray | None = None
 
     @property
     def n_dogs(self) -> int:
@@ -78,6 +79,13 @@ class TeamRows:
     def columns(self, k: int) -> np.ndarray:
         """Dog k's columns C_k of the coupled rows."""
         return self.coupled[:, 2 * k : 2 * k + 2]
+
+    def gram(self, k: int) -> np.ndarray:
+        """C_k' C_k (2 x 2), a fresh copy (computed once per tick and dog)."""
+        if self._grams is None:
+            C = self.coupled.reshape(len(self.b), -1, 2)
+            self._grams = np.einsum('rka,rkb->kab', C, C)
+        return self._grams[k].copy()
 
     def violation(self, u: np.ndarray) -> float:
         """Largest violation of a hard coupled row by u (m, 2) [m/s]."""
@@ -185,15 +193,20 @@ def share(a: np.ndarray, b: np.ndarray, price: np.ndarray, n: int, rho: float) -
     """zbar of ADMM's sharing step, row by row: argmin_z g(n z) + n rho/2 (z - a)^2.
 
     Hard rows: the sum at most b (z <= b / n).  Soft rows: the slack t = n z - b costs
-    price (t^2 + t) for t > 0, the QP's slack cost on unit-norm rows.
+    price (t^2 + t) for t > 0, the QP's slack cost on unit-norm rows.  Rows left out
+    (b = INF) take the free value.
     """
     t_free = n * a - b
+    t = np.minimum(t_free, 0.0)
     soft = price > 0
-    c = rho / n
-    t_soft = np.maximum((c * t_free - price) / np.where(soft, 2 * price + c, 1.0), 0.0)
-    t = np.where(soft, np.where(t_free <= 0, t_free, t_soft), np.minimum(t_free, 0.0))
-    t = np.where(b >= INF / 2, t_free, t)
-    return (t + b) / n
+    if soft.any():
+        c, tf, p = rho / n, t_free[soft], price[soft]
+        t[soft] = np.where(tf <= 0, tf, np.maximum((c * tf - p) / (2 * p + c), 0.0))
+    out = (t + b) / n
+    free = b >= INF / 2
+    if free.any():
+        out[free] = a[free]
+    return out
 
 
 class SharingADMM:
@@ -216,13 +229,21 @@ class SharingADMM:
         self.zbar[:] = 0.0
         self.w[:] = 0.0
 
+    def follow(self, other: 'SharingADMM') -> None:
+        """Take another copy's state (the same proposals reached both)."""
+        self.proposals[:] = other.proposals
+        self.zbar, self.w = other.zbar.copy(), other.w.copy()
+        self.rho, self.rounds = other.rho, other.rounds
+
     def propose(self, rows: TeamRows) -> np.ndarray | None:
         """This dog's u_k from its view (None: its local rows cannot all hold)."""
         k, C = self.k, rows.columns(self.k)
         xbar = rows.coupled @ self.proposals.reshape(-1) / self.n_dogs
         v = C @ self.proposals[k] - xbar + self.zbar - self.w
-        H = 2.0 * np.eye(2) + self.rho * C.T @ C
-        q = 2.0 * rows.nominal[k] + self.rho * C.T @ v
+        H = self.rho * rows.gram(k)
+        H[0, 0] += 2.0
+        H[1, 1] += 2.0
+        q = 2.0 * rows.nominal[k] + self.rho * (v @ C)
         return local_qp(H, q, *rows.local[k])
 
     def agree(self, rows: TeamRows, proposals: np.ndarray) -> None:
