@@ -20,7 +20,7 @@ from herding_ros.core.estimation import FRAMES, SheepModelEstimator
 from herding_ros.core.unicycle import offset_points
 from herding_ros.nodes.messages import (
     check_templates,
-    declare,
+    declare_all,
     diagnostic,
     diagnostic_values,
     refuse_unknown,
@@ -42,47 +42,36 @@ PRIOR_FIELDS = (
 )
 
 
+#: The node's own parameters (name, default, description[, lo, hi]); the sheep prior
+#: comes from the ControlSpec fields in PRIOR_FIELDS.
+PARAMETERS = (
+    ('sheep_names', ['sheep1'], 'names of the sheep'),
+    ('dog_names', ['dog1'], 'names of the dogs ([] = none)'),
+    (
+        'pose_topic',
+        '/vicon/{name}/{name}',
+        'pose topic template; {name} is replaced by a robot name',
+    ),
+    ('pose_type', 'PoseStamped', 'PoseStamped or TransformStamped'),
+    ('estimate_rate', 100.0, 'frames per second given to the estimator [Hz]', 1.0, 1e4),
+    ('pose_timeout', 0.5, 'no frame while a pose is older [s]', 1e-3, 60.0),
+    ('report_period', 5.0, 'seconds between logged estimates', 0.1, 3600.0),
+    (
+        'velocity_frames',
+        FRAMES,
+        'frames of the velocity fit (odd): fewer follow a turning flock, more average more noise',
+        5,
+        1001,
+    ),
+)
+
+
 class SheepEstimator(Node):
     """Poses in, the sheep model's estimate out (diagnostics and log)."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sheep_estimator', **kwargs)
-        p = {
-            'sheep_names': declare(self, 'sheep_names', ['sheep1'], 'names of the sheep'),
-            'dog_names': declare(self, 'dog_names', ['dog1'], 'names of the dogs ([] = none)'),
-            'pose_topic': declare(
-                self,
-                'pose_topic',
-                '/vicon/{name}/{name}',
-                'pose topic template; {name} is replaced by a robot name',
-            ),
-            'pose_type': declare(
-                self, 'pose_type', 'PoseStamped', 'PoseStamped or TransformStamped'
-            ),
-            'estimate_rate': declare(
-                self,
-                'estimate_rate',
-                100.0,
-                'frames per second given to the estimator [Hz]',
-                1.0,
-                1e4,
-            ),
-            'pose_timeout': declare(
-                self, 'pose_timeout', 0.5, 'no frame while a pose is older [s]', 1e-3, 60.0
-            ),
-            'report_period': declare(
-                self, 'report_period', 5.0, 'seconds between logged estimates', 0.1, 3600.0
-            ),
-            'velocity_frames': declare(
-                self,
-                'velocity_frames',
-                FRAMES,
-                'frames of the velocity fit (odd): fewer follow a '
-                'turning flock, more average more noise',
-                5,
-                1001,
-            ),
-        }
+        p = declare_all(self, PARAMETERS)
         if not p['sheep_names'] or len(set(p['sheep_names'])) != len(p['sheep_names']):
             raise ValueError('parameter sheep_names must be non-empty, unique names')
         if len(set(p['dog_names'])) != len(p['dog_names']) or set(p['sheep_names']) & set(
