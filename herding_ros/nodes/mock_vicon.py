@@ -47,6 +47,26 @@ from herding_ros.sim.scenario import Scenario
 MOCAP_KEYS = ('mocap_rate', 'mocap_noise', 'mocap_heading_noise', 'mocap_latency', 'mocap_drop')
 
 
+#: The simulated robots' own parameters (name, default, description[, lo, hi]).
+ROBOTS = (
+    ('nan_probability', 0.0, 'probability a frame carries NaN (occlusion)', 0.0, 1.0),
+    ('cmd_timeout', 0.5, 'robot stops without commands [s]', 1e-3, 60.0),
+    ('max_linear_speed', 1.0, 'robot top |v| [m/s]', 1e-3, 100.0),
+    ('max_angular_speed', 20.0, 'robot top |w|', 1e-3, 1000.0),
+    ('wheel_base', 0.1054, 'distance between the wheels [m]', 1e-3, 10.0),
+    (
+        'wheel_max_speed',
+        0.0,
+        "each wheel's top speed [m/s]; v and omega saturate together (0 = off)",
+        0.0,
+        100.0,
+    ),
+    ('arena', [], 'walls [xmin, xmax, ymin, ymax] the robots cannot pass ([] = none)'),
+    ('robot_radius', 0.07, "robot body's radius [m]", 0.0, 1.0),
+    ('seed', 0, 'random seed of noise and drops', 0, 2**31 - 1),
+)
+
+
 class MockVicon(Node):
     """Unicycle robots driven by cmd_vel, observed by a simulated motion-capture system."""
 
@@ -62,34 +82,7 @@ class MockVicon(Node):
             self, 'initial_poses', [0.0, 0.0, 0.0], 'flat [x, y, theta, ...] in m and rad'
         )
         p.update(declare_all(self, TOPICS + COMMANDS[:1]))
-        p['nan_probability'] = declare(
-            self, 'nan_probability', 0.0, 'probability a frame carries NaN (occlusion)', 0.0, 1.0
-        )
-        p['cmd_timeout'] = declare(
-            self, 'cmd_timeout', 0.5, 'robot stops without commands [s]', 1e-3, 60.0
-        )
-        p['max_linear_speed'] = declare(
-            self, 'max_linear_speed', 1.0, 'robot top |v| [m/s]', 1e-3, 100.0
-        )
-        p['max_angular_speed'] = declare(
-            self, 'max_angular_speed', 20.0, 'robot top |w|', 1e-3, 1000.0
-        )
-        p['wheel_base'] = declare(
-            self, 'wheel_base', 0.1054, 'distance between the wheels [m]', 1e-3, 10.0
-        )
-        p['wheel_max_speed'] = declare(
-            self,
-            'wheel_max_speed',
-            0.0,
-            "each wheel's top speed [m/s]; v and omega saturate together (0 = off)",
-            0.0,
-            100.0,
-        )
-        p['arena'] = declare(
-            self, 'arena', [], 'walls [xmin, xmax, ymin, ymax] the robots cannot pass ([] = none)'
-        )
-        p['robot_radius'] = declare(self, 'robot_radius', 0.07, "robot body's radius [m]", 0.0, 1.0)
-        p['seed'] = declare(self, 'seed', 0, 'random seed of noise and drops', 0, 2**31 - 1)
+        p.update(declare_all(self, ROBOTS))
         self.arena = check_bounds('parameter arena', p['arena']) if p['arena'] else None
         refuse_unknown(self)
         check_templates(p, len(p['robot_names']), len(p['robot_names']))
