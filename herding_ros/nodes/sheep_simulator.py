@@ -50,6 +50,22 @@ from herding_ros.nodes.pose_tracker import PoseTracker
 from herding_ros.nodes.runner import run_node
 from herding_ros.sim.arena import sheep_rk4_capped
 
+#: The simulation's own parameters (name, default, description[, lo, hi]).
+SIMULATION = (
+    (
+        'sheep_reach_margin',
+        0.05,
+        'robot mode: a sheep robot does not drive towards a body whose centre is within '
+        '2 x robot_radius + this [m] (what two robots close over the loop latency and one tick)',
+        0.0,
+        1.0,
+    ),
+    ('sim_rate', 100.0, 'integration / publish rate [Hz]', 0.1, 5000.0),
+    ('substeps', 5, 'RK4 sub-steps per period', 1, 1000),
+    ('dog_offset_distance', 0.06, 'dogs repel from their offset point [m]', 0.0, 1.0),
+    ('offset_distance', 0.06, 'sheep robots offset point (robot mode) [m]', 1e-3, 1.0),
+)
+
 
 class SheepSimulator(Node):
     """Virtual or robot sheep; parameters are documented in README.md."""
@@ -69,26 +85,7 @@ class SheepSimulator(Node):
                 self, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed', 'robot_radius')
             )
         )
-        p['sheep_reach_margin'] = declare(
-            self,
-            'sheep_reach_margin',
-            0.05,
-            'robot mode: a sheep robot does not drive towards '
-            'a body whose centre is within 2 x robot_radius + this [m] (what two robots close '
-            'over the loop latency and one tick)',
-            0.0,
-            1.0,
-        )
-        p['sim_rate'] = declare(
-            self, 'sim_rate', 100.0, 'integration / publish rate [Hz]', 0.1, 5000.0
-        )
-        p['substeps'] = declare(self, 'substeps', 5, 'RK4 sub-steps per period', 1, 1000)
-        p['dog_offset_distance'] = declare(
-            self, 'dog_offset_distance', 0.06, 'dogs repel from their offset point [m]', 0.0, 1.0
-        )
-        p['offset_distance'] = declare(
-            self, 'offset_distance', 0.06, 'sheep robots offset point (robot mode) [m]', 1e-3, 1.0
-        )
+        p.update(declare_all(self, SIMULATION))
         p.update(declare_all(self, ROBOT_LIMITS))  # robot mode
         if p['mode'] not in ('virtual', 'robot'):
             raise ValueError(f'parameter mode must be virtual or robot, got {p["mode"]!r}')
