@@ -238,20 +238,10 @@ def _recovery(
     )
 
 
-def _arena(
-    rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str, collision: bool
-) -> Scenario:
-    """A random layout on the table: zones inside it, flock and dogs anywhere on it.
-
-    The goal is the centre of one zone (with probability ``goal_in_zone``) or a point
-    ``goal_beyond`` past a zone on the far side from the flock, kept on the table.
-    Dogs drive at ``speed_ratio`` x the sheep's top speed.
-    """
-    xmin, xmax, ymin, ymax = config['arena']
-    inset = float(config['placement_margin'])
+def _table_zones(rng, config: dict, box_lo: np.ndarray, box_hi: np.ndarray) -> list:
+    """``zone_count`` discs of ``zone_radius`` inside the box, 0.1 m apart or more."""
     lo_r, hi_r = config['zone_radius']
     count = int(rng.integers(config['zone_count'][0], config['zone_count'][1] + 1))
-    box_lo, box_hi = np.array([xmin + inset, ymin + inset]), np.array([xmax - inset, ymax - inset])
 
     def free_zone(z, placed):
         return all(np.hypot(*(z[:2] - q[:2])) > z[2] + q[2] + 0.1 for q in placed)
@@ -267,6 +257,22 @@ def _arena(
             zones.append(z)
     if len(zones) < count:
         raise ValueError('could not place the zones on the table; shrink zone_radius')
+    return zones
+
+
+def _arena(
+    rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str, collision: bool
+) -> Scenario:
+    """A random layout on the table: zones inside it, flock and dogs anywhere on it.
+
+    The goal is the centre of one zone (with probability ``goal_in_zone``) or a point
+    ``goal_beyond`` past a zone on the far side from the flock, kept on the table.
+    Dogs drive at ``speed_ratio`` x the sheep's top speed.
+    """
+    xmin, xmax, ymin, ymax = config['arena']
+    inset = float(config['placement_margin'])
+    box_lo, box_hi = np.array([xmin + inset, ymin + inset]), np.array([xmax - inset, ymax - inset])
+    zones = _table_zones(rng, config, box_lo, box_hi)
     clear = float(config['min_flock_zone_distance'])
     sep = float(config['min_sheep_separation'])
     r_flock = float(config['flock_radius'])
