@@ -144,9 +144,13 @@ class TeamPolicy:
         return tick, A, b, price, split
 
     def _result(self, tick, u: np.ndarray, status: str, violation: float, rounds: int):
+        if not np.isfinite(u).all():  # overflowed rows: no command rather than a wild one
+            u, status = np.zeros_like(u), 'non_finite'
         ok = status == 'solved'
+        # A dog whose own rows cannot all hold stops (its entry is zero); its teammates
+        # keep their commands: one stranded dog must not stop the team.
         return ControlResult(
-            u=u if ok else np.where(np.isfinite(u), u, 0.0),
+            u=u,
             status=status,
             ok=ok,
             min_barrier=self.controller._min_soft,

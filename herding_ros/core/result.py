@@ -17,7 +17,8 @@ class ControlResult:
     """One control tick: dog velocities and what the solver said about them.
 
     ``u`` (m, 2) is always finite.  ``ok`` is False when the QP gave no certified
-    answer; then ``u`` is the fallback (zeros) and ``status`` says why.  Status
+    answer; then ``u`` is the fallback (zeros; a team kind zeroes only the dogs whose own
+    rows cannot hold, control/team.py) and ``status`` says why.  Status
     ``'relaxed'`` (only with ``relax_penalty``): the hard rows could not all hold,
     ``u`` is the optimum with them softened and ``max_violation`` says by how much;
     ``'collision_only'``: even that failed, and ``u`` heeds only the collision and
