@@ -83,7 +83,7 @@ class TeamRows:
     def gram(self, k: int) -> np.ndarray:
         """C_k' C_k (2 x 2), a fresh copy (computed once per tick and dog)."""
         if self._grams is None:
-            C = self.coupled.reshape(len(self.b), -1, 2)
+            C = self.coupled.reshape(len(self.b), self.n_dogs, 2)
             self._grams = np.einsum('rka,rkb->kab', C, C)
         return self._grams[k].copy()
 
