@@ -212,3 +212,24 @@ def test_the_perfect_network_shortcut_is_every_copy_agreeing_on_its_own():
             xd = xd + 0.02 * out.u
         u.append(out.u)
     np.testing.assert_array_equal(u[0], u[1])
+
+
+@pytest.mark.parametrize('kind', ['distributed', 'allocated'])
+def test_a_lossy_network_reaches_the_simulated_dogs(kind):
+    """With latency and drops the dogs act on what the network delivered: the commands
+    differ from the perfect network's, and a seed gives the same ones again."""
+    sheep, dogs = _state(np.random.default_rng(0), 3, 3)
+    kw = dict(controller=kind, p1=3.0, p2=3.0, dog_separation=None, team_iterations=5)
+    lossy = {'comm_latency': 0.05, 'comm_drop': 0.3}
+    runs = []
+    for extra in ({}, lossy, lossy):
+        policy = make_policy(ControlSpec(**kw, **extra), sheep, dogs)
+        xs, xd, out = sheep.copy(), dogs.copy(), []
+        for _ in range(10):
+            u = policy(xs, xd).u
+            out.append(u)
+            xd = xd + 0.02 * u
+            xs = xs + 0.02 * policy.controller.model.velocity(xs, xd)
+        runs.append(np.array(out))
+    assert np.abs(runs[0]).max() > 0.1  # the zone rows bind: teammates' proposals matter
+    assert not np.allclose(runs[0], runs[1]) and np.array_equal(runs[1], runs[2])

@@ -129,6 +129,23 @@ class TeamPolicy:
             split[controller.rows.slices['dog_separation']] = True
         self._split = split
 
+    def seen_by(self, k: int, t: float, view: np.ndarray, own: np.ndarray) -> np.ndarray:
+        """``view`` (m, 2) with what dog k knows at time t written in: in simulation the
+        newest proposal of each teammate the network delivered to k, its own from ``own``;
+        over ROS the heard proposals of the other processes' dogs (zero for lost ones) and
+        this process's own."""
+        if self.network is not None:
+            for j, held in enumerate(self.network.view(k, t)):
+                if held is not None:
+                    view[j] = held[1]
+            view[k] = own[k]
+            return view
+        others = [j for j in range(len(view)) if j not in self.members]
+        view[others] = self.heard[others]
+        view[sorted(self.lost)] = 0.0
+        view[self.members] = own[self.members]
+        return view
+
     def hear(self, k: int, u) -> None:
         """A teammate's proposal from outside (a ROS message)."""
         self.heard[k] = np.asarray(u, float).reshape(2)
@@ -208,18 +225,9 @@ class DistributedPolicy(TeamPolicy):
         return self._result(tick, u, status, rows.violation(u), self.iterations)
 
     def _view(self, k: int, t: float, own: np.ndarray) -> np.ndarray:
-        """Dog k's view of every proposal: its own, the network's or the heard ones."""
+        """Dog k's view of every proposal: its own, its teammates' as it knows them."""
         view = self.copies[k].proposals.copy() if k in self.copies else np.zeros_like(own)
-        if self.network is not None:
-            for j, held in enumerate(self.network.view(k, t)):
-                if held is not None:
-                    view[j] = held[1]
-        else:
-            others = [j for j in range(len(own)) if j not in self.members]
-            view[others] = self.heard[others]
-            view[sorted(self.lost)] = 0.0
-        view[self.members] = own[self.members]
-        return view
+        return self.seen_by(k, t, view, own)
 
     def reset(self) -> None:
         self.copies.clear()
@@ -249,12 +257,12 @@ class AllocatedPolicy(TeamPolicy):
         tick, A, b, price, split = self.team_rows(sheep, dogs)
         m = self.controller.n_dogs
         owner = self._sheep_rows(len(b))
-        known = self._known(t)
-        u, status = known.copy(), 'solved'
+        u, status = self.seen_by(self.members[0], t, self.last.copy(), self.last), 'solved'
         touched = np.abs(A).reshape(len(b), m, 2).max(axis=2) > 0
         for k in self.members:
             mine = (owner < 0) | (self.allocation[np.maximum(owner, 0)] == k)
-            others = known.copy()
+            # The teammates' last proposals as dog k knows them (zero before any).
+            others = self.seen_by(k, t, np.zeros_like(self.last), self.last)
             others[k] = 0.0
             b_k = np.where(mine, b - A @ others.reshape(-1), INF)
             # A shared safety row: this dog's share of b, whatever the teammates do.
@@ -272,20 +280,6 @@ class AllocatedPolicy(TeamPolicy):
         hard = (price == 0) & (b < INF / 2)
         violation = float(max(full[hard].max(initial=0.0), 0.0))
         return self._result(tick, u, status, violation, 1)
-
-    def _known(self, t: float) -> np.ndarray:
-        """Every dog's last proposal as this process knows it (zero before any)."""
-        known = self.last.copy()
-        if self.network is not None:
-            for k in self.members:
-                for j, held in enumerate(self.network.view(k, t)):
-                    if held is not None and j not in self.members:
-                        known[j] = held[1]
-        else:
-            others = [j for j in range(len(known)) if j not in self.members]
-            known[others] = self.heard[others]
-            known[sorted(self.lost)] = 0.0
-        return known
 
     def _solve_own(self, cols, b_k, price, u_nominal, k) -> np.ndarray | None:
         """Dog k's QP over its own velocity: min |u - n_k|^2 over its rows (soft ones at
