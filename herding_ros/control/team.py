@@ -229,9 +229,6 @@ class DistributedPolicy(TeamPolicy):
         view = self.copies[k].proposals.copy() if k in self.copies else np.zeros_like(own)
         return self.seen_by(k, t, view, own)
 
-    def reset(self) -> None:
-        self.copies.clear()
-
 
 class AllocatedPolicy(TeamPolicy):
     """Each member keeps its own sheep out with its own QP (see the module docstring)."""
