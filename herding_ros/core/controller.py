@@ -11,7 +11,6 @@ goes beyond the paper's rows is an ordered list of row modifiers
 from __future__ import annotations
 
 import time
-from dataclasses import fields
 from typing import Sequence
 
 import numpy as np
@@ -24,14 +23,13 @@ from herding_ros.core.barriers import (
     Pen,
     ProtectedZone,
 )
-from herding_ros.core.controller_settings import Gains, QPSettings, RowSet
+from herding_ros.core.controller_settings import Gains, QPSettings, RowSet, grouped
 from herding_ros.core.limits import compiled_cap
-from herding_ros.core.model import COINCIDENT_DISTANCE, CoincidentAgentsError, SheepModel
+from herding_ros.core.model import SheepModel
 from herding_ros.core.qp import INF, BarrierQP
 from herding_ros.core.result import ControlResult
-from herding_ros.core.row_builders import RowBuffers
+from herding_ros.core.row_builders import RowBuffers, raise_coincident
 from herding_ros.core.row_modifiers import (
-    BodyRows,
     RecoveryRows,
     RowModifier,
     SpeedOctagon,
@@ -102,15 +100,8 @@ class HerdingController:
     def of(cls, model: SheepModel, n_sheep: int, n_dogs: int, **settings) -> 'HerdingController':
         """The controller from flat keywords: each name goes to the group that has it
         (RowSet, Gains, QPSettings), plus ``modifiers`` and ``compile``."""
-        groups = {RowSet: {}, Gains: {}, QPSettings: {}}
         passed = {k: settings.pop(k) for k in ('modifiers', 'compile') if k in settings}
-        for name, value in settings.items():
-            group = next((g for g in groups if name in {f.name for f in fields(g)}), None)
-            if group is None:
-                raise TypeError(f'HerdingController has no setting {name!r}')
-            groups[group][name] = value
-        rows, gains, qp = (g(**kw) for g, kw in groups.items())
-        return cls(model, n_sheep, n_dogs, rows, gains, qp, **passed)
+        return cls(model, n_sheep, n_dogs, *grouped(settings), **passed)
 
     def _build_qp(self) -> None:
         """The QP sees the barrier rows, then the octagon's constant rows (always hard)."""
@@ -205,30 +196,6 @@ class HerdingController:
         if self._relaxed_qp is not None:
             self._relaxed_qp.reset()
 
-    # -- geometry the modifiers share ------------------------------------------------
-    def disc_rows(self):
-        """(row slice, radius, is a zone) of each zone's block of rows, then each pen's."""
-        for k, disc in enumerate(self.zones + self.pens):
-            zone = k < len(self.zones)
-            label = f'zone{k}' if zone else f'pen{k - len(self.zones)}'
-            yield self.rows.slices[label], disc.radius, zone
-
-    def moved_edge(self, r: float, eps, zone: bool):
-        """What a row's b loses when its disc's edge moves ``eps`` towards the sheep's
-        side (a zone grows to R + eps, a pen shrinks to R - eps): h = |x - c|^2 - R^2
-        enters the row only through beta h (hd and hdd do not depend on R)."""
-        lost = (r + eps) ** 2 - r**2 if zone else r**2 - (r - eps) ** 2
-        return 0.5 * (self.p1 * self.p2) * lost
-
-    def pairs(self, sheep_xy, dog_xy) -> np.ndarray:
-        """(n, m, 2) sheep minus dog, between body centres when body rows are placed."""
-        xs = np.asarray(sheep_xy, dtype=float).reshape(-1, 2)
-        xd = np.asarray(dog_xy, dtype=float).reshape(-1, 2)
-        body = self.find(BodyRows)
-        if body is not None and body.offsets is not None:
-            xs, xd = xs + body.offsets[0], xd + body.offsets[1]
-        return xs[:, None, :] - xd[None, :, :]
-
     # -- evaluation --------------------------------------------------------------
     def _evaluate(self, sheep_xy, dog_xy, u_nom=None, qp: bool = False) -> Tick:
         """Rows for one state with the modifiers of that stage; the arrays are the
@@ -236,7 +203,7 @@ class HerdingController:
         xs, xd = self.buffers.write_positions(sheep_xy, dog_xy)
         A, b, h, finite, self._min_soft, min_collision = self.buffers.builder.evaluate()
         if not finite:
-            self._raise_coincident(xs.reshape(-1, 2), xd.reshape(-1, 2))
+            raise_coincident(self, xs.reshape(-1, 2), xd.reshape(-1, 2))
         tick = Tick(
             self, A, b, h, xs.reshape(-1, 2), xd.reshape(-1, 2), u_nom, min_collision, self.gamma
         )
@@ -244,14 +211,6 @@ class HerdingController:
             if qp or not x.qp_only:
                 x.apply(tick)
         return tick
-
-    def _raise_coincident(self, xs: np.ndarray, xd: np.ndarray) -> None:
-        self.model.velocity(xs, xd)  # raises CoincidentAgentsError naming the pair
-        if self.separation_barrier is not None:
-            dd = np.linalg.norm(xd[:, None] - xd[None], axis=-1) + np.eye(len(xd))
-            if dd.min() < COINCIDENT_DISTANCE:
-                raise CoincidentAgentsError('two dogs coincide')
-        raise CoincidentAgentsError('barrier rows are not finite at this state')
 
     def constraints(self, sheep_xy, dog_xy) -> tuple[np.ndarray, np.ndarray]:
         """The paper's rows A u <= b (zone blocks, then ``allcol``), as fresh arrays."""

@@ -66,3 +66,14 @@ class QPSettings:
             value = getattr(self, f.name)
             if value is not None:
                 object.__setattr__(self, f.name, check_positive(f.name, value))
+
+
+def grouped(settings: dict) -> tuple[RowSet, Gains, QPSettings]:
+    """The three groups from flat keywords, each name to the group that has it."""
+    groups = {RowSet: {}, Gains: {}, QPSettings: {}}
+    for name, value in settings.items():
+        group = next((g for g in groups if name in {f.name for f in fields(g)}), None)
+        if group is None:
+            raise TypeError(f'HerdingController has no setting {name!r}')
+        groups[group][name] = value
+    return tuple(g(**kw) for g, kw in groups.items())

@@ -443,41 +443,52 @@ class RecedingHorizonPlanner:
             value -= s.collision_price * max(0.0, -float(resid.min()))
         return value - 0.5 * s.rho * float(np.sum((U - U_ref) ** 2)), xs
 
+    def _margin_rows(self, xs, S) -> tuple | None:
+        """The zone rows of the linearised program: m_r + g_r . dU >= t, as
+        -g_r . dU + t <= m_r, for the ``margin_rows`` lowest margins of the plan."""
+        s, P = self.settings, self.P
+        mg = self.margins(xs)[1:]  # samples 1..K
+        if not mg.size:
+            return None
+        flat = mg.reshape(-1)
+        pick = np.argsort(flat)[: s.margin_rows]
+        k, i, z = np.unravel_index(pick, mg.shape)
+        centres = np.concatenate([self.zones, self.pens])[:, :2]
+        sign = np.where(z < len(self.zones), 1.0, -1.0)
+        rel = xs[k + 1, i] - centres[z]
+        unit = rel / np.maximum(np.linalg.norm(rel, axis=1), 1e-9)[:, None]
+        Sx = S[k + 1].reshape(len(pick), self.n, 2, P)[np.arange(len(pick)), i]
+        grad = sign[:, None] * np.einsum('rc,rcp->rp', unit, Sx)
+        row = np.c_[-grad, np.ones(len(pick)), np.zeros(len(pick))]
+        return row, np.full(len(pick), -INF), flat[pick]
+
+    def _collision_rows(self, xs, ds, S) -> tuple | None:
+        """Collision rows, in the discrete form of the CBF-QP's own collision barrier
+        h = |sheep - dog| - R:  h_{k+1} >= exp(-g h) h_k at g = collision_gain (soft,
+        slack sigma), so the plan asks for no approach the filter would refuse."""
+        s = self.settings
+        if not s.collision_rows:
+            return None
+        h, grad_of = self._collision_barrier(xs, ds, S)
+        decay = self._decay()
+        resid = h[1:] - decay * h[:-1]  # (K, n, m)
+        flat = resid.reshape(-1)
+        pick = np.argsort(flat)[: s.collision_rows]
+        pick = pick[h[1:].reshape(-1)[pick] < 0.3]
+        if not len(pick):
+            return None
+        k, i, j = np.unravel_index(pick, resid.shape)
+        grad = grad_of(k + 1, i, j) - decay * grad_of(k, i, j)
+        row = np.c_[-grad, np.zeros(len(pick)), -np.ones(len(pick))]
+        return row, np.full(len(pick), -INF), flat[pick]
+
     def _qp_step(self, xs, ds, S, U, U_ref) -> np.ndarray | None:
         """The linearised program around U: a plan step (blocks, m, 2), or None."""
         s, P = self.settings, self.P
-        rows, lo, hi = [], [], []
-        # Margin rows: m_r + g_r . dU >= t  ->  -g_r . dU + t <= m_r.
-        mg = self.margins(xs)[1:]  # samples 1..K
-        if mg.size:
-            flat = mg.reshape(-1)
-            pick = np.argsort(flat)[: s.margin_rows]
-            k, i, z = np.unravel_index(pick, mg.shape)
-            centres = np.concatenate([self.zones, self.pens])[:, :2]
-            sign = np.where(z < len(self.zones), 1.0, -1.0)
-            rel = xs[k + 1, i] - centres[z]
-            unit = rel / np.maximum(np.linalg.norm(rel, axis=1), 1e-9)[:, None]
-            Sx = S[k + 1].reshape(len(pick), self.n, 2, P)[np.arange(len(pick)), i]
-            grad = sign[:, None] * np.einsum('rc,rcp->rp', unit, Sx)
-            rows.append(np.c_[-grad, np.ones(len(pick)), np.zeros(len(pick))])
-            lo.append(np.full(len(pick), -INF))
-            hi.append(flat[pick])
-        # Collision rows, in the discrete form of the CBF-QP's own collision barrier
-        # h = |sheep - dog| - R:  h_{k+1} >= exp(-g h) h_k at g = collision_gain (soft,
-        # slack sigma), so the plan asks for no approach the filter would refuse.
-        if s.collision_rows:
-            h, grad_of = self._collision_barrier(xs, ds, S)
-            decay = self._decay()
-            resid = h[1:] - decay * h[:-1]  # (K, n, m)
-            flat = resid.reshape(-1)
-            pick = np.argsort(flat)[: s.collision_rows]
-            pick = pick[h[1:].reshape(-1)[pick] < 0.3]
-            if len(pick):
-                k, i, j = np.unravel_index(pick, resid.shape)
-                grad = grad_of(k + 1, i, j) - decay * grad_of(k, i, j)
-                rows.append(np.c_[-grad, np.zeros(len(pick)), -np.ones(len(pick))])
-                lo.append(np.full(len(pick), -INF))
-                hi.append(flat[pick])
+        parts = [r for r in (self._margin_rows(xs, S), self._collision_rows(xs, ds, S)) if r]
+        if not parts:
+            return None  # nothing to improve on
+        rows, lo, hi = zip(*parts)
         C = np.concatenate(rows)
         lower, u = np.concatenate(lo), np.concatenate(hi)
         # Unit rows: the same feasible set, tolerances in metres, steady iteration counts.

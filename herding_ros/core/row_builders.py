@@ -18,6 +18,7 @@ from herding_ros.core.barriers import Barrier
 from herding_ros.core.flock_rows import FlockRows, PerSheepRows
 from herding_ros.core.graph_rows import GraphRows
 from herding_ros.core.limits import UNBOUNDED_SPEED
+from herding_ros.core.model import COINCIDENT_DISTANCE, CoincidentAgentsError
 from herding_ros.core.validation import check_points
 
 #: Problems with n (n + m) above this use the per-sheep mapped row builder (flock_rows.py).
@@ -141,3 +142,13 @@ class RowBuffers:
             else:
                 out[:] = check_points(name, value, count).reshape(-1)
         return self.xs, self.xd
+
+
+def raise_coincident(ctrl, xs: np.ndarray, xd: np.ndarray) -> None:
+    """Raise for a state whose rows are not finite, naming the coinciding agents."""
+    ctrl.model.velocity(xs, xd)  # raises CoincidentAgentsError naming the pair
+    if ctrl.separation_barrier is not None:
+        dd = np.linalg.norm(xd[:, None] - xd[None], axis=-1) + np.eye(len(xd))
+        if dd.min() < COINCIDENT_DISTANCE:
+            raise CoincidentAgentsError('two dogs coincide')
+    raise CoincidentAgentsError('barrier rows are not finite at this state')

@@ -58,6 +58,32 @@ class Tick:
     collision_gain: float = math.nan
 
 
+def disc_rows(ctrl):
+    """(row slice, radius, is a zone) of each zone's block of rows, then each pen's."""
+    for k, disc in enumerate(ctrl.zones + ctrl.pens):
+        zone = k < len(ctrl.zones)
+        label = f'zone{k}' if zone else f'pen{k - len(ctrl.zones)}'
+        yield ctrl.rows.slices[label], disc.radius, zone
+
+
+def moved_edge(ctrl, r: float, eps, zone: bool):
+    """What a row's b loses when its disc's edge moves ``eps`` towards the sheep's
+    side (a zone grows to R + eps, a pen shrinks to R - eps): h = |x - c|^2 - R^2
+    enters the row only through beta h (hd and hdd do not depend on R)."""
+    lost = (r + eps) ** 2 - r**2 if zone else r**2 - (r - eps) ** 2
+    return 0.5 * (ctrl.p1 * ctrl.p2) * lost
+
+
+def pairs(ctrl, sheep_xy, dog_xy) -> np.ndarray:
+    """(n, m, 2) sheep minus dog, between body centres when body rows are placed."""
+    xs = np.asarray(sheep_xy, dtype=float).reshape(-1, 2)
+    xd = np.asarray(dog_xy, dtype=float).reshape(-1, 2)
+    body = ctrl.find(BodyRows)
+    if body is not None and body.offsets is not None:
+        xs, xd = xs + body.offsets[0], xd + body.offsets[1]
+    return xs[:, None, :] - xd[None, :, :]
+
+
 class RowModifier:
     """One change to the rows; subclasses set ``qp_only`` and write ``apply``."""
 
@@ -194,7 +220,7 @@ class VelocityErrorMargin(RowModifier):
         cov, residual = self.error
         if len(cov) != ctrl.n_sheep:
             raise ValueError(f'covariance is for {len(cov)} sheep, the rows for {ctrl.n_sheep}')
-        z = ctrl.pairs(sheep_xy, dog_xy)
+        z = pairs(ctrl, sheep_xy, dog_xy)
         dist = np.linalg.norm(z, axis=-1)
         unit = z / np.maximum(dist, 1e-12)[..., None]
         sigma = np.sqrt(np.maximum(np.einsum('ika,iab,ikb->ik', unit, cov, unit), 0.0))
@@ -226,7 +252,7 @@ class ZoneMargins(RowModifier):
     ``update(margins)``: (n_zones + n_pens, n), row z column i how much farther
     sheep i is kept from disc z [m] (pens after zones, each below its pen's radius);
     None for the discs as given.  A sheep's row of zone z is then the paper's row for
-    the radius R_z + margin (``HerdingController.moved_edge``).  Per sheep, so that
+    the radius R_z + margin (``moved_edge``).  Per sheep, so that
     one poorly known sheep widens the zone for itself and not for the flock.
     """
 
@@ -251,7 +277,7 @@ class ZoneMargins(RowModifier):
     def apply(self, tick: Tick) -> None:
         if self.margins is None:
             return
-        discs = list(tick.ctrl.disc_rows())
+        discs = list(disc_rows(tick.ctrl))
         if self.margins.shape != (len(discs), tick.ctrl.n_sheep):
             raise ValueError(
                 f'zone margins must be {len(discs)} x {tick.ctrl.n_sheep}, '
@@ -260,7 +286,7 @@ class ZoneMargins(RowModifier):
         for k, (sl, r, zone) in enumerate(discs):
             if not zone and (self.margins[k] >= r).any():
                 raise ValueError(f'a margin of a pen reaches its radius {r:g} m')
-            tick.b[sl] -= tick.ctrl.moved_edge(r, self.margins[k], zone)
+            tick.b[sl] -= moved_edge(tick.ctrl, r, self.margins[k], zone)
 
 
 class RecoveryRows(RowModifier):
@@ -281,7 +307,7 @@ class RecoveryRows(RowModifier):
         ctrl, h, b = tick.ctrl, tick.h, tick.b
         if not (h[: ctrl.n_sheep * (len(ctrl.zones) + len(ctrl.pens))] < 0).any():
             return  # the zones' and pens' blocks come first; every sheep where it belongs
-        for sl, r, zone in ctrl.disc_rows():
+        for sl, r, zone in disc_rows(ctrl):
             inside = h[sl] < 0
             if not inside.any():
                 continue
@@ -290,7 +316,7 @@ class RecoveryRows(RowModifier):
                 rows[inside] = INF
             else:  # a pen's edge moves in by at most half its radius
                 eps = RECOVERY_CLEARANCE if zone else min(RECOVERY_CLEARANCE, 0.5 * r)
-                rows[inside] -= ctrl.moved_edge(r, eps, zone)
+                rows[inside] -= moved_edge(ctrl, r, eps, zone)
 
 
 class CollisionGainWindow(RowModifier):

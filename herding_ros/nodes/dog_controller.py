@@ -241,17 +241,7 @@ class DogController(Node):
             for param in params:
                 name, value = param.name, param.value
                 if name in LIVE:
-                    lo, hi = LIVE[name]
-                    if isinstance(value, bool) or not isinstance(value, (int, float)):
-                        raise ValueError(f'parameter {name} must be a number, got {value!r}')
-                    live[name] = check_range(name, float(value), lo, hi)
-                    start = self._startup_limits.get(name)
-                    if start is not None and live[name] > start:
-                        raise ValueError(
-                            f'{name} {live[name]:g} would loosen the limit set at '
-                            f'start-up ({start:g}); live changes may only tighten '
-                            'it: restart the node to raise it'
-                        )
+                    live[name] = self._live_value(name, value)
                 elif name.split('.', 1)[0] in NESTED and '.' in name:
                     group, key = name.split('.', 1)
                     spec_changes.setdefault(group, {})[key] = nested_value(group, key, value)
@@ -269,23 +259,42 @@ class DogController(Node):
             result.successful = False
             result.reason = str(exc)
             return result
+        self._apply(live, spec)
+        for param in params:
+            self.get_logger().info(f'{param.name} is now {param.value!r}')
+        return result
+
+    def _live_value(self, name: str, value) -> float:
+        """A robot limit or timeout in its range that never loosens the start-up limit."""
+        lo, hi = LIVE[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f'parameter {name} must be a number, got {value!r}')
+        v = check_range(name, float(value), lo, hi)
+        start = self._startup_limits.get(name)
+        if start is not None and v > start:
+            raise ValueError(
+                f'{name} {v:g} would loosen the limit set at start-up ({start:g}); live '
+                'changes may only tighten it: restart the node to raise it'
+            )
+        return v
+
+    def _apply(self, live: dict, spec: ControlSpec | None) -> None:
+        """Take validated changes: limits now, a new spec at the next tick."""
         self.params.update(live)
         if 'max_pose_speed' in live:
             self.sheep.max_speed = self.dogs.max_speed = live['max_pose_speed']
         if 'pose_timeout' in live:
             self.sheep.max_age = self.dogs.max_age = live['pose_timeout']
-        if spec is not None:
-            rate_changed = spec.control_rate != self.spec.control_rate
-            self.spec, self.zones, self.pens = spec, spec.zones, spec.pens
-            self.board = self._board()
-            self._estimator = getattr(self.policy, 'estimator', None)  # what was learnt
-            self.policy = None  # remade at the next tick, same controller
-            if rate_changed:
-                self.timer.cancel()
-                self.timer = self.create_timer(1.0 / spec.control_rate, self.tick)
-        for param in params:
-            self.get_logger().info(f'{param.name} is now {param.value!r}')
-        return result
+        if spec is None:
+            return
+        rate_changed = spec.control_rate != self.spec.control_rate
+        self.spec, self.zones, self.pens = spec, spec.zones, spec.pens
+        self.board = self._board()
+        self._estimator = getattr(self.policy, 'estimator', None)  # what was learnt
+        self.policy = None  # remade at the next tick, same controller
+        if rate_changed:
+            self.timer.cancel()
+            self.timer = self.create_timer(1.0 / spec.control_rate, self.tick)
 
     def _check_rate(self, rate: float) -> None:
         """A faster control_rate only if a tick, as measured here, leaves the loop room."""

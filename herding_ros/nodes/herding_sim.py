@@ -102,14 +102,24 @@ def node_parameters(scenario: Scenario, pose_type: str = 'PoseStamped') -> dict:
     sheep or drives the sheep robots.
     """
     sheep, dogs = _names('sheep', len(scenario.sheep)), _names('dog', len(scenario.dogs))
-    robot_sheep = scenario.sheep_mode == 'robot'
-    common = dict(pose_type=pose_type, use_sim_time=True)
+    common = dict(pose_type=pose_type, use_sim_time=True, sheep_names=sheep, dog_names=dogs)
+    return {
+        'dog_controller': _controller_parameters(scenario, common),
+        'sheep_simulator': _sheep_parameters(scenario, common),
+        'mock_vicon': _vicon_parameters(scenario, common),
+    }
+
+
+def _top_speeds(scenario: Scenario) -> tuple[float, float]:
+    """The wheels' top linear (m/s) and turning (rad/s) speeds."""
     top_v = float(scenario.wheel_max_speed)
-    top_turn = 2.0 * top_v / scenario.wheel_base
+    return top_v, 2.0 * top_v / scenario.wheel_base
+
+
+def _controller_parameters(scenario: Scenario, common: dict) -> dict:
+    top_v, top_turn = _top_speeds(scenario)
     controller = dict(
         common,
-        sheep_names=sheep,
-        dog_names=dogs,
         **spec_parameters(scenario),
         max_linear_speed=min(float(scenario.dog_max_speed or top_v), top_v),
         max_angular_speed=top_turn,
@@ -117,11 +127,14 @@ def node_parameters(scenario: Scenario, pose_type: str = 'PoseStamped') -> dict:
     # The node alone cannot know the loop's latency: give it the scenario's margins.
     controller['collision_margin'] = float(scenario.latency_margin)
     controller['dog_separation'] = float(scenario.separation_radius or 0.0)
-    shepherd = dict(
+    return controller
+
+
+def _sheep_parameters(scenario: Scenario, common: dict) -> dict:
+    top_v, top_turn = _top_speeds(scenario)
+    return dict(
         common,
-        sheep_names=sheep,
-        dog_names=dogs,
-        mode='robot' if robot_sheep else 'virtual',
+        mode='robot' if scenario.sheep_mode == 'robot' else 'virtual',
         **spec_parameters(
             scenario, ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed', 'robot_radius')
         ),
@@ -134,14 +147,19 @@ def node_parameters(scenario: Scenario, pose_type: str = 'PoseStamped') -> dict:
         max_linear_speed=min(float(scenario.sheep_max_speed or top_v), top_v),
         max_angular_speed=top_turn,
     )
+
+
+def _vicon_parameters(scenario: Scenario, common: dict) -> dict:
+    top_v, top_turn = _top_speeds(scenario)
     dog_th, sheep_th = initial_headings(scenario)
     poses = [initial_poses(scenario.dogs, dog_th, scenario.offset_distance)]
-    robots = list(dogs)
-    if robot_sheep:
+    robots = list(common['dog_names'])
+    if scenario.sheep_mode == 'robot':
         poses.append(initial_poses(scenario.sheep, sheep_th, scenario.offset_distance))
-        robots += sheep
-    vicon = dict(
-        common,
+        robots += common['sheep_names']
+    return dict(
+        pose_type=common['pose_type'],
+        use_sim_time=True,
         robot_names=robots,
         initial_poses=[float(v) for v in np.concatenate(poses).ravel()],
         **{key: float(getattr(scenario, key)) for key in MOCAP_KEYS},
@@ -153,7 +171,6 @@ def node_parameters(scenario: Scenario, pose_type: str = 'PoseStamped') -> dict:
         arena=[float(v) for v in scenario.arena] if scenario.arena else [],
         robot_radius=float(scenario.robot_radius),
     )
-    return {'dog_controller': controller, 'sheep_simulator': shepherd, 'mock_vicon': vicon}
 
 
 def overrides(values: dict) -> list[Parameter]:

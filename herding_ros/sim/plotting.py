@@ -37,21 +37,8 @@ def plot_trajectory(scenario, traj, path: str | Path, title: str | None = None) 
         ax.plot(*traj.dogs[0, k], 's', color='tab:blue', mfc='none')
         ax.plot(*traj.dogs[-1, k], 's', color='tab:blue')
     ax.plot(*scenario.goal, 'k*', ms=10, label='goal $x_G$')
-    # Frame the sheep and the zones; dogs only where they stay near (an unbounded QP can
-    # send a dog kilometres away in one tick, which would shrink the picture to a dot).
-    core = np.concatenate(
-        [
-            traj.sheep.reshape(-1, 2),
-            np.array([z[:2] for z in scenario.zones + scenario.pens] or [scenario.goal]),
-        ]
-    )
-    core = core[np.all(np.isfinite(core), axis=1)]
-    lo, hi = core.min(axis=0) - 0.5, core.max(axis=0) + 0.5
-    dogs = traj.dogs.reshape(-1, 2)
-    near = dogs[np.all((dogs > lo - 2.0) & (dogs < hi + 2.0), axis=1)]
-    if near.size:
-        lo, hi = np.minimum(lo, near.min(axis=0) - 0.2), np.maximum(hi, near.max(axis=0) + 0.2)
-    if len(near) < len(dogs):
+    lo, hi, all_dogs = _view(scenario, traj)
+    if not all_dogs:
         ax.text(
             0.02,
             0.02,
@@ -81,6 +68,28 @@ def plot_trajectory(scenario, traj, path: str | Path, title: str | None = None) 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _view(scenario, traj) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The picture's corners, and whether every dog position is inside them.
+
+    It frames the sheep and the zones, and the dogs only where they stay near: an
+    unbounded QP can send a dog kilometres away in one tick, which would shrink the
+    picture to a dot.
+    """
+    core = np.concatenate(
+        [
+            traj.sheep.reshape(-1, 2),
+            np.array([z[:2] for z in scenario.zones + scenario.pens] or [scenario.goal]),
+        ]
+    )
+    core = core[np.all(np.isfinite(core), axis=1)]
+    lo, hi = core.min(axis=0) - 0.5, core.max(axis=0) + 0.5
+    dogs = traj.dogs.reshape(-1, 2)
+    near = dogs[np.all((dogs > lo - 2.0) & (dogs < hi + 2.0), axis=1)]
+    if near.size:
+        lo, hi = np.minimum(lo, near.min(axis=0) - 0.2), np.maximum(hi, near.max(axis=0) + 0.2)
+    return lo, hi, len(near) == len(dogs)
 
 
 def plot_heatmaps(

@@ -260,6 +260,17 @@ def _table_zones(rng, config: dict, box_lo: np.ndarray, box_hi: np.ndarray) -> l
     return zones
 
 
+def _arena_goal(rng, config: dict, zones: list, sheep: np.ndarray, box: tuple) -> np.ndarray:
+    """The centre of a random zone (probability ``goal_in_zone``), else a point
+    ``goal_beyond`` past it on the far side from the flock, kept inside ``box``."""
+    target = zones[int(rng.integers(len(zones)))]
+    if rng.uniform() < float(config['goal_in_zone']):
+        return target[:2]
+    way = target[:2] - sheep.mean(axis=0)
+    way /= max(np.linalg.norm(way), 1e-9)
+    return np.clip(target[:2] + way * (target[2] + float(config['goal_beyond'])), *box)
+
+
 def _arena(
     rng, n_sheep: int, n_dogs: int, seed: int, config: dict, controller: str, collision: bool
 ) -> Scenario:
@@ -309,19 +320,10 @@ def _arena(
 
     sep_d = float(config['min_dog_separation'])
     dogs = _place(rng, n_dogs, lambda: rng.uniform(box_lo, box_hi), dog_ok)
-    target = zones[int(rng.integers(len(zones)))]
-    if rng.uniform() < float(config['goal_in_zone']):
-        goal = target[:2]
-    else:  # beyond the zone, seen from the flock, on the table
-        way = target[:2] - sheep.mean(axis=0)
-        way /= max(np.linalg.norm(way), 1e-9)
-        goal = np.clip(
-            target[:2] + way * (target[2] + float(config['goal_beyond'])), box_lo, box_hi
-        )
     return Scenario(
         **_robot_keys(config, seed),
         name=f'arena_{n_sheep}v{n_dogs}_{seed}',
-        goal=tuple(goal),
+        goal=tuple(_arena_goal(rng, config, zones, sheep, (box_lo, box_hi))),
         zones=[tuple(map(float, z)) for z in zones],
         sheep=sheep,
         dogs=dogs,

@@ -20,6 +20,7 @@ import sqlite3
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -500,24 +501,7 @@ def _run(parser, argv: list[str], args, config: dict, store: StudyStore) -> int:
         backend = make_backend(args.backend, args.workers, args.address)
     except BackendError as exc:
         parser.error(str(exc))
-    total = (
-        len(args.controller)
-        * len(args.model)
-        * len(collisions)
-        * len(args.sheep)
-        * len(args.dogs)
-        * args.runs
-    )
-    tasks = iter_tasks(
-        args.sheep,
-        args.dogs,
-        args.runs,
-        collisions,
-        args.controller,
-        args.scenario,
-        args.seed,
-        args.model,
-    )
+    total, tasks = _grid(args, collisions)
     progress = None if args.no_progress else Progress(total, store.recorded)
     start = time.perf_counter()
     saved = _stop_on_signals() if threading.current_thread() is threading.main_thread() else {}
@@ -537,7 +521,32 @@ def _run(parser, argv: list[str], args, config: dict, store: StudyStore) -> int:
     if stopped is not None:
         return _stopped(store, total, *stopped)
     store.mark_complete()
-    elapsed = time.perf_counter() - start
+    _export(args, command, config, store, total, time.perf_counter() - start)
+    return 0
+
+
+def _grid(args, collisions: list[bool]) -> tuple[int, Iterator]:
+    """How many runs the command's grid holds, and its tasks in order."""
+    total = len(args.controller) * len(args.model) * len(collisions)
+    total *= len(args.sheep) * len(args.dogs) * args.runs
+    tasks = iter_tasks(
+        args.sheep,
+        args.dogs,
+        args.runs,
+        collisions,
+        args.controller,
+        args.scenario,
+        args.seed,
+        args.model,
+    )
+    return total, tasks
+
+
+def _export(
+    args, command: str, config: dict, store: StudyStore, total: int, elapsed: float
+) -> None:
+    """results.csv, summary, tables and heatmap of a complete study."""
+    out = store.folder
     store.export_results()
     summary = summarise(store.rows())
     meta = {
@@ -558,7 +567,6 @@ def _run(parser, argv: list[str], args, config: dict, store: StudyStore) -> int:
         f'{total} runs in {elapsed:.1f} s with {args.workers} worker(s) ({args.backend}); '
         f'outputs in {out}/'
     )
-    return 0
 
 
 def _stopped(store: StudyStore, total: int, why: str, code: int) -> int:

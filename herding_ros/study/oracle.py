@@ -311,15 +311,8 @@ def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int, block: 
         opti.subject_to(opti.bounded(ylo, ca.vec(D[1::2, :]), yhi))
     opti.subject_to(opti.bounded(-0.99 * min(radii), s, target))
     opti.minimize(-s)
-    xg, dg, x_guess = x0, d0, []
-    for k in range(K):  # the warm start's own sheep states
-        xg = np.array(step(xg, dg, guess[k].ravel())).ravel()
-        dg = dg + dt * guess[k].ravel()
-        x_guess.append(xg)
-    opti.set_initial(U, guess.reshape(K, 2 * m).T)
-    opti.set_initial(X, np.array(x_guess).T)
-    opti.set_initial(D, (d0 + dt * np.cumsum(guess.reshape(K, 2 * m), axis=0)).T)
-    opti.set_initial(s, 0.0)
+    for var, value in zip((U, X, D, s), _initial(step, x0, d0, guess, dt)):
+        opti.set_initial(var, value)
     opti.solver(
         'ipopt', {'print_time': False}, {'print_level': 0, 'max_iter': int(max_iter), 'sb': 'yes'}
     )
@@ -332,6 +325,19 @@ def _solve(scenario: Scenario, K: int, guess: np.ndarray, max_iter: int, block: 
     if not np.isfinite(u).all():
         u = guess  # never replay NaN velocities
     return u, float(sol.value(s)), status
+
+
+def _initial(step: ca.Function, x0, d0, guess: np.ndarray, dt: float) -> tuple:
+    """Initial U, X, D and s of the program from the warm start ``guess`` (K, m, 2):
+    the sheep and dog states it drives to."""
+    K, m = guess.shape[0], guess.shape[1]
+    xg, dg, x_guess = x0, d0, []
+    for k in range(K):
+        xg = np.array(step(xg, dg, guess[k].ravel())).ravel()
+        dg = dg + dt * guess[k].ravel()
+        x_guess.append(xg)
+    flat = guess.reshape(K, 2 * m)
+    return flat.T, np.array(x_guess).T, (d0 + dt * np.cumsum(flat, axis=0)).T, 0.0
 
 
 def _tick_constraints(scenario: Scenario, radius: float) -> ca.Function:
@@ -437,19 +443,29 @@ def oracle_row(
         )
     except (ValueError, RuntimeError) as exc:
         return {**out, 'planned': True, 'defended': False, 'error': str(exc)}
-    metrics = plan.replay.metrics
     chosen = next((a for a in attempts if a['defended']), attempts[-1])
     if draw is not None and plan.defended:
-        from herding_ros.sim.plotting import plot_trajectory
+        _draw(Path(draw), task, scenario, plan, chosen)
+    return {**out, **_planned(plan, chosen, attempts)}
 
-        plot_trajectory(
-            scenario,
-            plan.replay,
-            Path(draw) / f'oracle_{task.scenario}_{task.n_sheep}v{task.n_dogs}_{task.seed}.png',
-            title=f'{task.scenario} {task.n_sheep} v {task.n_dogs}, seed {task.seed}: '
-            f'planned {chosen["horizon"]:g} s, then practical',
-        )
-    out.update(
+
+def _draw(folder: Path, task: Task, scenario, plan, chosen: dict) -> None:
+    """A picture of a defended plan's replay."""
+    from herding_ros.sim.plotting import plot_trajectory
+
+    plot_trajectory(
+        scenario,
+        plan.replay,
+        folder / f'oracle_{task.scenario}_{task.n_sheep}v{task.n_dogs}_{task.seed}.png',
+        title=f'{task.scenario} {task.n_sheep} v {task.n_dogs}, seed {task.seed}: '
+        f'planned {chosen["horizon"]:g} s, then practical',
+    )
+
+
+def _planned(plan, chosen: dict, attempts: list[dict]) -> dict:
+    """The oracle's fields of a planned run."""
+    metrics = plan.replay.metrics
+    return dict(
         planned=True,
         defended=plan.defended,
         planned_margin=plan.planned_margin,
@@ -461,7 +477,6 @@ def oracle_row(
         solve_time=sum(a['solve_time'] for a in attempts),
         error=metrics['error'],
     )
-    return out
 
 
 def oracle_table(rows: list[dict], others: dict | None = None) -> str:
