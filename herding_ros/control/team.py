@@ -203,26 +203,36 @@ class DistributedPolicy(TeamPolicy):
         # copy stays the first one's (one sharing step per round instead of m).
         same = self.network is not None and self.network.settings == TeamNetworkSettings()
         same = same and len(self.members) == self.controller.n_dogs
-        for r in range(self.iterations):
+        if same:
+            own, failed = self._shared_rounds(rows)
+        for r in range(0 if same else self.iterations):
             t = t0 + r * self.dt / self.iterations
             for k in self.members:
                 u_k = self.copies[k].propose(rows)
                 failed |= u_k is None
                 own[k] = 0.0 if u_k is None else u_k
-                if self.network is not None and not same:
+                if self.network is not None:
                     self.network.send(k, t, own[k])
-            if same:
-                first = self.copies[self.members[0]]
-                first.agree(rows, own)
-                for k in self.members[1:]:
-                    self.copies[k].follow(first)
-                continue
             for k in self.members:
                 self.copies[k].agree(rows, self._view(k, t, own))
         u = own.copy() if same else self._view(self.members[0], t0, own)
         u[self.members] = own[self.members]
         status = 'infeasible' if failed else 'solved'
         return self._result(tick, u, status, rows.violation(u), self.iterations)
+
+    def _shared_rounds(self, rows) -> tuple[np.ndarray, bool]:
+        """The tick's rounds on one copy that every dog follows after them; (proposals,
+        whether a dog's local rows failed)."""
+        first = self.copies[self.members[0]]
+        failed = False
+        own = np.zeros((self.controller.n_dogs, 2))
+        for _ in range(self.iterations):
+            own, stranded = first.propose_all(rows)
+            failed |= bool(stranded.any())
+            first.agree(rows, own)
+        for k in self.members[1:]:
+            self.copies[k].follow(first)
+        return own, failed
 
     def _view(self, k: int, t: float, own: np.ndarray) -> np.ndarray:
         """Dog k's view of every proposal: its own, its teammates' as it knows them."""

@@ -71,6 +71,9 @@ class TeamRows:
     local: list[tuple[np.ndarray, np.ndarray]]
     nominal: np.ndarray
     _grams: np.ndarray | None = None
+    _padded: tuple[np.ndarray, np.ndarray] | None = None
+    _hessians: tuple | None = None
+    _soft: np.ndarray | None = None
 
     @property
     def n_dogs(self) -> int:
@@ -80,12 +83,39 @@ class TeamRows:
         """Dog k's columns C_k of the coupled rows."""
         return self.coupled[:, 2 * k : 2 * k + 2]
 
-    def gram(self, k: int) -> np.ndarray:
-        """C_k' C_k (2 x 2), a fresh copy (computed once per tick and dog)."""
+    def grams(self) -> np.ndarray:
+        """Every dog's C_k' C_k (m, 2, 2), computed once per tick."""
         if self._grams is None:
             C = self.coupled.reshape(len(self.b), self.n_dogs, 2)
             self._grams = np.einsum('rka,rkb->kab', C, C)
-        return self._grams[k].copy()
+        return self._grams
+
+    def hessians(self, rho: float) -> tuple[np.ndarray, np.ndarray]:
+        """Every dog's local Hessian rho g_k + 2 I and its inverse (m, 2, 2), kept for
+        the last rho (it changes only while ADMM balances its residuals)."""
+        if self._hessians is None or self._hessians[0] != rho:
+            H = rho * self.grams() + 2.0 * np.eye(2)
+            det = H[:, 0, 0] * H[:, 1, 1] - H[:, 0, 1] * H[:, 1, 0]
+            Hi = np.stack([H[:, 1, 1], -H[:, 0, 1], -H[:, 1, 0], H[:, 0, 0]], axis=1)
+            self._hessians = (rho, H, Hi.reshape(-1, 2, 2) / det[:, None, None])
+        return self._hessians[1], self._hessians[2]
+
+    def soft_rows(self) -> np.ndarray:
+        """Indices of the soft coupled rows (every coupled row has b < INF)."""
+        if self._soft is None:
+            self._soft = np.flatnonzero((self.price > 0) & (self.b < INF / 2))
+        return self._soft
+
+    def padded_local(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every dog's local rows as (m, L, 2) and (m, L), padded with rows 0 <= 1."""
+        if self._padded is None:
+            size = max((len(h) for _, h in self.local), default=0)
+            G = np.zeros((self.n_dogs, size, 2))
+            h = np.ones((self.n_dogs, size))
+            for k, (G_k, h_k) in enumerate(self.local):
+                G[k, : len(h_k)], h[k, : len(h_k)] = G_k, h_k
+            self._padded = (G, h)
+        return self._padded
 
     def violation(self, u: np.ndarray) -> float:
         """Largest violation of a hard coupled row by u (m, 2) [m/s]."""
@@ -189,23 +219,29 @@ def _best_of(H, Hi, q, G, h) -> np.ndarray | None:
     return points[int(np.argmin(cost))]
 
 
-def share(a: np.ndarray, b: np.ndarray, price: np.ndarray, n: int, rho: float) -> np.ndarray:
+def share(
+    a: np.ndarray,
+    b: np.ndarray,
+    price: np.ndarray,
+    n: int,
+    rho: float,
+    soft: np.ndarray | None = None,
+) -> np.ndarray:
     """zbar of ADMM's sharing step, row by row: argmin_z g(n z) + n rho/2 (z - a)^2.
 
     Hard rows: the sum at most b (z <= b / n).  Soft rows: the slack t = n z - b costs
     price (t^2 + t) for t > 0, the QP's slack cost on unit-norm rows.  Rows left out
-    (b = INF) take the free value.
+    (b = INF) take the free value.  ``soft``: the indices of the soft rows with
+    b < INF, if the caller has them (``TeamRows.soft_rows``).
     """
-    t_free = n * a - b
-    t = np.minimum(t_free, 0.0)
-    soft = price > 0
-    if soft.any():
-        c, tf, p = rho / n, t_free[soft], price[soft]
-        t[soft] = np.where(tf <= 0, tf, np.maximum((c * tf - p) / (2 * p + c), 0.0))
-    out = (t + b) / n
-    free = b >= INF / 2
-    if free.any():
-        out[free] = a[free]
+    out = np.minimum(a, b / n)  # hard rows; a row left out keeps a
+    if soft is None:
+        soft = np.flatnonzero((price > 0) & (b < INF / 2))
+    if len(soft):
+        c, bs, p = rho / n, b[soft], price[soft]
+        tf = n * a[soft] - bs
+        t = np.where(tf <= 0, tf, np.maximum((c * tf - p) / (2 * p + c), 0.0))
+        out[soft] = (t + bs) / n
     return out
 
 
@@ -237,14 +273,36 @@ class SharingADMM:
 
     def propose(self, rows: TeamRows) -> np.ndarray | None:
         """This dog's u_k from its view (None: its local rows cannot all hold)."""
-        k, C = self.k, rows.columns(self.k)
-        xbar = rows.coupled @ self.proposals.reshape(-1) / self.n_dogs
-        v = C @ self.proposals[k] - xbar + self.zbar - self.w
-        H = self.rho * rows.gram(k)
-        H[0, 0] += 2.0
-        H[1, 1] += 2.0
-        q = 2.0 * rows.nominal[k] + self.rho * (v @ C)
-        return local_qp(H, q, *rows.local[k])
+        k, P = self.k, self.proposals
+        s = self.zbar - self.w - rows.coupled @ P.reshape(-1) / self.n_dogs
+        # v = C_k u_k + s, so C_k' v = g_k u_k + C_k' s (g_k = C_k' C_k)
+        q = 2.0 * rows.nominal[k] + self.rho * (rows.grams()[k] @ P[k] + s @ rows.columns(k))
+        H, _ = rows.hessians(self.rho)
+        return local_qp(H[k], q, *rows.local[k])
+
+    def propose_all(self, rows: TeamRows) -> tuple[np.ndarray, np.ndarray]:
+        """Every dog's ``propose`` from this one copy, at once: on a perfect network
+        every dog's copy is this one.  (m, 2) proposals (zero where a dog's local rows
+        cannot all hold) and the (m,) mask of those dogs."""
+        m, P = self.n_dogs, self.proposals
+        xbar = rows.coupled @ P.reshape(-1) / m
+        s = self.zbar - self.w - xbar  # v_k = C_k u_k + s, so C_k' v_k = g_k u_k + C_k' s
+        g = rows.grams()
+        q = 2.0 * rows.nominal + self.rho * (
+            (g @ P[:, :, None])[:, :, 0] + (s @ rows.coupled).reshape(m, 2)
+        )
+        H, Hi = rows.hessians(self.rho)
+        u = (Hi @ q[:, :, None])[:, :, 0]
+        G, h = rows.padded_local()
+        broken = ((G @ u[:, :, None])[:, :, 0] - h).max(axis=1, initial=-1.0) > FEASIBLE
+        failed = np.zeros(m, bool)
+        if not broken.any():
+            return u, failed
+        for k in np.flatnonzero(broken):  # the free optimum breaks a local row
+            u_k = local_qp(H[k], q[k], *rows.local[k])
+            failed[k] = u_k is None
+            u[k] = 0.0 if u_k is None else u_k
+        return u, failed
 
     def agree(self, rows: TeamRows, proposals: np.ndarray) -> None:
         """The sharing and dual steps once the round's proposals are in, then rho
@@ -255,7 +313,9 @@ class SharingADMM:
         xbar = rows.coupled @ proposals.reshape(-1) / self.n_dogs
         zbar_old = self.zbar
         relaxed = RELAX * xbar + (1.0 - RELAX) * zbar_old
-        self.zbar = share(self.w + relaxed, rows.b, rows.price, self.n_dogs, self.rho)
+        self.zbar = share(
+            self.w + relaxed, rows.b, rows.price, self.n_dogs, self.rho, rows.soft_rows()
+        )
         self.w = self.w + relaxed - self.zbar
         self.rounds += 1
         if self.rounds > BALANCED_ROUNDS:
