@@ -21,9 +21,24 @@ def test_vocabulary_table_is_current():
 
 
 def test_every_relative_link_in_readme_and_docs_resolves():
-    for page in [ROOT / 'README.md', *sorted((ROOT / 'docs').glob('*.md'))]:
+    for page in [ROOT / 'README.md', *sorted((ROOT / 'docs').rglob('*.md'))]:
         for target in re.findall(r'\]\(([^)#:]+)(?:#[^)]*)?\)', page.read_text()):
             assert (page.parent / target).exists(), f'{page.name}: broken link {target}'
+
+
+def _slug(heading: str) -> str:
+    """A heading's anchor as GitHub makes it."""
+    text = re.sub(r'[^\w\- ]', '', heading.strip().lower())
+    return text.replace(' ', '-')
+
+
+def test_every_anchor_in_readme_and_docs_names_a_heading():
+    for page in [ROOT / 'README.md', *sorted((ROOT / 'docs').rglob('*.md'))]:
+        for target, anchor in re.findall(r'\]\(([^)#:\s]*)#([^)\s]+)\)', page.read_text()):
+            linked = (page.parent / target) if target else page
+            headings = re.findall(r'^#+ (.+)$', linked.read_text(), flags=re.M)
+            slugs = {_slug(h) for h in headings}
+            assert anchor in slugs, f'{page.name}: no heading {anchor!r} in {linked.name}'
 
 
 def test_the_repository_stands_alone():
@@ -31,7 +46,7 @@ def test_the_repository_stands_alone():
     bad = re.compile(r'\.\./shared|REFERENCES\.md|[Ii]ssue #?\d+')
     pages = [
         ROOT / 'README.md',
-        *(ROOT / 'docs').glob('*.md'),
+        *(ROOT / 'docs').rglob('*.md'),
         *(ROOT / 'herding_ros').rglob('*.py'),
         *(ROOT / 'config').glob('*.yaml'),
         *(ROOT / 'experiments').glob('*'),
