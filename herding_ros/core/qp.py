@@ -5,7 +5,7 @@
 
 With u_nom = 0, no slack and no box this is exactly the paper's QP.  The ProxSuite
 object is built once per problem size and warm-started every tick, with the
-settings docs/performance.md explains (duality-gap check on, cold start after
+settings docs/results/performance.md explains (duality-gap check on, cold start after
 any unsolved tick, iteration cap, status checked every time).
 
 Only rows that can be active are handed to the solver.  If a candidate u_c (the
@@ -370,7 +370,7 @@ class BarrierQP:
         microseconds.  Otherwise ProxSuite solves the tick.
         """
         # Last tick's active rows alone, when there are any: the flock moves little in one
-        # tick, so they are usually this tick's active set too (docs/performance.md),
+        # tick, so they are usually this tick's active set too (docs/results/performance.md),
         # while rows violated at u_nom are often
         # satisfied once the active ones hold.  Missing rows are added one per step.
         work = (
@@ -436,7 +436,7 @@ class BarrierQP:
         active rows keeps the relaxation's optimum, so its cost never decreases
         and the rounds cannot undo each other; dropping the others keeps every
         subset small (ProxSuite's time per iteration grows with the row count;
-        docs/performance.md).
+        docs/results/performance.md).
 
         After ``MAX_ROUNDS`` the set only grows (twice the step per round), and
         the whole candidate set is solved at once only if it has at most
