@@ -8,6 +8,7 @@ import pytest
 from herding_ros import ControlSpec, make_policy
 from herding_ros.control.registry import build_controller
 from herding_ros.control.team import TeamNetwork, TeamNetworkSettings, allocate
+from herding_ros.core import team_qp
 from herding_ros.core.team_qp import local_qp, split_rows
 from herding_ros.study.montecarlo import main as montecarlo
 
@@ -50,6 +51,30 @@ def test_distributed_with_enough_rounds_is_the_centralized_qp(n, m):
         out = make_policy(spec, sheep, dogs, ctrl)(sheep, dogs)
         assert out.ok and out.status == 'solved'
         assert np.abs(out.u - u).max() <= 1e-6 * max(1.0, np.abs(u).max())
+
+
+def test_a_nominal_that_keeps_every_row_is_taken_without_a_round():
+    """Where the centralized QP finds the nominal feasible, every dog finds so on its own:
+    the command is the nominal, no round is run, on a lossy network as on a perfect one."""
+    rng = np.random.default_rng(5)
+    kw = dict(p1=3.0, p2=3.0, dog_separation=None)
+    central_spec = ControlSpec(controller='paper', **kw)
+    found = 0
+    while found < 3:
+        sheep, dogs = _state(rng, 3, 2)
+        sheep = sheep * 3.0  # farther out: often every row holds at the nominal (zero)
+        try:
+            central = make_policy(central_spec, sheep, dogs)(sheep, dogs)
+        except ValueError:
+            continue
+        if central.solver_called or not central.ok or np.abs(central.u).max() > 0:
+            continue
+        found += 1
+        for extra in ({}, {'comm_latency': 0.05, 'comm_drop': 0.3}):
+            spec = ControlSpec(controller='distributed', **kw, **extra)
+            out = make_policy(spec, sheep, dogs)(sheep, dogs)
+            assert out.ok and out.iterations == 0
+            np.testing.assert_array_equal(out.u, np.zeros((2, 2)))
 
 
 def test_distributed_practical_rows_match_the_centralized_practical_qp():
@@ -114,6 +139,25 @@ def test_local_qp_is_exact_in_the_plane():
         local_qp(np.eye(2), np.zeros(2), np.array([[1.0, 0], [-1.0, 0]]), np.array([-1.0, -1.0]))
         is None
     )
+
+
+def test_the_float_enumeration_of_a_few_rows_is_numpys(monkeypatch):
+    """The local QP's few-row path picks the point the array path picks, or None with it."""
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        M = rng.normal(size=(2, 2))
+        H = M @ M.T + 0.5 * np.eye(2)
+        Hi = np.linalg.inv(H)
+        q = rng.normal(size=2) * 3
+        k = int(rng.integers(1, team_qp.SMALL + 1))
+        G, h = rng.normal(size=(k, 2)), rng.normal(size=k)
+        few = team_qp._best_of(H, Hi, q, G, h)
+        monkeypatch.setattr(team_qp, 'SMALL', 0)
+        full = team_qp._best_of(H, Hi, q, G, h)
+        monkeypatch.undo()
+        assert (few is None) == (full is None)
+        if few is not None:
+            np.testing.assert_allclose(few, full, atol=1e-9)
 
 
 def test_split_rows_hold_each_dogs_share():

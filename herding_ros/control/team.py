@@ -197,6 +197,12 @@ class DistributedPolicy(TeamPolicy):
         for k in self.members:
             if k not in self.copies or len(self.copies[k].zbar) != len(rows.b):
                 self.copies[k] = SharingADMM(k, self.controller.n_dogs, len(rows.b))
+        if rows.hold_at(rows.nominal):
+            # Every dog sees every pose, so each finds on its own, with no message, that
+            # the nominal keeps every row: it is the optimum (the centralized QP's too).
+            for k in self.members:
+                self.copies[k].settle(rows, rows.nominal)
+            return self._result(tick, rows.nominal.copy(), 'solved', 0.0, 0)
         own = np.zeros((self.controller.n_dogs, 2))
         failed = False
         # A perfect network among every dog: each copy gets the same proposals, so every

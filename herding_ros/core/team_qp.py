@@ -33,6 +33,8 @@ for min u1^2 + u2^2 s.t. u1 + u2 >= 2, cost 4 against the optimum's 2.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,6 +119,13 @@ class TeamRows:
             self._padded = (G, h)
         return self._padded
 
+    def hold_at(self, u: np.ndarray) -> bool:
+        """Whether every row, coupled and local, holds at u (m, 2)."""
+        if (self.coupled @ u.reshape(-1) > self.b + FEASIBLE).any():
+            return False
+        G, h = self.padded_local()
+        return not ((G @ u[:, :, None])[:, :, 0] > h + FEASIBLE).any()
+
     def violation(self, u: np.ndarray) -> float:
         """Largest violation of a hard coupled row by u (m, 2) [m/s]."""
         excess = self.coupled @ u.reshape(-1) - self.b
@@ -194,8 +203,15 @@ def local_qp(H: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.n
     return u
 
 
+#: Up to this many rows ``_best_of`` enumerates on Python floats: a handful of rows
+#: is the common case, where numpy's per-call cost is most of the time.
+SMALL = 4
+
+
 def _best_of(H, Hi, q, G, h) -> np.ndarray | None:
     """The enumeration of ``local_qp`` over the rows (G, h)."""
+    if len(h) <= SMALL:
+        return _best_of_few(H, Hi, q, G, h)
     u0 = Hi @ q
     if (G @ u0 <= h + FEASIBLE).all():
         return u0
@@ -204,19 +220,63 @@ def _best_of(H, Hi, q, G, h) -> np.ndarray | None:
     on_line = u0[None, :] - Hg * ((G @ u0 - h) / denom)[:, None]
     if len(h) == 1:  # the common case: one broken row, the optimum on its line
         return on_line[0]
-    i, j = np.triu_indices(len(h), 1)
+    i, j = _pairs(len(h))
     det = G[i, 0] * G[j, 1] - G[i, 1] * G[j, 0]
     ok = np.abs(det) > 1e-12
     i, j, det = i[ok], j[ok], det[ok]
-    vx = (h[i] * G[j, 1] - h[j] * G[i, 1]) / det
-    vy = (G[i, 0] * h[j] - G[j, 0] * h[i]) / det
-    points = np.vstack([on_line, np.c_[vx, vy]])
+    points = np.empty((len(h) + len(det), 2))
+    points[: len(h)] = on_line
+    points[len(h) :, 0] = (h[i] * G[j, 1] - h[j] * G[i, 1]) / det
+    points[len(h) :, 1] = (G[i, 0] * h[j] - G[j, 0] * h[i]) / det
     feasible = (points @ G.T <= h + FEASIBLE).all(axis=1)
     if not feasible.any():
         return None
     points = points[feasible]
     cost = 0.5 * np.einsum('ij,jk,ik->i', points, H, points) - points @ q
     return points[int(np.argmin(cost))]
+
+
+def _best_of_few(H, Hi, q, G, h) -> np.ndarray | None:
+    """``_best_of`` on Python floats: the same candidates, order and choice."""
+    (a, b), (c, d) = H.tolist()
+    (ia, ib), (ic, id_) = Hi.tolist()
+    q0, q1 = q.tolist()
+    rows, hs = G.tolist(), h.tolist()
+
+    def feasible(x: float, y: float) -> bool:
+        return all(g0 * x + g1 * y <= r + FEASIBLE for (g0, g1), r in zip(rows, hs))
+
+    x0, y0 = ia * q0 + ib * q1, ic * q0 + id_ * q1
+    if feasible(x0, y0):
+        return np.array([x0, y0])
+    points = []
+    for (g0, g1), r in zip(rows, hs):  # the optimum on each row's line
+        hg0, hg1 = g0 * ia + g1 * ic, g0 * ib + g1 * id_
+        t = (g0 * x0 + g1 * y0 - r) / (hg0 * g0 + hg1 * g1)
+        points.append((x0 - hg0 * t, y0 - hg1 * t))
+    if len(rows) == 1:
+        return np.array(points[0])
+    for i in range(len(rows)):  # each pair's corner
+        for j in range(i + 1, len(rows)):
+            (gi0, gi1), (gj0, gj1) = rows[i], rows[j]
+            det = gi0 * gj1 - gi1 * gj0
+            if abs(det) > 1e-12:
+                points.append(
+                    ((hs[i] * gj1 - hs[j] * gi1) / det, (gi0 * hs[j] - gj0 * hs[i]) / det)
+                )
+    best, lowest = None, math.inf
+    for x, y in points:
+        if feasible(x, y):
+            cost = 0.5 * (x * (a * x + b * y) + y * (c * x + d * y)) - (q0 * x + q1 * y)
+            if cost < lowest:
+                best, lowest = (x, y), cost
+    return None if best is None else np.array(best)
+
+
+@functools.lru_cache(maxsize=64)
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair i < j of n rows (the corners ``_best_of`` tries)."""
+    return np.triu_indices(n, 1)
 
 
 def share(
@@ -270,6 +330,13 @@ class SharingADMM:
         self.proposals[:] = other.proposals
         self.zbar, self.w = other.zbar.copy(), other.w.copy()
         self.rho, self.rounds = other.rho, other.rounds
+
+    def settle(self, rows: TeamRows, u: np.ndarray) -> None:
+        """Take u (m, 2) as the tick's agreed answer: ADMM's fixed point when no coupled
+        row is active there (zbar the mean contribution, no dual)."""
+        self.proposals[:] = u
+        self.zbar = rows.coupled @ u.reshape(-1) / self.n_dogs
+        self.w = np.zeros_like(self.zbar)
 
     def propose(self, rows: TeamRows) -> np.ndarray | None:
         """This dog's u_k from its view (None: its local rows cannot all hold)."""
