@@ -266,7 +266,13 @@ class _Run:
     the true states sampled from the simulators."""
 
     def __init__(
-        self, scenario: Scenario, context, executor, bag: Path | None, nodes: list
+        self,
+        scenario: Scenario,
+        context,
+        executor,
+        bag: Path | None,
+        nodes: list,
+        controllers: bool = True,
     ) -> None:
         self.scenario, self.executor = scenario, executor
         self.params = params = node_parameters(scenario)
@@ -279,8 +285,9 @@ class _Run:
                 context=context, parameter_overrides=overrides(params['sheep_simulator'])
             )
         )
-        self.controllers = [self._add(node) for node in dog_controllers(scenario, params, context)]
-        self.controller = self.controllers[0]
+        # controllers=False: the dog_controllers run in processes of their own
+        made = dog_controllers(scenario, params, context) if controllers else []
+        self.controllers = [self._add(node) for node in made]
         self.clock_node = self._add(Node('herding_clock', context=context))
         self.clock_pub = self.clock_node.create_publisher(Clock, '/clock', 10)
         self.recorder = None
@@ -303,8 +310,11 @@ class _Run:
         self.executor.add_node(node)
         return node
 
-    def spin(self, duration: float, step: float, realtime_factor: float) -> tuple[float, set]:
-        """Simulated time in ``step`` s; (wall seconds, foreign publishers seen)."""
+    def spin(
+        self, duration: float, step: float, realtime_factor: float, on_step=None
+    ) -> tuple[float, set]:
+        """Simulated time in ``step`` s; (wall seconds, foreign publishers seen).
+        ``on_step(t)`` runs after each step's callbacks (t in simulated seconds)."""
         record_every = max(1, int(round(1.0 / (RECORD_RATE * step))))
         start = time.perf_counter()
         foreign: set = set()
@@ -315,6 +325,8 @@ class _Run:
             drain(self.executor)
             if k % record_every == 0:
                 self.truth.sample(k * step)
+            if on_step is not None:
+                on_step(k * step)
             if k % 200 == 0:
                 foreign |= foreign_publishers(self.clock_node, self.params)
             if math.isfinite(realtime_factor):
@@ -327,7 +339,7 @@ class _Run:
 
     def measure(self, foreign: set):
         """(trajectory, metrics) of the true states; a run without a command is 'no control'."""
-        sc, controller = self.scenario, self.controller
+        sc, controller = self.scenario, self.controllers[0]
         m, n = len(sc.dogs), len(sc.sheep)
         traj = _trajectory(self.truth.samples, n, m)
         traj.contacts = class_counts(
