@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_killing_one_dogs_process_stops_that_robot_and_not_the_team():
-    domain = str(30 + os.getpid() % 60)  # a domain of its own, discovery on this host only
+    domain = str(190 + os.getpid() % 30)  # a domain of its own, discovery on this host only
     out = subprocess.run(
         [sys.executable, str(ROOT / 'tools' / 'team_table.py'), '--duration', '6', '--kill-at', '3']
         + ['--domain', domain],

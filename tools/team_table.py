@@ -49,7 +49,7 @@ def parse(argv=None):
     p.add_argument(
         '--duration', type=float, default=None, help="simulated seconds (the scenario's)"
     )
-    p.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (0-101)')
+    p.add_argument('--domain', type=int, default=None, help='ROS_DOMAIN_ID (0-232)')
     return p.parse_args(argv)
 
 
