@@ -20,6 +20,20 @@ def test_vocabulary_table_is_current():
     )
 
 
+def test_every_setting_is_in_exactly_one_group():
+    """The vocabulary lists the settings by group, so no field may be left out or doubled."""
+    import dataclasses
+
+    from herding_ros.control.registry import ControlSpec
+    from herding_ros.sim.scenario import Scenario
+
+    for cls in (ControlSpec, Scenario):
+        grouped = [name for names in cls.GROUPS.values() for name in names]
+        assert sorted(grouped) == sorted(f.name for f in dataclasses.fields(cls)), cls
+    spec = Scenario(sheep=[[1.0, 0.0]], dogs=[[0.0, 1.0]])
+    assert spec.group('sensing') == {k: getattr(spec, k) for k in Scenario.GROUPS['sensing']}
+
+
 def test_every_relative_link_in_readme_and_docs_resolves():
     for page in [ROOT / 'README.md', *sorted((ROOT / 'docs').rglob('*.md'))]:
         for target in re.findall(r'\]\(([^)#:]+)(?:#[^)]*)?\)', page.read_text()):

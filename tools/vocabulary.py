@@ -96,14 +96,17 @@ def _settings_table(cls) -> str:
 
 def main() -> None:
     rows = []
-    for f in dataclasses.fields(Scenario):
-        default = f.default_factory() if f.default is dataclasses.MISSING else f.default
-        lo, hi = f.metadata.get('range', (None, None))
-        span = '' if lo is None else f'{lo:g} .. {hi:g}'
-        rows.append(
-            f'| `{f.name}` | {f.metadata.get("doc", "")} | {f.metadata.get("unit", "")} '
-            f'| {_cell(default)} | {span} |'
-        )
+    by_name = {f.name: f for f in dataclasses.fields(Scenario)}
+    for group, names in Scenario.GROUPS.items():
+        rows.append(f'| **{group}** | | | | |')
+        for f in (by_name[name] for name in names):
+            default = f.default_factory() if f.default is dataclasses.MISSING else f.default
+            lo, hi = f.metadata.get('range', (None, None))
+            span = '' if lo is None else f'{lo:g} .. {hi:g}'
+            rows.append(
+                f'| `{f.name}` | {f.metadata.get("doc", "")} | {f.metadata.get("unit", "")} '
+                f'| {_cell(default)} | {span} |'
+            )
     text = HEADER + '\n'.join(rows) + '\n'
     text += (
         '\nController kinds (`controller`): '

@@ -17,7 +17,7 @@ A kind with a QP builds its HerdingController once per problem size
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 
@@ -306,6 +306,39 @@ class ControlSpec:
         1e6,
     )
     seed: int = _field(0, 'random stream of noise and drops', '', 0, 2**63 - 1, integer=True)
+
+    #: The settings by group, each field in exactly one (docs/vocabulary.md lists them so,
+    #: ``group`` reads one): the names stay flat, as YAML keys, ``--set`` and ROS parameters.
+    GROUPS: ClassVar[dict[str, tuple[str, ...]]] = {
+        'sheep model': ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed', 'capped_model'),
+        'zones': ('zones', 'pens'),
+        'controller': ('controller', 'p1', 'p2', 'gamma', 'practical', 'predictive'),
+        'collision rows and walls': (
+            'collision',
+            'collision_radius',
+            'collision_bodies',
+            'collision_lookahead',
+            'collision_margin',
+            'dog_separation',
+            'walls',
+            'wall_margin',
+        ),
+        'dog limits': ('dog_max_speed',),
+        'robots': ('sheep_mode', 'robot_radius', 'offset_distance', 'arena'),
+        'adaptive': (
+            'adaptive',
+            'adaptive_margin',
+            'adaptive_zone_stds',
+            'adaptive_collision_margin',
+            'adaptive_window',
+        ),
+        'team': ('team_controller', 'team_iterations', 'comm_latency', 'comm_drop', 'comm_rate'),
+        'loop': ('control_rate', 'seed'),
+    }
+
+    def group(self, name: str) -> dict:
+        """The values of one group of settings (``GROUPS``), by field name."""
+        return {key: getattr(self, key) for key in self.GROUPS[name]}
 
     def __post_init__(self) -> None:
         self._check_declared_ranges()

@@ -42,9 +42,10 @@ from herding_ros.nodes.runner import run_node
 from herding_ros.sim.contact import Bodies
 from herding_ros.sim.scenario import Scenario
 
-#: Scenario fields mock_vicon takes under their own names: the one mapping from a
-#: scenario's motion capture to the node (herding_sim passes them through by name).
-MOCAP_KEYS = ('mocap_rate', 'mocap_noise', 'mocap_heading_noise', 'mocap_latency', 'mocap_drop')
+#: Scenario fields mock_vicon takes under their own names, the scenario's sensing group:
+#: the one mapping from a scenario's motion capture to the node (herding_sim passes them
+#: through by name).
+MOCAP_KEYS = Scenario.GROUPS['sensing']
 
 
 #: The simulated robots' own parameters (name, default, description[, lo, hi]).

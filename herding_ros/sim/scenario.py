@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import yaml
@@ -70,6 +70,22 @@ class Scenario(ControlSpec):
         0.0,
         1e6,
     )
+
+    GROUPS: ClassVar[dict[str, tuple[str, ...]]] = {
+        'start': ('name', 'sheep', 'dogs'),
+        **ControlSpec.GROUPS,
+        'robots': ControlSpec.GROUPS['robots']
+        + ('dog_mode', 'wheel_base', 'wheel_max_speed', 'max_acceleration'),
+        'sensing': (
+            'mocap_rate',
+            'mocap_noise',
+            'mocap_heading_noise',
+            'mocap_latency',
+            'mocap_drop',
+        ),
+        'loop': ControlSpec.GROUPS['loop']
+        + ('duration', 'substeps', 'cmd_latency', 'cmd_drop', 'recovery_limit'),
+    }
 
     def __post_init__(self) -> None:
         super().__post_init__()
