@@ -10,7 +10,7 @@ hold that is too late.  The practical controller keeps the paper's rows and adds
    place on a small ring (``core_radius`` x the zone radius, first place facing
    the flock) inside the zone the flock would reach first at its present mean
    velocity (``core_zone``; the nearest zone when it heads for none; the
-   measured comparison with always the nearest zone is in docs/practical.md); from
+   measured comparison with always the nearest zone is in docs/results/practical.md); from
    there the dogs' 1/r^2 repulsion covers every direction of approach, and the barrier rows
    move them out towards the sheep that actually threaten.  ``guard`` (kept for
    comparison, measured worse): each dog is given a guard point between a
@@ -31,7 +31,7 @@ hold that is too late.  The practical controller keeps the paper's rows and adds
    the same closing speed at contact, but the paper's squared form brakes a
    dog running at an oncoming sheep a metre away (closing speed capped at
    gamma (d^2 - R^2) / 2d, 2.4 m/s at 1 m for gamma = 5, against 4.25 m/s;
-   the study's comparison is in docs/practical.md).
+   the study's comparison is in docs/results/practical.md).
 5. **A margin against the sampling period**: the barrier uses the zone radius
    plus ``zone_margin`` (a pen minus it), the distance a sheep can travel in a
    few ticks.

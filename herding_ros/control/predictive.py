@@ -16,7 +16,7 @@ the plan has checked the closer stand over its horizon (docs/predictive.md).
 
 When the herding rows cannot all hold, the QP's soft rows decide as they do for the
 practical controller: letting the plan lead then instead (filtered by the hard rows
-only) was measured and lost runs the practical controller wins (docs/predictive.md).
+only) was measured and lost runs the practical controller wins (docs/results/predictive.md).
 
 A tick whose planning fails or runs out of its ``budget`` uses the previous plan's
 next step (never nothing) and says so in ``ControlResult.plan_status``.  The budget

@@ -180,7 +180,7 @@ class ControlSpec:
         False,
         "the rows' sheep model saturates at sheep_max_speed "
         "as the sheep robots do (False: the paper's unbounded model, "
-        'measured better: docs/arena.md)',
+        'measured better: docs/results/arena.md)',
     )
     arena: Any = _field(
         TABLE,

@@ -15,7 +15,7 @@ centre, where the regressor uses the fit's smoothed positions: with 2 mm noise a
 100 Hz and the default 11 frames (0.1 s) the velocity error is about 19 mm/s per axis.
 A longer window is quieter but worse: a flock's motion is not quadratic over 0.2 s, and
 the fit's bias, which least squares does not average out, then dominates (measured in
-docs/estimation.md: 21 frames doubled the 95th percentile of the gains' error).
+docs/results/estimation.md).
 
 The normal equations are accumulated with a forgetting factor and a Gaussian prior
 (the nominal model, with ``prior_std`` relative spread), so a parameter the data do

@@ -70,8 +70,8 @@ def make_executor(context):
 
     With 120 robots at 100 Hz the SingleThreadedExecutor's own bookkeeping (waking,
     rebuilding the wait set, a Task per callback) took a whole core and delayed the
-    control timer (p99 28 ms between commands at 50 Hz); the EventsExecutor ran the
-    same node at 42 % of a core, p99 24 ms (benchmarks/node_scale.py --executor).
+    control timer; the EventsExecutor does not (measured with benchmarks/node_scale.py
+    --executor: docs/results/performance.md).
     """
     try:
         from rclpy.experimental import EventsExecutor

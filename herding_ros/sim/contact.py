@@ -12,7 +12,7 @@ Why a projection and not a physics engine: the robots are kinematic (their wheel
 set their velocity; nothing here has inertia worth simulating), contacts are rare
 and involve a handful of bodies, and a projection gives exactly "no overlap" after
 every sub-step, deterministically.  ``benchmarks/contact_solver.py`` measures it
-against pymunk (Chipmunk2D) on the same pushes: see docs/arena.md.
+against pymunk (Chipmunk2D) on the same pushes: see docs/results/arena.md.
 
 A contact is counted once per pair each time the pair comes into touch (a pair
 that stays pressed together is one contact); a wall contact once per robot each

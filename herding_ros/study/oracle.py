@@ -44,7 +44,7 @@ controller's plan must pass the collision barrier's rate condition
 (d/dt h >= -gamma h), which the oracle's plans are free to break, so some of the
 oracle's wins (a dog standing its ground in front of a charging sheep) are out of
 reach of any controller whose last word is that barrier at gamma = 5
-(docs/predictive.md measures this).
+(docs/results/predictive.md measures this).
 """
 
 from __future__ import annotations
