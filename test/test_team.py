@@ -54,8 +54,9 @@ def test_distributed_with_enough_rounds_is_the_centralized_qp(n, m):
 
 
 def test_a_nominal_that_keeps_every_row_is_taken_without_a_round():
-    """Where the centralized QP finds the nominal feasible, every dog finds so on its own:
-    the command is the nominal, no round is run, on a lossy network as on a perfect one."""
+    """Where the centralized QP finds the nominal feasible, so do the dogs on a perfect
+    network: the command is the nominal and no round is run.  On a lossy network the rounds
+    run (each dog on what it heard)."""
     rng = np.random.default_rng(5)
     kw = dict(p1=3.0, p2=3.0, dog_separation=None)
     central_spec = ControlSpec(controller='paper', **kw)
@@ -70,11 +71,11 @@ def test_a_nominal_that_keeps_every_row_is_taken_without_a_round():
         if central.solver_called or not central.ok or np.abs(central.u).max() > 0:
             continue
         found += 1
-        for extra in ({}, {'comm_latency': 0.05, 'comm_drop': 0.3}):
-            spec = ControlSpec(controller='distributed', **kw, **extra)
-            out = make_policy(spec, sheep, dogs)(sheep, dogs)
-            assert out.ok and out.iterations == 0
-            np.testing.assert_array_equal(out.u, np.zeros((2, 2)))
+        out = make_policy(ControlSpec(controller='distributed', **kw), sheep, dogs)(sheep, dogs)
+        assert out.ok and out.iterations == 0
+        np.testing.assert_array_equal(out.u, np.zeros((2, 2)))
+        lossy = ControlSpec(controller='distributed', comm_latency=0.05, comm_drop=0.3, **kw)
+        assert make_policy(lossy, sheep, dogs)(sheep, dogs).iterations == 20
 
 
 def test_distributed_practical_rows_match_the_centralized_practical_qp():

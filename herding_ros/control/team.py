@@ -197,18 +197,20 @@ class DistributedPolicy(TeamPolicy):
         for k in self.members:
             if k not in self.copies or len(self.copies[k].zbar) != len(rows.b):
                 self.copies[k] = SharingADMM(k, self.controller.n_dogs, len(rows.b))
-        if rows.hold_at(rows.nominal):
-            # Every dog sees every pose, so each finds on its own, with no message, that
-            # the nominal keeps every row: it is the optimum (the centralized QP's too).
+        # A perfect network among every dog: each copy gets the same proposals, so every
+        # copy stays the first one's (one sharing step per round instead of m).
+        same = self.network is not None and self.network.settings == TeamNetworkSettings()
+        same = same and len(self.members) == self.controller.n_dogs
+        if same and rows.hold_at(rows.nominal):
+            # The nominal keeps every row: it is the optimum (the centralized QP's too),
+            # where the rounds would converge.  Only on a perfect network: where proposals
+            # arrive late (a lossy network, ROS) the rounds run on what each dog heard, and
+            # skipping them there measured worse (docs/results/team.md).
             for k in self.members:
                 self.copies[k].settle(rows, rows.nominal)
             return self._result(tick, rows.nominal.copy(), 'solved', 0.0, 0)
         own = np.zeros((self.controller.n_dogs, 2))
         failed = False
-        # A perfect network among every dog: each copy gets the same proposals, so every
-        # copy stays the first one's (one sharing step per round instead of m).
-        same = self.network is not None and self.network.settings == TeamNetworkSettings()
-        same = same and len(self.members) == self.controller.n_dogs
         if same:
             own, failed = self._shared_rounds(rows)
         for r in range(0 if same else self.iterations):
