@@ -161,6 +161,27 @@ def test_the_float_enumeration_of_a_few_rows_is_numpys(monkeypatch):
             np.testing.assert_allclose(few, full, atol=1e-9)
 
 
+def test_rows_that_cannot_all_hold_are_broken_least_with_a_relax_price():
+    """Two rows no u meets (u_x <= -1 and u_x >= 1): without a price the dog stops (None),
+    with one it gets the command that breaks them least, finite and between them."""
+    H, q = 2.0 * np.eye(2), np.array([0.6, 0.2])
+    G, h = np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-1.0, -1.0])
+    assert local_qp(H, q, G, h) is None
+    u = team_qp.relaxed_local_qp(H, q, G, h, 1e5)
+    assert np.isfinite(u).all() and abs(u[0]) < 1e-3 and abs(u[1] - 0.1) < 1e-9
+
+    # a point off the answer costs more (the relaxed objective is convex)
+    def cost(v):
+        return 0.5 * v @ H @ v - q @ v + 1e5 * np.sum(np.maximum(G @ v - h, 0) ** 2)
+
+    for d in np.random.default_rng(0).normal(size=(20, 2)) * 1e-2:
+        assert cost(u) <= cost(u + d) + 1e-9
+    copy = team_qp.SharingADMM(0, 1, 0, relax=1e5)
+    rows = team_qp.TeamRows(np.zeros((0, 2)), np.zeros(0), np.zeros(0), [(G, h)], np.zeros((1, 2)))
+    assert copy.propose(rows) is not None and copy.relaxations == 1
+    assert team_qp.SharingADMM(0, 1, 0).propose(rows) is None
+
+
 def test_split_rows_hold_each_dogs_share():
     """A dog-dog row a1 u1 + a2 u2 <= b becomes a_k u_k <= b / 2 for each dog (rows at
     unit norm, as the QP holds them)."""

@@ -163,7 +163,7 @@ class TeamPolicy:
     def _result(self, tick, u: np.ndarray, status: str, violation: float, rounds: int):
         if not np.isfinite(u).all():  # overflowed rows: no command rather than a wild one
             u, status = np.zeros_like(u), 'non_finite'
-        ok = status == 'solved'
+        ok = status in ('solved', 'relaxed')
         # A dog whose own rows cannot all hold stops (its entry is zero); its teammates
         # keep their commands: one stranded dog must not stop the team.
         return ControlResult(
@@ -196,7 +196,8 @@ class DistributedPolicy(TeamPolicy):
         rows = split_rows(A, b, price, self.controller.n_dogs, split, box, tick.u_nominal)
         for k in self.members:
             if k not in self.copies or len(self.copies[k].zbar) != len(rows.b):
-                self.copies[k] = SharingADMM(k, self.controller.n_dogs, len(rows.b))
+                relax = self.controller.qp_settings.relax_penalty
+                self.copies[k] = SharingADMM(k, self.controller.n_dogs, len(rows.b), relax)
         # A perfect network among every dog: each copy gets the same proposals, so every
         # copy stays the first one's (one sharing step per round instead of m).
         same = self.network is not None and self.network.settings == TeamNetworkSettings()
@@ -211,6 +212,7 @@ class DistributedPolicy(TeamPolicy):
             return self._result(tick, rows.nominal.copy(), 'solved', 0.0, 0)
         own = np.zeros((self.controller.n_dogs, 2))
         failed = False
+        relaxations = sum(self.copies[k].relaxations for k in self.members)
         if same:
             own, failed = self._shared_rounds(rows)
         for r in range(0 if same else self.iterations):
@@ -225,7 +227,8 @@ class DistributedPolicy(TeamPolicy):
                 self.copies[k].agree(rows, self._view(k, t, own))
         u = own.copy() if same else self._view(self.members[0], t0, own)
         u[self.members] = own[self.members]
-        status = 'infeasible' if failed else 'solved'
+        relaxed = sum(self.copies[k].relaxations for k in self.members) > relaxations
+        status = 'infeasible' if failed else 'relaxed' if relaxed else 'solved'
         return self._result(tick, u, status, rows.violation(u), self.iterations)
 
     def _shared_rounds(self, rows) -> tuple[np.ndarray, bool]:

@@ -208,6 +208,24 @@ def local_qp(H: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.n
 SMALL = 4
 
 
+def relaxed_local_qp(
+    H: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray, price: float
+) -> np.ndarray:
+    """argmin 1/2 u'Hu - q'u + price sum max(0, G u - h)^2: the command that breaks the
+    rows least, for when they cannot all hold (the centralized QP's relaxation, in the
+    plane).  Newton steps on the broken rows until that set repeats."""
+    u = np.linalg.solve(H, q)
+    broken = None
+    for _ in range(len(h) + 2):
+        now = G @ u > h
+        if broken is not None and (now == broken).all():
+            break
+        broken = now
+        Gb, hb = G[broken], h[broken]
+        u = np.linalg.solve(H + 2.0 * price * Gb.T @ Gb, q + 2.0 * price * Gb.T @ hb)
+    return u
+
+
 def _best_of(H, Hi, q, G, h) -> np.ndarray | None:
     """The enumeration of ``local_qp`` over the rows (G, h)."""
     if len(h) <= SMALL:
@@ -312,8 +330,11 @@ class SharingADMM:
     state carries from tick to tick (warm start): the rows change little in one tick.
     """
 
-    def __init__(self, k: int, n_dogs: int, n_rows: int) -> None:
+    def __init__(self, k: int, n_dogs: int, n_rows: int, relax: float | None = None) -> None:
         self.k, self.n_dogs, self.rho = k, n_dogs, RHO
+        #: Price of a broken local row when they cannot all hold (None: the dog stops).
+        self.relax = relax
+        self.relaxations = 0  # local QPs answered by the relaxation
         self.proposals = np.zeros((n_dogs, 2))
         self.zbar = np.zeros(n_rows)
         self.w = np.zeros(n_rows)
@@ -339,18 +360,26 @@ class SharingADMM:
         self.w = np.zeros_like(self.zbar)
 
     def propose(self, rows: TeamRows) -> np.ndarray | None:
-        """This dog's u_k from its view (None: its local rows cannot all hold)."""
+        """This dog's u_k from its view (None: its local rows cannot all hold and ``relax``
+        is None; with a price, the command that breaks them least)."""
         k, P = self.k, self.proposals
         s = self.zbar - self.w - rows.coupled @ P.reshape(-1) / self.n_dogs
         # v = C_k u_k + s, so C_k' v = g_k u_k + C_k' s (g_k = C_k' C_k)
         q = 2.0 * rows.nominal[k] + self.rho * (rows.grams()[k] @ P[k] + s @ rows.columns(k))
         H, _ = rows.hessians(self.rho)
-        return local_qp(H[k], q, *rows.local[k])
+        return self._local(H[k], q, *rows.local[k])
+
+    def _local(self, H, q, G, h) -> np.ndarray | None:
+        u = local_qp(H, q, G, h)
+        if u is None and self.relax is not None:
+            self.relaxations += 1
+            return relaxed_local_qp(H, q, G, h, self.relax)
+        return u
 
     def propose_all(self, rows: TeamRows) -> tuple[np.ndarray, np.ndarray]:
         """Every dog's ``propose`` from this one copy, at once: on a perfect network
         every dog's copy is this one.  (m, 2) proposals (zero where a dog's local rows
-        cannot all hold) and the (m,) mask of those dogs."""
+        cannot all hold and ``relax`` is None) and the (m,) mask of those dogs."""
         m, P = self.n_dogs, self.proposals
         xbar = rows.coupled @ P.reshape(-1) / m
         s = self.zbar - self.w - xbar  # v_k = C_k u_k + s, so C_k' v_k = g_k u_k + C_k' s
@@ -366,7 +395,7 @@ class SharingADMM:
         if not broken.any():
             return u, failed
         for k in np.flatnonzero(broken):  # the free optimum breaks a local row
-            u_k = local_qp(H[k], q[k], *rows.local[k])
+            u_k = self._local(H[k], q[k], *rows.local[k])
             failed[k] = u_k is None
             u[k] = 0.0 if u_k is None else u_k
         return u, failed
