@@ -164,8 +164,9 @@ class TeamPolicy:
         if not np.isfinite(u).all():  # overflowed rows: no command rather than a wild one
             u, status = np.zeros_like(u), 'non_finite'
         ok = status in ('solved', 'relaxed')
-        # A dog whose own rows cannot all hold stops (its entry is zero); its teammates
-        # keep their commands: one stranded dog must not stop the team.
+        # A dog whose own rows cannot all hold stops (its entry is zero) unless its base
+        # relaxes them; its teammates keep their commands: one stranded dog must not stop
+        # the team.
         return ControlResult(
             u=u,
             status=status,
