@@ -45,7 +45,7 @@ def _solved_pairs(spec_kw, n, m, count, seed):
 def test_distributed_with_enough_rounds_is_the_centralized_qp(n, m):
     """Perfect network, many ADMM rounds: within 1e-6 (relative to the command's size)."""
     kw = dict(p1=3.0, p2=3.0, collision=True, dog_separation=None)  # no shared safety rows
-    spec = ControlSpec(controller='distributed', team_iterations=4000, **kw)
+    spec = ControlSpec(controller='distributed', team_iterations=4000, team_tolerance=0, **kw)
     ctrl = build_controller(spec, n, m, compile=False)
     for sheep, dogs, u in _solved_pairs(kw, n, m, 3, seed=n * 10 + m):
         out = make_policy(spec, sheep, dogs, ctrl)(sheep, dogs)
@@ -85,7 +85,11 @@ def test_distributed_practical_rows_match_the_centralized_practical_qp():
     checked = 0
     practical = ControlSpec(controller='practical', **kw)
     spec = ControlSpec(
-        controller='distributed', team_controller='practical', team_iterations=4000, **kw
+        controller='distributed',
+        team_controller='practical',
+        team_iterations=4000,
+        team_tolerance=0,
+        **kw,
     )
     ctrl = build_controller(practical, 3, 2, compile=False)
     while checked < 3:
@@ -182,6 +186,19 @@ def test_rows_that_cannot_all_hold_are_broken_least_with_a_relax_price():
     assert team_qp.SharingADMM(0, 1, 0).propose(rows) is None
 
 
+def test_a_tick_ends_its_rounds_once_the_residuals_fall_below_the_tolerance():
+    """On a perfect network the rounds stop at the tolerance (fewer rounds, a command
+    within a few tolerances of every round's); at 0 every round runs."""
+    sheep, dogs = _state(np.random.default_rng(2), 3, 3)
+    kw = dict(controller='distributed', p1=3.0, p2=3.0, dog_separation=None, team_iterations=400)
+    full = make_policy(ControlSpec(**kw, team_tolerance=0), sheep, dogs)
+    early = make_policy(ControlSpec(**kw, team_tolerance=1e-4), sheep, dogs)
+    a, b = full(sheep, dogs), early(sheep, dogs)
+    assert early.copies[0].rounds < full.copies[0].rounds == 400
+    assert max(early.copies[0].residuals) < 1e-4
+    assert np.abs(a.u - b.u).max() < 1e-2 * max(1.0, np.abs(a.u).max())
+
+
 def test_split_rows_hold_each_dogs_share():
     """A dog-dog row a1 u1 + a2 u2 <= b becomes a_k u_k <= b / 2 for each dog (rows at
     unit norm, as the QP holds them)."""
@@ -269,6 +286,7 @@ def test_the_perfect_network_shortcut_is_every_copy_agreeing_on_its_own():
     rng = np.random.default_rng(8)
     sheep, dogs = _state(rng, 3, 3)
     kw = dict(controller='distributed', p1=3.0, p2=3.0, dog_separation=None, team_iterations=30)
+    kw['team_tolerance'] = 0  # every round on both paths (the rate-limited one runs them all)
     u = []
     for extra in ({}, {'comm_rate': 1e6}):
         policy = make_policy(ControlSpec(**kw, **extra), sheep, dogs)

@@ -294,6 +294,14 @@ class ControlSpec:
         100000,
         integer=True,
     )
+    team_tolerance: float = _field(
+        1e-4,
+        'distributed, perfect network: a tick ends its rounds once both ADMM residuals '
+        'are below this (0: every round)',
+        'm/s',
+        0.0,
+        1.0,
+    )
     comm_latency: float = _field(0.0, 'team network: delay of each proposal', 's', 0.0, 10.0)
     comm_drop: float = _field(
         0.0, 'team network: probability that a proposal is lost, in [0, 1)', '', 0.0, 1.0
@@ -332,7 +340,14 @@ class ControlSpec:
             'adaptive_collision_margin',
             'adaptive_window',
         ),
-        'team': ('team_controller', 'team_iterations', 'comm_latency', 'comm_drop', 'comm_rate'),
+        'team': (
+            'team_controller',
+            'team_iterations',
+            'team_tolerance',
+            'comm_latency',
+            'comm_drop',
+            'comm_rate',
+        ),
         'loop': ('control_rate', 'seed'),
     }
 
@@ -719,6 +734,7 @@ def team_policy(k: ControllerKind, base, controller, spec: ControlSpec, members)
     every dog, talking over the seeded TeamNetwork; over ROS the given members, who
     hear their teammates through ``TeamPolicy.hear``."""
     policy = k.team(base, controller, spec.team_iterations, spec.control_rate, members)
+    policy.tolerance = spec.team_tolerance
     if members is None:
         network = TeamNetworkSettings(spec.comm_latency, spec.comm_drop, spec.comm_rate)
         policy.network = TeamNetwork(controller.n_dogs, network, spec.seed)

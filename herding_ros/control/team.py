@@ -116,6 +116,7 @@ class TeamPolicy:
         self.base, self.controller = base, controller
         self.modifiers = base.modifiers
         self.iterations = int(iterations)
+        self.tolerance = 0.0  # residuals that end a tick's rounds early (0: never)
         self.dt = 1.0 / float(control_rate)
         m = controller.n_dogs
         self.members = list(range(m)) if members is None else [int(k) for k in members]
@@ -242,6 +243,9 @@ class DistributedPolicy(TeamPolicy):
             own, stranded = first.propose_all(rows)
             failed |= bool(stranded.any())
             first.agree(rows, own)
+            # Every dog sees the same residuals here, so each stops at the same round.
+            if max(first.residuals) < self.tolerance:
+                break
         for k in self.members[1:]:
             self.copies[k].follow(first)
         return own, failed

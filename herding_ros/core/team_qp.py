@@ -335,13 +335,14 @@ class SharingADMM:
         #: Price of a broken local row when they cannot all hold (None: the dog stops).
         self.relax = relax
         self.relaxations = 0  # local QPs answered by the relaxation
+        self.residuals = (math.inf, math.inf)  # primal and dual of the last round [m/s]
         self.proposals = np.zeros((n_dogs, 2))
         self.zbar = np.zeros(n_rows)
         self.w = np.zeros(n_rows)
         self.rounds = 0
 
     def reset(self) -> None:
-        self.rho, self.rounds = RHO, 0
+        self.rho, self.rounds, self.residuals = RHO, 0, (math.inf, math.inf)
         self.proposals[:] = 0.0
         self.zbar[:] = 0.0
         self.w[:] = 0.0
@@ -350,7 +351,7 @@ class SharingADMM:
         """Take another copy's state (the same proposals reached both)."""
         self.proposals[:] = other.proposals
         self.zbar, self.w = other.zbar.copy(), other.w.copy()
-        self.rho, self.rounds = other.rho, other.rounds
+        self.rho, self.rounds, self.residuals = other.rho, other.rounds, other.residuals
 
     def settle(self, rows: TeamRows, u: np.ndarray) -> None:
         """Take u (m, 2) as the tick's agreed answer: ADMM's fixed point when no coupled
@@ -414,10 +415,11 @@ class SharingADMM:
         )
         self.w = self.w + relaxed - self.zbar
         self.rounds += 1
-        if self.rounds > BALANCED_ROUNDS:
-            return
         primal = np.linalg.norm(xbar - self.zbar)
         dual = self.rho * np.linalg.norm(self.zbar - zbar_old)
+        self.residuals = (primal, dual)  # ADMM's stopping test (Boyd et al. sec. 3.3.1)
+        if self.rounds > BALANCED_ROUNDS:
+            return
         if primal > BALANCE * dual and self.rho < RHO_RANGE[1]:
             self.rho, self.w = 2.0 * self.rho, 0.5 * self.w
         elif dual > BALANCE * primal and self.rho > RHO_RANGE[0]:
