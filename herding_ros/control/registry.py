@@ -295,9 +295,9 @@ class ControlSpec:
         integer=True,
     )
     team_tolerance: float = _field(
-        1e-4,
+        0.0,
         'distributed, perfect network: a tick ends its rounds once both ADMM residuals '
-        'are below this (0: every round)',
+        'are below this (0: every round; 1e-4 about halves a run, see docs/team.md)',
         'm/s',
         0.0,
         1.0,
