@@ -75,6 +75,9 @@ def start(names: list[str], base: dict, folder: Path) -> dict:
 def main(argv=None) -> int:
     args = parse(argv)
     domain = args.domain if args.domain is not None else 20 + os.getpid() % 80
+    if not 0 <= domain <= 232:
+        print(f'team_table: --domain must be in 0..232, got {domain}', file=sys.stderr)
+        return 2
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     import rclpy
@@ -87,9 +90,13 @@ def main(argv=None) -> int:
     from herding_ros.sim.outcome import outcome_metrics
     from herding_ros.sim.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario)
-    if args.duration is not None:
-        scenario = scenario.with_(duration=args.duration)
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.duration is not None:
+            scenario = scenario.with_(duration=args.duration)
+    except (OSError, ValueError) as exc:
+        print(f'team_table: {exc}', file=sys.stderr)
+        return 2
     names = [f'dog{k + 1}' for k in range(len(scenario.dogs))]
     if args.kill != 'none' and args.kill not in names:
         print(f'team_table: --kill {args.kill!r} is not one of {names}', file=sys.stderr)
