@@ -85,8 +85,7 @@ def main(argv=None) -> int:
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from herding_ros.nodes.herding_sim import _Run, _trajectory, drain
-    from herding_ros.sim.contact import class_counts
+    from herding_ros.nodes.herding_sim import _Run, drain
     from herding_ros.sim.outcome import outcome_metrics
     from herding_ros.sim.scenario import load_scenario
 
@@ -136,13 +135,7 @@ def main(argv=None) -> int:
                 killed_at = t
 
         wall, foreign = run.spin(scenario.duration, 0.005, 1.0, on_step)
-        m, n = len(scenario.dogs), len(scenario.sheep)
-        traj = _trajectory(run.truth.samples, n, m)
-        traj.contacts = class_counts(
-            run.vicon.bodies,
-            np.arange(m),
-            m + np.arange(n) if scenario.sheep_mode == 'robot' else [],
-        )
+        traj = run.true_trajectory()
         metrics = outcome_metrics(scenario, traj, 0, 0.0)
     finally:
         for process, _ in processes.values():

@@ -733,8 +733,9 @@ def team_policy(k: ControllerKind, base, controller, spec: ControlSpec, members)
     """A team kind's policy around its base kind's: in simulation (``members`` None)
     every dog, talking over the seeded TeamNetwork; over ROS the given members, who
     hear their teammates through ``TeamPolicy.hear``."""
-    policy = k.team(base, controller, spec.team_iterations, spec.control_rate, members)
-    policy.tolerance = spec.team_tolerance
+    policy = k.team(
+        base, controller, spec.team_iterations, spec.control_rate, members, spec.team_tolerance
+    )
     if members is None:
         network = TeamNetworkSettings(spec.comm_latency, spec.comm_drop, spec.comm_rate)
         policy.network = TeamNetwork(controller.n_dogs, network, spec.seed)

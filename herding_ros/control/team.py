@@ -112,11 +112,19 @@ class TeamPolicy:
 
     modifiers: tuple = ()
 
-    def __init__(self, base, controller, iterations: int, control_rate: float, members=None):
+    def __init__(
+        self,
+        base,
+        controller,
+        iterations: int,
+        control_rate: float,
+        members=None,
+        tolerance: float = 0.0,
+    ):
         self.base, self.controller = base, controller
         self.modifiers = base.modifiers
         self.iterations = int(iterations)
-        self.tolerance = 0.0  # residuals that end a tick's rounds early (0: never)
+        self.tolerance = float(tolerance)  # residuals that end a tick's rounds early (0: never)
         self.dt = 1.0 / float(control_rate)
         m = controller.n_dogs
         self.members = list(range(m)) if members is None else [int(k) for k in members]

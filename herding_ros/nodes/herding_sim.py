@@ -337,14 +337,20 @@ class _Run:
             self.recorder.close()
         return time.perf_counter() - start, foreign
 
-    def measure(self, foreign: set):
-        """(trajectory, metrics) of the true states; a run without a command is 'no control'."""
-        sc, controller = self.scenario, self.controllers[0]
+    def true_trajectory(self) -> Trajectory:
+        """The sampled true states and the bodies' contacts of the run so far."""
+        sc = self.scenario
         m, n = len(sc.dogs), len(sc.sheep)
         traj = _trajectory(self.truth.samples, n, m)
         traj.contacts = class_counts(
             self.vicon.bodies, np.arange(m), m + np.arange(n) if sc.sheep_mode == 'robot' else []
         )
+        return traj
+
+    def measure(self, foreign: set):
+        """(trajectory, metrics) of the true states; a run without a command is 'no control'."""
+        sc, controller = self.scenario, self.controllers[0]
+        traj = self.true_trajectory()
         failures = sum(c.failures for c in self.controllers)
         commanded = min(c.ticks - c.stale_ticks - c.failures for c in self.controllers)
         if traj.error is None and commanded <= 0:
