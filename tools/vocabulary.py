@@ -17,6 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from herding_ros.control.practical import PracticalSettings
 from herding_ros.control.predictive import PredictiveSettings
 from herding_ros.control.registry import KINDS
+from herding_ros.core.validation import span
 from herding_ros.sim.scenario import Scenario
 
 HEADER = """# Vocabulary: one name per concept
@@ -101,11 +102,10 @@ def main() -> None:
         rows.append(f'| **{group}** | | | | |')
         for f in (by_name[name] for name in names):
             default = f.default_factory() if f.default is dataclasses.MISSING else f.default
-            lo, hi = f.metadata.get('range', (None, None))
-            span = '' if lo is None else f'{lo:g} .. {hi:g}'
+            admits = span(f.metadata)
             rows.append(
                 f'| `{f.name}` | {f.metadata.get("doc", "")} | {f.metadata.get("unit", "")} '
-                f'| {_cell(default)} | {span} |'
+                f'| {_cell(default)} | {admits} |'
             )
     text = HEADER + '\n'.join(rows) + '\n'
     text += (

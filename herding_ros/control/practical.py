@@ -75,6 +75,7 @@ class PracticalSettings:
         'm',
         1e-3,
         1e4,
+        optional=True,
     )
     lookahead: float = setting(
         0.5, 'a threat is the margin this many seconds ahead', 's', 0.0, 60.0

@@ -48,9 +48,7 @@ from herding_ros.core.design import choose_p1_p2
 from herding_ros.core.model import SheepModel
 from herding_ros.core.row_modifiers import BodyRows, RecoveryRows, RowModifier
 from herding_ros.core.validation import (
-    check_nonnegative,
     check_points,
-    check_positive,
     check_settings,
     setting,
 )
@@ -97,6 +95,40 @@ def discs(name: str, value) -> list[tuple[float, float, float]]:
     return [tuple(map(float, row)) for row in arr]
 
 
+def point(name: str, value) -> tuple[float, float]:
+    """One finite [x, y] on a herding table's scale (see MAX_COORDINATE)."""
+    xy = tuple(check_points(name, value, 1)[0].tolist())
+    if max(map(abs, xy)) > MAX_COORDINATE:
+        raise ValueError(f'{name} must be within +-{MAX_COORDINATE:g} m, got {xy}')
+    return xy
+
+
+def switch(name: str, value) -> str:
+    """'auto', 'on' or 'off'; YAML reads a bare on / off as a boolean, taken as meant."""
+    if isinstance(value, (bool, np.bool_)):
+        return 'on' if value else 'off'
+    if value not in WALLS:
+        raise ValueError(f'{name} must be one of {", ".join(WALLS)}, got {value!r}')
+    return value
+
+
+def mapping(name: str, value) -> dict:
+    """A mapping of a kind's own settings (checked by that kind's settings class)."""
+    if not isinstance(value, dict):
+        raise ValueError(f'{name} must be a mapping of settings, got {value!r}')
+    return value
+
+
+def _kind_name(name: str, value) -> str:
+    return kind(value).name
+
+
+#: A flag: true or false, not 1 or 0.
+FLAG = (True, False)
+#: A number above zero, or None (off, no cap: the field's doc says which; 0 in ROS).
+OPTIONAL_POSITIVE = {'optional': True, 'open_lo': True}
+
+
 @dataclass
 class ControlSpec:
     """What a dog controller needs to know, independent of ROS and of any one run.
@@ -108,15 +140,20 @@ class ControlSpec:
     k_g: float = _field(_MODEL.k_g, 'sheep goal gain k_G', '1/s', 0.0, 1e3)
     k_d: float = _field(_MODEL.k_d, 'sheep repulsion from dogs k_D', 'm^3/s', 0.0, 1e3)
     r_s: float = _field(_MODEL.r_s, 'sheep safety radius R_S', 'm', 1e-3, 10.0)
-    goal: tuple = _field(_MODEL.goal, 'sheep goal x_G [x, y]', 'm')
+    goal: tuple = _field(_MODEL.goal, 'sheep goal x_G [x, y]', 'm', parse=point)
     zones: list = _field(
         None,
         'keep-out discs [[x, y, r], ...] (flat in ROS)',
         'm',
         factory=lambda: [(0.0, 0.0, 0.3)],
+        parse=discs,
     )
-    pens: list = _field(None, 'keep-in discs [[x, y, r], ...] (flat in ROS)', 'm', factory=list)
-    controller: str = _field('paper', 'controller kind, one of the registry (KINDS below)')
+    pens: list = _field(
+        None, 'keep-in discs [[x, y, r], ...] (flat in ROS)', 'm', factory=list, parse=discs
+    )
+    controller: str = _field(
+        'paper', 'controller kind, one of the registry (KINDS below)', parse=_kind_name
+    )
     control_rate: float = _field(50.0, 'control rate (zero-order hold)', 'Hz', 0.1, 1000.0)
     p1: Any = _field(
         'auto',
@@ -124,6 +161,8 @@ class ControlSpec:
         '1/s',
         0.0,
         1e3,
+        auto=True,
+        open_lo=True,
     )
     p2: Any = _field(
         'auto',
@@ -131,11 +170,13 @@ class ControlSpec:
         '1/s',
         0.0,
         1e3,
+        auto=True,
+        open_lo=True,
     )
     gamma: float = _field(GAMMA, 'collision barrier gain gamma', '1/s', 1e-6, 1e3)
-    collision: bool = _field(COLLISION, 'dog-sheep collision rows on')
+    collision: bool = _field(COLLISION, 'dog-sheep collision rows on', choices=FLAG)
     collision_radius: float | None = _field(
-        None, 'dog-sheep collision radius (None: R_S)', 'm', 0.0, 10.0
+        None, 'dog-sheep collision radius (None: R_S)', 'm', 0.0, 10.0, **OPTIONAL_POSITIVE
     )
     dog_separation: Any = _field(
         'auto',
@@ -146,6 +187,9 @@ class ControlSpec:
         'm',
         0.0,
         10.0,
+        auto=True,
+        off=0,
+        open_lo=True,
     )
     robot_radius: float = _field(
         0.07,
@@ -161,6 +205,7 @@ class ControlSpec:
         'm/s',
         0.0,
         100.0,
+        **OPTIONAL_POSITIVE,
     )
     offset_distance: float = _field(0.06, 'offset point ahead of the robot centre', 'm', 1e-3, 1.0)
     sheep_mode: str = _field(
@@ -168,6 +213,7 @@ class ControlSpec:
         "'virtual': sheep are points (the paper); 'robot': "
         'unicycle robots steering their offset point, which the '
         'controller then models',
+        choices=SHEEP_MODES,
     )
     sheep_max_speed: float | None = _field(
         None,
@@ -175,22 +221,27 @@ class ControlSpec:
         'm/s',
         0.0,
         100.0,
+        **OPTIONAL_POSITIVE,
     )
     capped_model: bool = _field(
         False,
         "the rows' sheep model saturates at sheep_max_speed "
         "as the sheep robots do (False: the paper's unbounded model, "
         'measured better: docs/results/arena.md)',
+        choices=FLAG,
     )
     arena: Any = _field(
         TABLE,
         'the table [xmin, xmax, ymin, ymax]: robots cannot leave it (None: an unbounded plane)',
         'm',
+        off=(),
+        parse=check_bounds,
     )
     walls: str = _field(
         'auto',
         "keep every dog inside the arena with wall rows: 'auto' (the "
         "kind's choice: practical yes, paper no), 'on' or 'off'",
+        parse=switch,
     )
     collision_bodies: str = _field(
         'auto',
@@ -199,6 +250,7 @@ class ControlSpec:
         "only where it closes on the dog (robots only; 'auto': "
         "the kind's choice: practical yes, paper no), 'on' or "
         "'off' (the paper's rows between the offset points)",
+        parse=switch,
     )
     collision_lookahead: float = _field(
         0.02,
@@ -220,6 +272,7 @@ class ControlSpec:
         'm',
         0.0,
         1.0,
+        auto=True,
     )
     wall_margin: float = _field(
         0.15,
@@ -230,15 +283,22 @@ class ControlSpec:
         1.0,
     )
     practical: dict = _field(
-        None, 'practical controller settings (PracticalSettings fields)', factory=dict
+        None,
+        'practical controller settings (PracticalSettings fields)',
+        factory=dict,
+        parse=mapping,
     )
     predictive: dict = _field(
-        None, 'predictive controller settings (PredictiveSettings fields)', factory=dict
+        None,
+        'predictive controller settings (PredictiveSettings fields)',
+        factory=dict,
+        parse=mapping,
     )
     adaptive: bool = _field(
         False,
         'learn the sheep model online from the observed poses and '
         'control with the estimate (practical; docs/estimation.md)',
+        choices=FLAG,
     )
     adaptive_margin: float = _field(
         1.0,
@@ -304,7 +364,7 @@ class ControlSpec:
     )
     comm_latency: float = _field(0.0, 'team network: delay of each proposal', 's', 0.0, 10.0)
     comm_drop: float = _field(
-        0.0, 'team network: probability that a proposal is lost, in [0, 1)', '', 0.0, 1.0
+        0.0, 'team network: probability that a proposal is lost', '', 0.0, 1.0, open_hi=True
     )
     comm_rate: float | None = _field(
         None,
@@ -312,6 +372,8 @@ class ControlSpec:
         'Hz',
         0.0,
         1e6,
+        off=0,
+        open_lo=True,
     )
     seed: int = _field(0, 'random stream of noise and drops', '', 0, 2**63 - 1, integer=True)
 
@@ -356,63 +418,10 @@ class ControlSpec:
         return {key: getattr(self, key) for key in self.GROUPS[name]}
 
     def __post_init__(self) -> None:
-        self._check_declared_ranges()
-        if self.comm_rate == 0:  # ROS writes "no limit" as 0
-            self.comm_rate = None
-        if not self.comm_drop < 1.0:
-            raise ValueError(f'comm_drop must be in [0, 1), got {self.comm_drop!r}')
-        for name in ('k_s', 'k_g', 'k_d'):
-            check_nonnegative(name, getattr(self, name))
-        for name in ('r_s', 'control_rate', 'gamma', 'offset_distance'):
-            check_positive(name, getattr(self, name))
-        for name in ('p1', 'p2'):
-            value = getattr(self, name)
-            if value != 'auto':
-                setattr(self, name, check_positive(name, value))
-        if self.dog_separation == 0:  # ROS writes "off" as 0
-            self.dog_separation = None
-        if self.dog_separation != 'auto' and self.dog_separation is not None:
-            self.dog_separation = check_positive('dog_separation', self.dog_separation)
-        for name in ('dog_max_speed', 'collision_radius', 'sheep_max_speed'):
-            if getattr(self, name) is not None:
-                setattr(self, name, check_positive(name, getattr(self, name)))
-        if self.sheep_mode not in SHEEP_MODES:
-            raise ValueError(f'sheep_mode must be one of {SHEEP_MODES}, got {self.sheep_mode!r}')
-        for name in ('walls', 'collision_bodies'):
-            value = getattr(self, name)
-            if isinstance(value, bool):  # YAML reads a bare on / off as a boolean
-                setattr(self, name, 'on' if value else 'off')
-            if getattr(self, name) not in WALLS:
-                raise ValueError(f'{name} must be one of {WALLS}, got {getattr(self, name)!r}')
-        if self.arena is not None and len(np.ravel(self.arena)) == 0:
-            self.arena = None  # ROS writes "no arena" as []
-        if self.arena is not None:
-            self.arena = check_bounds('arena', self.arena)
-        check_nonnegative('wall_margin', self.wall_margin)
-        self._as_float('collision_lookahead')
-        if self.collision_margin != 'auto':
-            self._as_float('collision_margin')
+        check_settings(self)  # every field alone, from its metadata
         if self.walls == 'on' and self.arena is None:
             raise ValueError("walls 'on' needs an arena [xmin, xmax, ymin, ymax]")
-        self.zones = discs('zones', self.zones)
-        self.pens = discs('pens', self.pens)
-        self.goal = tuple(check_points('goal', self.goal, 1)[0].tolist())
-        if max(map(abs, self.goal)) > MAX_COORDINATE:
-            raise ValueError(f'goal must be within +-{MAX_COORDINATE:g} m, got {self.goal}')
         self._check_on_table()
-        for name in ('collision', 'capped_model', 'adaptive'):
-            value = getattr(self, name)
-            if not isinstance(value, (bool, np.bool_)):
-                raise ValueError(f'{name} must be true or false, got {value!r}')
-            setattr(self, name, bool(value))
-        self.adaptive_margin = check_nonnegative('adaptive_margin', self.adaptive_margin)
-        self._as_float('adaptive_window')
-        self._as_float('adaptive_collision_margin')
-        self._as_float('adaptive_zone_stds')
-        if not isinstance(self.practical, dict):
-            raise ValueError(f'practical must be a mapping of settings, got {self.practical!r}')
-        if not isinstance(self.predictive, dict):
-            raise ValueError(f'predictive must be a mapping of settings, got {self.predictive!r}')
         kind(self.controller).check(self)
 
     @property
@@ -435,17 +444,6 @@ class ControlSpec:
                         f'{name}[{k}] centre ({x:g}, {y:g}) is off the arena '
                         f'[{xmin:g}, {xmax:g}] x [{ymin:g}, {ymax:g}]'
                     )
-
-    def _check_declared_ranges(self) -> None:
-        """Every field within what its metadata declares, before any other check reads
-        it: a YAML '1e9' (a string) or a duration of 1e300 is named here instead of
-        hanging or failing later."""
-        check_settings(self)
-
-    def _as_float(self, name: str) -> None:
-        """A number field (its range already checked by ``check_settings``) as a float, so
-        an integer from YAML or ROS compares equal to the same spec written with floats."""
-        setattr(self, name, float(getattr(self, name)))
 
     @property
     def model(self) -> SheepModel:

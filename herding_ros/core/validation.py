@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import field, fields
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
+
+#: No second spelling of None (see ``setting``'s ``off``).
+_NOTHING = object()
 
 
 def check_finite(name: str, value: float) -> float:
@@ -85,39 +88,117 @@ def setting(
     *,
     choices: tuple | None = None,
     integer: bool = False,
+    optional: bool = False,
+    auto: bool = False,
+    off: Any = _NOTHING,
+    open_lo: bool = False,
+    open_hi: bool = False,
+    parse: Callable[[str, Any], Any] | None = None,
 ):
-    """A settings dataclass field carrying its documentation, unit and what it admits
-    (a range, a set of words, integers only): ``check_settings`` reads it, and so do the
-    ROS parameters and docs/vocabulary.md, so each rule is written once, here."""
-    meta = {'doc': doc, 'unit': unit, 'range': (lo, hi), 'choices': choices, 'integer': integer}
+    """A settings dataclass field carrying its documentation, unit and what it admits,
+    so that each rule is written once, here, and read by ``check_settings``, the ROS
+    parameters and docs/vocabulary.md alike.
+
+    A field admits one of: ``choices`` (words, or ``(True, False)`` for a flag); a
+    number in [``lo``, ``hi``] (``open_lo`` / ``open_hi`` exclude an end; ``integer``:
+    whole numbers only); or whatever ``parse(name, value)`` returns (discs, points,
+    bounds).  ``optional``: None is a value (off, no cap, chosen elsewhere: the doc says
+    which), and ``off`` a second spelling of it (0 where ROS cannot hold None);
+    ``auto``: the word 'auto' (chosen at run time).
+    """
+    meta = {
+        'doc': doc,
+        'unit': unit,
+        'range': (lo, hi),
+        'open': (open_lo, open_hi),
+        'choices': choices,
+        'integer': integer,
+        'optional': optional or off is not _NOTHING,
+        'auto': auto,
+        'off': off,
+        'parse': parse,
+    }
     if factory is not None:
         return field(default_factory=factory, metadata=meta)
     return field(default=default, metadata=meta)
 
 
+def span(meta) -> str:
+    """The numbers a field admits, as the docs print them: '[0, 1)', '(0, 100]'."""
+    lo, hi = meta.get('range', (None, None))
+    if lo is None:
+        return ''
+    open_lo, open_hi = meta.get('open', (False, False))
+    return f'{"(" if open_lo else "["}{lo:g}, {hi:g}{")" if open_hi else "]"}'
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, (bool, np.bool_)
+    )
+
+
+def _is_off(meta, value) -> bool:
+    """Whether ``value`` is the field's second spelling of None (0, or [] for a list)."""
+    off = meta.get('off', _NOTHING)
+    if off is _NOTHING or isinstance(value, str):
+        return False
+    if _is_number(off):
+        return _is_number(value) and value == off
+    return hasattr(value, '__len__') and len(value) == len(off) == 0
+
+
+def admit(meta, value, name: str):
+    """``value`` as the field declared by ``meta`` holds it, or a ValueError naming it.
+
+    The one path every setting takes, from Python, YAML, ``--set`` and ROS alike.
+    """
+    if value is None or _is_off(meta, value):
+        if meta.get('optional'):
+            return None
+        raise ValueError(f'{name} must be set, got {value!r}')
+    if meta.get('auto') and isinstance(value, str) and value == 'auto':
+        return 'auto'
+    choices = meta.get('choices')
+    if choices is not None:
+        flag = isinstance(choices[0], bool)  # True / False: a bool, not 1 / 0
+        is_bool = isinstance(value, (bool, np.bool_))
+        if flag != is_bool or value not in choices:
+            words = ', '.join(map(str, choices))
+            raise ValueError(
+                f'{name} must be true or false, got {value!r}'
+                if flag
+                else f'{name} must be one of {words}, got {value!r}'
+            )
+        return bool(value) if flag else value
+    if meta.get('parse') is not None:
+        return meta['parse'](name, value)
+    lo, hi = meta.get('range', (None, None))
+    if lo is None:
+        return value
+    return _number(meta, value, name)
+
+
+def _number(meta, value, name: str):
+    """A number within the field's range, as an int or a float."""
+    lo, hi = meta['range']
+    open_lo, open_hi = meta.get('open', (False, False))
+    integer = meta.get('integer')
+    what = 'an integer' if integer else 'a number'
+    extra = " or 'auto'" if meta.get('auto') else ''
+    ok = _is_number(value) and math.isfinite(value)
+    ok = ok and (lo < value if open_lo else lo <= value)
+    ok = ok and (value < hi if open_hi else value <= hi)
+    if not ok or (integer and int(value) != value):
+        raise ValueError(f'{name} must be {what} in {span(meta)}{extra}, got {value!r}')
+    return int(value) if integer else float(value)
+
+
 def check_settings(obj, label: str = '') -> None:
-    """Every field of the dataclass ``obj`` within what its ``setting`` declares; a
-    ValueError naming the first that is not.  None and 'auto' are fields' own sentinels
-    (no cap, chosen at run time); a bool is not a number."""
+    """Every field of the dataclass ``obj`` admitted by its ``setting`` (``admit``), and
+    stored as admitted (floats, None for "off", parsed discs), frozen dataclasses too."""
     for f in fields(obj):
-        meta, value = f.metadata, getattr(obj, f.name)
+        if not f.metadata:
+            continue
         name = f'{label} {f.name}'.strip()
-        choices = meta.get('choices')
-        if choices is not None:
-            flag = isinstance(choices[0], bool)  # True / False: a bool, not 1 / 0
-            if value not in choices or (flag and not isinstance(value, (bool, np.bool_))):
-                raise ValueError(
-                    f'{name} must be one of {", ".join(map(str, choices))}, got {value!r}'
-                )
-            continue
-        lo, hi = meta.get('range', (None, None))
-        if lo is None or hi is None or value is None or value == 'auto':
-            continue
-        if (
-            isinstance(value, (bool, np.bool_))
-            or not isinstance(value, (int, float))
-            or not lo <= value <= hi
-        ):
-            raise ValueError(f'{name} must be a number in [{lo:g}, {hi:g}], got {value!r}')
-        if meta.get('integer') and int(value) != value:
-            raise ValueError(f'{name} must be an integer in [{lo:g}, {hi:g}], got {value!r}')
+        object.__setattr__(obj, f.name, admit(f.metadata, getattr(obj, f.name), name))

@@ -18,10 +18,10 @@ from rclpy.node import Node
 
 from herding_ros.control.practical import PracticalSettings
 from herding_ros.control.predictive import PredictiveSettings
-from herding_ros.control.registry import ControlSpec, discs, spec_fields
+from herding_ros.control.registry import ControlSpec, discs, point, spec_fields
+from herding_ros.core.barriers import check_bounds
 from herding_ros.nodes.messages import declare
 
-_DISCS = ('zones', 'pens')
 #: The node parameter of a ControlSpec field whose name says more on a live robot: the
 #: adaptive controller is switched on by ``estimate_model`` (the estimator runs on the
 #: live poses, the controller uses its estimate, /diagnostics reports it).
@@ -51,33 +51,49 @@ def _declare_auto(node: Node, f: dataclasses.Field):
         raise ValueError(f'parameter {f.name}: {exc}') from None
 
 
-def _auto_number(f: dataclasses.Field) -> bool:
-    """A number or 'auto' (p1, p2), not a choice of words that includes 'auto' (walls)."""
-    return _default(f) == 'auto' and f.type != 'str'
+def ros_form(f: dataclasses.Field) -> str:
+    """How a settings field travels as a ROS parameter, read from its metadata:
+    'discs' (a flat [x, y, r, ...] list), 'vector' (a list of numbers, [] = none),
+    'auto' (a number or the string 'auto'), 'optional' (a number, 0 = none),
+    'number', 'integer' or 'value' (a word or a flag, as it is)."""
+    meta = f.metadata
+    lo = meta.get('range', (None, None))[0]
+    if meta.get('parse') is discs:
+        return 'discs'
+    if meta.get('parse') in (point, check_bounds):
+        return 'vector'
+    if lo is None or meta.get('choices') is not None:
+        return 'value'
+    if meta.get('auto'):
+        return 'auto'
+    if meta.get('optional'):
+        return 'optional'
+    return 'integer' if meta.get('integer') else 'number'
 
 
 def declare_field(node: Node, f: dataclasses.Field):
     """Declare the parameter of one ControlSpec field; its value as the field takes it.
 
-    The ROS type of each field is chosen here; ``field_value`` converts the value, the
-    same way for start-up and for live changes.
+    The ROS type of each field is chosen by ``ros_form``; ``field_value`` converts the
+    value, the same way for start-up and for live changes.
     """
     default = _default(f)
     lo, hi = f.metadata.get('range', (None, None))
+    form = ros_form(f)
     if f.name in PARAMETER_NAMES:
         raw = declare(node, parameter_name(f.name), default, _description(f))
-    elif f.name in _DISCS:
+    elif form == 'discs':
         flat = [float(v) for disc in default for v in disc]
         raw = declare(node, f.name, flat, _description(f))
-    elif f.name in ('goal', 'arena'):
-        extra = ' ([] = none)' if f.name == 'arena' else ''
+    elif form == 'vector':
+        extra = ' ([] = none)' if f.metadata.get('optional') else ''
         raw = declare(node, f.name, [float(v) for v in default or ()], _description(f, extra))
-    elif _auto_number(f):
+    elif form == 'auto':
         raw = _declare_auto(node, f)
-    elif default is None:  # optional number: 0 = off
+    elif form == 'optional':
         raw = declare(node, f.name, 0.0, _description(f, ' (0 = off)'), 0.0, hi)
-    elif isinstance(default, float):
-        raw = declare(node, f.name, default, _description(f), lo, hi)
+    elif form == 'number':
+        raw = declare(node, f.name, float(default), _description(f), lo, hi)
     else:
         raw = declare(node, f.name, default, _description(f))
     return field_value(f.name, raw)
@@ -93,31 +109,24 @@ def declare_number(node: Node, f: dataclasses.Field) -> float:
 def field_value(name: str, value):
     """A ROS parameter value as the ControlSpec field ``name`` takes it (for live changes).
 
-    The same conversions as at start-up: flat discs, [] for no arena, 0 for "off",
-    'auto' gains; the ControlSpec built from the result validates the rest.
+    The same conversions as at start-up: flat discs, [] for none, 0 for "off", 'auto'
+    gains; the ControlSpec built from the result validates the rest (``admit``).
     """
     f = next((f for f in spec_fields() if f.name == name), None)
     if f is None:
         raise ValueError(f'{name} is not a controller parameter')
-    default = _default(f)
-    if name in _DISCS:
+    form = ros_form(f)
+    if form == 'discs':
         return discs(f'parameter {name}', [float(v) for v in value])
-    if name == 'goal':
-        return tuple(float(v) for v in value)
-    if name == 'arena':
+    if form == 'vector':
         return tuple(float(v) for v in value) if len(value) else None
-    if _auto_number(f):
-        if value == 'auto':
-            return value
+    if form == 'auto' and value == 'auto':
+        return value
+    if form in ('auto', 'optional', 'number'):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"parameter {name} must be 'auto' or a number, got {value!r}")
-        return float(value)  # its range: the ControlSpec checks it
-    if default is None:
-        return None if value == 0 else float(value)
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f'parameter {name} must be a number, got {value!r}')
-        return float(value)
+            extra = "'auto' or " if form == 'auto' else ''
+            raise ValueError(f'parameter {name} must be {extra}a number, got {value!r}')
+        return None if form == 'optional' and value == 0 else float(value)
     return value
 
 
@@ -129,7 +138,7 @@ def nested_value(group: str, key: str, value):
     """A ``<group>.<key>`` ROS value as the settings field takes it: 0 is "none" for a
     field whose default is None (ROS has no None), the same at start-up and live."""
     f = NESTED[group].__dataclass_fields__.get(key)
-    if f is not None and f.default is None and value == 0:
+    if f is not None and f.metadata.get('optional') and value == 0:
         return None
     return value
 
@@ -148,7 +157,7 @@ def declare_nested(node: Node, field_name: str) -> dict:
             f'{field_name}.{f.name}',
             0.0 if f.default is None else f.default,
             f'{field_name} controller: {f.metadata.get("doc", f.name)}'
-            + (' (0 = none)' if f.default is None else ''),
+            + (' (0 = none)' if f.metadata.get('optional') else ''),
         )
         values[f.name] = nested_value(field_name, f.name, raw)
     try:
@@ -189,9 +198,10 @@ def spec_parameters(spec: ControlSpec, names: Iterable[str] | None = None) -> di
         if wanted is not None and f.name not in wanted:
             continue
         value = getattr(spec, f.name)
-        if f.name in _DISCS:
+        form = ros_form(f)
+        if form == 'discs':
             out[f.name] = [float(v) for disc in value for v in disc]
-        elif f.name in ('goal', 'arena'):
+        elif form == 'vector':
             out[f.name] = [float(v) for v in value or ()]
         elif f.name in NESTED:
             out.update(
@@ -202,7 +212,7 @@ def spec_parameters(spec: ControlSpec, names: Iterable[str] | None = None) -> di
             )
         elif value is None:
             out[f.name] = 0.0
-        elif f.metadata.get('integer') and isinstance(_default(f), int):
+        elif form == 'integer':
             out[f.name] = int(value)
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             out[f.name] = float(value)

@@ -15,9 +15,15 @@ from typing import Any, ClassVar
 import numpy as np
 import yaml
 
-from herding_ros.control.registry import ControlSpec, _field, build_controller, make_policy
+from herding_ros.control.registry import (
+    OPTIONAL_POSITIVE,
+    ControlSpec,
+    _field,
+    build_controller,
+    make_policy,
+)
 from herding_ros.core.barriers import Pen, ProtectedZone
-from herding_ros.core.validation import check_points, check_positive
+from herding_ros.core.validation import check_points
 
 DOG_MODES = ('point', 'robot')
 #: Work one run may ask for: control ticks, and ticks x physics sub-steps.  Far beyond
@@ -30,27 +36,46 @@ MAX_PHYSICS_STEPS = 10_000_000
 _NAME = re.compile(r'^[A-Za-z0-9][A-Za-z0-9_.-]*$')
 
 
+def file_name(name: str, value) -> str:
+    """A name that can name output files: letters, digits and _.-, no path separators."""
+    if not isinstance(value, str) or not _NAME.match(value):
+        raise ValueError(f'{name} must be letters, digits and _.- (it names files), got {value!r}')
+    return value
+
+
 @dataclass
 class Scenario(ControlSpec):
     """One arena run: a ControlSpec plus its initial state and loop.  Units: m, s, rad."""
 
-    name: str = _field('scenario', 'scenario name (names output files: letters, digits, _.-)')
-    sheep: Any = _field(None, 'initial sheep positions [[x, y], ...]', 'm')
-    dogs: Any = _field(None, 'initial dog (offset point) positions [[x, y], ...]', 'm')
+    name: str = _field(
+        'scenario', 'scenario name (names output files: letters, digits, _.-)', parse=file_name
+    )
+    sheep: Any = _field(None, 'initial sheep positions [[x, y], ...]', 'm', parse=check_points)
+    dogs: Any = _field(
+        None, 'initial dog (offset point) positions [[x, y], ...]', 'm', parse=check_points
+    )
     duration: float = _field(20.0, 'simulated time of one run', 's', 1e-3, 1e6)
-    substeps: int = _field(10, 'RK4 sub-steps of the sheep per control tick', '', 1, 1000)
+    substeps: int = _field(
+        10, 'RK4 sub-steps of the sheep per control tick', '', 1, 1000, integer=True
+    )
     # -- robots as they are (docs/hardware.md); the defaults are the paper's ideal agents --
     dog_mode: str = _field(
         'point',
         "'point': dogs are single integrators (the paper); "
         "'robot': differential-drive unicycles through the offset point",
+        choices=DOG_MODES,
     )
     wheel_base: float = _field(0.1054, 'distance between the wheels (Khepera IV)', 'm', 1e-3, 10.0)
     wheel_max_speed: float = _field(
         1.0, "each wheel's top speed (Khepera IV: about 1 m/s)", 'm/s', 1e-3, 100.0
     )
     max_acceleration: float | None = _field(
-        None, "each wheel's acceleration limit (None: instant)", 'm/s^2', 0.0, 1e3
+        None,
+        "each wheel's acceleration limit (None: instant)",
+        'm/s^2',
+        0.0,
+        1e3,
+        **OPTIONAL_POSITIVE,
     )
     mocap_rate: float = _field(100.0, 'motion-capture frame rate', 'Hz', 1.0, 10000.0)
     mocap_noise: float = _field(0.0, 'motion-capture position noise (std per axis)', 'm', 0.0, 1.0)
@@ -89,18 +114,6 @@ class Scenario(ControlSpec):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not isinstance(self.name, str) or not _NAME.match(self.name):
-            raise ValueError(
-                f'name must be letters, digits and _.- (it names files), got {self.name!r}'
-            )
-        check_positive('duration', self.duration)
-        if int(self.substeps) != self.substeps or self.substeps < 1:
-            raise ValueError(f'substeps must be a positive integer, got {self.substeps!r}')
-        self.substeps = int(self.substeps)
-        self.sheep = check_points('sheep', self.sheep)
-        self.dogs = check_points('dogs', self.dogs)
-        if self.dog_mode not in DOG_MODES:
-            raise ValueError(f'dog_mode must be one of {DOG_MODES}, got {self.dog_mode!r}')
         if self.ticks > MAX_TICKS or self.ticks * self.substeps > MAX_PHYSICS_STEPS:
             raise ValueError(
                 f'duration {self.duration:g} s x control_rate '
@@ -108,9 +121,6 @@ class Scenario(ControlSpec):
                 f'than one run may take ({MAX_TICKS:,} ticks, '
                 f'{MAX_PHYSICS_STEPS:,} physics steps)'
             )
-        if int(self.seed) != self.seed:
-            raise ValueError(f'seed must be an integer, got {self.seed!r}')
-        self.seed = int(self.seed)
 
     @property
     def ideal(self) -> bool:
