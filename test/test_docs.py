@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -20,18 +22,27 @@ def test_vocabulary_table_is_current():
     )
 
 
-def test_every_setting_is_in_exactly_one_group():
-    """The vocabulary lists the settings by group, so no field may be left out or doubled."""
+def test_settings_are_composed_of_groups_each_field_in_exactly_one():
+    """The vocabulary lists the settings by group, so no field may be left out or doubled;
+    a group stands alone, validated by the same path, and a spec hands out its groups."""
     import dataclasses
 
     from herding_ros.control.registry import ControlSpec
-    from herding_ros.sim.scenario import Scenario
+    from herding_ros.control.settings import DogLimits, TeamSettings
+    from herding_ros.sim.scenario import Scenario, SensingSettings
 
     for cls in (ControlSpec, Scenario):
-        grouped = [name for names in cls.GROUPS.values() for name in names]
+        grouped = [name for names in cls.groups().values() for name in names]
         assert sorted(grouped) == sorted(f.name for f in dataclasses.fields(cls)), cls
-    spec = Scenario(sheep=[[1.0, 0.0]], dogs=[[0.0, 1.0]])
-    assert spec.group('sensing') == {k: getattr(spec, k) for k in Scenario.GROUPS['sensing']}
+    spec = Scenario(sheep=[[1.0, 0.0]], dogs=[[0.0, 1.0]], mocap_noise=0.002, comm_drop=0.1)
+    sensing = spec.group('sensing')
+    assert isinstance(sensing, SensingSettings) and sensing.mocap_noise == 0.002
+    assert spec.group('team') == TeamSettings(comm_drop=0.1)
+    assert isinstance(spec, DogLimits)
+    with pytest.raises(ValueError, match='dog_max_speed'):
+        DogLimits(dog_max_speed=-1.0)
+    with pytest.raises(ValueError, match='no settings group'):
+        spec.group('weather')
 
 
 def test_every_relative_link_in_readme_and_docs_resolves():

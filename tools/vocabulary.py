@@ -31,7 +31,13 @@ ROS parameters cannot be None or nested: "off" is written `0` there, discs are f
 
 ## Controller and scenario (`ControlSpec`, `Scenario`)
 
-| name | meaning | unit | default | range |
+`ControlSpec` is composed of the groups below (`herding_ros/control/settings.py`), `Scenario`
+of those and its own (`herding_ros/sim/scenario.py`); the names stay flat. A group is a dataclass
+of its own, validated by the same path (`DogLimits(dog_max_speed=-1)` is refused), and
+`spec.group('team')` hands one out. "admits" is a field's range (a round bracket: that end
+excluded) or its choices; every field's rule comes from its metadata (docs/core.md).
+
+| name | meaning | unit | default | admits |
 |---|---|---|---|---|
 """
 
@@ -98,11 +104,12 @@ def _settings_table(cls) -> str:
 def main() -> None:
     rows = []
     by_name = {f.name: f for f in dataclasses.fields(Scenario)}
-    for group, names in Scenario.GROUPS.items():
-        rows.append(f'| **{group}** | | | | |')
-        for f in (by_name[name] for name in names):
+    for group, cls in Scenario.group_classes().items():
+        rows.append(f'| **{group}** (`{cls.__name__}`) | | | | |')
+        for f in (by_name[name] for name in cls.own_fields()):
             default = f.default_factory() if f.default is dataclasses.MISSING else f.default
-            admits = span(f.metadata)
+            choices = f.metadata.get('choices')
+            admits = span(f.metadata) or ('/'.join(map(str, choices)) if choices else '')
             rows.append(
                 f'| `{f.name}` | {f.metadata.get("doc", "")} | {f.metadata.get("unit", "")} '
                 f'| {_cell(default)} | {admits} |'

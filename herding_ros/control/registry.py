@@ -1,8 +1,9 @@
 """Controller kinds by name, and ``ControlSpec``: the numbers every controller is built from.
 
-``ControlSpec`` holds one name and one default per concept (the vocabulary table in
-docs/vocabulary.md is generated from the metadata here).  A scenario extends it
-with an initial state and a duration; dog_controller declares one ROS parameter
+``ControlSpec`` is composed of the groups of settings in control/settings.py and the
+controller group here (the kind's name is checked against the registry): one name and
+one default per concept, docs/vocabulary.md generated from their metadata.  A scenario
+adds its start, drive, sensing and run groups; dog_controller declares one ROS parameter
 per field.  ``KINDS`` is the only place that knows which controllers exist:
 
     spec = ControlSpec(controller='practical', dog_max_speed=0.5)
@@ -19,8 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any, Callable, ClassVar
 
-import numpy as np
-
 from herding_ros.control.adaptive import AdaptivePolicy
 from herding_ros.control.paper import PaperPolicy, paper_controller, paper_geometry
 from herding_ros.control.parked import ParkedPolicy
@@ -35,127 +34,51 @@ from herding_ros.control.predictive import (
     PredictiveSettings,
     predictive_controller,
 )
+from herding_ros.control.settings import (
+    AdaptiveSettings,
+    CollisionSettings,
+    DogLimits,
+    LoopSettings,
+    RobotSettings,
+    SettingsGroup,
+    SheepModelSettings,
+    TeamSettings,
+    ZoneSettings,
+    mapping,
+)
 from herding_ros.control.team import (
     AllocatedPolicy,
     DistributedPolicy,
     TeamNetwork,
     TeamNetworkSettings,
 )
-from herding_ros.core.barriers import TABLE, ArenaWalls, check_bounds
+from herding_ros.core.barriers import ArenaWalls
 from herding_ros.core.controller import HerdingController
-from herding_ros.core.controller_settings import COLLISION, GAMMA
+from herding_ros.core.controller_settings import GAMMA
 from herding_ros.core.design import choose_p1_p2
-from herding_ros.core.model import SheepModel
 from herding_ros.core.row_modifiers import BodyRows, RecoveryRows, RowModifier
-from herding_ros.core.validation import (
-    check_points,
-    check_settings,
-    setting,
-)
-
-_MODEL = SheepModel()
-SHEEP_MODES = ('virtual', 'robot')
-WALLS = ('auto', 'on', 'off')
+from herding_ros.core.validation import check_settings, setting
 
 
-#: ControlSpec and Scenario fields are settings (core/validation.py): one validation path.
-_field = setting
-
-
-#: At most this many zones (and as many pens): a table holds a handful, and the rows,
-#: the QP and a ROS parameter array stay small enough that a change never stalls a tick.
-MAX_DISCS = 64
-#: No coordinate or radius beyond this [m]: a value past it is a unit slip (mm for m) or
-#: garbage (1e308 overflows h = |x - c|^2 - R^2), not a place on a herding table.
-MAX_COORDINATE = 1e4
-
-
-def discs(name: str, value) -> list[tuple[float, float, float]]:
-    """(x, y, r) discs from nested [[x, y, r], ...] or flat [x, y, r, ...], checked."""
-    if value is not None and hasattr(value, '__len__') and len(value) > 3 * MAX_DISCS:
-        raise ValueError(f'{name} holds {len(value)} values: at most {MAX_DISCS} discs')
-    arr = np.asarray(value if value is not None else [], dtype=float)
-    if arr.size == 0:
-        return []
-    if arr.ndim == 1:
-        if arr.size % 3:
-            raise ValueError(f'{name} must be [x, y, r] triples, got {arr.size} numbers')
-        arr = arr.reshape(-1, 3)
-    if arr.ndim != 2 or arr.shape[1] != 3 or not np.isfinite(arr).all():
-        raise ValueError(f'{name} must be a list of finite [x, y, r], got {value!r}')
-    if (arr[:, 2] <= 0).any():
-        raise ValueError(f'{name} radii must be > 0, got {arr[:, 2].tolist()}')
-    if len(arr) > MAX_DISCS:
-        raise ValueError(f'{name} holds {len(arr)} discs: at most {MAX_DISCS}')
-    if (np.abs(arr) > MAX_COORDINATE).any():
-        raise ValueError(
-            f'{name} values must be within +-{MAX_COORDINATE:g} m, '
-            f'got {arr[np.abs(arr).max(axis=1) > MAX_COORDINATE][0].tolist()}'
-        )
-    return [tuple(map(float, row)) for row in arr]
-
-
-def point(name: str, value) -> tuple[float, float]:
-    """One finite [x, y] on a herding table's scale (see MAX_COORDINATE)."""
-    xy = tuple(check_points(name, value, 1)[0].tolist())
-    if max(map(abs, xy)) > MAX_COORDINATE:
-        raise ValueError(f'{name} must be within +-{MAX_COORDINATE:g} m, got {xy}')
-    return xy
-
-
-def switch(name: str, value) -> str:
-    """'auto', 'on' or 'off'; YAML reads a bare on / off as a boolean, taken as meant."""
-    if isinstance(value, (bool, np.bool_)):
-        return 'on' if value else 'off'
-    if value not in WALLS:
-        raise ValueError(f'{name} must be one of {", ".join(WALLS)}, got {value!r}')
-    return value
-
-
-def mapping(name: str, value) -> dict:
-    """A mapping of a kind's own settings (checked by that kind's settings class)."""
-    if not isinstance(value, dict):
-        raise ValueError(f'{name} must be a mapping of settings, got {value!r}')
-    return value
+def _kind_name(name: str, value) -> str:
+    """A registered kind's name (the registry alone knows them)."""
+    return kind(value).name
 
 
 def _kind_name(name: str, value) -> str:
     return kind(value).name
 
 
-#: A flag: true or false, not 1 or 0.
-FLAG = (True, False)
-#: A number above zero, or None (off, no cap: the field's doc says which; 0 in ROS).
-OPTIONAL_POSITIVE = {'optional': True, 'open_lo': True}
-
-
 @dataclass
-class ControlSpec:
-    """What a dog controller needs to know, independent of ROS and of any one run.
+class ControllerSettings(SettingsGroup):
+    """Which controller kind runs, its barrier gains and its own settings."""
 
-    Units: metres, seconds, radians.  ``None`` means "off" (ROS parameters write 0).
-    """
+    LABEL: ClassVar[str] = 'controller'
 
-    k_s: float = _field(_MODEL.k_s, 'sheep cohesion gain k_S', '1/s', 0.0, 1e3)
-    k_g: float = _field(_MODEL.k_g, 'sheep goal gain k_G', '1/s', 0.0, 1e3)
-    k_d: float = _field(_MODEL.k_d, 'sheep repulsion from dogs k_D', 'm^3/s', 0.0, 1e3)
-    r_s: float = _field(_MODEL.r_s, 'sheep safety radius R_S', 'm', 1e-3, 10.0)
-    goal: tuple = _field(_MODEL.goal, 'sheep goal x_G [x, y]', 'm', parse=point)
-    zones: list = _field(
-        None,
-        'keep-out discs [[x, y, r], ...] (flat in ROS)',
-        'm',
-        factory=lambda: [(0.0, 0.0, 0.3)],
-        parse=discs,
-    )
-    pens: list = _field(
-        None, 'keep-in discs [[x, y, r], ...] (flat in ROS)', 'm', factory=list, parse=discs
-    )
-    controller: str = _field(
+    controller: str = setting(
         'paper', 'controller kind, one of the registry (KINDS below)', parse=_kind_name
     )
-    control_rate: float = _field(50.0, 'control rate (zero-order hold)', 'Hz', 0.1, 1000.0)
-    p1: Any = _field(
+    p1: Any = setting(
         'auto',
         "barrier pole p1, condition (8); 'auto': chosen from the first poses",
         '1/s',
@@ -164,7 +87,7 @@ class ControlSpec:
         auto=True,
         open_lo=True,
     )
-    p2: Any = _field(
+    p2: Any = setting(
         'auto',
         "barrier pole p2, condition (11); 'auto': chosen from the first poses",
         '1/s',
@@ -173,249 +96,41 @@ class ControlSpec:
         auto=True,
         open_lo=True,
     )
-    gamma: float = _field(GAMMA, 'collision barrier gain gamma', '1/s', 1e-6, 1e3)
-    collision: bool = _field(COLLISION, 'dog-sheep collision rows on', choices=FLAG)
-    collision_radius: float | None = _field(
-        None, 'dog-sheep collision radius (None: R_S)', 'm', 0.0, 10.0, **OPTIONAL_POSITIVE
-    )
-    dog_separation: Any = _field(
-        'auto',
-        'dog-dog separation rows between offset points: '
-        "'auto' (robot dogs of every kind but the paper's: their "
-        'bodies plus the latency margin; point dogs: off), a radius, '
-        'or None (off; 0 in ROS)',
-        'm',
-        0.0,
-        10.0,
-        auto=True,
-        off=0,
-        open_lo=True,
-    )
-    robot_radius: float = _field(
-        0.07,
-        "a robot body's radius, kept inside the arena and "
-        'apart from the other robots (Khepera IV: 140 mm across)',
-        'm',
-        1e-3,
-        1.0,
-    )
-    dog_max_speed: float | None = _field(
-        None,
-        "cap on each dog's (offset point's) speed (None: unbounded, the paper)",
-        'm/s',
-        0.0,
-        100.0,
-        **OPTIONAL_POSITIVE,
-    )
-    offset_distance: float = _field(0.06, 'offset point ahead of the robot centre', 'm', 1e-3, 1.0)
-    sheep_mode: str = _field(
-        'virtual',
-        "'virtual': sheep are points (the paper); 'robot': "
-        'unicycle robots steering their offset point, which the '
-        'controller then models',
-        choices=SHEEP_MODES,
-    )
-    sheep_max_speed: float | None = _field(
-        None,
-        "the sheep's top speed, where simulated sheep saturate (None: unbounded, the paper)",
-        'm/s',
-        0.0,
-        100.0,
-        **OPTIONAL_POSITIVE,
-    )
-    capped_model: bool = _field(
-        False,
-        "the rows' sheep model saturates at sheep_max_speed "
-        "as the sheep robots do (False: the paper's unbounded model, "
-        'measured better: docs/results/arena.md)',
-        choices=FLAG,
-    )
-    arena: Any = _field(
-        TABLE,
-        'the table [xmin, xmax, ymin, ymax]: robots cannot leave it (None: an unbounded plane)',
-        'm',
-        off=(),
-        parse=check_bounds,
-    )
-    walls: str = _field(
-        'auto',
-        "keep every dog inside the arena with wall rows: 'auto' (the "
-        "kind's choice: practical yes, paper no), 'on' or 'off'",
-        parse=switch,
-    )
-    collision_bodies: str = _field(
-        'auto',
-        'dog-sheep collision rows between robot bodies: '
-        "centres from the headings, a sheep's motion counted "
-        "only where it closes on the dog (robots only; 'auto': "
-        "the kind's choice: practical yes, paper no), 'on' or "
-        "'off' (the paper's rows between the offset points)",
-        parse=switch,
-    )
-    collision_lookahead: float = _field(
-        0.02,
-        'body rows of a robot dog: the point this far '
-        'ahead of its centre stands for it, the radius '
-        'grown by as much, so that its turns count (0: '
-        'the centre, which moves only along the heading)',
-        'm',
-        0.0,
-        1.0,
-    )
-    collision_margin: Any = _field(
-        'auto',
-        'clearance the collision rows keep beyond the '
-        'collision radius, for what moves between a pose being '
-        "captured and its command's last instant: 'auto' = "
-        '(loop latency + one tick) x (dog cap + sheep cap) for '
-        'robots with body rows, else 0',
-        'm',
-        0.0,
-        1.0,
-        auto=True,
-    )
-    wall_margin: float = _field(
-        0.15,
-        'distance the wall rows keep offset points from the '
-        'walls (robot radius plus offset distance)',
-        'm',
-        0.0,
-        1.0,
-    )
-    practical: dict = _field(
+    gamma: float = setting(GAMMA, 'collision barrier gain gamma', '1/s', 1e-6, 1e3)
+    practical: dict = setting(
         None,
         'practical controller settings (PracticalSettings fields)',
         factory=dict,
         parse=mapping,
     )
-    predictive: dict = _field(
+    predictive: dict = setting(
         None,
         'predictive controller settings (PredictiveSettings fields)',
         factory=dict,
         parse=mapping,
     )
-    adaptive: bool = _field(
-        False,
-        'learn the sheep model online from the observed poses and '
-        'control with the estimate (practical; docs/estimation.md)',
-        choices=FLAG,
-    )
-    adaptive_margin: float = _field(
-        1.0,
-        "adaptive: each sheep's zone rows keep it this long "
-        "a time's worth of its velocity error towards the zone "
-        'farther out (pens: in): observed error plus '
-        'adaptive_zone_stds stds, at most half the radius',
-        's',
-        0.0,
-        100.0,
-    )
-    adaptive_zone_stds: float = _field(
-        2.0,
-        "adaptive: the zones' velocity error counts this "
-        "many stds of the sheep's predicted velocity towards "
-        'the zone besides the error observed',
-        '',
-        0.0,
-        10.0,
-    )
-    adaptive_collision_margin: float = _field(
-        2.0,
-        'adaptive: each collision row near '
-        'contact gives up this many stds of the '
-        "predicted sheep velocity along its pair's "
-        'line, besides the error observed (robust '
-        'rows, fading out beyond contact)',
-        '',
-        0.0,
-        10.0,
-    )
-    adaptive_window: float = _field(
-        0.2,
-        'adaptive: the sheep velocities the estimator learns '
-        'from are fitted over this much of the pose stream (the '
-        'first estimate comes this late; at least 5 ticks)',
-        's',
-        0.0,
-        10.0,
-    )
 
-    team_controller: str = _field(
-        'paper',
-        'team kinds (distributed, allocated): the centralized kind whose rows and '
-        "nominal the dogs split, 'paper' or 'practical'",
-        choices=('paper', 'practical'),
-    )
-    team_iterations: int = _field(
-        20,
-        'distributed: ADMM rounds per tick, each one proposal per dog on the team network',
-        '',
-        1,
-        100000,
-        integer=True,
-    )
-    team_tolerance: float = _field(
-        0.0,
-        'distributed, perfect network: a tick ends its rounds once both ADMM residuals '
-        'are below this (0: every round; 1e-4 about halves a run, see docs/team.md)',
-        'm/s',
-        0.0,
-        1.0,
-    )
-    comm_latency: float = _field(0.0, 'team network: delay of each proposal', 's', 0.0, 10.0)
-    comm_drop: float = _field(
-        0.0, 'team network: probability that a proposal is lost', '', 0.0, 1.0, open_hi=True
-    )
-    comm_rate: float | None = _field(
-        None,
-        'team network: most proposals a dog sends per second (None: no limit; 0 in ROS)',
-        'Hz',
-        0.0,
-        1e6,
-        off=0,
-        open_lo=True,
-    )
-    seed: int = _field(0, 'random stream of noise and drops', '', 0, 2**63 - 1, integer=True)
 
-    #: The settings by group, each field in exactly one (docs/vocabulary.md lists them so,
-    #: ``group`` reads one): the names stay flat, as YAML keys, ``--set`` and ROS parameters.
-    GROUPS: ClassVar[dict[str, tuple[str, ...]]] = {
-        'sheep model': ('k_s', 'k_g', 'k_d', 'r_s', 'goal', 'sheep_max_speed', 'capped_model'),
-        'zones': ('zones', 'pens'),
-        'controller': ('controller', 'p1', 'p2', 'gamma', 'practical', 'predictive'),
-        'collision rows and walls': (
-            'collision',
-            'collision_radius',
-            'collision_bodies',
-            'collision_lookahead',
-            'collision_margin',
-            'dog_separation',
-            'walls',
-            'wall_margin',
-        ),
-        'dog limits': ('dog_max_speed',),
-        'robots': ('sheep_mode', 'robot_radius', 'offset_distance', 'arena'),
-        'adaptive': (
-            'adaptive',
-            'adaptive_margin',
-            'adaptive_zone_stds',
-            'adaptive_collision_margin',
-            'adaptive_window',
-        ),
-        'team': (
-            'team_controller',
-            'team_iterations',
-            'team_tolerance',
-            'comm_latency',
-            'comm_drop',
-            'comm_rate',
-        ),
-        'loop': ('control_rate', 'seed'),
-    }
+@dataclass
+class ControlSpec(
+    LoopSettings,
+    TeamSettings,
+    AdaptiveSettings,
+    RobotSettings,
+    DogLimits,
+    CollisionSettings,
+    ControllerSettings,
+    ZoneSettings,
+    SheepModelSettings,
+):
+    """What a dog controller needs to know, independent of ROS and of any one run.
 
-    def group(self, name: str) -> dict:
-        """The values of one group of settings (``GROUPS``), by field name."""
-        return {key: getattr(self, key) for key in self.GROUPS[name]}
+    Its fields are its groups' (listed last to first: a dataclass takes its bases'
+    fields from the last), each admitted by its own metadata; what is checked here is
+    what relates them (walls need an arena, discs on the table, the kind's own rules).
+
+    Units: metres, seconds, radians.  ``None`` means "off" (ROS parameters write 0).
+    """
 
     def __post_init__(self) -> None:
         check_settings(self)  # every field alone, from its metadata
@@ -446,10 +161,6 @@ class ControlSpec:
                     )
 
     @property
-    def model(self) -> SheepModel:
-        return SheepModel(self.k_s, self.k_g, self.k_d, self.r_s, self.goal)
-
-    @property
     def settings(self):
         """The controller kind's own settings object (PracticalSettings, or None)."""
         return self.rows_kind.settings_from(self)
@@ -464,11 +175,6 @@ class ControlSpec:
     def uses_bodies(self) -> bool:
         """Whether the collision rows are between robot bodies (see ``collision_bodies``)."""
         return self._switch('collision_bodies')
-
-    @property
-    def models_sheep_cap(self) -> bool:
-        """Whether the rows' sheep model saturates: asked for, and a cap to saturate at."""
-        return self.capped_model and self.sheep_max_speed is not None
 
     @property
     def drives_robots(self) -> bool:

@@ -40,12 +40,12 @@ from herding_ros.nodes.messages import (
 from herding_ros.nodes.parameters import declare_number
 from herding_ros.nodes.runner import run_node
 from herding_ros.sim.contact import Bodies
-from herding_ros.sim.scenario import Scenario
+from herding_ros.sim.scenario import Scenario, SensingSettings
 
 #: Scenario fields mock_vicon takes under their own names, the scenario's sensing group:
 #: the one mapping from a scenario's motion capture to the node (herding_sim passes them
 #: through by name).
-MOCAP_KEYS = Scenario.GROUPS['sensing']
+MOCAP_KEYS = SensingSettings.own_fields()
 
 
 #: The simulated robots' own parameters (name, default, description[, lo, hi]).

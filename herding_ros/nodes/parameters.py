@@ -18,7 +18,8 @@ from rclpy.node import Node
 
 from herding_ros.control.practical import PracticalSettings
 from herding_ros.control.predictive import PredictiveSettings
-from herding_ros.control.registry import ControlSpec, discs, point, spec_fields
+from herding_ros.control.registry import ControlSpec, spec_fields
+from herding_ros.control.settings import discs, point
 from herding_ros.core.barriers import check_bounds
 from herding_ros.nodes.messages import declare
 

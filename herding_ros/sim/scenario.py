@@ -15,15 +15,10 @@ from typing import Any, ClassVar
 import numpy as np
 import yaml
 
-from herding_ros.control.registry import (
-    OPTIONAL_POSITIVE,
-    ControlSpec,
-    _field,
-    build_controller,
-    make_policy,
-)
+from herding_ros.control.registry import ControlSpec, build_controller, make_policy
+from herding_ros.control.settings import OPTIONAL_POSITIVE, SettingsGroup
 from herding_ros.core.barriers import Pen, ProtectedZone
-from herding_ros.core.validation import check_points
+from herding_ros.core.validation import check_points, setting
 
 DOG_MODES = ('point', 'robot')
 #: Work one run may ask for: control ticks, and ticks x physics sub-steps.  Far beyond
@@ -44,32 +39,37 @@ def file_name(name: str, value) -> str:
 
 
 @dataclass
-class Scenario(ControlSpec):
-    """One arena run: a ControlSpec plus its initial state and loop.  Units: m, s, rad."""
+class StartSettings(SettingsGroup):
+    """Where one run starts: its name and every robot's first position."""
 
-    name: str = _field(
+    LABEL: ClassVar[str] = 'start'
+
+    name: str = setting(
         'scenario', 'scenario name (names output files: letters, digits, _.-)', parse=file_name
     )
-    sheep: Any = _field(None, 'initial sheep positions [[x, y], ...]', 'm', parse=check_points)
-    dogs: Any = _field(
+    sheep: Any = setting(None, 'initial sheep positions [[x, y], ...]', 'm', parse=check_points)
+    dogs: Any = setting(
         None, 'initial dog (offset point) positions [[x, y], ...]', 'm', parse=check_points
     )
-    duration: float = _field(20.0, 'simulated time of one run', 's', 1e-3, 1e6)
-    substeps: int = _field(
-        10, 'RK4 sub-steps of the sheep per control tick', '', 1, 1000, integer=True
-    )
-    # -- robots as they are (docs/hardware.md); the defaults are the paper's ideal agents --
-    dog_mode: str = _field(
+
+
+@dataclass
+class WheelSettings(SettingsGroup):
+    """The dogs as they drive (docs/hardware.md); the defaults are the paper's ideal agents."""
+
+    LABEL: ClassVar[str] = 'wheels'
+
+    dog_mode: str = setting(
         'point',
         "'point': dogs are single integrators (the paper); "
         "'robot': differential-drive unicycles through the offset point",
         choices=DOG_MODES,
     )
-    wheel_base: float = _field(0.1054, 'distance between the wheels (Khepera IV)', 'm', 1e-3, 10.0)
-    wheel_max_speed: float = _field(
+    wheel_base: float = setting(0.1054, 'distance between the wheels (Khepera IV)', 'm', 1e-3, 10.0)
+    wheel_max_speed: float = setting(
         1.0, "each wheel's top speed (Khepera IV: about 1 m/s)", 'm/s', 1e-3, 100.0
     )
-    max_acceleration: float | None = _field(
+    max_acceleration: float | None = setting(
         None,
         "each wheel's acceleration limit (None: instant)",
         'm/s^2',
@@ -77,16 +77,44 @@ class Scenario(ControlSpec):
         1e3,
         **OPTIONAL_POSITIVE,
     )
-    mocap_rate: float = _field(100.0, 'motion-capture frame rate', 'Hz', 1.0, 10000.0)
-    mocap_noise: float = _field(0.0, 'motion-capture position noise (std per axis)', 'm', 0.0, 1.0)
-    mocap_heading_noise: float = _field(0.0, 'motion-capture heading noise (std)', 'rad', 0.0, 3.2)
-    mocap_latency: float = _field(0.0, 'motion capture to controller delay', 's', 0.0, 10.0)
-    mocap_drop: float = _field(0.0, 'probability that a robot misses a frame', '', 0.0, 1.0)
-    cmd_latency: float = _field(0.0, 'command to wheels delay', 's', 0.0, 10.0)
-    cmd_drop: float = _field(
+
+
+@dataclass
+class SensingSettings(SettingsGroup):
+    """The motion capture as the controller receives it (mock_vicon takes these)."""
+
+    LABEL: ClassVar[str] = 'sensing'
+
+    mocap_rate: float = setting(100.0, 'motion-capture frame rate', 'Hz', 1.0, 10000.0)
+    mocap_noise: float = setting(0.0, 'motion-capture position noise (std per axis)', 'm', 0.0, 1.0)
+    mocap_heading_noise: float = setting(0.0, 'motion-capture heading noise (std)', 'rad', 0.0, 3.2)
+    mocap_latency: float = setting(0.0, 'motion capture to controller delay', 's', 0.0, 10.0)
+    mocap_drop: float = setting(0.0, 'probability that a robot misses a frame', '', 0.0, 1.0)
+
+
+@dataclass
+class CommandSettings(SettingsGroup):
+    """The link from the controller to the wheels."""
+
+    LABEL: ClassVar[str] = 'commands'
+
+    cmd_latency: float = setting(0.0, 'command to wheels delay', 's', 0.0, 10.0)
+    cmd_drop: float = setting(
         0.0, 'probability that a command is lost (the robot keeps the last one)', '', 0.0, 1.0
     )
-    recovery_limit: float = _field(
+
+
+@dataclass
+class RunSettings(SettingsGroup):
+    """How long one run lasts, how finely it is simulated, when it counts as won."""
+
+    LABEL: ClassVar[str] = 'run'
+
+    duration: float = setting(20.0, 'simulated time of one run', 's', 1e-3, 1e6)
+    substeps: int = setting(
+        10, 'RK4 sub-steps of the sheep per control tick', '', 1, 1000, integer=True
+    )
+    recovery_limit: float = setting(
         15.0,
         'a run whose sheep start on the wrong side of a '
         'disc succeeds if all are out within this time and then '
@@ -96,21 +124,13 @@ class Scenario(ControlSpec):
         1e6,
     )
 
-    GROUPS: ClassVar[dict[str, tuple[str, ...]]] = {
-        'start': ('name', 'sheep', 'dogs'),
-        **ControlSpec.GROUPS,
-        'robots': ControlSpec.GROUPS['robots']
-        + ('dog_mode', 'wheel_base', 'wheel_max_speed', 'max_acceleration'),
-        'sensing': (
-            'mocap_rate',
-            'mocap_noise',
-            'mocap_heading_noise',
-            'mocap_latency',
-            'mocap_drop',
-        ),
-        'loop': ControlSpec.GROUPS['loop']
-        + ('duration', 'substeps', 'cmd_latency', 'cmd_drop', 'recovery_limit'),
-    }
+
+@dataclass
+class Scenario(
+    RunSettings, CommandSettings, SensingSettings, WheelSettings, ControlSpec, StartSettings
+):
+    """One arena run: a ControlSpec plus its start, its robots' drive, its sensing and
+    command link, and its length.  Units: m, s, rad."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
