@@ -28,7 +28,7 @@ def test_settings_are_composed_of_groups_each_field_in_exactly_one():
     import dataclasses
 
     from herding_ros.control.registry import ControlSpec
-    from herding_ros.control.settings import DogLimits, TeamSettings
+    from herding_ros.control.settings import DogLimits, TeamNetworkSettings
     from herding_ros.sim.scenario import Scenario, SensingSettings
 
     for cls in (ControlSpec, Scenario):
@@ -37,12 +37,15 @@ def test_settings_are_composed_of_groups_each_field_in_exactly_one():
     spec = Scenario(sheep=[[1.0, 0.0]], dogs=[[0.0, 1.0]], mocap_noise=0.002, comm_drop=0.1)
     sensing = spec.group('sensing')
     assert isinstance(sensing, SensingSettings) and sensing.mocap_noise == 0.002
-    assert spec.group('team') == TeamSettings(comm_drop=0.1)
+    assert spec.group('team network') == TeamNetworkSettings(comm_drop=0.1)
     assert isinstance(spec, DogLimits)
     with pytest.raises(ValueError, match='dog_max_speed'):
         DogLimits(dog_max_speed=-1.0)
     with pytest.raises(ValueError, match='no settings group'):
         spec.group('weather')
+    with pytest.raises(dataclasses.FrozenInstanceError):  # a change is a new, checked spec
+        spec.dog_max_speed = 1.0
+    assert spec.with_(dog_max_speed=0.2).dog_max_speed == 0.2
 
 
 def test_every_relative_link_in_readme_and_docs_resolves():

@@ -7,7 +7,8 @@ import pytest
 
 from herding_ros import ControlSpec, make_policy
 from herding_ros.control.registry import build_controller
-from herding_ros.control.team import TeamNetwork, TeamNetworkSettings, allocate
+from herding_ros.control.settings import TeamNetworkSettings
+from herding_ros.control.team import TeamNetwork, allocate
 from herding_ros.core import team_qp
 from herding_ros.core.team_qp import local_qp, split_rows
 from herding_ros.study.montecarlo import main as montecarlo
@@ -215,16 +216,16 @@ def test_the_team_network_delays_drops_and_limits_by_seed():
     perfect = TeamNetwork(2, TeamNetworkSettings())
     perfect.send(0, 0.0, np.array([1.0, 2.0]))
     assert perfect.view(1, 0.0)[0][1].tolist() == [1.0, 2.0]
-    late = TeamNetwork(2, TeamNetworkSettings(latency=0.05))
+    late = TeamNetwork(2, TeamNetworkSettings(comm_latency=0.05))
     late.send(0, 0.0, np.array([1.0, 2.0]))
     assert late.view(1, 0.04)[0] is None and late.view(1, 0.05)[0] is not None
-    slow = TeamNetwork(2, TeamNetworkSettings(rate=10.0))
+    slow = TeamNetwork(2, TeamNetworkSettings(comm_rate=10.0))
     slow.send(0, 0.0, np.array([1.0, 0.0]))
     slow.send(0, 0.05, np.array([2.0, 0.0]))  # within 1/rate: not sent
     assert slow.view(1, 0.06)[0][1][0] == 1.0
     heard = []
     for seed in (1, 1, 2):
-        lossy = TeamNetwork(2, TeamNetworkSettings(drop=0.5), seed)
+        lossy = TeamNetwork(2, TeamNetworkSettings(comm_drop=0.5), seed)
         got = 0
         for r in range(200):
             lossy.send(0, r * 0.01, np.array([float(r), 0.0]))

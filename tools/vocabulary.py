@@ -33,7 +33,7 @@ ROS parameters cannot be None or nested: "off" is written `0` there, discs are f
 
 `ControlSpec` is composed of the groups below (`herding_ros/control/settings.py`), `Scenario`
 of those and its own (`herding_ros/sim/scenario.py`); the names stay flat. A group is a dataclass
-of its own, validated by the same path (`DogLimits(dog_max_speed=-1)` is refused), and
+of its own, frozen and validated by the same path (`DogLimits(dog_max_speed=-1)` is refused), and
 `spec.group('team')` hands one out. "admits" is a field's range (a round bracket: that end
 excluded) or its choices; every field's rule comes from its metadata (docs/core.md).
 

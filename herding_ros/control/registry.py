@@ -42,6 +42,7 @@ from herding_ros.control.settings import (
     RobotSettings,
     SettingsGroup,
     SheepModelSettings,
+    TeamNetworkSettings,
     TeamSettings,
     ZoneSettings,
     mapping,
@@ -50,7 +51,6 @@ from herding_ros.control.team import (
     AllocatedPolicy,
     DistributedPolicy,
     TeamNetwork,
-    TeamNetworkSettings,
 )
 from herding_ros.core.barriers import ArenaWalls
 from herding_ros.core.controller import HerdingController
@@ -69,7 +69,7 @@ def _kind_name(name: str, value) -> str:
     return kind(value).name
 
 
-@dataclass
+@dataclass(frozen=True)
 class ControllerSettings(SettingsGroup):
     """Which controller kind runs, its barrier gains and its own settings."""
 
@@ -111,9 +111,10 @@ class ControllerSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class ControlSpec(
     LoopSettings,
+    TeamNetworkSettings,
     TeamSettings,
     AdaptiveSettings,
     RobotSettings,
@@ -441,8 +442,7 @@ def team_policy(k: ControllerKind, base, controller, spec: ControlSpec, members)
         base, controller, spec.team_iterations, spec.control_rate, members, spec.team_tolerance
     )
     if members is None:
-        network = TeamNetworkSettings(spec.comm_latency, spec.comm_drop, spec.comm_rate)
-        policy.network = TeamNetwork(controller.n_dogs, network, spec.seed)
+        policy.network = TeamNetwork(controller.n_dogs, spec.group('team network'), spec.seed)
     return policy
 
 

@@ -129,7 +129,7 @@ class SettingsGroup:
         return c(**{name: getattr(self, name) for name in c.own_fields()})
 
 
-@dataclass
+@dataclass(frozen=True)
 class SheepModelSettings(SettingsGroup):
     """The sheep model the rows predict with: the paper's gains, goal and, for robot sheep, their top speed."""
 
@@ -166,7 +166,7 @@ class SheepModelSettings(SettingsGroup):
         return self.capped_model and self.sheep_max_speed is not None
 
 
-@dataclass
+@dataclass(frozen=True)
 class ZoneSettings(SettingsGroup):
     """Where the sheep must not go (zones) or must stay (pens)."""
 
@@ -184,7 +184,7 @@ class ZoneSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class CollisionSettings(SettingsGroup):
     """The rows that keep bodies apart: dog-sheep, dog-dog, and the arena walls."""
 
@@ -254,7 +254,7 @@ class CollisionSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class DogLimits(SettingsGroup):
     """What a dog can do, as the controller plans it."""
 
@@ -270,7 +270,7 @@ class DogLimits(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class RobotSettings(SettingsGroup):
     """The robots as bodies on a table: sheep model kind, size, offset point, arena."""
 
@@ -301,7 +301,7 @@ class RobotSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class AdaptiveSettings(SettingsGroup):
     """The adaptive controller: the model learnt online and the margins it keeps."""
 
@@ -354,9 +354,9 @@ class AdaptiveSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class TeamSettings(SettingsGroup):
-    """A team of dogs that decide for themselves, and the network between them."""
+    """A team of dogs that decide for themselves: whose rows they split, how long they talk."""
 
     LABEL: ClassVar[str] = 'team'
 
@@ -382,6 +382,15 @@ class TeamSettings(SettingsGroup):
         0.0,
         1.0,
     )
+
+
+@dataclass(frozen=True)
+class TeamNetworkSettings(SettingsGroup):
+    """The radio between simulated dogs (control.team.TeamNetwork): delayed, lost and
+    rate-limited proposals, drawn from the loop's seed.  Over ROS the network is real."""
+
+    LABEL: ClassVar[str] = 'team network'
+
     comm_latency: float = setting(0.0, 'team network: delay of each proposal', 's', 0.0, 10.0)
     comm_drop: float = setting(
         0.0, 'team network: probability that a proposal is lost', '', 0.0, 1.0, open_hi=True
@@ -397,7 +406,7 @@ class TeamSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class LoopSettings(SettingsGroup):
     """The control loop: its rate and its random stream."""
 

@@ -24,10 +24,10 @@ proposals it hears through ``hear``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from herding_ros.control.settings import TeamNetworkSettings
 from herding_ros.core.qp import INF, BarrierQP
 from herding_ros.core.result import ControlResult
 from herding_ros.core.team_qp import SharingADMM, local_qp, split_rows
@@ -35,16 +35,6 @@ from herding_ros.core.team_qp import SharingADMM, local_qp, split_rows
 #: A new allocation replaces the current one only when it shortens the total dog-sheep
 #: distance by more than this fraction: dogs do not swap sheep at every tick.
 REALLOCATION_GAIN = 0.2
-
-
-@dataclass(frozen=True)
-class TeamNetworkSettings:
-    """The team radio: ``latency`` [s] per message, ``drop`` probability per message,
-    ``rate`` [Hz] most messages a dog sends per second (None: no limit)."""
-
-    latency: float = 0.0
-    drop: float = 0.0
-    rate: float | None = None
 
 
 class TeamNetwork:
@@ -66,20 +56,21 @@ class TeamNetwork:
     def send(self, k: int, t: float, u: np.ndarray) -> None:
         s = self.settings
         self.known[k][k] = (t, u.copy())
-        if s.rate is not None and t - self.last_sent[k] < 1.0 / s.rate - 1e-12:
+        if s.comm_rate is not None and t - self.last_sent[k] < 1.0 / s.comm_rate - 1e-12:
             return
         self.last_sent[k] = t
         for j in range(self.n):
-            if j != k and not (s.drop > 0 and self.rng.random() < s.drop):
-                self.in_flight.append((t + s.latency, j, k, u.copy()))
+            if j != k and not (s.comm_drop > 0 and self.rng.random() < s.comm_drop):
+                self.in_flight.append((t + s.comm_latency, j, k, u.copy()))
 
     def view(self, k: int, t: float) -> list:
         arrived = [m for m in self.in_flight if m[0] <= t + 1e-12]
         self.in_flight = [m for m in self.in_flight if m[0] > t + 1e-12]
         for arrival, to, sender, u in arrived:
             held = self.known[to][sender]
-            if held is None or held[0] <= arrival - self.settings.latency:
-                self.known[to][sender] = (arrival - self.settings.latency, u)
+            sent = arrival - self.settings.comm_latency
+            if held is None or held[0] <= sent:
+                self.known[to][sender] = (sent, u)
         return self.known[k]
 
 

@@ -38,7 +38,7 @@ def file_name(name: str, value) -> str:
     return value
 
 
-@dataclass
+@dataclass(frozen=True)
 class StartSettings(SettingsGroup):
     """Where one run starts: its name and every robot's first position."""
 
@@ -53,7 +53,7 @@ class StartSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class WheelSettings(SettingsGroup):
     """The dogs as they drive (docs/hardware.md); the defaults are the paper's ideal agents."""
 
@@ -79,7 +79,7 @@ class WheelSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class SensingSettings(SettingsGroup):
     """The motion capture as the controller receives it (mock_vicon takes these)."""
 
@@ -92,7 +92,7 @@ class SensingSettings(SettingsGroup):
     mocap_drop: float = setting(0.0, 'probability that a robot misses a frame', '', 0.0, 1.0)
 
 
-@dataclass
+@dataclass(frozen=True)
 class CommandSettings(SettingsGroup):
     """The link from the controller to the wheels."""
 
@@ -104,7 +104,7 @@ class CommandSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class RunSettings(SettingsGroup):
     """How long one run lasts, how finely it is simulated, when it counts as won."""
 
@@ -125,7 +125,7 @@ class RunSettings(SettingsGroup):
     )
 
 
-@dataclass
+@dataclass(frozen=True)
 class Scenario(
     RunSettings, CommandSettings, SensingSettings, WheelSettings, ControlSpec, StartSettings
 ):
