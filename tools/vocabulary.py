@@ -82,6 +82,9 @@ ROBOT = """
 | `PracticalSettings.reach = 1e9` (unbounded) | `reach = None` (0 in ROS): one way to say "no bound" |
 | `max_linear_speed` as the practical controller's planning cap | `dog_max_speed` |
 | study `model: {k_s, ...}` | `k_s`, `k_g`, `k_d`, `r_s` at the top level |
+| `TeamNetworkSettings(latency, drop, rate)` (a copy of three ControlSpec fields) | the settings group `TeamNetworkSettings(comm_latency, comm_drop, comm_rate)`, `spec.group('team network')` |
+| `ControlSpec.GROUPS` / `Scenario.GROUPS` (names by label) | `groups()`, `group_classes()`; `spec.group(label)` returns the group's dataclass, not a dict |
+| `herding_ros.control.registry.discs` | `herding_ros.control.settings.discs` (beside the other parsers of settings) |
 """
 
 
@@ -97,8 +100,14 @@ def _settings_table(cls) -> str:
     for f in dataclasses.fields(cls):
         unit = f.metadata.get('unit')
         doc = f.metadata.get('doc', '') + (f' [{unit}]' if unit else '')
-        rows.append(f'| `{f.name}` | {doc} | {_cell(f.default)} |\n')
+        rows.append(f'| `{f.name}` | {doc} | {_cell(f.default)} | {_admits(f)} |\n')
     return ''.join(rows)
+
+
+def _admits(f: dataclasses.Field) -> str:
+    """A field's range (round bracket: that end excluded) or its choices."""
+    choices = f.metadata.get('choices')
+    return span(f.metadata) or ('/'.join(map(str, choices)) if choices else '')
 
 
 def main() -> None:
@@ -108,8 +117,7 @@ def main() -> None:
         rows.append(f'| **{group}** (`{cls.__name__}`) | | | | |')
         for f in (by_name[name] for name in cls.own_fields()):
             default = f.default_factory() if f.default is dataclasses.MISSING else f.default
-            choices = f.metadata.get('choices')
-            admits = span(f.metadata) or ('/'.join(map(str, choices)) if choices else '')
+            admits = _admits(f)
             rows.append(
                 f'| `{f.name}` | {f.metadata.get("doc", "")} | {f.metadata.get("unit", "")} '
                 f'| {_cell(default)} | {admits} |'
@@ -122,12 +130,12 @@ def main() -> None:
     )
     text += (
         '\n## Practical controller (`PracticalSettings`; YAML `practical: {...}`, '
-        'ROS `practical.<name>`)\n\n| name | meaning | default |\n|---|---|---|\n'
+        'ROS `practical.<name>`)\n\n| name | meaning | default | admits |\n|---|---|---|---|\n'
     )
     text += _settings_table(PracticalSettings)
     text += (
         '\n## Predictive controller (`PredictiveSettings`; YAML `predictive: {...}`, '
-        'ROS `predictive.<name>`)\n\n| name | meaning | default |\n|---|---|---|\n'
+        'ROS `predictive.<name>`)\n\n| name | meaning | default | admits |\n|---|---|---|---|\n'
     )
     text += _settings_table(PredictiveSettings)
     text += ROBOT
