@@ -131,7 +131,8 @@ class SettingsGroup:
 
 @dataclass(frozen=True)
 class SheepModelSettings(SettingsGroup):
-    """The sheep model the rows predict with: the paper's gains, goal and, for robot sheep, their top speed."""
+    """The sheep model the rows predict with: the paper's gains and goal, and the top
+    speed of robot sheep."""
 
     LABEL: ClassVar[str] = 'sheep model'
 
