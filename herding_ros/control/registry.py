@@ -65,10 +65,6 @@ def _kind_name(name: str, value) -> str:
     return kind(value).name
 
 
-def _kind_name(name: str, value) -> str:
-    return kind(value).name
-
-
 @dataclass(frozen=True)
 class ControllerSettings(SettingsGroup):
     """Which controller kind runs, its barrier gains and its own settings."""
