@@ -283,20 +283,23 @@ def test_bad_team_settings_are_refused_by_name(tmp_path, capsys, setting, word):
 
 def test_the_perfect_network_shortcut_is_every_copy_agreeing_on_its_own():
     """One sharing step copied to every dog equals every dog's own step on a network
-    that delivers everything at once (a rate no round reaches)."""
-    rng = np.random.default_rng(8)
+    that delivers everything at once (a rate no round reaches), up to rounding: the
+    shared rounds are compiled."""
+    rng = np.random.default_rng(12)  # a state whose zone rows bind: the rounds matter
     sheep, dogs = _state(rng, 3, 3)
     kw = dict(controller='distributed', p1=3.0, p2=3.0, dog_separation=None, team_iterations=30)
     kw['team_tolerance'] = 0  # every round on both paths (the rate-limited one runs them all)
     u = []
     for extra in ({}, {'comm_rate': 1e6}):
         policy = make_policy(ControlSpec(**kw, **extra), sheep, dogs)
-        xd = dogs.copy()
+        xd, ticks = dogs.copy(), []
         for _ in range(3):
             out = policy(sheep, xd)
             xd = xd + 0.02 * out.u
-        u.append(out.u)
-    np.testing.assert_array_equal(u[0], u[1])
+            ticks.append(out.u)
+        u.append(np.array(ticks))
+    assert np.abs(u[0]).max() > 0.5
+    np.testing.assert_allclose(u[0], u[1], rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize('kind', ['distributed', 'allocated'])

@@ -31,10 +31,14 @@ from herding_ros.control.settings import TeamNetworkSettings
 from herding_ros.core.qp import INF, BarrierQP
 from herding_ros.core.result import ControlResult
 from herding_ros.core.team_qp import SharingADMM, local_qp, split_rows
+from herding_ros.core.team_rounds import shared_rounds
 
 #: A new allocation replaces the current one only when it shortens the total dog-sheep
 #: distance by more than this fraction: dogs do not swap sheep at every tick.
 REALLOCATION_GAIN = 0.2
+
+#: The network that delivers every proposal at once (the settings' defaults).
+PERFECT_NETWORK = TeamNetworkSettings()
 
 
 class TeamNetwork:
@@ -201,7 +205,7 @@ class DistributedPolicy(TeamPolicy):
                 self.copies[k] = SharingADMM(k, self.controller.n_dogs, len(rows.b), relax)
         # A perfect network among every dog: each copy gets the same proposals, so every
         # copy stays the first one's (one sharing step per round instead of m).
-        same = self.network is not None and self.network.settings == TeamNetworkSettings()
+        same = self.network is not None and self.network.settings == PERFECT_NETWORK
         same = same and len(self.members) == self.controller.n_dogs
         if same and rows.hold_at(rows.nominal):
             # The nominal keeps every row: it is the optimum (the centralized QP's too),
@@ -234,17 +238,10 @@ class DistributedPolicy(TeamPolicy):
 
     def _shared_rounds(self, rows) -> tuple[np.ndarray, bool]:
         """The tick's rounds on one copy that every dog follows after them; (proposals,
-        whether a dog's local rows failed)."""
+        whether a dog's local rows failed).  Compiled as the controller was asked to be."""
         first = self.copies[self.members[0]]
-        failed = False
-        own = np.zeros((self.controller.n_dogs, 2))
-        for _ in range(self.iterations):
-            own, stranded = first.propose_all(rows)
-            failed |= bool(stranded.any())
-            first.agree(rows, own)
-            # Every dog sees the same residuals here, so each stops at the same round.
-            if max(first.residuals) < self.tolerance:
-                break
+        mode = self.controller.compile_mode
+        own, failed = shared_rounds(first, rows, self.iterations, self.tolerance, mode)
         for k in self.members[1:]:
             self.copies[k].follow(first)
         return own, failed

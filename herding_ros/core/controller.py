@@ -88,6 +88,7 @@ class HerdingController:
         self.buffers = RowBuffers(self, rows.builder, compile)
         self.rows, self.n_rows = self.buffers.rows, self.buffers.n_rows
         self.compiled = self.buffers.compiled
+        self.compile_mode = compile  # what a team kind's compiled rounds follow
         beyond = [
             self.rows.slices[k].start for k in ('walls', 'dog_separation') if k in self.rows.slices
         ]
