@@ -3,9 +3,12 @@
     .venv/bin/python benchmarks/team_tick.py [--sizes 5x3,50x10] [--states 20] [--rounds 20]
 
 On the same seeded herding states, in the same process: the centralized tick (rows + QP,
-``HerdingController.solve``) and what one dog of the ``distributed`` kind computes per tick:
-the rows (every dog evaluates them: it sees every pose), their split, and ``--rounds`` ADMM
-rounds of its own (one local QP and one sharing step each).  Prints medians and the ratios.
+``HerdingController.solve``) and what one dog of the ``distributed`` kind computes per tick
+in its own process: the rows (every dog evaluates them: it sees every pose), their split,
+and ``--rounds`` ADMM rounds of its own (one local QP and one sharing step each), both
+round by round in numpy (the baseline) and as its process runs them (the first in numpy,
+the rest compiled up to one that needs its local QP, ``own_rounds``).  Prints medians and
+the ratios.
 """
 
 from __future__ import annotations
@@ -17,6 +20,29 @@ import numpy as np
 
 from herding_ros.control.registry import ControlSpec, build_controller, make_policy
 from herding_ros.core.team_qp import SharingADMM, split_rows
+from herding_ros.core.team_rounds import own_rounds
+
+
+def numpy_rounds(copy: SharingADMM, rows, proposals, rounds: int, start: int = 0) -> None:
+    """Rounds ``start`` .. ``rounds`` of dog 0 round by round, its teammates held."""
+    for _ in range(start, rounds):
+        u = copy.propose(rows)
+        proposals[0] = 0.0 if u is None else u
+        copy.agree(rows, proposals)
+
+
+def process_rounds(copy: SharingADMM, rows, proposals, rounds: int) -> None:
+    """Dog 0's rounds as its process runs them (``DistributedPolicy._rounds``)."""
+    numpy_rounds(copy, rows, proposals, 1)
+    done, compiled = 1, True
+    while done < rounds:
+        if compiled:
+            n = own_rounds(copy, rows, rounds - done)[0]
+            done, compiled = done + n, n > 0
+            proposals[0] = copy.proposals[0]
+        if done < rounds:
+            numpy_rounds(copy, rows, proposals, done + 1, done)
+            done += 1
 
 
 def states(n: int, m: int, count: int, seed: int = 0):
@@ -30,7 +56,7 @@ def states(n: int, m: int, count: int, seed: int = 0):
 def measure(n: int, m: int, count: int, rounds: int) -> dict:
     spec = ControlSpec(controller='paper', p1=3.0, p2=3.0, dog_separation=None)
     ctrl = build_controller(spec, n, m)
-    central, rows_t, own_t = [], [], []
+    central, rows_t, own_t, compiled_t = [], [], [], []
     for sheep, dogs in states(n, m, count):
         policy = make_policy(spec, sheep, dogs, ctrl)
         policy(sheep, dogs)  # warm: the same start for both
@@ -41,17 +67,13 @@ def measure(n: int, m: int, count: int, rounds: int) -> dict:
         tick, A, b = ctrl.qp_rows(sheep, dogs)
         rows = split_rows(A, b, np.zeros(len(b)), m)
         rows_t.append(time.perf_counter() - t0)
-        copy = SharingADMM(0, m, len(rows.b))
-        proposals = np.zeros((m, 2))
-        t0 = time.perf_counter()
-        for _ in range(rounds):
-            u = copy.propose(rows)
-            proposals[0] = 0.0 if u is None else u
-            copy.agree(rows, proposals)
-        own_t.append(time.perf_counter() - t0)
-    return {
-        k: 1e3 * np.median(v) for k, v in (('central', central), ('rows', rows_t), ('own', own_t))
-    }
+        for way, times in ((numpy_rounds, own_t), (process_rounds, compiled_t)):
+            way(SharingADMM(0, m, len(rows.b)), rows, np.zeros((m, 2)), rounds)  # compiled
+            t0 = time.perf_counter()
+            way(SharingADMM(0, m, len(rows.b)), rows, np.zeros((m, 2)), rounds)
+            times.append(time.perf_counter() - t0)
+    named = ('central', central), ('rows', rows_t), ('own', own_t), ('compiled', compiled_t)
+    return {k: 1e3 * np.median(v) for k, v in named}
 
 
 def main() -> None:
@@ -61,17 +83,18 @@ def main() -> None:
     p.add_argument('--rounds', type=int, default=20)
     args = p.parse_args()
     print(
-        '| size | centralized tick ms | one dog: rows + split ms | one dog: its rounds ms '
-        '| one dog / centralized | its rounds / centralized |'
+        '| size | centralized tick ms | one dog: rows + split ms | its rounds, numpy ms '
+        '| its rounds, compiled ms | one dog / centralized | its rounds / centralized |'
     )
-    print('|---|---|---|---|---|---|')
+    print('|---|---|---|---|---|---|---|')
     for size in args.sizes.split(','):
         n, m = (int(v) for v in size.split('x'))
         t = measure(n, m, args.states, args.rounds)
-        dog = t['rows'] + t['own']
+        dog = t['rows'] + t['compiled']
         print(
             f'| {n} x {m} | {t["central"]:.2f} | {t["rows"]:.2f} | {t["own"]:.2f} '
-            f'| {dog / t["central"]:.2f} | {t["own"] / t["central"]:.2f} |'
+            f'| {t["compiled"]:.2f} | {dog / t["central"]:.2f} '
+            f'| {t["compiled"] / t["central"]:.2f} |'
         )
 
 

@@ -31,7 +31,7 @@ from herding_ros.control.settings import TeamNetworkSettings
 from herding_ros.core.qp import INF, BarrierQP
 from herding_ros.core.result import ControlResult
 from herding_ros.core.team_qp import SharingADMM, local_qp, split_rows
-from herding_ros.core.team_rounds import shared_rounds
+from herding_ros.core.team_rounds import own_rounds, shared_rounds
 
 #: A new allocation replaces the current one only when it shortens the total dog-sheep
 #: distance by more than this fraction: dogs do not swap sheep at every tick.
@@ -220,16 +220,8 @@ class DistributedPolicy(TeamPolicy):
         relaxations = sum(self.copies[k].relaxations for k in self.members)
         if same:
             own, failed = self._shared_rounds(rows)
-        for r in range(0 if same else self.iterations):
-            t = t0 + r * self.dt / self.iterations
-            for k in self.members:
-                u_k = self.copies[k].propose(rows)
-                failed |= u_k is None
-                own[k] = 0.0 if u_k is None else u_k
-                if self.network is not None:
-                    self.network.send(k, t, own[k])
-            for k in self.members:
-                self.copies[k].agree(rows, self._view(k, t, own))
+        else:
+            failed = self._rounds(rows, t0, own)
         u = own.copy() if same else self._view(self.members[0], t0, own)
         u[self.members] = own[self.members]
         relaxed = sum(self.copies[k].relaxations for k in self.members) > relaxations
@@ -245,6 +237,37 @@ class DistributedPolicy(TeamPolicy):
         for k in self.members[1:]:
             self.copies[k].follow(first)
         return own, failed
+
+    def _rounds(self, rows, t0: float, own: np.ndarray) -> bool:
+        """The tick's rounds, each member on its own copy with what reached it (``own``
+        filled with the members' proposals); whether a member's local rows failed.
+
+        A process running one dog over ROS hears its teammates between ticks, so from
+        its second round on their proposals are held: those rounds are compiled
+        (``own_rounds``) up to one whose local QP they leave to numpy; after that round
+        compiled again, until a call does none (the rest of the tick in numpy)."""
+        failed, r = False, 0
+        compiled = self.network is None and len(self.members) == 1
+        while r < self.iterations:
+            if compiled and r >= 1:
+                k = self.members[0]
+                mode = self.controller.compile_mode
+                done, stranded = own_rounds(self.copies[k], rows, self.iterations - r, mode)
+                r, compiled, failed = r + done, done > 0, failed or stranded
+                own[k] = self.copies[k].proposals[k]
+                if r == self.iterations:
+                    break
+            t = t0 + r * self.dt / self.iterations
+            for k in self.members:
+                u_k = self.copies[k].propose(rows)
+                failed |= u_k is None
+                own[k] = 0.0 if u_k is None else u_k
+                if self.network is not None:
+                    self.network.send(k, t, own[k])
+            for k in self.members:
+                self.copies[k].agree(rows, self._view(k, t, own))
+            r += 1
+        return failed
 
     def _view(self, k: int, t: float, own: np.ndarray) -> np.ndarray:
         """Dog k's view of every proposal: its own, its teammates' as it knows them."""

@@ -9,17 +9,17 @@ every dog's free local optimum (the local QP's answer whenever it keeps the dog'
 local rows), the sharing step, the dual step and the residual balancing of rho,
 and ``mapaccum`` chains ``iterations`` of them into one generated C function.
 
-What the free optimum cannot do is a local QP with an active local row.  Each
-round reports the largest local row its free optimum breaks; the rounds are taken
-up to the first that breaks one, and the tick's remaining rounds run in numpy
-(``propose_all``, which solves the dogs' local QPs exactly: an active local row
-tends to stay active for the tick).  The answer is the numpy rounds' answer up to
-rounding (tested).
+A dog's local QP is solved in the graph where its answer has at most one active
+row (``_local_optimum``: the free optimum, or the optimum on the line of a row the
+free optimum breaks); a corner of two local rows, or rows that cannot all hold, is
+left to numpy's exact ``local_qp`` (``propose_all``).  Each round says whether it
+left one; the rounds are taken up to the first that did, and that round runs in
+numpy.  The answer is the numpy rounds' answer up to rounding (tested).
 
 Sizes are padded (coupled rows to the next power of two with rows 0 <= 1, local
 rows likewise) so that the rows a tick drops or adds do not each compile a
 function of their own; a padded row stays at zero in every round.  A call runs at
-most ``CHUNK`` rounds, so a round that breaks a local row wastes at most a chunk.
+most ``CHUNK`` rounds, so a round left to numpy wastes at most a chunk.
 """
 
 from __future__ import annotations
@@ -30,10 +30,10 @@ import casadi as ca
 import numpy as np
 
 from herding_ros.core.codegen import BufferedFunction, maybe_compile
+from herding_ros.core.local_polygon import FIELDS, local_optimum_function, local_polygon
 from herding_ros.core.team_qp import (
     BALANCE,
     BALANCED_ROUNDS,
-    FEASIBLE,
     RELAX,
     RHO_RANGE,
     SharingADMM,
@@ -49,37 +49,10 @@ def _padded(n: int) -> int:
     return 0 if n == 0 else 1 << (n - 1).bit_length()
 
 
-def _round(n_rows: int, n_dogs: int, n_local: int) -> ca.Function:
-    """One round of ``propose_all`` (free optima) and ``agree`` as an SX function.
-
-    state = [P (2m), zbar (R), w (R), rho, rounds] -> state', [broken, primal, dual];
-    ``broken`` is the largest G u - h of the free optima over every dog's local rows.
-    """
-    R, m, L = n_rows, n_dogs, n_local
-    x = ca.SX.sym('state', 2 * m + 2 * R + 2)
-    C = ca.SX.sym('coupled', R, 2 * m)
-    b, price = ca.SX.sym('b', R), ca.SX.sym('price', R)
-    nominal = ca.SX.sym('nominal', 2 * m)
-    G, h = ca.SX.sym('G', 2, m * L), ca.SX.sym('h', m * L)
-    P, zbar, w = x[: 2 * m], x[2 * m : 2 * m + R], x[2 * m + R : 2 * m + 2 * R]
-    rho, rounds = x[2 * m + 2 * R], x[2 * m + 2 * R + 1]
-    s = zbar - w - C @ P / m
-    Cs = C.T @ s
-    u, broken = [], -1.0
-    for k in range(m):
-        Ck = C[:, 2 * k : 2 * k + 2]
-        g = Ck.T @ Ck
-        q = 2.0 * nominal[2 * k : 2 * k + 2] + rho * (
-            g @ P[2 * k : 2 * k + 2] + Cs[2 * k : 2 * k + 2]
-        )
-        H = rho * g + 2.0 * ca.SX.eye(2)
-        det = H[0, 0] * H[1, 1] - H[0, 1] * H[1, 0]
-        u_k = ca.vertcat(H[1, 1] * q[0] - H[0, 1] * q[1], H[0, 0] * q[1] - H[1, 0] * q[0]) / det
-        for j in range(k * L, (k + 1) * L):
-            broken = ca.fmax(broken, G[0, j] * u_k[0] + G[1, j] * u_k[1] - h[j])
-        u.append(u_k)
-    u = ca.vertcat(*u)
-    xbar = C @ u / m
+def _agree(xbar, zbar, w, rho, rounds, b, price, m):
+    """``SharingADMM.agree`` and ``share``: the sharing step (hard rows capped, soft rows
+    at their slack price), the dual step, rho rebalanced in the first rounds.  Returns
+    (zbar, w, rho, rounds, primal, dual)."""
     relaxed = RELAX * xbar + (1.0 - RELAX) * zbar
     a = w + relaxed
     c, tf = rho / m, m * a - b
@@ -93,76 +66,226 @@ def _round(n_rows: int, n_dogs: int, n_local: int) -> ca.Function:
     down = ca.logic_and(balancing, ca.logic_and(dual > BALANCE * primal, rho > RHO_RANGE[0]))
     down = ca.logic_and(ca.logic_not(up), down)
     scale = ca.if_else(up, 2.0, ca.if_else(down, 0.5, 1.0))
-    out = ca.vertcat(u, z, w / scale, rho * scale, rounds)
+    return z, w / scale, rho * scale, rounds, primal, dual
+
+
+def _state(n_u: int, R: int):
+    """The round's state [u (n_u), zbar (R), w (R), rho, rounds] and its parts."""
+    x = ca.MX.sym('state', n_u + 2 * R + 2)
+    return x, x[:n_u], x[n_u : n_u + R], x[n_u + R : n_u + 2 * R], x[-2], x[-1]
+
+
+def _proposals(grams, P, Cs, nominal, rho, slots, empty, n_dogs: int, n_local: int):
+    """Every dog's local QP of ``SharingADMM.propose`` at once: H_k = rho g_k + 2 I,
+    q_k = 2 n_k + rho (g_k u_k + C_k' s), mapped over the dogs.  ``grams`` (2, 2m),
+    ``P``, ``Cs``, ``nominal`` (2, m).  Returns (u (2m), any unresolved)."""
+    m = n_dogs
+    H = rho * grams + ca.repmat(2.0 * ca.DM.eye(2), 1, m)
+    gP = grams[:, 0::2] * ca.repmat(P[0, :], 2, 1) + grams[:, 1::2] * ca.repmat(P[1, :], 2, 1)
+    q = 2.0 * nominal + rho * (gP + Cs)
+    u, unresolved = local_optimum_function(n_local).map(m)(H, q, slots, empty)
+    return ca.vec(u), ca.mmax(unresolved)
+
+
+def _every_dog_round(n_rows: int, n_dogs: int, n_local: int) -> ca.Function:
+    """One round of ``propose_all`` and ``agree``.
+
+    state = [P (2m), zbar (R), w (R), rho, rounds] -> state', [unresolved, stranded,
+    primal, dual]: whether some dog's local QP was left to numpy, or had no point.
+    """
+    R, m, L = n_rows, n_dogs, n_local
+    x, P, zbar, w, rho, rounds = _state(2 * m, R)
+    C, grams = ca.MX.sym('coupled', R, 2 * m), ca.MX.sym('grams', 2, 2 * m)
+    b, price = ca.MX.sym('b', R), ca.MX.sym('price', R)
+    nominal = ca.MX.sym('nominal', 2 * m)
+    slots, empty = ca.MX.sym('local', FIELDS, m * L), ca.MX.sym('empty', 1, m)
+    Cs = C.T @ (zbar - w - C @ P / m)
+    shaped = (ca.reshape(v, 2, m) for v in (P, Cs, nominal))
+    u, unresolved = _proposals(grams, *shaped, rho, slots, empty, m, L)
+    xbar = C @ u / m
+    z, w, rho, rounds, primal, dual = _agree(xbar, zbar, w, rho, rounds, b, price, m)
+    names = ['state', 'coupled', 'grams', 'b', 'price', 'nominal', 'local', 'empty']
     return ca.Function(
         'team_round',
-        [x, C, b, price, nominal, G, h],
-        [out, ca.vertcat(broken, primal, dual)],
+        [x, C, grams, b, price, nominal, slots, empty],
+        [ca.vertcat(u, z, w, rho, rounds), ca.vertcat(unresolved, ca.mmax(empty), primal, dual)],
+        names,
+        ['next', 'diagnostics'],
+    )
+
+
+def _one_dog_round(n_rows: int, n_local: int) -> ca.Function:
+    """One round of one dog's ``propose`` and ``agree`` with its teammates' proposals
+    held (their contribution ``others`` = C_-k u_-k): what a dog's own process runs.
+
+    state = [u_k (2), zbar (R), w (R), rho, rounds] -> state', [unresolved, stranded,
+    primal, dual].
+    """
+    R, L = n_rows, n_local
+    x, u, zbar, w, rho, rounds = _state(2, R)
+    Ck, others = ca.MX.sym('columns', R, 2), ca.MX.sym('others', R)
+    b, price = ca.MX.sym('b', R), ca.MX.sym('price', R)
+    nominal, m = ca.MX.sym('nominal', 2), ca.MX.sym('n_dogs')
+    slots, empty = ca.MX.sym('local', FIELDS, L), ca.MX.sym('empty')
+    s = zbar - w - (others + Ck @ u) / m
+    u, unresolved = _proposals(Ck.T @ Ck, u, Ck.T @ s, nominal, rho, slots, empty, 1, L)
+    xbar = (others + Ck @ u) / m
+    z, w, rho, rounds, primal, dual = _agree(xbar, zbar, w, rho, rounds, b, price, m)
+    names = ['state', 'columns', 'others', 'b', 'price', 'nominal', 'n_dogs', 'local', 'empty']
+    return ca.Function(
+        'team_own_round',
+        [x, Ck, others, b, price, nominal, m, slots, empty],
+        [ca.vertcat(u, z, w, rho, rounds), ca.vertcat(unresolved, empty, primal, dual)],
+        names,
+        ['next', 'diagnostics'],
     )
 
 
 @functools.lru_cache(maxsize=32)
 def compiled_rounds(
-    n_rows: int, n_dogs: int, n_local: int, iterations: int, compile: str | bool = 'auto'
+    n_rows: int, n_dogs: int | None, n_local: int, iterations: int, compile: str | bool = 'auto'
 ) -> 'CompiledRounds':
-    """The rounds function for these (padded) sizes, built and compiled once."""
+    """The rounds function for these (padded) sizes, built and compiled once; every
+    dog's (``n_dogs`` given) or one dog's (None)."""
     return CompiledRounds(n_rows, n_dogs, n_local, iterations, compile)
 
 
 class CompiledRounds:
-    """``iterations`` free rounds of one copy in one call, for padded sizes."""
+    """``iterations`` free rounds of one copy in one call, for padded sizes: every
+    dog's proposals (``n_dogs`` given) or one dog's (None)."""
 
     def __init__(
-        self, n_rows: int, n_dogs: int, n_local: int, iterations: int, compile='auto'
+        self, n_rows: int, n_dogs: int | None, n_local: int, iterations: int, compile='auto'
     ) -> None:
         self.R, self.m, self.L, self.K = n_rows, n_dogs, n_local, iterations
-        one = _round(n_rows, n_dogs, n_local)
-        chain = one.mapaccum('team_rounds', iterations, [0], [0])
+        if n_dogs is None:
+            one, self.n_u = _one_dog_round(n_rows, n_local), 2
+        else:
+            one, self.n_u = _every_dog_round(n_rows, n_dogs, n_local), 2 * n_dogs
+        chain = one.mapaccum(one.name() + 's', iterations, [0], [0])
         args = [ca.MX.sym(one.name_in(i), one.sparsity_in(i)) for i in range(one.n_in())]
-        fn = ca.Function('team_rounds', args, chain(*args))
+        fn = ca.Function(chain.name(), args, chain(*args))
         fn, self.compiled = maybe_compile(fn, compile)
         self._fn = BufferedFunction(fn)
+        self._names = one.name_in()
+        self._pending: tuple | None = None  # local rows whose polygon is not written yet
+
+    def _set(self, name: str, value, rows: int | None = None, pad: float = 0.0) -> None:
+        """Write an input by name; ``rows``: a per-coupled-row vector of that many rows,
+        padded with ``pad`` to the padded size."""
+        target = self._fn.inputs[self._names.index(name)]
+        if rows is None:
+            target[:] = value
+        else:
+            target[:] = pad
+            target[:rows] = value
+
+    def _rows(self, rows: TeamRows, C: np.ndarray) -> None:
+        """Coupled rows' columns C (unpadded), b and price; padded rows hold 0 <= 1."""
+        padded = np.zeros((self.R, C.shape[1]))
+        padded[: len(rows.b)] = C
+        self._set('coupled' if self.m else 'columns', padded.ravel(order='F'))
+        self._set('b', rows.b, len(rows.b), pad=1.0)
+        self._set('price', rows.price, len(rows.b))
+
+    def _local(self, G: np.ndarray, h: np.ndarray, lead: tuple) -> None:
+        """Local rows padded to L with rows 0 <= 1; their polygon waits for ``complete``
+        (until then only the free optimum is tried: most ticks need no more)."""
+        Gp, hp = np.zeros((*lead, self.L, 2)), np.ones((*lead, self.L))
+        Gp[..., : G.shape[-2], :], hp[..., : h.shape[-1]] = G, h
+        self._pending = (Gp, hp)
+        slots = np.zeros((FIELDS, *hp.shape))
+        slots[0], slots[1], slots[2], slots[5] = Gp[..., 0], Gp[..., 1], hp, 1.0  # no segment
+        self._set('local', slots.reshape(FIELDS, -1).ravel(order='F'))
+        self._set('empty', 0.0)
+
+    def complete(self) -> bool:
+        """Write the local rows' polygon (segments, corners, no point) if not yet done
+        this tick; whether it was written now."""
+        if self._pending is None:
+            return False
+        slots, empty = local_polygon(*self._pending)
+        self._pending = None
+        self._set('local', slots.ravel(order='F'))
+        self._set('empty', empty.astype(float).reshape(-1))
+        return True
 
     def load(self, rows: TeamRows) -> None:
-        """Write one tick's rows into the inputs (padded rows hold 0 <= 1)."""
-        R, m, L = len(rows.b), self.m, self.L
-        inputs = self._fn.inputs
-        C = np.zeros((self.R, 2 * m))
-        C[:R] = rows.coupled
-        inputs[1][:] = C.ravel(order='F')
-        inputs[2][:] = 1.0
-        inputs[2][:R] = rows.b
-        inputs[3][:] = 0.0
-        inputs[3][:R] = rows.price
-        inputs[4][:] = rows.nominal.reshape(-1)
-        G, h = rows.padded_local()
-        Gp, hp = np.zeros((m, L, 2)), np.ones((m, L))
-        Gp[:, : G.shape[1]], hp[:, : h.shape[1]] = G, h
-        inputs[5][:] = Gp.reshape(-1)
-        inputs[6][:] = hp.reshape(-1)
+        """Write one tick's rows of every dog into the inputs."""
+        self._rows(rows, rows.coupled)
+        self._set('grams', rows.grams().transpose(1, 0, 2).reshape(2, -1).ravel(order='F'))
+        self._set('nominal', rows.nominal.reshape(-1))
+        self._local(*rows.padded_local(), (self.m,))
 
-    def run(self, copy: SharingADMM, n_coupled: int) -> tuple[np.ndarray, np.ndarray]:
-        """From ``copy``'s state: every round's state (K, size) and [broken, primal,
-        dual] (K, 3), the rows' padding still in."""
-        m, R = self.m, self.R
+    def load_own(self, rows: TeamRows, k: int, proposals: np.ndarray) -> None:
+        """Write dog k's rows, and its teammates' held ``proposals`` (m, 2) as their
+        contribution to the coupled rows."""
+        self._rows(rows, rows.columns(k))
+        held = proposals.copy()
+        held[k] = 0.0
+        self._set('others', rows.coupled @ held.reshape(-1), len(rows.b))
+        self._set('nominal', rows.nominal[k])
+        self._set('n_dogs', rows.n_dogs)
+        self._local(*rows.local[k], ())
+
+    def run(self, copy: SharingADMM, n_coupled: int, k: int | None = None):
+        """From ``copy``'s state (dog k's proposal alone when k is given): every round's
+        state (K, size) and [unresolved, stranded, primal, dual] (K, 4), the padding in."""
+        R, n = self.R, self.n_u
         state = self._fn.inputs[0]
-        state[: 2 * m] = copy.proposals.reshape(-1)
-        state[2 * m : 2 * m + R] = 0.0
-        state[2 * m : 2 * m + n_coupled] = copy.zbar
-        state[2 * m + R : 2 * m + 2 * R] = 0.0
-        state[2 * m + R : 2 * m + R + n_coupled] = copy.w
+        state[:n] = copy.proposals.reshape(-1) if k is None else copy.proposals[k]
+        state[n : n + 2 * R] = 0.0
+        state[n : n + n_coupled] = copy.zbar
+        state[n + R : n + R + n_coupled] = copy.w
         state[-2:] = copy.rho, copy.rounds
         states, diag = self._fn()
-        return states.reshape(self.K, -1), diag.reshape(self.K, 3)
+        return states.reshape(self.K, -1), diag.reshape(self.K, 4)
 
-    def take(self, copy: SharingADMM, state: np.ndarray, diag: np.ndarray, n_coupled: int):
+    def take(self, copy, state, diag, n_coupled: int, k: int | None = None) -> None:
         """Set ``copy`` to a round's ``state`` and its residuals from ``diag``."""
-        m, R = self.m, self.R
-        copy.proposals[:] = state[: 2 * m].reshape(m, 2)
-        copy.zbar = state[2 * m : 2 * m + n_coupled].copy()
-        copy.w = state[2 * m + R : 2 * m + R + n_coupled].copy()
+        R, n = self.R, self.n_u
+        if k is None:
+            copy.proposals[:] = state[:n].reshape(-1, 2)
+        else:
+            copy.proposals[k] = state[:n]
+        copy.zbar = state[n : n + n_coupled].copy()
+        copy.w = state[n + R : n + R + n_coupled].copy()
         copy.rho, copy.rounds = float(state[-2]), int(round(state[-1]))
-        copy.residuals = (float(diag[1]), float(diag[2]))
+        copy.residuals = (float(diag[2]), float(diag[3]))
+
+
+def own_rounds(
+    copy: SharingADMM, rows: TeamRows, iterations: int, compile: str | bool = 'auto'
+) -> tuple[int, bool]:
+    """Up to ``iterations`` rounds of dog ``copy.k`` with its teammates' proposals as
+    ``copy`` holds them, compiled, stopping before the first round whose local QP they
+    leave to numpy.  (The rounds done, whether its local rows admitted no point.)"""
+    k, n_coupled = copy.k, len(rows.b)
+    chunk = min(iterations, CHUNK)
+    fn = compiled_rounds(_padded(n_coupled), None, _padded(len(rows.local[k][1])), chunk, compile)
+    fn.load_own(rows, k, copy.proposals)
+    done, failed = 0, False
+    while done < iterations:
+        states, diag = fn.run(copy, n_coupled, k)
+        left = min(iterations - done, chunk)
+        free, stranded = _resolved(diag[:left], copy.relax)
+        failed |= stranded
+        if free:
+            fn.take(copy, states[free - 1], diag[free - 1], n_coupled, k)
+            done += free
+        if free < left and not fn.complete():
+            break
+    return done, failed
+
+
+def _resolved(diag: np.ndarray, relax: float | None) -> tuple[int, bool]:
+    """How many of a call's rounds to take (those before the first whose local QP is
+    numpy's: unresolved, or with no point where the dog relaxes its rows instead of
+    stopping) and whether a dog of those rounds had no point (it stopped)."""
+    numpy = (diag[:, 0] > 0.5) | ((diag[:, 1] > 0.5) & (relax is not None))
+    hits = np.flatnonzero(numpy)
+    free = len(diag) if len(hits) == 0 else int(hits[0])
+    return free, bool((diag[:free, 1] > 0.5).any())
 
 
 def shared_rounds(
@@ -172,35 +295,40 @@ def shared_rounds(
     tolerance: float = 0.0,
     compile: str | bool = 'auto',
 ) -> tuple[np.ndarray, bool]:
-    """``iterations`` rounds of one copy that every dog follows (a perfect network),
-    compiled where the dogs' free optima keep their local rows and in numpy for a
-    round where one does not; stops early once both residuals are below
-    ``tolerance``.  (proposals (m, 2), whether a dog's local rows failed)."""
+    """``iterations`` rounds of one copy that every dog follows (a perfect network);
+    stops early once both residuals are below ``tolerance``.  (proposals (m, 2),
+    whether a dog's local rows admitted no point.)
+
+    Compiled rounds up to one whose local QPs they leave to numpy; that round in numpy,
+    then compiled again, until a call takes none of its rounds (the rest of the tick in
+    numpy)."""
     n_coupled, m = len(rows.b), rows.n_dogs
     n_local = rows.padded_local()[1].shape[1]
     chunk = min(iterations, CHUNK)
     fn = compiled_rounds(_padded(n_coupled), m, _padded(n_local), chunk, compile)
     fn.load(rows)
-    done, failed = 0, False
+    done, failed, compiled = 0, False, True
     while done < iterations:
-        states, diag = fn.run(copy, n_coupled)
-        left = min(iterations - done, chunk)
-        broken = diag[:left, 0] > FEASIBLE
-        stopped = np.maximum(diag[:left, 1], diag[:left, 2]) < tolerance
-        free = int(np.argmax(broken)) if broken.any() else left
-        if stopped[:free].any():
-            r = int(np.argmax(stopped))
-            fn.take(copy, states[r], diag[r], n_coupled)
-            return copy.proposals.copy(), failed
-        if free:
-            fn.take(copy, states[free - 1], diag[free - 1], n_coupled)
-            done += free
-        if free < left:
-            break  # a local row is active: it tends to stay so for the tick
-    for _ in range(done, iterations):  # numpy, which solves the dogs' local QPs exactly
-        own, stranded = copy.propose_all(rows)
+        if compiled:
+            states, diag = fn.run(copy, n_coupled)
+            left = min(iterations - done, chunk)
+            free, _ = _resolved(diag[:left], copy.relax)
+            stopped = np.flatnonzero(np.maximum(diag[:free, 2], diag[:free, 3]) < tolerance)
+            if len(stopped):
+                free = int(stopped[0]) + 1
+            failed |= _resolved(diag[:free], copy.relax)[1]
+            if free:
+                fn.take(copy, states[free - 1], diag[free - 1], n_coupled)
+                done += free
+            if len(stopped):
+                break
+            if free == left or fn.complete():
+                continue
+            compiled = free > 0
+        own, stranded = copy.propose_all(rows)  # exactly, in numpy
         failed |= bool(stranded.any())
         copy.agree(rows, own)
+        done += 1
         if max(copy.residuals) < tolerance:
             break
     return copy.proposals.copy(), failed
