@@ -34,9 +34,10 @@ FIELDS = 17
 
 
 def local_polygon(G: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The per-tick geometry of local rows G (..., L, 2) (zero rows pad), h (..., L): (FIELDS, ...*L) slots for the graph and (...) whether the rows
-    admit no point."""
-    if h.shape[-1] == 0:  # no local rows: nothing to keep
+    """The per-tick geometry of local rows G (..., L, 2) (zero rows pad), h (..., L):
+    (FIELDS, ...*L) slots for the graph, and (...) whether the rows admit no point."""
+    L = h.shape[-1]
+    if L == 0:  # no local rows: nothing to keep
         return np.zeros((FIELDS, 0)), np.zeros(h.shape[:-1], bool)
     live = np.abs(G).sum(axis=-1) > 0
     d = np.stack([-G[..., 1], G[..., 0]], axis=-1)  # along each row's line
@@ -58,16 +59,18 @@ def local_polygon(G: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     out[3], out[4] = p0[..., 0], p0[..., 1]
     out[5] = np.where(segment, np.maximum(t_min, -1e300), 1.0)  # empty: [1, 0]
     out[6] = np.where(segment, np.minimum(t_max, 1e300), 0.0)
-    for base, t, i, end in ((7, t_lo, i_lo, t_min), (12, t_hi, i_hi, t_max)):
+    ratio = (gap / safe).reshape(-1, L, L)
+    rows, lines = np.arange(len(ratio))[:, None], np.arange(L)[None, :]
+    flat_G = G.reshape(-1, L, 2)
+    for base, i, end in ((7, i_lo, t_min), (12, i_hi, t_max)):
         ok = segment & np.isfinite(end)
-        exact = np.take_along_axis(np.where(np.isfinite(t), gap / safe, 0.0), i[..., None], -1)
+        exact = ratio[rows, lines, i.reshape(-1, L)].reshape(i.shape)[..., None]
         corner = p0 + exact * d  # on both lines (without the slack)
-        other = np.take_along_axis(G, i[..., None].repeat(2, axis=-1), axis=-2)
+        other = flat_G[rows, i.reshape(-1, L)].reshape(G.shape)
         out[base], out[base + 1] = np.where(ok, corner[..., 0], 0), np.where(ok, corner[..., 1], 0)
         out[base + 2], out[base + 3] = other[..., 0], other[..., 1]
         out[base + 4] = ok
-    lead = h.shape[:-1]
-    return out.reshape(FIELDS, -1), live.any(axis=-1) & ~segment.any(axis=-1).reshape(lead)
+    return out.reshape(FIELDS, -1), live.any(axis=-1) & ~segment.any(axis=-1)
 
 
 def _slot_candidates() -> ca.Function:
