@@ -6,8 +6,8 @@ On the same seeded herding states, in the same process: the centralized tick (ro
 ``HerdingController.solve``) and what one dog of the ``distributed`` kind computes per tick
 in its own process: the rows (every dog evaluates them: it sees every pose), their split,
 and ``--rounds`` ADMM rounds of its own (one local QP and one sharing step each), both
-round by round in numpy (the baseline) and as its process runs them (the first in numpy,
-the rest compiled up to one that needs its local QP, ``own_rounds``).  Prints medians and
+round by round in numpy (the baseline) and as its process runs them (compiled, a round in
+numpy where the compiled local QP proves no answer: ``own_rounds``).  Prints medians and
 the ratios.
 """
 
@@ -33,11 +33,10 @@ def numpy_rounds(copy: SharingADMM, rows, proposals, rounds: int, start: int = 0
 
 def process_rounds(copy: SharingADMM, rows, proposals, rounds: int) -> None:
     """Dog 0's rounds as its process runs them (``DistributedPolicy._rounds``)."""
-    numpy_rounds(copy, rows, proposals, 1)
-    done, compiled = 1, True
+    done, compiled = 0, True
     while done < rounds:
         if compiled:
-            n = own_rounds(copy, rows, rounds - done)[0]
+            n = own_rounds(copy, rows, rounds - done, proposals)[0]
             done, compiled = done + n, n > 0
             proposals[0] = copy.proposals[0]
         if done < rounds:

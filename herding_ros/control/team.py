@@ -242,17 +242,18 @@ class DistributedPolicy(TeamPolicy):
         """The tick's rounds, each member on its own copy with what reached it (``own``
         filled with the members' proposals); whether a member's local rows failed.
 
-        A process running one dog over ROS hears its teammates between ticks, so from
-        its second round on their proposals are held: those rounds are compiled
-        (``own_rounds``) up to one whose local QP they leave to numpy; after that round
-        compiled again, until a call does none (the rest of the tick in numpy)."""
+        A process running one dog over ROS hears its teammates between ticks, so their
+        proposals are held through the tick: its rounds are compiled (``own_rounds``) up
+        to one whose local QP they leave to numpy; after that round compiled again,
+        until a call does none (the rest of the tick in numpy)."""
         failed, r = False, 0
         compiled = self.network is None and len(self.members) == 1
         while r < self.iterations:
-            if compiled and r >= 1:
+            if compiled:
                 k = self.members[0]
+                view = self._view(k, t0, own)
                 mode = self.controller.compile_mode
-                done, stranded = own_rounds(self.copies[k], rows, self.iterations - r, mode)
+                done, stranded = own_rounds(self.copies[k], rows, self.iterations - r, view, mode)
                 r, compiled, failed = r + done, done > 0, failed or stranded
                 own[k] = self.copies[k].proposals[k]
                 if r == self.iterations:

@@ -109,16 +109,15 @@ def _slot_candidates() -> ca.Function:
 
 
 def _candidates(n_local: int) -> ca.Function:
-    """(H, q, slots, empty) -> [u; unresolved] from the slots' candidates (their mean:
-    every proved candidate is the unique optimum), zero for rows with no point."""
+    """(H, q, slots) -> [u; unresolved] from the slots' candidates (their mean: every
+    proved candidate is the unique optimum)."""
     H, q = ca.MX.sym('H', 2, 2), ca.MX.sym('q', 2)
-    slots, empty = ca.MX.sym('slots', FIELDS, n_local), ca.MX.sym('empty')
+    slots = ca.MX.sym('slots', FIELDS, n_local)
     _, proved, points = _slot_candidates().map(n_local)(H, q, slots)
     flags = ca.vec(proved)
     count = ca.sum1(flags)
-    u = ca.if_else(empty > 0.5, ca.MX.zeros(2), (points @ flags) / ca.fmax(count, 1.0))
-    unresolved = ca.logic_and(count < 0.5, empty < 0.5)
-    return ca.Function('local_candidates', [H, q, slots, empty], [ca.vertcat(u, unresolved)])
+    u = (points @ flags) / ca.fmax(count, 1.0)
+    return ca.Function('local_candidates', [H, q, slots], [ca.vertcat(u, count < 0.5)])
 
 
 def local_optimum_function(n_local: int) -> ca.Function:
@@ -141,7 +140,10 @@ def local_optimum_function(n_local: int) -> ca.Function:
         return ca.Function('local_optimum', [H, q, slots, empty], [u0, ca.MX(0)])
     excess = slots[0, :] * u0[0] + slots[1, :] * u0[1] - slots[2, :]
     free = ca.logic_and(ca.mmax(excess) <= FEASIBLE, empty < 0.5)
-    found = ca.if_else(free, ca.vertcat(u0, 0), _candidates(n_local)(H, q, slots, empty), True)
+    quick = ca.vertcat(ca.if_else(empty > 0.5, ca.MX.zeros(2), u0), 0)  # no point: zero
+    found = ca.if_else(
+        ca.logic_or(free, empty > 0.5), quick, _candidates(n_local)(H, q, slots), True
+    )
     return ca.Function(
         'local_optimum',
         [H, q, slots, empty],

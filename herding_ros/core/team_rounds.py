@@ -1,25 +1,26 @@
-"""The perfect network's ADMM rounds, compiled: a tick's rounds in one call.
+"""The team's ADMM rounds, compiled: a tick's rounds in one call.
 
-On a perfect network in simulation every dog's copy of the ADMM state is the same,
-so one copy proposes for every dog (``SharingADMM.propose_all``) and agrees
-(``SharingADMM.agree``).  A round is a few small matrix products, and in numpy
-their per-call cost, not the arithmetic, is the round's cost: twenty rounds cost
-several centralized ticks.  Here the same round is written once in CasADi, with
-every dog's free local optimum (the local QP's answer whenever it keeps the dog's
-local rows), the sharing step, the dual step and the residual balancing of rho,
-and ``mapaccum`` chains ``iterations`` of them into one generated C function.
+A round is a few small matrix products, and in numpy their per-call cost, not the
+arithmetic, is the round's cost: twenty rounds cost several centralized ticks.  Here
+the same round (``SharingADMM.propose_all``/``propose`` and ``agree``: every dog's
+local QP, the sharing step, the dual step and the residual balancing of rho) is
+written once in CasADi, and ``mapaccum`` chains a chunk of them into one generated C
+function.  Two places run them:
 
-A dog's local QP is solved in the graph where its answer has at most one active
-row (``_local_optimum``: the free optimum, or the optimum on the line of a row the
-free optimum breaks); a corner of two local rows, or rows that cannot all hold, is
-left to numpy's exact ``local_qp`` (``propose_all``).  Each round says whether it
-left one; the rounds are taken up to the first that did, and that round runs in
-numpy.  The answer is the numpy rounds' answer up to rounding (tested).
+* ``shared_rounds``: the perfect network in simulation, where every dog's copy of the
+  state is the same and one copy proposes for every dog;
+* ``own_rounds``: a ROS process running one dog, whose teammates' proposals (heard
+  before the tick) are held through the tick's rounds.
 
-Sizes are padded (coupled rows to the next power of two with rows 0 <= 1, local
-rows likewise) so that the rows a tick drops or adds do not each compile a
-function of their own; a padded row stays at zero in every round.  A call runs at
-most ``CHUNK`` rounds, so a round left to numpy wastes at most a chunk.
+A dog's local QP is solved in the graph where a candidate proves its optimum
+(``local_polygon``); where none does, that round runs in numpy (exact ``local_qp``,
+or the relaxation), and the compiled rounds resume after it.  The answer is the
+numpy rounds' answer up to rounding (tested).
+
+Sizes are padded (coupled and local rows to the next power of two, with rows
+0 <= 1) so that the rows a tick drops or adds do not each compile a function of
+their own; a padded row stays at zero in every round.  A call runs at most
+``CHUNK`` rounds, so a round left to numpy wastes at most a chunk.
 """
 
 from __future__ import annotations
@@ -115,8 +116,10 @@ def _every_dog_round(n_rows: int, n_dogs: int, n_local: int) -> ca.Function:
 
 
 def _one_dog_round(n_rows: int, n_local: int) -> ca.Function:
-    """One round of one dog's ``propose`` and ``agree`` with its teammates' proposals
-    held (their contribution ``others`` = C_-k u_-k): what a dog's own process runs.
+    """One round of one dog's ``propose`` and ``agree``: what a dog's own process runs.
+    The teammates' contribution C_-k u_-k is ``before`` when it proposes (the round's
+    own input: a tick's first round proposes on the last tick's view) and ``others``
+    when it agrees (what it heard before the tick, held).
 
     state = [u_k (2), zbar (R), w (R), rho, rounds] -> state', [unresolved, stranded,
     primal, dual].
@@ -124,17 +127,19 @@ def _one_dog_round(n_rows: int, n_local: int) -> ca.Function:
     R, L = n_rows, n_local
     x, u, zbar, w, rho, rounds = _state(2, R)
     Ck, others = ca.MX.sym('columns', R, 2), ca.MX.sym('others', R)
+    before = ca.MX.sym('before', R)
     b, price = ca.MX.sym('b', R), ca.MX.sym('price', R)
     nominal, m = ca.MX.sym('nominal', 2), ca.MX.sym('n_dogs')
     slots, empty = ca.MX.sym('local', FIELDS, L), ca.MX.sym('empty')
-    s = zbar - w - (others + Ck @ u) / m
+    s = zbar - w - (before + Ck @ u) / m
     u, unresolved = _proposals(Ck.T @ Ck, u, Ck.T @ s, nominal, rho, slots, empty, 1, L)
     xbar = (others + Ck @ u) / m
     z, w, rho, rounds, primal, dual = _agree(xbar, zbar, w, rho, rounds, b, price, m)
-    names = ['state', 'columns', 'others', 'b', 'price', 'nominal', 'n_dogs', 'local', 'empty']
+    names = ['state', 'columns', 'before', 'others', 'b', 'price', 'nominal', 'n_dogs']
+    names += ['local', 'empty']
     return ca.Function(
         'team_own_round',
-        [x, Ck, others, b, price, nominal, m, slots, empty],
+        [x, Ck, before, others, b, price, nominal, m, slots, empty],
         [ca.vertcat(u, z, w, rho, rounds), ca.vertcat(unresolved, empty, primal, dual)],
         names,
         ['next', 'diagnostics'],
@@ -164,6 +169,8 @@ class CompiledRounds:
             one, self.n_u = _every_dog_round(n_rows, n_dogs, n_local), 2 * n_dogs
         chain = one.mapaccum(one.name() + 's', iterations, [0], [0])
         args = [ca.MX.sym(one.name_in(i), one.sparsity_in(i)) for i in range(one.n_in())]
+        if n_dogs is None:  # each round's own 'before'
+            args[one.index_in('before')] = ca.MX.sym('before', n_rows, iterations)
         fn = ca.Function(chain.name(), args, chain(*args))
         fn, self.compiled = maybe_compile(fn, compile)
         self._fn = BufferedFunction(fn)
@@ -217,16 +224,28 @@ class CompiledRounds:
         self._set('nominal', rows.nominal.reshape(-1))
         self._local(*rows.padded_local(), (self.m,))
 
-    def load_own(self, rows: TeamRows, k: int, proposals: np.ndarray) -> None:
-        """Write dog k's rows, and its teammates' held ``proposals`` (m, 2) as their
-        contribution to the coupled rows."""
+    def load_own(self, rows: TeamRows, k: int, before: np.ndarray, view: np.ndarray) -> None:
+        """Write dog k's rows and its teammates' contribution: from the proposals
+        ``before`` (m, 2) in the first round's proposal, from ``view`` (m, 2, what it
+        heard) everywhere else."""
         self._rows(rows, rows.columns(k))
-        held = proposals.copy()
-        held[k] = 0.0
-        self._set('others', rows.coupled @ held.reshape(-1), len(rows.b))
+        R = len(rows.b)
+        held, old = view.copy(), before.copy()
+        held[k] = old[k] = 0.0
+        others = rows.coupled @ held.reshape(-1)
+        self._set('others', others, R)
+        first = np.zeros((self.K, self.R))  # (K, R): round by round, C-order = R x K 'F'
+        first[:, :R] = others
+        first[0, :R] = rows.coupled @ old.reshape(-1)
+        self._set('before', first.reshape(-1))
         self._set('nominal', rows.nominal[k])
         self._set('n_dogs', rows.n_dogs)
         self._local(*rows.local[k], ())
+
+    def hold(self) -> None:
+        """Every round from now on proposes on the held view (after a tick's first)."""
+        before = self._fn.inputs[self._names.index('before')].reshape(self.K, self.R)
+        before[:] = self._fn.inputs[self._names.index('others')]
 
     def run(self, copy: SharingADMM, n_coupled: int, k: int | None = None):
         """From ``copy``'s state (dog k's proposal alone when k is given): every round's
@@ -255,15 +274,21 @@ class CompiledRounds:
 
 
 def own_rounds(
-    copy: SharingADMM, rows: TeamRows, iterations: int, compile: str | bool = 'auto'
+    copy: SharingADMM,
+    rows: TeamRows,
+    iterations: int,
+    view: np.ndarray,
+    compile: str | bool = 'auto',
 ) -> tuple[int, bool]:
-    """Up to ``iterations`` rounds of dog ``copy.k`` with its teammates' proposals as
-    ``copy`` holds them, compiled, stopping before the first round whose local QP they
-    leave to numpy.  (The rounds done, whether its local rows admitted no point.)"""
+    """Up to ``iterations`` rounds of dog ``copy.k`` from a tick's first: it proposes on
+    ``copy``'s proposals, then agrees, and proposes from then on, with its teammates'
+    proposals as ``view`` (m, 2) holds them (what it heard before the tick).  Compiled,
+    stopping before the first round whose local QP they leave to numpy.  (The rounds
+    done, whether its local rows admitted no point.)"""
     k, n_coupled = copy.k, len(rows.b)
     chunk = min(iterations, CHUNK)
     fn = compiled_rounds(_padded(n_coupled), None, _padded(len(rows.local[k][1])), chunk, compile)
-    fn.load_own(rows, k, copy.proposals)
+    fn.load_own(rows, k, copy.proposals, view)
     done, failed = 0, False
     while done < iterations:
         states, diag = fn.run(copy, n_coupled, k)
@@ -271,6 +296,9 @@ def own_rounds(
         free, stranded = _resolved(diag[:left], copy.relax)
         failed |= stranded
         if free:
+            if done == 0:  # its first agreement: the teammates as heard
+                copy.proposals[:] = view
+                fn.hold()
             fn.take(copy, states[free - 1], diag[free - 1], n_coupled, k)
             done += free
         if free < left and not fn.complete():
