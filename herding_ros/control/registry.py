@@ -48,6 +48,7 @@ from herding_ros.control.settings import (
     mapping,
 )
 from herding_ros.control.team import (
+    ROUNDS_PER_ZONE,
     AllocatedPolicy,
     DistributedPolicy,
     TeamNetwork,
@@ -230,6 +231,14 @@ class ControlSpec(
         return 2.0 * (self.robot_radius + self.offset_distance) + self.closing_distance(
             2.0 * (self.dog_max_speed or 0.0)
         )
+
+    @property
+    def rounds_per_tick(self) -> int:
+        """The distributed kind's ADMM rounds per tick: ``team_iterations``, or for 'auto'
+        ROUNDS_PER_ZONE for each protected zone and pen (at least one zone's worth)."""
+        if self.team_iterations != 'auto':
+            return self.team_iterations
+        return ROUNDS_PER_ZONE * max(1, len(self.zones) + len(self.pens))
 
     @property
     def collision_clearance(self) -> float:
@@ -435,7 +444,7 @@ def team_policy(k: ControllerKind, base, controller, spec: ControlSpec, members)
     every dog, talking over the seeded TeamNetwork; over ROS the given members, who
     hear their teammates through ``TeamPolicy.hear``."""
     policy = k.team(
-        base, controller, spec.team_iterations, spec.control_rate, members, spec.team_tolerance
+        base, controller, spec.rounds_per_tick, spec.control_rate, members, spec.team_tolerance
     )
     if members is None:
         policy.network = TeamNetwork(controller.n_dogs, spec.group('team network'), spec.seed)

@@ -367,13 +367,16 @@ class TeamSettings(SettingsGroup):
         "nominal the dogs split, 'paper' or 'practical'",
         choices=('paper', 'practical'),
     )
-    team_iterations: int = setting(
-        20,
-        'distributed: ADMM rounds per tick, each one proposal per dog on the team network',
+    team_iterations: Any = setting(
+        'auto',
+        'distributed: ADMM rounds per tick, each one proposal per dog on the team network '
+        "('auto': 20 for each protected zone and pen; several zones share each dog and "
+        'need more rounds to agree)',
         '',
         1,
         100000,
         integer=True,
+        auto=True,
     )
     team_tolerance: float = setting(
         0.0,

@@ -37,6 +37,11 @@ from herding_ros.core.team_rounds import own_rounds, shared_rounds
 #: distance by more than this fraction: dogs do not swap sheep at every tick.
 REALLOCATION_GAIN = 0.2
 
+#: ADMM rounds per tick for each protected zone and pen ('auto' team_iterations): one
+#: zone's rows agree in 20 rounds; with two zones 20 rounds lost 10 points against the
+#: centralized QP on the speed-limited two-zones family and 40 matched it (docs/results).
+ROUNDS_PER_ZONE = 20
+
 #: The network that delivers every proposal at once (the settings' defaults).
 PERFECT_NETWORK = TeamNetworkSettings()
 
