@@ -321,3 +321,17 @@ def test_a_lossy_network_reaches_the_simulated_dogs(kind):
         runs.append(np.array(out))
     assert np.abs(runs[0]).max() > 0.1  # the zone rows bind: teammates' proposals matter
     assert not np.allclose(runs[0], runs[1]) and np.array_equal(runs[1], runs[2])
+
+
+def test_auto_rounds_grow_with_the_zones_where_every_round_is_exchanged():
+    """'auto': 20 rounds for each zone and pen in simulation (every round's proposals
+    exchanged), 20 over ROS (teammates heard once a tick); a number is taken as it is."""
+    two = dict(controller='distributed', zones=[(0.0, 0.0, 0.3), (1.5, 0.0, 0.3)])
+    spec = ControlSpec(**two, pens=[(0.5, 0.5, 1.5)])
+    assert spec.team_iterations == 'auto'
+    assert spec.rounds_per_tick() == 60 and spec.rounds_per_tick(exchanged=False) == 20
+    assert ControlSpec(controller='distributed').rounds_per_tick() == 20
+    assert ControlSpec(**two, team_iterations=7).rounds_per_tick(exchanged=False) == 7
+    sheep, dogs = _state(np.random.default_rng(1), 3, 2)
+    assert make_policy(ControlSpec(**two), sheep, dogs).iterations == 40
+    assert make_policy(ControlSpec(**two), sheep, dogs, team_members=[0]).iterations == 20

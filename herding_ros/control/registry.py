@@ -232,13 +232,16 @@ class ControlSpec(
             2.0 * (self.dog_max_speed or 0.0)
         )
 
-    @property
-    def rounds_per_tick(self) -> int:
+    def rounds_per_tick(self, exchanged: bool = True) -> int:
         """The distributed kind's ADMM rounds per tick: ``team_iterations``, or for 'auto'
-        ROUNDS_PER_ZONE for each protected zone and pen (at least one zone's worth)."""
+        ROUNDS_PER_ZONE for each protected zone and pen where every round's proposals are
+        exchanged (simulation), one zone's worth where a process hears its teammates once
+        a tick (ROS: its rounds within a tick run on proposals a tick old, and more of
+        them measured worse, docs/results/team.md)."""
         if self.team_iterations != 'auto':
             return self.team_iterations
-        return ROUNDS_PER_ZONE * max(1, len(self.zones) + len(self.pens))
+        zones = max(1, len(self.zones) + len(self.pens)) if exchanged else 1
+        return ROUNDS_PER_ZONE * zones
 
     @property
     def collision_clearance(self) -> float:
@@ -444,7 +447,12 @@ def team_policy(k: ControllerKind, base, controller, spec: ControlSpec, members)
     every dog, talking over the seeded TeamNetwork; over ROS the given members, who
     hear their teammates through ``TeamPolicy.hear``."""
     policy = k.team(
-        base, controller, spec.rounds_per_tick, spec.control_rate, members, spec.team_tolerance
+        base,
+        controller,
+        spec.rounds_per_tick(exchanged=members is None),
+        spec.control_rate,
+        members,
+        spec.team_tolerance,
     )
     if members is None:
         policy.network = TeamNetwork(controller.n_dogs, spec.group('team network'), spec.seed)

@@ -370,8 +370,8 @@ class TeamSettings(SettingsGroup):
     team_iterations: Any = setting(
         'auto',
         'distributed: ADMM rounds per tick, each one proposal per dog on the team network '
-        "('auto': 20 for each protected zone and pen; several zones share each dog and "
-        'need more rounds to agree)',
+        "('auto': 20 for each protected zone and pen where every round is exchanged, "
+        'in simulation; 20 over ROS, where a process hears its teammates once a tick)',
         '',
         1,
         100000,
