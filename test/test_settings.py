@@ -125,3 +125,22 @@ def test_bad_sets_exit_2_by_name_in_herding_sim_and_the_study(name, value, tmp_p
         err = capsys.readouterr().err
         assert exc.value.code == 2, (main.__module__, err)
         assert name.split('.')[-1] in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_numbers_written_without_a_point_are_numbers(tmp_path):
+    """1e-4 is a number in --set and in files (PyYAML alone reads it as a string, which
+    the setting would refuse); a quoted one stays text and is refused by name."""
+    from herding_ros.sim.scenario import load_scenario, parse_set
+
+    assert parse_set('team_tolerance=1e-4') == {'team_tolerance': 1e-4}
+    scenario = load_scenario(_write(tmp_path, 'team_tolerance: 1e-4\ncomm_latency: 5E-2\n'))
+    assert scenario.team_tolerance == 1e-4 and scenario.comm_latency == 0.05
+    with pytest.raises(ValueError, match='team_tolerance'):
+        load_scenario(_write(tmp_path, "team_tolerance: '1e-4'\n"))
+
+
+def _write(tmp_path, text: str):
+    """A scenario file: two sheep, a dog, and ``text``."""
+    path = tmp_path / 'scenario.yaml'
+    path.write_text('sheep: [[1.0, 0.5], [1.2, 0.4]]\ndogs: [[-0.5, 0.5]]\n' + text)
+    return path

@@ -31,6 +31,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 
+from herding_ros.sim.scenario import read_yaml
+
 #: How long discovery may take to show every node on a quiet network (s): DDS
 #: announces a participant within a fraction of a second; a loaded Wi-Fi link is slower.
 DISCOVERY = 5.0
@@ -104,7 +106,7 @@ def _call(ctl: Client, srv_type, name: str, request, timeout: float):
 def _parameter(key: str, text: str) -> Parameter:
     """A Parameter whose type follows the text read as YAML (0.2 -> double, [1, 2] -> array)."""
     try:
-        value = yaml.safe_load(text)
+        value = read_yaml(text)
     except yaml.YAMLError:
         value = text
     if isinstance(value, int) and not isinstance(value, bool):

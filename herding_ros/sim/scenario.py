@@ -252,13 +252,30 @@ def deep_merge(base: dict, update: dict) -> dict:
     return out
 
 
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, and floats written without a point (``1e-4``): YAML 1.2
+    reads them as numbers, PyYAML's YAML 1.1 as strings, which a setting then refuses."""
+
+
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$'),
+    list('-+0123456789'),
+)
+
+
+def read_yaml(stream):
+    """YAML as every settings file and ``--set`` value is read (see ``_Loader``)."""
+    return yaml.load(stream, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+
+
 def parse_set(text: str) -> dict:
     """``a.b=value`` -> {'a': {'b': value}}; the value is read as YAML (numbers, null, lists)."""
     key, sep, raw = text.partition('=')
     if not sep or not key.strip():
         raise ValueError(f'--set needs key=value, got {text!r}')
     try:
-        value = yaml.safe_load(raw)
+        value = read_yaml(raw)
     except yaml.YAMLError as exc:
         raise ValueError(f'--set {key}: cannot read {raw!r} ({exc.problem})') from None
     for part in reversed(key.strip().split('.')):
@@ -281,7 +298,7 @@ def load_scenario(path: str | Path) -> Scenario:
     """Load a scenario YAML file (see config/arena.yaml)."""
     path = Path(path)
     with path.open() as fh:
-        data = yaml.safe_load(fh)
+        data = read_yaml(fh)
     return scenario_from_dict(data or {}, str(path))
 
 

@@ -13,9 +13,7 @@ from __future__ import annotations
 from dataclasses import fields
 from pathlib import Path
 
-import yaml
-
-from herding_ros.sim.scenario import Scenario, config_dir, deep_merge, parse_set
+from herding_ros.sim.scenario import Scenario, config_dir, deep_merge, parse_set, read_yaml
 
 #: The study-only keys (each family's geometry) with the rule each value must meet.
 PAPER_GEOMETRY = {
@@ -79,11 +77,11 @@ def load_config(paths=None, sets=(), family: str = 'adversarial') -> dict:
     base, geometry = FAMILY_CONFIG[family]
     geometry = {**geometry, 'model_error': 'model_error'}
     with open(config_dir() / base) as fh:
-        config = {**COMMON_KEYS, **(yaml.safe_load(fh) or {})}
+        config = {**COMMON_KEYS, **(read_yaml(fh) or {})}
     paths = [] if paths is None else [paths] if isinstance(paths, (str, Path)) else list(paths)
     for one in paths:
         with open(one) as fh:
-            user = yaml.safe_load(fh) or {}
+            user = read_yaml(fh) or {}
         if not isinstance(user, dict):
             raise ValueError(f'{one}: expected a mapping of study keys')
         _known(user, str(one), geometry)
