@@ -156,7 +156,7 @@ def compiled_rounds(
 
 
 class CompiledRounds:
-    """``iterations`` free rounds of one copy in one call, for padded sizes: every
+    """``iterations`` rounds of one copy in one call, for padded sizes: every
     dog's proposals (``n_dogs`` given) or one dog's (None)."""
 
     def __init__(
