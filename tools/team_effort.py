@@ -11,12 +11,13 @@ median effort per run for both kinds.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import statistics
 import sys
 from collections import defaultdict
 from pathlib import Path
+
+from herding_ros.study.results import read_rows
 
 #: A run whose dogs drove farther than this [m] ran away (a bounded arena is a few metres).
 RUNAWAY = 1000.0
@@ -29,15 +30,15 @@ def main(argv=None) -> int:
     p.add_argument('--baseline', default='paper')
     args = p.parse_args(argv)
     try:
-        with open(args.study / 'results.csv', newline='') as f:
-            rows = list(csv.DictReader(f))
-    except OSError as exc:
+        rows = read_rows(args.study / 'results.csv')
+    except (OSError, ValueError) as exc:
         print(f'team_effort: cannot read {args.study / "results.csv"}: {exc}', file=sys.stderr)
         return 2
     pairs: dict = defaultdict(dict)
     for row in rows:
         key = (row['scenario'], row['collision'], row['n_sheep'], row['n_dogs'], row['run'])
-        pairs[key][row['controller']] = float(row['dog_effort'] or 'nan')
+        effort = row['dog_effort']
+        pairs[key][row['controller']] = math.nan if effort is None else effort
     both = [v for v in pairs.values() if args.kind in v and args.baseline in v]
     if not both:
         print(f'team_effort: no run of both {args.kind} and {args.baseline}', file=sys.stderr)
