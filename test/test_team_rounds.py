@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from test_team import _state
 
 from herding_ros import ControlSpec, make_policy
 from herding_ros.control import team
@@ -21,12 +22,6 @@ def numpy_rounds(copy, rows, iterations, tolerance=0.0, compile='auto'):
         if max(copy.residuals) < tolerance:
             break
     return copy.proposals.copy(), failed
-
-
-def _state(rng, n, m):
-    r, a = rng.uniform(0.45, 0.9, n), rng.uniform(-np.pi, np.pi, n)
-    sheep = np.c_[r * np.cos(a), r * np.sin(a)]
-    return sheep, sheep.mean(axis=0) + rng.uniform(-0.8, 0.8, (m, 2))
 
 
 def _commands(monkeypatch, rounds, spec, sheep, dogs, ticks=12):
