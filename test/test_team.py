@@ -200,6 +200,25 @@ def test_a_tick_ends_its_rounds_once_the_residuals_fall_below_the_tolerance():
     assert np.abs(a.u - b.u).max() < 1e-2 * max(1.0, np.abs(a.u).max())
 
 
+def test_agreed_rows_hold_without_a_tolerance():
+    """Once a tick's rounds have agreed (primal residual under the margin), every hard
+    coupled row holds at the command exactly: the agreement is made that far inside the
+    rows.  Without the margin the converged command sits on either side of an active row
+    by rounding (a sheep held on the boundary then counts as a breach): with
+    ``AGREEMENT_MARGIN`` 0 this test fails on these states."""
+    kw = dict(p1=3.0, p2=3.0, dog_separation=None)
+    spec = ControlSpec(controller='distributed', **kw)
+    ctrl = build_controller(spec, 2, 6, compile=False)
+    violations = []
+    for sheep, dogs, _ in _solved_pairs(kw, 2, 6, 8, seed=26):
+        policy = make_policy(spec, sheep, dogs, ctrl)
+        for _ in range(30):  # the same state, tick after tick: warm-started rounds agree
+            out = policy(sheep, dogs)
+        assert policy.copies[0].residuals[0] * 6 < team_qp.FEASIBLE
+        violations.append(out.max_violation)
+    assert max(violations) == 0.0
+
+
 def test_split_rows_hold_each_dogs_share():
     """A dog-dog row a1 u1 + a2 u2 <= b becomes a_k u_k <= b / 2 for each dog (rows at
     unit norm, as the QP holds them)."""

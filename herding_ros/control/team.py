@@ -30,7 +30,7 @@ import numpy as np
 from herding_ros.control.settings import TeamNetworkSettings
 from herding_ros.core.qp import INF, BarrierQP
 from herding_ros.core.result import ControlResult
-from herding_ros.core.team_qp import SharingADMM, local_qp, split_rows
+from herding_ros.core.team_qp import FEASIBLE, SharingADMM, local_qp, split_rows
 from herding_ros.core.team_rounds import own_rounds, shared_rounds
 
 #: A new allocation replaces the current one only when it shortens the total dog-sheep
@@ -41,6 +41,12 @@ REALLOCATION_GAIN = 0.2
 #: zone's rows agree in 20 rounds; with two zones 20 rounds lost 10 points against the
 #: centralized QP on the speed-limited two-zones family and 40 matched it (docs/results).
 ROUNDS_PER_ZONE = 20
+
+#: The distributed dogs agree on each hard coupled row this far inside its bound (m/s on
+#: the unit rows): the rounds end with a residual of about this size, and a sheep the rows
+#: hold on a zone's boundary (h decays to 0) would otherwise settle that residual on the
+#: wrong side, a breach of 1e-15 to 1e-11 m the centralized QP's ties do not show.
+AGREEMENT_MARGIN = FEASIBLE
 
 #: The network that delivers every proposal at once (the settings' defaults).
 PERFECT_NETWORK = TeamNetworkSettings()
@@ -203,7 +209,8 @@ class DistributedPolicy(TeamPolicy):
         self._ticks += 1
         tick, A, b, price, split = self.team_rows(sheep_xy, dog_xy)
         box = self.controller.velocity_box
-        rows = split_rows(A, b, price, self.controller.n_dogs, split, box, tick.u_nominal)
+        exact = split_rows(A, b, price, self.controller.n_dogs, split, box, tick.u_nominal)
+        rows = exact.inside(AGREEMENT_MARGIN)
         for k in self.members:
             if k not in self.copies or len(self.copies[k].zbar) != len(rows.b):
                 relax = self.controller.qp_settings.relax_penalty
@@ -231,7 +238,7 @@ class DistributedPolicy(TeamPolicy):
         u[self.members] = own[self.members]
         relaxed = sum(self.copies[k].relaxations for k in self.members) > relaxations
         status = 'infeasible' if failed else 'relaxed' if relaxed else 'solved'
-        return self._result(tick, u, status, rows.violation(u), self.iterations)
+        return self._result(tick, u, status, exact.violation(u), self.iterations)
 
     def _shared_rounds(self, rows) -> tuple[np.ndarray, bool]:
         """The tick's rounds on one copy that every dog follows after them; (proposals,

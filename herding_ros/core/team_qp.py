@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -125,6 +125,10 @@ class TeamRows:
             return False
         G, h = self.padded_local()
         return not ((G @ u[:, :, None])[:, :, 0] > h + FEASIBLE).any()
+
+    def inside(self, margin: float) -> 'TeamRows':
+        """These rows with every hard coupled row's bound pulled in by ``margin`` [m/s]."""
+        return replace(self, b=self.b - margin * (self.price == 0))
 
     def violation(self, u: np.ndarray) -> float:
         """Largest violation of a hard coupled row by u (m, 2) [m/s]."""
