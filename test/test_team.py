@@ -231,6 +231,18 @@ def test_split_rows_hold_each_dogs_share():
         np.testing.assert_allclose(h * np.sqrt(2), [0.2])
 
 
+def test_a_margin_pulls_the_hard_coupled_rows_in_and_violation_reads_their_own_bound():
+    """Hard coupled rows are agreed on ``margin`` inside b; soft ones keep their b; a
+    command is judged against the rows' own bound."""
+    A = np.array([[1.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 1.0]]) / np.sqrt(2)
+    rows = split_rows(A, np.array([0.5, 0.5]), np.array([0.0, 4.0]), 2, margin=1e-3)
+    np.testing.assert_allclose(rows.b, [0.5 - 1e-3, 0.5])
+    np.testing.assert_allclose(rows.bound, [0.5, 0.5])
+    at_bound = np.array([[0.25, 0.0], [0.25, 0.0]]) * np.sqrt(2)  # row 0 exactly at b
+    assert rows.violation(at_bound) < 1e-12
+    assert abs(rows.violation(1.1 * at_bound) - 0.05) < 1e-12
+
+
 def test_the_team_network_delays_drops_and_limits_by_seed():
     perfect = TeamNetwork(2, TeamNetworkSettings())
     perfect.send(0, 0.0, np.array([1.0, 2.0]))

@@ -209,8 +209,8 @@ class DistributedPolicy(TeamPolicy):
         self._ticks += 1
         tick, A, b, price, split = self.team_rows(sheep_xy, dog_xy)
         box = self.controller.velocity_box
-        exact = split_rows(A, b, price, self.controller.n_dogs, split, box, tick.u_nominal)
-        rows = exact.inside(AGREEMENT_MARGIN)
+        m, margin = self.controller.n_dogs, AGREEMENT_MARGIN
+        rows = split_rows(A, b, price, m, split, box, tick.u_nominal, margin)
         for k in self.members:
             if k not in self.copies or len(self.copies[k].zbar) != len(rows.b):
                 relax = self.controller.qp_settings.relax_penalty
@@ -224,8 +224,10 @@ class DistributedPolicy(TeamPolicy):
             # where the rounds would converge.  Only on a perfect network: where proposals
             # arrive late (a lossy network, ROS) the rounds run on what each dog heard, and
             # skipping them there measured worse (docs/results/team.md).
-            for k in self.members:
-                self.copies[k].settle(rows, rows.nominal)
+            first = self.copies[self.members[0]]
+            first.settle(rows, rows.nominal)
+            for k in self.members[1:]:
+                self.copies[k].follow(first)
             return self._result(tick, rows.nominal.copy(), 'solved', 0.0, 0)
         own = np.zeros((self.controller.n_dogs, 2))
         failed = False
@@ -238,7 +240,7 @@ class DistributedPolicy(TeamPolicy):
         u[self.members] = own[self.members]
         relaxed = sum(self.copies[k].relaxations for k in self.members) > relaxations
         status = 'infeasible' if failed else 'relaxed' if relaxed else 'solved'
-        return self._result(tick, u, status, exact.violation(u), self.iterations)
+        return self._result(tick, u, status, rows.violation(u), self.iterations)
 
     def _shared_rounds(self, rows) -> tuple[np.ndarray, bool]:
         """The tick's rounds on one copy that every dog follows after them; (proposals,

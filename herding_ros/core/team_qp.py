@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -64,7 +64,8 @@ class TeamRows:
 
     ``coupled`` (R, 2m), ``b`` (R,), ``price`` (R,) slack price (0: hard) of the
     coupled rows; per dog k, ``local[k]`` = (G, h) of its local rows over u_k.
-    ``nominal`` (m, 2) the nominal inside the box (the QP's ``u_nom``).
+    ``nominal`` (m, 2) the nominal inside the box (the QP's ``u_nom``).  ``bound``:
+    the coupled rows' own b where ``b`` is pulled inside it (None: ``b``).
     """
 
     coupled: np.ndarray
@@ -72,6 +73,7 @@ class TeamRows:
     price: np.ndarray
     local: list[tuple[np.ndarray, np.ndarray]]
     nominal: np.ndarray
+    bound: np.ndarray | None = None
     _grams: np.ndarray | None = None
     _padded: tuple[np.ndarray, np.ndarray] | None = None
     _hessians: tuple | None = None
@@ -126,14 +128,11 @@ class TeamRows:
         G, h = self.padded_local()
         return not ((G @ u[:, :, None])[:, :, 0] > h + FEASIBLE).any()
 
-    def inside(self, margin: float) -> 'TeamRows':
-        """These rows with every hard coupled row's bound pulled in by ``margin`` [m/s]."""
-        return replace(self, b=self.b - margin * (self.price == 0))
-
     def violation(self, u: np.ndarray) -> float:
-        """Largest violation of a hard coupled row by u (m, 2) [m/s]."""
-        excess = self.coupled @ u.reshape(-1) - self.b
-        hard = (self.price == 0) & (self.b < INF / 2)
+        """Largest violation of a hard coupled row's own bound by u (m, 2) [m/s]."""
+        bound = self.b if self.bound is None else self.bound
+        excess = self.coupled @ u.reshape(-1) - bound
+        hard = (self.price == 0) & (bound < INF / 2)
         return float(max(excess[hard].max(initial=0.0), 0.0))
 
 
@@ -145,37 +144,56 @@ def split_rows(
     split: np.ndarray | None = None,
     box: float | None = None,
     nominal: np.ndarray | None = None,
+    margin: float = 0.0,
 ) -> TeamRows:
     """Sort the rows A u <= b (row slack ``price``, 0 for hard) by the dogs they involve.
 
     ``split`` marks rows (hard) that every dog in them holds for its share b / k.
-    ``box`` bounds each velocity component (four local rows per dog).
+    ``box`` bounds each velocity component (four local rows per dog).  ``margin``
+    [m/s] pulls every hard coupled row's b in (``TeamRows.bound`` keeps its own).
+
+    Each dog's local rows are written straight into the padded (m, L, 2) array the
+    rounds read, in row order with its box after them; ``local[k]`` is its unpadded
+    part (a view): one pass over the rows instead of one per dog.
     """
     A, b = np.asarray(A, float), np.asarray(b, float)
-    norms = np.linalg.norm(A, axis=1)
+    R, m = len(b), n_dogs
+    norms = np.sqrt(np.add.reduce(A * A, axis=1))  # np.linalg.norm(A, axis=1), bit for bit
     live = (norms > 1e-12) & (b < INF / 2)
     scale = 1.0 / np.where(live, norms, 1.0)
     An, bn = A * scale[:, None], b * scale
-    touched = np.abs(An).reshape(len(A), n_dogs, 2).max(axis=2) > 0
+    touched = np.abs(An).reshape(R, m, 2).max(axis=2) > 0
     count = touched.sum(axis=1)
-    split = np.zeros(len(A), bool) if split is None else np.asarray(split, bool)
+    split = np.zeros(R, bool) if split is None else np.asarray(split, bool)
     is_local = live & ((count == 1) & (price == 0) | split)
     is_coupled = live & ~is_local
-    local = []
-    for k in range(n_dogs):
-        rows = is_local & touched[:, k]
-        G = An[rows, 2 * k : 2 * k + 2]
-        h = np.where(split[rows], bn[rows] / np.maximum(count[rows], 1), bn[rows])
-        if box is not None:
-            G = np.vstack([G, np.eye(2), -np.eye(2)])
-            h = np.r_[h, np.full(4, box)]
-        local.append((G, h))
-    u_nom = np.zeros((n_dogs, 2)) if nominal is None else np.asarray(nominal, float).reshape(-1, 2)
+    dog, row = np.nonzero((is_local[:, None] & touched).T)  # by dog, then in row order
+    own = np.bincount(dog, minlength=m)
+    at = np.arange(len(dog)) - (np.cumsum(own) - own)[dog]
+    extra = 0 if box is None else 4
+    G = np.zeros((m, own.max(initial=0) + extra, 2))
+    h = np.ones(G.shape[:2])
+    G[dog, at] = An.reshape(R, m, 2)[row, dog]
+    h[dog, at] = np.where(split[row], bn[row] / np.maximum(count[row], 1), bn[row])
+    if box is not None:
+        k, j, rows = _box_rows(m)
+        G[k, own[k] + j] = rows
+        h[k, own[k] + j] = box
+    local = [(G[k, : own[k] + extra], h[k, : own[k] + extra]) for k in range(m)]
+    u_nom = np.zeros((m, 2)) if nominal is None else np.asarray(nominal, float).reshape(-1, 2)
     if box is not None:
         u_nom = np.clip(u_nom, -box, box)
-    coupled = An[is_coupled]
-    prices = np.asarray(price, float)[is_coupled] / 1.0
-    return TeamRows(coupled, bn[is_coupled], prices, local, u_nom)
+    prices = np.asarray(price, float)[is_coupled]
+    bound = bn[is_coupled]
+    pulled = bound - margin * (prices == 0)
+    return TeamRows(An[is_coupled], pulled, prices, local, u_nom, bound, _padded=(G, h))
+
+
+@functools.lru_cache(maxsize=16)
+def _box_rows(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where m dogs' box rows go after their own rows (dog, place after them) and the rows."""
+    k = np.repeat(np.arange(m), 4)
+    return k, np.tile(np.arange(4), m), np.tile(np.r_[np.eye(2), -np.eye(2)], (m, 1))
 
 
 def local_qp(H: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:
