@@ -143,6 +143,7 @@ class TeamPolicy:
             split = np.zeros(controller.n_rows, bool)
             split[controller.rows.slices['dog_separation']] = True
         self._split = split
+        self._marked: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def seen_by(self, k: int, t: float, view: np.ndarray, own: np.ndarray) -> np.ndarray:
         """``view`` (m, 2) with what dog k knows at time t written in: in simulation the
@@ -168,12 +169,23 @@ class TeamPolicy:
     def team_rows(self, sheep_xy, dog_xy):
         ctrl = self.controller
         tick, A, b = ctrl.qp_rows(sheep_xy, dog_xy, self.base.nominal(sheep_xy, dog_xy))
-        soft = np.zeros(len(b), bool)
-        soft[: ctrl.n_rows] = ctrl.rows.soft
-        price = np.where(soft, ctrl.qp_settings.slack_penalty or 0.0, 0.0)
-        split = np.zeros(len(b), bool)
-        split[: len(self._split)] = self._split
-        return tick, A, b, price, split
+        return (tick, A, b, *self._marks(len(b)))
+
+    def _marks(self, n_rows: int) -> tuple[np.ndarray, np.ndarray]:
+        """Slack price (0: hard) and split mark of each of a tick's n_rows rows (the
+        controller's rows, then the modifiers' extra rows: hard, not split); read-only,
+        kept per row count (they depend on nothing else)."""
+        if n_rows not in self._marked:
+            ctrl = self.controller
+            soft = np.zeros(n_rows, bool)
+            soft[: ctrl.n_rows] = ctrl.rows.soft
+            price = np.where(soft, ctrl.qp_settings.slack_penalty or 0.0, 0.0)
+            split = np.zeros(n_rows, bool)
+            split[: len(self._split)] = self._split
+            price.setflags(write=False)
+            split.setflags(write=False)
+            self._marked[n_rows] = (price, split)
+        return self._marked[n_rows]
 
     def _result(self, tick, u: np.ndarray, status: str, violation: float, rounds: int):
         if not np.isfinite(u).all():  # overflowed rows: no command rather than a wild one

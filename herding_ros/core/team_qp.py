@@ -154,7 +154,8 @@ def split_rows(
 
     Each dog's local rows are written straight into the padded (m, L, 2) array the
     rounds read, in row order with its box after them; ``local[k]`` is its unpadded
-    part (a view): one pass over the rows instead of one per dog.
+    part (a view).  Where the rows go depends only on which rows are live and which
+    dogs they touch, the same tick after tick: that ``_Layout`` is worked out once.
     """
     A, b = np.asarray(A, float), np.asarray(b, float)
     R, m = len(b), n_dogs
@@ -162,38 +163,68 @@ def split_rows(
     live = (norms > 1e-12) & (b < INF / 2)
     scale = 1.0 / np.where(live, norms, 1.0)
     An, bn = A * scale[:, None], b * scale
-    touched = np.abs(An).reshape(R, m, 2).max(axis=2) > 0
-    count = touched.sum(axis=1)
+    touched = (An.reshape(R, m, 2) != 0).any(axis=2)
     split = np.zeros(R, bool) if split is None else np.asarray(split, bool)
-    is_local = live & ((count == 1) & (price == 0) | split)
-    is_coupled = live & ~is_local
-    dog, row = np.nonzero((is_local[:, None] & touched).T)  # by dog, then in row order
-    own = np.bincount(dog, minlength=m)
-    at = np.arange(len(dog)) - (np.cumsum(own) - own)[dog]
-    extra = 0 if box is None else 4
-    G = np.zeros((m, own.max(initial=0) + extra, 2))
-    h = np.ones(G.shape[:2])
+    price = np.asarray(price, float)
+    key = (m, box, live.tobytes(), touched.tobytes(), split.tobytes(), price.tobytes())
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        if len(_LAYOUTS) >= 256:
+            _LAYOUTS.clear()
+        layout = _LAYOUTS[key] = _Layout.of(live, touched, split, price, box)
+    G, h = layout.G.copy(), layout.h.copy()
+    dog, row, at = layout.places
     G[dog, at] = An.reshape(R, m, 2)[row, dog]
-    h[dog, at] = np.where(split[row], bn[row] / np.maximum(count[row], 1), bn[row])
-    if box is not None:
-        k, j, rows = _box_rows(m)
-        G[k, own[k] + j] = rows
-        h[k, own[k] + j] = box
-    local = [(G[k, : own[k] + extra], h[k, : own[k] + extra]) for k in range(m)]
+    h[dog, at] = bn[row] / layout.shares
+    local = [(G[k, :width], h[k, :width]) for k, width in enumerate(layout.widths)]
     u_nom = np.zeros((m, 2)) if nominal is None else np.asarray(nominal, float).reshape(-1, 2)
     if box is not None:
         u_nom = np.clip(u_nom, -box, box)
-    prices = np.asarray(price, float)[is_coupled]
-    bound = bn[is_coupled]
-    pulled = bound - margin * (prices == 0)
-    return TeamRows(An[is_coupled], pulled, prices, local, u_nom, bound, _padded=(G, h))
+    bound = bn[layout.coupled]
+    pulled = bound - margin * layout.hard
+    return TeamRows(An[layout.coupled], pulled, layout.prices, local, u_nom, bound, _padded=(G, h))
 
 
-@functools.lru_cache(maxsize=16)
-def _box_rows(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where m dogs' box rows go after their own rows (dog, place after them) and the rows."""
-    k = np.repeat(np.arange(m), 4)
-    return k, np.tile(np.arange(4), m), np.tile(np.r_[np.eye(2), -np.eye(2)], (m, 1))
+@dataclass(frozen=True)
+class _Layout:
+    """Where one pattern of rows goes: the coupled rows (their prices, 1.0 where hard),
+    each local entry's (dog, row, place) and share divisor (k for a row split among k
+    dogs, else 1), the padded local arrays with the box rows in, each dog's width."""
+
+    coupled: np.ndarray
+    prices: np.ndarray
+    hard: np.ndarray
+    places: tuple[np.ndarray, np.ndarray, np.ndarray]
+    shares: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    widths: tuple[int, ...]
+
+    @classmethod
+    def of(cls, live, touched, split, price, box) -> '_Layout':
+        m = touched.shape[1]
+        count = touched.sum(axis=1)
+        is_local = live & ((count == 1) & (price == 0) | split)
+        coupled = np.flatnonzero(live & ~is_local)
+        dog, row = np.nonzero((is_local[:, None] & touched).T)  # by dog, then in row order
+        own = np.bincount(dog, minlength=m)
+        at = np.arange(len(dog)) - (np.cumsum(own) - own)[dog]
+        extra = 0 if box is None else 4
+        G = np.zeros((m, own.max(initial=0) + extra, 2))
+        h = np.ones(G.shape[:2])
+        if box is not None:
+            k, j = np.repeat(np.arange(m), 4), np.tile(np.arange(4), m)
+            G[k, own[k] + j] = np.tile(np.r_[np.eye(2), -np.eye(2)], (m, 1))
+            h[k, own[k] + j] = box
+        shares = np.where(split[row], np.maximum(count[row], 1), 1).astype(float)
+        prices = price[coupled]
+        prices.setflags(write=False)  # handed to every tick's TeamRows
+        widths = tuple(int(w) + extra for w in own)
+        return cls(coupled, prices, (prices == 0) * 1.0, (dog, row, at), shares, G, h, widths)
+
+
+#: Layouts seen in this process, by pattern (a controller has a handful).
+_LAYOUTS: dict[tuple, _Layout] = {}
 
 
 def local_qp(H: np.ndarray, q: np.ndarray, G: np.ndarray, h: np.ndarray) -> np.ndarray | None:

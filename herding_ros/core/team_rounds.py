@@ -311,9 +311,13 @@ def _resolved(diag: np.ndarray, relax: float | None) -> tuple[int, bool]:
     numpy's: unresolved, or with no point where the dog relaxes its rows instead of
     stopping) and whether a dog of those rounds had no point (it stopped)."""
     numpy = (diag[:, 0] > 0.5) | ((diag[:, 1] > 0.5) & (relax is not None))
-    hits = np.flatnonzero(numpy)
-    free = len(diag) if len(hits) == 0 else int(hits[0])
-    return free, bool((diag[:free, 1] > 0.5).any())
+    free = int(numpy.argmax()) if numpy.any() else len(diag)
+    return free, _stranded(diag[:free])
+
+
+def _stranded(diag: np.ndarray) -> bool:
+    """Whether a dog had no point in one of these rounds."""
+    return bool((diag[:, 1] > 0.5).any())
 
 
 def shared_rounds(
@@ -344,7 +348,7 @@ def shared_rounds(
             stopped = np.flatnonzero(np.maximum(diag[:free, 2], diag[:free, 3]) < tolerance)
             if len(stopped):
                 free = int(stopped[0]) + 1
-            failed |= _resolved(diag[:free], copy.relax)[1]
+            failed |= _stranded(diag[:free])
             if free:
                 fn.take(copy, states[free - 1], diag[free - 1], n_coupled)
                 done += free
