@@ -43,9 +43,9 @@ REALLOCATION_GAIN = 0.2
 ROUNDS_PER_ZONE = 20
 
 #: The distributed dogs agree on each hard coupled row this far inside its bound (m/s on
-#: the unit rows): the rounds end with a residual of about this size, and a sheep the rows
-#: hold on a zone's boundary (h decays to 0) would otherwise settle that residual on the
-#: wrong side, a breach of 1e-15 to 1e-11 m the centralized QP's ties do not show.
+#: the unit rows): converged rounds end with a residual below this, and a sheep the rows
+#: hold on a zone's boundary (h decays to 0) would otherwise settle on either side of it
+#: by that residual (a breach of 1e-15 m is a breach to the study).
 AGREEMENT_MARGIN = FEASIBLE
 
 #: The network that delivers every proposal at once (the settings' defaults).
@@ -221,8 +221,8 @@ class DistributedPolicy(TeamPolicy):
         self._ticks += 1
         tick, A, b, price, split = self.team_rows(sheep_xy, dog_xy)
         box = self.controller.velocity_box
-        m, margin = self.controller.n_dogs, AGREEMENT_MARGIN
-        rows = split_rows(A, b, price, m, split, box, tick.u_nominal, margin)
+        m = self.controller.n_dogs
+        rows = split_rows(A, b, price, m, split, box, tick.u_nominal, AGREEMENT_MARGIN)
         for k in self.members:
             if k not in self.copies or len(self.copies[k].zbar) != len(rows.b):
                 relax = self.controller.qp_settings.relax_penalty
