@@ -10,48 +10,35 @@ median effort per run for both kinds.
 
 from __future__ import annotations
 
-import argparse
 import math
 import statistics
-import sys
-from collections import defaultdict
-from pathlib import Path
 
-from herding_ros.study.results import read_rows
+from team_pairs import paired_runs
 
 #: A run whose dogs drove farther than this [m] ran away (a bounded arena is a few metres).
 RUNAWAY = 1000.0
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    p.add_argument('study', type=Path)
-    p.add_argument('--kind', default='distributed')
-    p.add_argument('--baseline', default='paper')
-    args = p.parse_args(argv)
-    try:
-        rows = read_rows(args.study / 'results.csv')
-    except (OSError, ValueError) as exc:
-        print(f'team_effort: cannot read {args.study / "results.csv"}: {exc}', file=sys.stderr)
+    read = paired_runs('team_effort', __doc__.split('\n')[0], argv)
+    if read == 2:
         return 2
-    pairs: dict = defaultdict(dict)
-    for row in rows:
-        key = (row['scenario'], row['collision'], row['n_sheep'], row['n_dogs'], row['run'])
-        effort = row['dog_effort']
-        pairs[key][row['controller']] = math.nan if effort is None else effort
-    both = [v for v in pairs.values() if args.kind in v and args.baseline in v]
-    if not both:
-        print(f'team_effort: no run of both {args.kind} and {args.baseline}', file=sys.stderr)
-        return 2
-    tame = [v for v in both if all(math.isfinite(e) and e < RUNAWAY for e in v.values())]
+    args, _, pairs = read
+    effort = {
+        key: {
+            c: math.nan if r['dog_effort'] is None else r['dog_effort']
+            for c, r in zip((args.kind, args.baseline), both)
+        }
+        for key, both in pairs.items()
+    }
+    tame = [v for v in effort.values() if all(math.isfinite(e) and e < RUNAWAY for e in v.values())]
     ratios = [v[args.kind] / v[args.baseline] for v in tame if v[args.baseline] > 0]
     print(
         f'paired effort ratio {args.kind} / {args.baseline}: median {statistics.median(ratios):.3f}'
         f' over {len(ratios)} pairs (runs where neither ran away)'
     )
-    tables = sorted({k[1] for k, v in pairs.items() if v in both})
-    for table in tables:
-        cell = [v for k, v in pairs.items() if k[1] == table and v in both]
+    for table in sorted({k[1] for k in effort}):
+        cell = [v for k, v in effort.items() if k[1] == table]
         medians = [statistics.median(v[c] for v in cell) for c in (args.baseline, args.kind)]
         print(
             f'collision rows {table}: median effort per run {args.baseline} {medians[0]:.2f} m,'
